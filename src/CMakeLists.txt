@@ -1,0 +1,28 @@
+add_library(hyperskin STATIC
+  import.cpp
+  solve_vertex.cpp
+  solve_als.cpp
+  solve_simplex.cpp
+  solve_weights.cpp
+  solve.cpp
+  quantize.cpp
+  export.cpp
+  compress_draco.cpp
+  compress_meshopt.cpp
+  report.cpp
+  threads.cpp
+)
+target_compile_features(hyperskin PUBLIC cxx_std_17)
+target_include_directories(hyperskin PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(hyperskin
+  PUBLIC Eigen3::Eigen
+  PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+if(HYPERSKIN_WITH_DRACO)
+  target_link_libraries(hyperskin PRIVATE draco::draco)
+  target_compile_definitions(hyperskin PUBLIC HYPERSKIN_WITH_DRACO)
+endif()
+if(HYPERSKIN_WITH_MESHOPT)
+  target_link_libraries(hyperskin PRIVATE meshoptimizer::meshoptimizer)
+  target_compile_definitions(hyperskin PUBLIC HYPERSKIN_WITH_MESHOPT)
+endif()
+hyperskin_warnings(hyperskin)

@@ -1,0 +1,240 @@
+// hyperskin: vertex-animated / morph-target glTF -> linear-blend-skinned glTF.
+// Public API: data structs between stages and one entry point per stage, in pipeline order
+//   import -> solve -> quantize -> export -> report.
+// Based on: Liu, Tan, Deng, Gingold 2020, Hyperspectral Inverse Skinning (Computer Graphics Forum).
+// License: MIT. Includes only Eigen and std.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace hyperskin {
+
+#define HYPERSKIN_VERSION "0.1.0"
+
+// Result of a fallible stage. `message` names the file/object and what was expected, e.g.
+// "mesh 'Face' primitive 0: morph target 3 has 1198 positions, expected 1204".
+struct Status {
+    bool ok = true;
+    std::string message;
+    static Status error(std::string text) { return Status{false, std::move(text)}; }
+};
+
+// ---------------------------------------------------------------------------------------------
+// Import
+// ---------------------------------------------------------------------------------------------
+
+// The frames of one input animation (glTF animation = clip) inside an AnimatedMesh.
+struct ClipRange {
+    int animation = -1;    // index into the source glTF's animations; 0 for an OBJ sequence
+    std::string name;      // the animation's name (may be empty)
+    int first_frame = 0;   // frames [first_frame, first_frame + frame_count) of AnimatedMesh
+    int frame_count = 0;
+    bool step = false;     // every channel that drives the mesh uses STEP interpolation
+};
+
+// One animated primitive instance (a node that shows a mesh primitive), in world space.
+// Column i is always vertex i, in the order and count of the input primitive.
+struct AnimatedMesh {
+    std::string label;                 // "node 'Horse' mesh 'Horse' primitive 0", for messages
+    int node = -1;                     // source glTF node index (-1 for OBJ input)
+    int mesh = -1;                     // source glTF mesh index (-1 for OBJ input)
+    int primitive = -1;                // index into mesh.primitives (-1 for OBJ input)
+    Eigen::Matrix4d bind = Eigen::Matrix4d::Identity();  // maps the primitive's POSITION to `rest`
+    Eigen::Matrix3Xf rest;             // 3 x V; rest.col(i) = bind * POSITION[i] (world space)
+    Eigen::MatrixXf frames;            // 3F x V; frames.block<3, 1>(3 * k, i) = vertex i at frame k
+    Eigen::VectorXf times;             // F; key time of frame k in seconds, within its clip
+    std::vector<ClipRange> clips;      // partition of the F frames by input animation, in order
+    Eigen::Matrix3Xi triangles;        // 3 x T; indices into the columns of rest (may be empty)
+    bool animated = true;              // false: no frame differs from rest (passed through)
+    int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
+};
+
+// The parsed source document (tinygltf model and its folder), kept for pass-through on export.
+// Opaque outside src/; null for OBJ input.
+struct Document;
+
+struct Scene {
+    std::string path;                           // input file or folder
+    int64_t input_bytes = 0;                    // size of the input file(s) on disk
+    std::vector<AnimatedMesh> meshes;           // every animated primitive instance (see ImportSettings)
+    std::shared_ptr<const Document> document;   // null for OBJ input
+};
+
+// Sample times to evaluate a file at, instead of its own key times (used by `report` to evaluate a
+// candidate at the reference's keys). times_per_mesh[m] and clips_per_mesh[m] give, for the m-th
+// primitive instance, the frame times and their partition into animations (matched by index).
+struct SampleTimes {
+    std::vector<Eigen::VectorXf> times_per_mesh;
+    std::vector<std::vector<ClipRange>> clips_per_mesh;
+};
+
+struct ImportSettings {
+    bool include_static = false;           // also return instances that no animation moves
+    const SampleTimes* sample = nullptr;   // evaluate at these times instead of the key times
+    int64_t max_bytes = int64_t(4) << 30;  // refuse inputs that would need more memory than this
+};
+
+// Reads a .glb/.gltf file (morph-target, skinned, or node-animated meshes) and evaluates every
+// primitive instance at the key times of the channels that drive it (per animation). With
+// include_static, instances appear in node order then primitive order; otherwise only animated ones.
+// Errors: unreadable or invalid file -> !ok with "FILE: object: expectation".
+Status importGltf(const std::string& path, const ImportSettings& settings, Scene& scene,
+                  std::vector<std::string>* warnings);
+
+// Reads a folder of .obj files as frames (natural name order, 30 fps). The rest pose is `rest_obj`
+// when not empty, else the first file. All files must have the same vertex count.
+Status importObjSequence(const std::string& folder, const std::string& rest_obj, Scene& scene,
+                         std::vector<std::string>* warnings);
+
+// importGltf for a file, importObjSequence for a folder.
+Status importAnimation(const std::string& path, const std::string& rest_obj,
+                       const ImportSettings& settings, Scene& scene, std::vector<std::string>* warnings);
+
+// ---------------------------------------------------------------------------------------------
+// Solve
+// ---------------------------------------------------------------------------------------------
+
+// Bones and weights. Bone j at frame k maps rest-pose points (world space) to frame k:
+//   frames.block<3,1>(3k, i) ~= sum_j weights(j, i) * transforms.block<3,4>(3k, 4j) * [rest.col(i); 1]
+struct Skinning {
+    Eigen::SparseMatrix<double> weights;  // B x V; column i has <= K non-zeros, all >= 0, sum 1
+    Eigen::MatrixXd transforms;           // 3F x 4B; block<3, 4>(3 * k, 4 * j) = [A|t] of bone j
+};
+
+struct SolveProgress {
+    std::string stage;      // "vertex", "flat", "simplex", "refit"
+    int iteration = 0;
+    double rms = 0;         // current RMS vertex distance over all frames, mesh units
+    double seconds = 0;     // since the solve started
+};
+
+struct SolveSettings {
+    int bones = 16;                 // B, 1 .. V
+    int influences = 4;             // K, 1 .. B (clamped to B)
+    int flat_iterations = 30;       // step 2 (bi-quadratic alternation) at most
+    int refit_iterations = 30;      // sparse weight / transform alternation at most
+    double tolerance = 1e-4;        // stop when the relative error drop of one iteration is below this
+    double keep_fraction = 0.5;     // step 1: share of vertices (lowest one-ring fit error) for PCA
+    int threads = 0;                // 0 = all cores
+    std::function<bool(const SolveProgress&)> progress;  // false = stop early (result still valid)
+};
+
+// Seconds spent in each stage, for the report.
+struct SolveTimings {
+    double vertex = 0, flat = 0, simplex = 0, refit = 0;
+};
+
+// Step 1: per-vertex affine transforms from one-ring least squares.
+// Out: vertex_transforms 12F x V (per frame the 3x4 matrix, column-major), fit_error V (RMS of the
+// one-ring fit residual). Vertices in no triangle use themselves and their nearest neighbours.
+void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXd& vertex_transforms,
+                           Eigen::VectorXd& fit_error);
+
+// Step 2: the handle flat {F w : sum w = 1} by bi-quadratic alternation from the PCA start.
+// In: vertex_transforms and fit_error of step 1 (PCA over the keep_fraction best vertices).
+// Out: transforms 3F x 4B (the B points spanning the flat, as bone transforms) and flat_weights
+// B x V (sum 1, any sign) minimising the vertex position error.
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms,
+                     const Eigen::VectorXd& fit_error, const SolveSettings& settings,
+                     Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);
+
+// Step 3: minimum-volume enclosing simplex of the flat coordinates. Replaces the flat's points by
+// the simplex vertices (transforms) and the weights by non-negative barycentric coordinates; the
+// dense reconstruction is unchanged up to the few outliers allowed outside (clamped).
+void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);
+
+// Transform solve (global step): least-squares bone transforms for fixed weights (B x V, dense or
+// sparse given as dense). Bones without influence keep `transforms` (ridge towards it).
+void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>& weights,
+                     Eigen::MatrixXd& transforms);
+
+// Sparse weight fit: per vertex at most K non-negative weights summing to one, least squares on the
+// vertex positions for fixed transforms. `weights` gives the previous support (may be empty).
+void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, int influences,
+                  Eigen::SparseMatrix<double>& weights);
+
+// The whole solve: steps 1-3, then alternate solveWeights / solveTransforms until the relative
+// improvement falls below tolerance. Errors: degenerate input (no frames, V < 1) -> !ok.
+Status solveSkinning(const AnimatedMesh& mesh, const SolveSettings& settings, Skinning& skinning,
+                     SolveTimings* timings, std::vector<std::string>* warnings);
+
+// Reconstruction of the frames by LBS: 3F x V.
+Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning);
+
+// ---------------------------------------------------------------------------------------------
+// Quantize
+// ---------------------------------------------------------------------------------------------
+
+struct QuantizedSkin {
+    Eigen::Matrix<uint16_t, Eigen::Dynamic, Eigen::Dynamic> joints;   // 4S x V, S = ceil(K / 4) sets
+    Eigen::Matrix<uint16_t, Eigen::Dynamic, Eigen::Dynamic> weights;  // 4S x V; column sum = 2^bits - 1
+    int weight_bits = 8;                                              // 8 or 16
+};
+
+// Rounds the weights to weight_bits with exact column sums (largest remainder), then re-solves the
+// transforms for the rounded weights so the transform fit absorbs the rounding. Updates skinning
+// (weights become the exact dequantised values) and returns the integer streams.
+QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& skinning);
+
+// ---------------------------------------------------------------------------------------------
+// Export
+// ---------------------------------------------------------------------------------------------
+
+struct ExportSettings {
+    bool binary = true;   // .glb (true) or .gltf with embedded data: URIs (false)
+};
+
+// Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
+struct ExportStats {
+    int64_t file_bytes = 0;          // the whole output file
+    int64_t animation_bytes = 0;     // sampler inputs and outputs of the joint channels
+    int64_t skin_bytes = 0;          // JOINTS_n and WEIGHTS_n accessors
+    int64_t inverse_bind_bytes = 0;  // inverse bind matrices
+};
+
+// Writes the skinned result: scene.document with each solved instance's morph targets and weight
+// channels replaced by a skin (joints animated by TRS at the mesh's key times, one animation per
+// input clip); everything else carried over. results[m] belongs to scene.meshes[m]; a mesh with an
+// empty result (no columns) passes through. The file is written to a temporary name and renamed on
+// success. Errors: output not writable -> !ok.
+Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings,
+                 const std::vector<QuantizedSkin>& quantized, const std::string& path,
+                 const ExportSettings& settings, ExportStats* stats, std::vector<std::string>* warnings);
+
+// ---------------------------------------------------------------------------------------------
+// Report
+// ---------------------------------------------------------------------------------------------
+
+struct Report {
+    int64_t vertices = 0, frames = 0;     // summed over the compared meshes (frames: max over them)
+    int bones = 0, influences = 0;
+    double e_rms = 0;                     // 1000 * ||A - A'|| / sqrt(3FV) * 2 / D
+    double rms = 0;                       // RMS vertex distance, mesh units
+    double rms_relative = 0;              // rms / D
+    double max_error = 0;                 // max vertex distance, mesh units
+    double max_error_relative = 0;        // max_error / D
+    double kg_error = 0;                  // 100 * ||A - A'|| / ||A - E(A)||
+    double diagonal = 0;                  // D: rest-pose bounding-box diagonal
+    double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)
+    double bpvf_animation = 0;            // 8 * (animation + skin attributes + inverse binds) / (V F)
+    double bpvf_file = 0;                 // 8 * output file bytes / (V F)
+    double bpvf_input_morph = 0;          // 8 * input morph-target bytes / (V F)
+    int64_t input_bytes = 0, output_bytes = 0, animation_bytes = 0;
+    std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
+};
+
+// Compares reference and candidate frames (same instances, vertex counts and frame counts).
+// D comes from the reference's rest poses. Errors: shapes differ -> !ok naming the mesh.
+Status compareScenes(const Scene& reference, const Scene& candidate, Report& report);
+
+std::string reportText(const Report& report);
+std::string reportJson(const Report& report);
+
+}  // namespace hyperskin

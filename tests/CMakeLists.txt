@@ -1,0 +1,31 @@
+include(GoogleTest)
+
+# One test file per src file; a file is added once it exists so stages can land one at a time.
+set(HYPERSKIN_UNIT_TESTS
+  import_test
+  solve_vertex_test
+  solve_als_test
+  solve_simplex_test
+  solve_weights_test
+  solve_test
+  quantize_test
+  export_test
+  report_test
+)
+foreach(name ${HYPERSKIN_UNIT_TESTS})
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
+    add_executable(${name} ${name}.cpp)
+    target_link_libraries(${name} PRIVATE hyperskin GTest::gtest_main TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+    target_compile_definitions(${name} PRIVATE
+      HYPERSKIN_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+      HYPERSKIN_SAMPLES_DIR="${PROJECT_SOURCE_DIR}/samples"
+      HYPERSKIN_CORPUS_DIR="${PROJECT_SOURCE_DIR}/../shared/corpus")
+    hyperskin_warnings(${name})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
+endforeach()
+
+# Command-line, validator and engine checks (tests/cli_test.cmake and friends) are added here.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
+endif()
