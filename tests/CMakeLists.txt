@@ -18,8 +18,7 @@ foreach(name ${HYPERSKIN_UNIT_TESTS})
     target_link_libraries(${name} PRIVATE hyperskin GTest::gtest_main TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
     target_compile_definitions(${name} PRIVATE
       HYPERSKIN_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
-      HYPERSKIN_SAMPLES_DIR="${PROJECT_SOURCE_DIR}/samples"
-      HYPERSKIN_CORPUS_DIR="${PROJECT_SOURCE_DIR}/../shared/corpus")
+      HYPERSKIN_SAMPLES_DIR="${PROJECT_SOURCE_DIR}/samples")
     hyperskin_warnings(${name})
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
   endif()
