@@ -214,7 +214,9 @@ Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings,
 
 struct Report {
     int64_t vertices = 0, frames = 0;     // summed over the compared meshes (frames: max over them)
-    int bones = 0, influences = 0;
+    int64_t vertex_frames = 0;            // sum over the compared meshes of V * F (the bpvf denominator)
+    int meshes = 0;                       // number of compared (animated) instances
+    int bones = 0, influences = 0;        // set by the caller (0: unknown, e.g. `report` of two files)
     double e_rms = 0;                     // 1000 * ||A - A'|| / sqrt(3FV) * 2 / D
     double rms = 0;                       // RMS vertex distance, mesh units
     double rms_relative = 0;              // rms / D
@@ -227,14 +229,26 @@ struct Report {
     double bpvf_file = 0;                 // 8 * output file bytes / (V F)
     double bpvf_input_morph = 0;          // 8 * input morph-target bytes / (V F)
     int64_t input_bytes = 0, output_bytes = 0, animation_bytes = 0;
+    int64_t skin_bytes = 0, inverse_bind_bytes = 0, morph_target_bytes = 0;
     std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
 };
 
-// Compares reference and candidate frames (same instances, vertex counts and frame counts).
-// D comes from the reference's rest poses. Errors: shapes differ -> !ok naming the mesh.
+// Compares reference and candidate frames: every reference instance with frames (animated) against
+// the candidate instance of the same index (same vertex count and order, same frame count). A static
+// candidate instance (no frames) counts as its rest pose at every frame. D comes from the bounding
+// box of the compared reference rest poses together; the errors pool all compared instances.
+// Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
+// animation_bytes, skin_bytes, inverse_bind_bytes, seconds, and output_bytes (0: taken from the
+// candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
+// min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.
+// Errors: no animated reference instance, a missing candidate instance or shapes that differ -> !ok
+// naming the mesh by its label, e.g. "node 'Horse' mesh 'Horse' primitive 0: candidate has 10
+// vertices, expected 12".
 Status compareScenes(const Scene& reference, const Scene& candidate, Report& report);
 
+// Aligned "name  value  unit" lines for people, one metric per line.
 std::string reportText(const Report& report);
+// The report as a JSON object (numbers, not strings; "seconds" is an object stage -> seconds).
 std::string reportJson(const Report& report);
 
 }  // namespace hyperskin
