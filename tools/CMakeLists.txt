@@ -1,1 +1,17 @@
-# tools
+# The command-line tool. It is written to the top of the build folder (build/hyperskin), so every
+# command in the README and in tests/cli_tests.cmake finds it in one place.
+add_executable(hyperskin_cli hyperskin.cpp)
+set_target_properties(hyperskin_cli PROPERTIES
+  OUTPUT_NAME hyperskin
+  RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(hyperskin_cli PRIVATE hyperskin CLI11::CLI11 nlohmann_json::nlohmann_json)
+hyperskin_warnings(hyperskin_cli)
+install(TARGETS hyperskin_cli RUNTIME DESTINATION bin)
+
+# Per-stage timing over samples/ (built, not run by ctest); added once it exists.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench.cpp)
+  add_executable(hyperskin_bench bench.cpp)
+  set_target_properties(hyperskin_bench PROPERTIES OUTPUT_NAME bench RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  target_link_libraries(hyperskin_bench PRIVATE hyperskin nlohmann_json::nlohmann_json)
+  hyperskin_warnings(hyperskin_bench)
+endif()

@@ -1,0 +1,403 @@
+// hyperskin: command line. Parses argv into settings, calls the library stages, prints, returns the exit
+// code. API and license in src/hyperskin.h.
+//   hyperskin compress INPUT -o OUTPUT [--bones N] [--influences K] [--weight-bits 8|16] [--rest FILE.obj]
+//                      [--report FILE.json] [--threads N] [--quiet]
+//   hyperskin report REFERENCE CANDIDATE [--json FILE]
+#include "hyperskin.h"
+
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <system_error>
+#include <vector>
+
+namespace fs = std::filesystem;
+using namespace hyperskin;
+
+namespace {
+
+// Exit codes (also in --help and README.md).
+enum Exit : int {
+    kExitOk = 0,
+    kExitUsage = 1,
+    kExitInput = 2,
+    kExitSolve = 3,
+    kExitOutput = 4,
+};
+
+const char* const kUsage =
+    "Usage: hyperskin compress INPUT -o OUTPUT [--bones N] [--influences K] [--report FILE.json] [options]\n"
+    "       hyperskin report REFERENCE CANDIDATE [--json FILE]        (hyperskin --help: every option)\n";
+
+const char* const kFooter =
+    "\nINPUT is a .glb/.gltf file (morph targets, skin or node animation) or a folder of .obj frames.\n"
+    "OUTPUT is written as binary glTF for .glb and as .gltf with embedded buffers for .gltf.\n"
+    "Exit codes: 0 ok, 1 usage error, 2 input unreadable or invalid, 3 solve failed, 4 output not written.";
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+// Library messages already start with the file they are about; others get it in front.
+std::string aboutFile(const std::string& path, const std::string& message) {
+    if (message.rfind(path, 0) == 0) return message;
+    return path + ": " + message;
+}
+
+int fail(int code, const std::string& path, const std::string& message) {
+    std::cerr << "Error: " << aboutFile(path, message) << "\n";
+    return code;
+}
+
+int usageError(const std::string& message) {
+    std::cerr << "Error: " << message << "\nRun 'hyperskin --help' for every option.\n";
+    return kExitUsage;
+}
+
+struct Warnings {
+    bool quiet = false;
+    void print(const std::string& path, std::vector<std::string>& warnings) const {
+        if (!quiet)
+            for (const std::string& w : warnings) std::cerr << "Warning: " << aboutFile(path, w) << "\n";
+        warnings.clear();
+    }
+};
+
+std::string lower(std::string s) {
+    std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    return s;
+}
+
+// An integer option in [lo, hi]: the message names the value and the accepted range (CLI11 adds the flag).
+CLI::Validator integerIn(long lo, long hi) {
+    return CLI::Validator(
+        [lo, hi](std::string& text) -> std::string {
+            const std::string range = std::to_string(lo) + " .. " + std::to_string(hi);
+            size_t used = 0;
+            long value = 0;
+            try {
+                value = std::stol(text, &used);
+            } catch (const std::exception&) {
+                used = 0;
+            }
+            if (used == 0 || used != text.size()) return "'" + text + "' is not an integer (accepted: " + range + ")";
+            if (value < lo || value > hi) return "'" + text + "' is out of range (accepted: " + range + ")";
+            return {};
+        },
+        "INT in [" + std::to_string(lo) + ".." + std::to_string(hi) + "]");
+}
+
+// Writes `text` to `path` ("-" = stdout). Returns false with the reason in `error`.
+bool writeText(const std::string& path, const std::string& text, std::string& error) {
+    if (path == "-") {
+        std::cout << text << std::flush;
+        return true;
+    }
+    std::ofstream file(path, std::ios::binary | std::ios::trunc);
+    if (file) file << text;
+    if (file) file.flush();
+    if (!file) {
+        error = "cannot write the report";
+        return false;
+    }
+    return true;
+}
+
+// The frames and clips of every instance of `scene`, to evaluate another file at the same times.
+SampleTimes sampleTimesOf(const Scene& scene) {
+    SampleTimes sample;
+    for (const AnimatedMesh& mesh : scene.meshes) {
+        sample.times_per_mesh.push_back(mesh.times);
+        sample.clips_per_mesh.push_back(mesh.clips);
+    }
+    return sample;
+}
+
+int animatedCount(const Scene& scene) {
+    int count = 0;
+    for (const AnimatedMesh& mesh : scene.meshes) count += mesh.animated && mesh.frames.rows() > 0;
+    return count;
+}
+
+bool exists(const std::string& path) {
+    std::error_code ec;
+    return fs::exists(path, ec);
+}
+
+// The text report to stdout, or to stderr when stdout carries the JSON ("-").
+int printReports(const Report& report, const std::string& json_path, bool quiet) {
+    const std::string text = reportText(report);
+    if (json_path == "-") {
+        if (!quiet) std::cerr << text;
+    } else {
+        std::cout << text << std::flush;
+    }
+    if (json_path.empty()) return kExitOk;
+    std::string error;
+    if (!writeText(json_path, reportJson(report), error)) return fail(kExitOutput, json_path, error);
+    return kExitOk;
+}
+
+struct CompressOptions {
+    std::string input, output, rest, report;
+    int bones = 16, influences = 4, weight_bits = 8, threads = 0;
+    bool quiet = false;
+};
+
+int runCompress(const CompressOptions& o) {
+    const Clock::time_point start = Clock::now();
+    const Warnings warn{o.quiet};
+    std::vector<std::string> warnings;
+    Report report;
+
+    // Usage checks that need more than one flag.
+    const std::string extension = lower(fs::path(o.output).extension().string());
+    if (extension != ".glb" && extension != ".gltf")
+        return usageError("-o " + o.output + ": the output must end in .glb or .gltf");
+    if (o.influences > o.bones)
+        return usageError("--influences " + std::to_string(o.influences) + " exceeds --bones " +
+                          std::to_string(o.bones) + " (a vertex cannot follow more bones than there are)");
+    if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
+    const bool folder = fs::is_directory(o.input);
+    if (!o.rest.empty() && !folder)
+        return usageError("--rest " + o.rest + ": only a folder of OBJ frames takes a separate rest pose; " + o.input +
+                          " is a file");
+    if (!o.rest.empty() && !exists(o.rest)) return fail(kExitInput, o.rest, "no such file");
+    const fs::path out_folder = fs::absolute(fs::path(o.output)).parent_path();
+    if (!fs::is_directory(out_folder))
+        return fail(kExitOutput, o.output, "folder '" + out_folder.string() + "' does not exist");
+
+    // Import. include_static keeps every instance, so instance m of the input is instance m of the output.
+    Clock::time_point t = Clock::now();
+    Scene scene;
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    Status status = importAnimation(o.input, o.rest, import_settings, scene, &warnings);
+    warn.print(o.input, warnings);
+    if (!status.ok) return fail(kExitInput, o.input, status.message);
+    if (animatedCount(scene) == 0) return fail(kExitInput, o.input, "no animated mesh: nothing to skin");
+    const double import_seconds = secondsSince(t);
+    if (!o.quiet)
+        std::cerr << "import: " << scene.meshes.size() << " instance(s), " << animatedCount(scene) << " animated, "
+                  << import_seconds << " s\n";
+
+    // Solve and quantize each animated instance; static ones pass through (empty results).
+    std::vector<Skinning> skinnings(scene.meshes.size());
+    std::vector<QuantizedSkin> quantized(scene.meshes.size());
+    SolveTimings timings;
+    double quantize_seconds = 0;
+    int bones_used = 0, influences_used = 0, solved = 0;
+    const int animated = animatedCount(scene);
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        const int V = int(mesh.rest.cols());
+        if (V < 1) {
+            warnings.push_back(mesh.label + ": no vertices, passed through");
+            warn.print(o.input, warnings);
+            continue;
+        }
+        ++solved;
+        SolveSettings settings;
+        settings.bones = o.bones;
+        settings.influences = o.influences;
+        settings.threads = o.threads;
+        if (o.bones > V) {
+            settings.bones = V;
+            settings.influences = std::min(o.influences, V);
+            warnings.push_back(mesh.label + ": --bones " + std::to_string(o.bones) + " exceeds its " +
+                               std::to_string(V) + " vertices; using " + std::to_string(V) + " bones");
+            warn.print(o.input, warnings);
+        }
+        bones_used = std::max(bones_used, settings.bones);
+        influences_used = std::max(influences_used, settings.influences);
+        const std::string which = animated > 1 ? " " + std::to_string(solved) + "/" + std::to_string(animated) : "";
+        if (!o.quiet)
+            std::cerr << "solve" << which << ": " << mesh.label << ", " << V << " vertices, " << mesh.frames.rows() / 3
+                      << " frames, " << settings.bones << " bones, " << settings.influences << " influences\n";
+        if (!o.quiet)
+            settings.progress = [which](const SolveProgress& p) {
+                char line[256];
+                std::snprintf(line, sizeof line, "solve%s: %-7s iter %3d  rms %.4g  %.2f s\n", which.c_str(),
+                              p.stage.c_str(), p.iteration, p.rms, p.seconds);
+                std::cerr << line;
+                return true;
+            };
+        SolveTimings mesh_timings;
+        status = solveSkinning(mesh, settings, skinnings[m], &mesh_timings, &warnings);
+        warn.print(o.input, warnings);
+        if (!status.ok) return fail(kExitSolve, o.input, aboutFile(mesh.label, status.message));
+        timings.vertex += mesh_timings.vertex;
+        timings.flat += mesh_timings.flat;
+        timings.simplex += mesh_timings.simplex;
+        timings.refit += mesh_timings.refit;
+
+        t = Clock::now();
+        quantized[m] = quantizeSkin(mesh, o.weight_bits, skinnings[m]);
+        quantize_seconds += secondsSince(t);
+    }
+    if (solved == 0) return fail(kExitInput, o.input, "no animated mesh with vertices: nothing to skin");
+
+    // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
+    t = Clock::now();
+    ExportSettings export_settings;
+    export_settings.binary = extension == ".glb";
+    ExportStats stats;
+    status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
+    warn.print(o.output, warnings);
+    if (!status.ok) return fail(kExitOutput, o.output, status.message);
+    const double export_seconds = secondsSince(t);
+    if (!o.quiet) std::cerr << "export: " << stats.file_bytes << " bytes, " << export_seconds << " s\n";
+
+    // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would. An output that does not read
+    // back is not a result: it is removed (exit 4) rather than left half-right.
+    t = Clock::now();
+    const SampleTimes sample = sampleTimesOf(scene);
+    Scene written;
+    ImportSettings reimport;
+    reimport.include_static = true;
+    reimport.sample = &sample;
+    status = importGltf(o.output, reimport, written, &warnings);
+    warnings.clear();  // the written file's own import notes are not the user's concern
+    if (status.ok) {
+        report.bones = bones_used;
+        report.influences = influences_used;
+        report.output_bytes = stats.file_bytes;
+        report.animation_bytes = stats.animation_bytes;
+        report.skin_bytes = stats.skin_bytes;
+        report.inverse_bind_bytes = stats.inverse_bind_bytes;
+        status = compareScenes(scene, written, report);
+    }
+    if (!status.ok) {
+        std::error_code ec;
+        fs::remove(o.output, ec);
+        return fail(kExitOutput, o.output, "the written file does not read back as the input's animation (removed): " +
+                                               status.message);
+    }
+    const double evaluate_seconds = secondsSince(t);
+
+    report.seconds = {{"import", import_seconds},         {"solve_vertex", timings.vertex},
+                      {"solve_flat", timings.flat},       {"solve_simplex", timings.simplex},
+                      {"solve_refit", timings.refit},     {"quantize", quantize_seconds},
+                      {"export", export_seconds},         {"evaluate", evaluate_seconds},
+                      {"total", secondsSince(start)}};
+    return printReports(report, o.report, o.quiet);
+}
+
+struct ReportOptions {
+    std::string reference, candidate, json;
+};
+
+int runReport(const ReportOptions& o) {
+    const Clock::time_point start = Clock::now();
+    std::vector<std::string> warnings;
+    const Warnings warn{false};
+    if (!exists(o.reference)) return fail(kExitInput, o.reference, "no such file or folder");
+    if (!exists(o.candidate)) return fail(kExitInput, o.candidate, "no such file or folder");
+
+    Clock::time_point t = Clock::now();
+    Scene reference;
+    ImportSettings settings;
+    settings.include_static = true;
+    Status status = importAnimation(o.reference, "", settings, reference, &warnings);
+    warn.print(o.reference, warnings);
+    if (!status.ok) return fail(kExitInput, o.reference, status.message);
+    if (animatedCount(reference) == 0) return fail(kExitInput, o.reference, "no animated mesh to compare");
+    const double reference_seconds = secondsSince(t);
+
+    // The candidate at the reference's key times, so that frame k of both is the same instant.
+    t = Clock::now();
+    const SampleTimes sample = sampleTimesOf(reference);
+    settings.sample = &sample;
+    Scene candidate;
+    status = importAnimation(o.candidate, "", settings, candidate, &warnings);
+    warn.print(o.candidate, warnings);
+    if (!status.ok) return fail(kExitInput, o.candidate, status.message);
+    const double candidate_seconds = secondsSince(t);
+
+    t = Clock::now();
+    Report report;
+    status = compareScenes(reference, candidate, report);
+    if (!status.ok) return fail(kExitInput, o.candidate, status.message);
+    report.seconds = {{"import_reference", reference_seconds},
+                      {"import_candidate", candidate_seconds},
+                      {"compare", secondsSince(t)},
+                      {"total", secondsSince(start)}};
+    return printReports(report, o.json, false);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    if (argc <= 1) {
+        std::cerr << kUsage;
+        return kExitUsage;
+    }
+
+    CLI::App app{"hyperskin " HYPERSKIN_VERSION
+                 ": morph-target / vertex-animated glTF -> linear-blend-skinned glTF\n"
+                 "(Liu, Tan, Deng, Gingold 2020, Hyperspectral Inverse Skinning)",
+                 "hyperskin"};
+    app.set_version_flag("--version", HYPERSKIN_VERSION, "Print the version and exit");
+    // -h/--help lists every subcommand with all of its options.
+    app.set_help_flag();
+    app.set_help_all_flag("-h,--help", "Print every option with its default and exit");
+    app.footer(kFooter);
+    app.require_subcommand(1);
+
+    CompressOptions c;
+    CLI::App* compress =
+        app.add_subcommand("compress", "Fit bones and sparse weights to the animation and write skinned glTF");
+    compress->add_option("INPUT", c.input, "Animated .glb/.gltf file, or a folder of .obj frames (natural name order)")
+        ->required();
+    compress->add_option("-o,--output", c.output, "Output .glb or .gltf (kind by extension)")->required();
+    compress->add_option("-b,--bones", c.bones, "Bones B (clamped to the vertex count with a warning)")
+        ->capture_default_str()
+        ->check(integerIn(1, 65535));
+    compress->add_option("-k,--influences", c.influences, "Bones per vertex K, 1 .. --bones")
+        ->capture_default_str()
+        ->check(integerIn(1, 65535));
+    compress->add_option("--weight-bits", c.weight_bits, "Bits per stored weight: 8 or 16")
+        ->capture_default_str()
+        ->check(CLI::IsMember({8, 16}));
+    compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)");
+    compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)");
+    compress->add_option("-t,--threads", c.threads, "Worker threads (0 = all cores)")
+        ->capture_default_str()
+        ->check(integerIn(0, 1024));
+    compress->add_flag("-q,--quiet", c.quiet, "No progress or warnings on stderr (errors and the report still print)");
+
+    ReportOptions r;
+    CLI::App* compare = app.add_subcommand(
+        "report", "Compare two animations with the same vertices (e.g. input and output) and print every metric");
+    compare->add_option("REFERENCE", r.reference, "The reference animation (.glb/.gltf or OBJ folder)")->required();
+    compare->add_option("CANDIDATE", r.candidate, "The animation to measure, evaluated at the reference's key times")
+        ->required();
+    compare->add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)");
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::CallForHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForAllHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForVersion& e) {
+        return app.exit(e);
+    } catch (const CLI::ParseError& e) {
+        return usageError(e.what());
+    }
+
+    try {
+        if (compress->parsed()) return runCompress(c);
+        return runReport(r);
+    } catch (const std::exception& e) {
+        // The library does not throw; this is the last guard (e.g. out of memory) so no run ends in abort().
+        std::cerr << "Error: " << e.what() << "\n";
+        return kExitOutput;
+    }
+}
