@@ -1,2 +1,1363 @@
-// placeholder: being written
+// hyperskin: skin, joints, inverse bind matrices, animation -> glTF/GLB (tinygltf). API and license in hyperskin.h.
 #include "internal.h"
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+
+namespace hyperskin {
+namespace {
+
+namespace fs = std::filesystem;
+using Eigen::Matrix3d;
+using Eigen::Matrix4d;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+
+constexpr int kArrayBuffer = TINYGLTF_TARGET_ARRAY_BUFFER;
+constexpr int kElementArrayBuffer = TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER;
+constexpr int kFloat = TINYGLTF_COMPONENT_TYPE_FLOAT;
+constexpr int kUByte = TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE;
+constexpr int kUShort = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT;
+constexpr int kUInt = TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+
+// Singular values closer than this (relative to the largest) are treated as equal, so that the free
+// rotation inside their subspace follows the previous frame instead of the SVD's arbitrary choice.
+// Far below float precision of the stored keys' effect on positions (1e-6 of the bone's extent).
+constexpr double kEqualSingularValues = 1e-6;
+
+// Scale / joint-rotation channels whose keys all lie this close to the default (1 / identity) are
+// left out: the node default gives the same pose.
+constexpr double kDefaultTolerance = 1e-7;
+
+// ---------------------------------------------------------------------------------------------
+// Buffer data
+// ---------------------------------------------------------------------------------------------
+
+// Appends bytes as a new buffer view of buffer `buffer` (4-byte aligned start).
+int appendView(tinygltf::Model& model, int buffer, const unsigned char* bytes, size_t size, int target,
+               size_t stride = 0) {
+    std::vector<unsigned char>& data = model.buffers[size_t(buffer)].data;
+    while (data.size() % 4) data.push_back(0);
+    tinygltf::BufferView view;
+    view.buffer = buffer;
+    view.byteOffset = data.size();
+    view.byteLength = size;
+    view.byteStride = stride;
+    view.target = target;
+    data.insert(data.end(), bytes, bytes + size);
+    model.bufferViews.push_back(view);
+    return int(model.bufferViews.size()) - 1;
+}
+
+// Appends an accessor with its own tightly packed view. `values` holds count * components values.
+template <typename T>
+int appendAccessor(tinygltf::Model& model, int buffer, const std::vector<T>& values, int component_type,
+                   int type, bool normalized, int target, bool min_max) {
+    const int components = tinygltf::GetNumComponentsInType(uint32_t(type));
+    tinygltf::Accessor accessor;
+    accessor.bufferView = appendView(model, buffer, reinterpret_cast<const unsigned char*>(values.data()),
+                                     values.size() * sizeof(T), target);
+    accessor.byteOffset = 0;
+    accessor.componentType = component_type;
+    accessor.type = type;
+    accessor.normalized = normalized;
+    accessor.count = values.size() / size_t(components);
+    if (min_max && !values.empty()) {
+        accessor.minValues.assign(size_t(components), std::numeric_limits<double>::infinity());
+        accessor.maxValues.assign(size_t(components), -std::numeric_limits<double>::infinity());
+        for (size_t e = 0; e < values.size(); ++e) {
+            const size_t c = e % size_t(components);
+            accessor.minValues[c] = std::min(accessor.minValues[c], double(values[e]));
+            accessor.maxValues[c] = std::max(accessor.maxValues[c], double(values[e]));
+        }
+    }
+    model.accessors.push_back(accessor);
+    return int(model.accessors.size()) - 1;
+}
+
+size_t elementSize(const tinygltf::Accessor& accessor) {
+    return size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType))) *
+           size_t(tinygltf::GetNumComponentsInType(uint32_t(accessor.type)));
+}
+
+double readComponent(const unsigned char* p, int component_type, bool normalized) {
+    switch (component_type) {
+        case TINYGLTF_COMPONENT_TYPE_BYTE: {
+            int8_t v;
+            std::memcpy(&v, p, 1);
+            return normalized ? std::max(v / 127.0, -1.0) : v;
+        }
+        case kUByte: return normalized ? p[0] / 255.0 : p[0];
+        case TINYGLTF_COMPONENT_TYPE_SHORT: {
+            int16_t v;
+            std::memcpy(&v, p, 2);
+            return normalized ? std::max(v / 32767.0, -1.0) : v;
+        }
+        case kUShort: {
+            uint16_t v;
+            std::memcpy(&v, p, 2);
+            return normalized ? v / 65535.0 : v;
+        }
+        case kUInt: {
+            uint32_t v;
+            std::memcpy(&v, p, 4);
+            return v;
+        }
+        case kFloat: {
+            float v;
+            std::memcpy(&v, p, 4);
+            return v;
+        }
+        default: return 0;
+    }
+}
+
+// Reads an accessor (dense part and sparse substitution) as doubles, count x components.
+bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& out, int& components,
+                  std::string& error) {
+    if (index < 0 || size_t(index) >= model.accessors.size()) {
+        error = "accessor " + std::to_string(index) + " does not exist";
+        return false;
+    }
+    const tinygltf::Accessor& accessor = model.accessors[size_t(index)];
+    components = tinygltf::GetNumComponentsInType(uint32_t(accessor.type));
+    const size_t component_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
+    out.assign(accessor.count * size_t(components), 0.0);
+    auto viewBytes = [&](int view_index, size_t offset, size_t size, const unsigned char*& p) {
+        if (view_index < 0 || size_t(view_index) >= model.bufferViews.size()) return false;
+        const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
+        if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size()) return false;
+        const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
+        if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size()) return false;
+        p = data.data() + view.byteOffset + offset;
+        return true;
+    };
+    const std::string name = "accessor " + std::to_string(index);
+    if (accessor.bufferView >= 0 && accessor.count > 0) {
+        const size_t element = elementSize(accessor);
+        const size_t stride = accessor.ByteStride(model.bufferViews[size_t(accessor.bufferView)]) > 0
+                                  ? size_t(accessor.ByteStride(model.bufferViews[size_t(accessor.bufferView)]))
+                                  : element;
+        const unsigned char* p = nullptr;
+        if (!viewBytes(accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
+            error = name + ": data lies outside its buffer view";
+            return false;
+        }
+        for (size_t e = 0; e < accessor.count; ++e)
+            for (int c = 0; c < components; ++c)
+                out[e * size_t(components) + size_t(c)] =
+                    readComponent(p + e * stride + size_t(c) * component_size, accessor.componentType,
+                                  accessor.normalized);
+    }
+    if (accessor.sparse.isSparse && accessor.sparse.count > 0) {
+        const size_t count = size_t(accessor.sparse.count);
+        const int index_type = accessor.sparse.indices.componentType;
+        const size_t index_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(index_type)));
+        const unsigned char* indices = nullptr;
+        const unsigned char* values = nullptr;
+        if (!viewBytes(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
+                       count * index_size, indices) ||
+            !viewBytes(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset),
+                       count * elementSize(accessor), values)) {
+            error = name + ": sparse data lies outside its buffer view";
+            return false;
+        }
+        for (size_t s = 0; s < count; ++s) {
+            const size_t e = size_t(readComponent(indices + s * index_size, index_type, false));
+            if (e >= accessor.count) {
+                error = name + ": sparse index " + std::to_string(e) + " out of range";
+                return false;
+            }
+            for (int c = 0; c < components; ++c)
+                out[e * size_t(components) + size_t(c)] =
+                    readComponent(values + (s * size_t(components) + size_t(c)) * component_size,
+                                  accessor.componentType, accessor.normalized);
+        }
+    }
+    return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bones: pivot, affine decomposition A = R1 diag(s) R2, continuous over frames
+// ---------------------------------------------------------------------------------------------
+
+struct Decomposition {
+    Matrix3d R1 = Matrix3d::Identity();
+    Vector3d s = Vector3d::Ones();
+    Matrix3d R2 = Matrix3d::Identity();
+};
+
+Matrix3d nearestRotation(const Matrix3d& M) {
+    Eigen::JacobiSVD<Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Matrix3d U = svd.matrixU();
+    if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
+    return U * svd.matrixV().transpose();
+}
+
+// SVD A = U S V^T with proper U and V, among its 6 x 4 x 4 equivalent forms (axis permutations, sign
+// flips of column pairs) the one nearest `previous`; singular values that coincide get the rotation
+// inside their subspace from `previous` as well. Without `previous`: prefer positive scales, R2 = I.
+Decomposition decomposeAffine(const Matrix3d& A, const Decomposition* previous) {
+    Eigen::JacobiSVD<Matrix3d> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Matrix3d U = svd.matrixU(), V = svd.matrixV();
+    Vector3d sigma = svd.singularValues();
+    if (U.determinant() < 0) {
+        U.col(2) *= -1;
+        sigma(2) = -sigma(2);
+    }
+    if (V.determinant() < 0) {
+        V.col(2) *= -1;
+        sigma(2) = -sigma(2);
+    }
+    const Decomposition reference;  // identity rotations, unit scale
+    const Decomposition& ref = previous ? *previous : reference;
+    const double scale_norm = std::max(ref.s.squaredNorm() / 3.0, 1e-300);
+
+    static const int kPermutations[6][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1}, {0, 2, 1}, {2, 1, 0}, {1, 0, 2}};
+    static const int kPermutationSign[6] = {1, 1, 1, -1, -1, -1};
+    double best_cost = std::numeric_limits<double>::infinity();
+    Decomposition best;
+    for (int p = 0; p < 6; ++p)
+        for (int d1 = 0; d1 < 8; ++d1)
+            for (int d2 = 0; d2 < 8; ++d2) {
+                Vector3d sign1, sign2;
+                for (int a = 0; a < 3; ++a) {
+                    sign1(a) = (d1 >> a) & 1 ? -1.0 : 1.0;
+                    sign2(a) = (d2 >> a) & 1 ? -1.0 : 1.0;
+                }
+                if (kPermutationSign[p] * sign1.prod() < 0 || kPermutationSign[p] * sign2.prod() < 0) continue;
+                Decomposition c;
+                Matrix3d Vc;
+                for (int a = 0; a < 3; ++a) {
+                    c.R1.col(a) = sign1(a) * U.col(kPermutations[p][a]);
+                    Vc.col(a) = sign2(a) * V.col(kPermutations[p][a]);
+                    c.s(a) = sign1(a) * sign2(a) * sigma(kPermutations[p][a]);
+                }
+                c.R2 = Vc.transpose();
+                double cost;
+                if (previous) {
+                    cost = (c.R1 - ref.R1).squaredNorm() + (c.R2 - ref.R2).squaredNorm() +
+                           (c.s - ref.s).squaredNorm() / scale_norm;
+                } else {
+                    cost = 10.0 * double((c.s.array() < 0).count()) + (c.R2 - ref.R2).squaredNorm() +
+                           1e-3 * (c.R1 - ref.R1).squaredNorm();
+                }
+                if (cost < best_cost) {
+                    best_cost = cost;
+                    best = c;
+                }
+            }
+
+    // Coinciding singular values: the SVD's rotation inside their subspace is arbitrary.
+    const double tolerance = kEqualSingularValues * std::max(best.s.cwiseAbs().maxCoeff(), 1e-300);
+    auto same = [&](int a, int b) { return std::abs(best.s(a) - best.s(b)) <= tolerance; };
+    if (same(0, 1) && same(1, 2) && same(0, 2)) {
+        const double mean = best.s.mean();
+        best.s.setConstant(mean);
+        best.R2 = ref.R2;
+        if (mean != 0) best.R1 = nearestRotation(A * ref.R2.transpose() / mean);
+    } else {
+        for (int a = 0; a < 3; ++a)
+            for (int b = a + 1; b < 3; ++b) {
+                if (!same(a, b)) continue;
+                const double mean = 0.5 * (best.s(a) + best.s(b));
+                best.s(a) = best.s(b) = mean;
+                // Rotate columns a, b of R1 and of V = R2^T by the same plane rotation Q (keeps the
+                // product), maximising tr(Q^T M) for the match to the reference.
+                Eigen::Matrix<double, 3, 2> U2, V2, RU, RV;
+                U2 << best.R1.col(a), best.R1.col(b);
+                V2 << best.R2.row(a).transpose(), best.R2.row(b).transpose();
+                RU << ref.R1.col(a), ref.R1.col(b);
+                RV << ref.R2.row(a).transpose(), ref.R2.row(b).transpose();
+                const Eigen::Matrix2d M = U2.transpose() * RU + V2.transpose() * RV;
+                const double angle = std::atan2(M(1, 0) - M(0, 1), M(0, 0) + M(1, 1));
+                Eigen::Matrix2d Q;
+                Q << std::cos(angle), -std::sin(angle), std::sin(angle), std::cos(angle);
+                U2 = U2 * Q;
+                V2 = V2 * Q;
+                best.R1.col(a) = U2.col(0);
+                best.R1.col(b) = U2.col(1);
+                best.R2.row(a) = V2.col(0).transpose();
+                best.R2.row(b) = V2.col(1).transpose();
+            }
+    }
+    return best;
+}
+
+// Keys of one bone over all frames of an instance (double, world space).
+struct BoneKeys {
+    Vector3d pivot = Vector3d::Zero();       // c_j: rest translation of the bone node
+    std::vector<Vector3d> translation;       // F; A c_j + t
+    std::vector<Quaterniond> rotation;       // F; R1
+    std::vector<Vector3d> scale;             // F; s
+    std::vector<Quaterniond> joint_rotation; // F; R2
+};
+
+Quaterniond toQuaternion(const Matrix3d& R, const Quaterniond* previous) {
+    Quaterniond q(R);
+    q.normalize();
+    const double dot = previous ? previous->coeffs().dot(q.coeffs()) : q.w();
+    if (dot < 0) q.coeffs() = -q.coeffs();
+    return q;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Images
+// ---------------------------------------------------------------------------------------------
+
+std::string mimeFromBytes(const std::vector<unsigned char>& bytes, const std::string& uri) {
+    auto starts = [&](const char* magic, size_t n) {
+        return bytes.size() >= n && std::memcmp(bytes.data(), magic, n) == 0;
+    };
+    if (starts("\x89PNG", 4)) return "image/png";
+    if (starts("\xFF\xD8\xFF", 3)) return "image/jpeg";
+    if (bytes.size() >= 12 && std::memcmp(bytes.data(), "RIFF", 4) == 0 &&
+        std::memcmp(bytes.data() + 8, "WEBP", 4) == 0)
+        return "image/webp";
+    if (starts("\xABKTX 20", 7)) return "image/ktx2";
+    if (starts("DDS ", 4)) return "image/vnd-ms.dds";
+    std::string ext = fs::path(uri).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    if (ext == ".png") return "image/png";
+    if (ext == ".jpg" || ext == ".jpeg") return "image/jpeg";
+    if (ext == ".webp") return "image/webp";
+    if (ext == ".ktx2") return "image/ktx2";
+    return "application/octet-stream";
+}
+
+std::string base64(const std::vector<unsigned char>& bytes) {
+    static const char kTable[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    std::string out;
+    out.reserve((bytes.size() + 2) / 3 * 4);
+    for (size_t i = 0; i < bytes.size(); i += 3) {
+        const uint32_t n = uint32_t(bytes[i]) << 16 | (i + 1 < bytes.size() ? uint32_t(bytes[i + 1]) << 8 : 0) |
+                           (i + 2 < bytes.size() ? uint32_t(bytes[i + 2]) : 0);
+        out += kTable[(n >> 18) & 63];
+        out += kTable[(n >> 12) & 63];
+        out += i + 1 < bytes.size() ? kTable[(n >> 6) & 63] : '=';
+        out += i + 2 < bytes.size() ? kTable[n & 63] : '=';
+    }
+    return out;
+}
+
+std::string percentDecode(const std::string& uri) {
+    std::string out;
+    for (size_t i = 0; i < uri.size(); ++i) {
+        if (uri[i] == '%' && i + 2 < uri.size() && std::isxdigit(uri[i + 1]) && std::isxdigit(uri[i + 2])) {
+            out += char(std::stoi(uri.substr(i + 1, 2), nullptr, 16));
+            i += 2;
+        } else {
+            out += uri[i];
+        }
+    }
+    return out;
+}
+
+bool readFile(const fs::path& path, std::vector<unsigned char>& bytes) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return false;
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    return !in.bad();
+}
+
+// tinygltf image writer: images are written exactly as the model names them (uri or bufferView);
+// their bytes were placed by writeGltf and are never re-encoded.
+bool writeImageAsIs(const std::string*, const std::string*, const tinygltf::Image* image, bool, std::string* out_uri,
+                    void*) {
+    *out_uri = image->uri;
+    return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Model helpers
+// ---------------------------------------------------------------------------------------------
+
+bool isJointsOrWeights(const std::string& name) {
+    return name.rfind("JOINTS_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0;
+}
+
+std::string quote(const std::string& name) { return "'" + name + "'"; }
+
+// Remaps an accessor index stored in an extension value; returns the rebuilt value.
+tinygltf::Value remapIndexValue(const tinygltf::Value& value, const std::function<int(int)>& remap) {
+    if (value.IsInt()) return tinygltf::Value(remap(value.Get<int>()));
+    if (value.IsNumber()) return tinygltf::Value(remap(int(value.GetNumberAsInt())));
+    return value;
+}
+
+// Extensions whose JSON holds no accessor, buffer view or buffer index (or that writeGltf updates).
+bool knownExtension(const std::string& name) {
+    static const std::set<std::string> kKnown = {
+        "KHR_draco_mesh_compression", "EXT_meshopt_compression", "EXT_mesh_gpu_instancing", "KHR_mesh_quantization",
+        "KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif", "MSFT_texture_dds",
+        "KHR_lights_punctual", "KHR_materials_variants", "KHR_xmp_json_ld", "KHR_animation_pointer",
+        "EXT_lights_image_based"};
+    return kKnown.count(name) > 0 || name.rfind("KHR_materials_", 0) == 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Skin streams of one instance
+// ---------------------------------------------------------------------------------------------
+
+// JOINTS/WEIGHTS sets of one primitive: joints[s] and weights[s] hold 4 values per vertex.
+struct SkinStreams {
+    std::vector<std::vector<uint16_t>> joints;
+    std::vector<std::vector<uint16_t>> weights_int;  // normalized integers (quantized)
+    std::vector<std::vector<float>> weights_float;   // float fallback
+    int weight_bits = 0;                             // 8, 16, or 0 for float
+};
+
+Status buildStreams(const AnimatedMesh& mesh, const Skinning& skinning, const QuantizedSkin* quantized,
+                    int joint_offset, SkinStreams& streams) {
+    const int V = int(mesh.rest.cols());
+    const int B = int(skinning.weights.rows());
+    if (quantized && quantized->joints.cols() > 0) {
+        const int rows = int(quantized->joints.rows());
+        if (quantized->joints.cols() != V || quantized->weights.cols() != V || quantized->weights.rows() != rows ||
+            rows % 4 != 0 || rows == 0)
+            return Status::error(mesh.label + ": quantized skin is " + std::to_string(rows) + " x " +
+                                 std::to_string(quantized->joints.cols()) + ", expected 4S x " + std::to_string(V));
+        if (quantized->weight_bits != 8 && quantized->weight_bits != 16)
+            return Status::error(mesh.label + ": quantized weight_bits " + std::to_string(quantized->weight_bits) +
+                                 ", expected 8 or 16");
+        const uint32_t full = (1u << quantized->weight_bits) - 1;
+        const int sets = rows / 4;
+        streams.weight_bits = quantized->weight_bits;
+        streams.joints.assign(size_t(sets), std::vector<uint16_t>(size_t(4 * V)));
+        streams.weights_int.assign(size_t(sets), std::vector<uint16_t>(size_t(4 * V)));
+        for (int i = 0; i < V; ++i) {
+            uint32_t sum = 0;
+            for (int r = 0; r < rows; ++r) {
+                const uint16_t w = quantized->weights(r, i);
+                const uint16_t j = quantized->joints(r, i);
+                if (w > full || (w > 0 && j >= B))
+                    return Status::error(mesh.label + ": vertex " + std::to_string(i) + " has joint " +
+                                         std::to_string(j) + " weight " + std::to_string(w) + ", expected joint < " +
+                                         std::to_string(B) + " and weight <= " + std::to_string(full));
+                sum += w;
+                // Unused slots name joint 0, as the validator expects for zero weights.
+                streams.joints[size_t(r / 4)][size_t(4 * i + r % 4)] = w > 0 ? uint16_t(j + joint_offset) : 0;
+                streams.weights_int[size_t(r / 4)][size_t(4 * i + r % 4)] = w;
+            }
+            if (sum != full)
+                return Status::error(mesh.label + ": quantized weights of vertex " + std::to_string(i) + " sum to " +
+                                     std::to_string(sum) + ", expected " + std::to_string(full));
+        }
+        return Status{};
+    }
+    // Float fallback from the solved weights, renormalised in float.
+    std::vector<std::vector<std::pair<int, double>>> columns{size_t(V)};
+    size_t K = 1;
+    for (int i = 0; i < V; ++i) {
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            if (it.value() > 0) columns[size_t(i)].emplace_back(int(it.row()), it.value());
+        std::sort(columns[size_t(i)].begin(), columns[size_t(i)].end(),
+                  [](const auto& a, const auto& b) { return a.second != b.second ? a.second > b.second : a.first < b.first; });
+        if (columns[size_t(i)].empty())
+            return Status::error(mesh.label + ": vertex " + std::to_string(i) + " has no positive weight");
+        K = std::max(K, columns[size_t(i)].size());
+    }
+    const size_t sets = (K + 3) / 4;
+    streams.weight_bits = 0;
+    streams.joints.assign(sets, std::vector<uint16_t>(size_t(4 * V), 0));
+    streams.weights_float.assign(sets, std::vector<float>(size_t(4 * V), 0.0f));
+    for (int i = 0; i < V; ++i) {
+        double sum = 0;
+        for (const auto& e : columns[size_t(i)]) sum += e.second;
+        for (size_t r = 0; r < columns[size_t(i)].size(); ++r) {
+            streams.joints[r / 4][size_t(4 * i) + r % 4] = uint16_t(columns[size_t(i)][r].first + joint_offset);
+            streams.weights_float[r / 4][size_t(4 * i) + r % 4] = float(columns[size_t(i)][r].second / sum);
+        }
+    }
+    return Status{};
+}
+
+// ---------------------------------------------------------------------------------------------
+// The writer
+// ---------------------------------------------------------------------------------------------
+
+struct Exporter {
+    Exporter(const Scene& scene_, const std::vector<Skinning>& skinnings_, const std::vector<QuantizedSkin>& quantized_,
+             const std::string& path_, const ExportSettings& settings_, std::vector<std::string>* warnings_)
+        : scene(scene_), skinnings(skinnings_), quantized(quantized_), path(path_), settings(settings_),
+          warnings(warnings_) {}
+
+    const Scene& scene;
+    const std::vector<Skinning>& skinnings;
+    const std::vector<QuantizedSkin>& quantized;
+    const std::string& path;
+    const ExportSettings& settings;
+    ExportStats stats;
+    std::vector<std::string>* warnings;
+
+    tinygltf::Model model;            // the output, built from a copy of the source
+    int pending_buffer = -1;          // buffer that collects the new data until the rebuild
+    std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
+    std::set<int> skin_accessors, animation_accessors, ibm_accessors;
+    std::string base_dir;
+    int bone_counter = 0;             // running bone number over all skins, for unique node names
+
+    void warn(const std::string& text) {
+        if (warnings) warnings->push_back(text);
+    }
+
+    bool solved(size_t m) const {
+        return m < skinnings.size() && skinnings[m].transforms.cols() > 0 && skinnings[m].weights.cols() > 0;
+    }
+
+    Status run(std::string& file);
+    Status buildObjModel();
+    Status checkInputs();
+    Status convertNode(int node, const std::vector<size_t>& instances, const std::set<int>& converted_nodes,
+                       std::set<int>& claimed_meshes);
+    Status bakeStaticMorphs(tinygltf::Primitive& primitive, const std::vector<double>& default_weights,
+                            const std::string& what);
+    Status addAnimation(size_t m, const std::vector<BoneKeys>& bones, const std::vector<int>& bone_nodes,
+                        const std::vector<int>& joint_nodes);
+    Status rebuildBuffers();
+    void cleanExtensions(const std::set<std::string>& source_used);
+};
+
+Status Exporter::buildObjModel() {
+    model = tinygltf::Model();
+    model.buffers.emplace_back();
+    tinygltf::Scene root;
+    root.name = "hyperskin";
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        const int V = int(mesh.rest.cols());
+        std::vector<float> positions(size_t(3 * V));
+        for (int i = 0; i < V; ++i)
+            for (int r = 0; r < 3; ++r) positions[size_t(3 * i + r)] = mesh.rest(r, i);
+        tinygltf::Primitive primitive;
+        primitive.attributes["POSITION"] =
+            appendAccessor(model, 0, positions, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+        if (mesh.triangles.cols() > 0) {
+            primitive.mode = TINYGLTF_MODE_TRIANGLES;
+            if (V <= 65535) {  // 65535 is the primitive restart value
+                std::vector<uint16_t> indices(size_t(mesh.triangles.size()));
+                for (Eigen::Index e = 0; e < mesh.triangles.size(); ++e) indices[size_t(e)] = uint16_t(mesh.triangles(e));
+                primitive.indices = appendAccessor(model, 0, indices, kUShort, TINYGLTF_TYPE_SCALAR, false,
+                                                   kElementArrayBuffer, true);
+            } else {
+                std::vector<uint32_t> indices(size_t(mesh.triangles.size()));
+                for (Eigen::Index e = 0; e < mesh.triangles.size(); ++e) indices[size_t(e)] = uint32_t(mesh.triangles(e));
+                primitive.indices = appendAccessor(model, 0, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
+                                                   kElementArrayBuffer, true);
+            }
+        } else {
+            primitive.mode = TINYGLTF_MODE_POINTS;
+        }
+        tinygltf::Mesh gltf_mesh;
+        gltf_mesh.name = scene.meshes.size() == 1 ? "mesh" : "mesh_" + std::to_string(m);
+        gltf_mesh.primitives.push_back(primitive);
+        model.meshes.push_back(gltf_mesh);
+        tinygltf::Node node;
+        node.name = gltf_mesh.name;
+        node.mesh = int(model.meshes.size()) - 1;
+        model.nodes.push_back(node);
+        root.nodes.push_back(int(model.nodes.size()) - 1);
+        inst_node.push_back(int(model.nodes.size()) - 1);
+        inst_mesh.push_back(node.mesh);
+        inst_prim.push_back(0);
+    }
+    model.scenes.push_back(root);
+    model.defaultScene = 0;
+    return Status{};
+}
+
+Status Exporter::checkInputs() {
+    if (skinnings.size() != scene.meshes.size())
+        return Status::error(path + ": " + std::to_string(skinnings.size()) + " skinnings for " +
+                             std::to_string(scene.meshes.size()) + " meshes");
+    if (!quantized.empty() && quantized.size() != scene.meshes.size())
+        return Status::error(path + ": " + std::to_string(quantized.size()) + " quantized skins for " +
+                             std::to_string(scene.meshes.size()) + " meshes");
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        if (!solved(m)) continue;
+        const AnimatedMesh& mesh = scene.meshes[m];
+        const Skinning& skinning = skinnings[m];
+        const Eigen::Index V = mesh.rest.cols(), F = mesh.times.size(), B = skinning.weights.rows();
+        if (skinning.weights.cols() != V || skinning.transforms.cols() != 4 * B || skinning.transforms.rows() != 3 * F ||
+            B < 1 || F < 1)
+            return Status::error(mesh.label + ": skinning has weights " + std::to_string(B) + " x " +
+                                 std::to_string(skinning.weights.cols()) + " and transforms " +
+                                 std::to_string(skinning.transforms.rows()) + " x " +
+                                 std::to_string(skinning.transforms.cols()) + ", expected B x " + std::to_string(V) +
+                                 " and " + std::to_string(3 * F) + " x 4B");
+        if (!skinning.transforms.allFinite())
+            return Status::error(mesh.label + ": bone transforms are not finite");
+        if (mesh.clips.empty()) return Status::error(mesh.label + ": no clips");
+        for (const ClipRange& clip : mesh.clips) {
+            if (clip.first_frame < 0 || clip.frame_count < 1 || clip.first_frame + clip.frame_count > F)
+                return Status::error(mesh.label + ": clip " + quote(clip.name) + " frames [" +
+                                     std::to_string(clip.first_frame) + ", " +
+                                     std::to_string(clip.first_frame + clip.frame_count) + ") outside the " +
+                                     std::to_string(F) + " frames");
+            for (int k = clip.first_frame; k < clip.first_frame + clip.frame_count; ++k) {
+                if (!std::isfinite(mesh.times(k)))
+                    return Status::error(mesh.label + ": clip " + quote(clip.name) + " has a non-finite key time");
+                if (k > clip.first_frame && !(mesh.times(k) > mesh.times(k - 1)))
+                    return Status::error(mesh.label + ": clip " + quote(clip.name) + " key times are not increasing at frame " +
+                                         std::to_string(k));
+            }
+            if (clip.animation < 0) return Status::error(mesh.label + ": clip " + quote(clip.name) + " has no animation index");
+        }
+    }
+    return Status{};
+}
+
+Status Exporter::bakeStaticMorphs(tinygltf::Primitive& primitive, const std::vector<double>& default_weights,
+                                  const std::string& what) {
+    bool any = false;
+    for (size_t t = 0; t < primitive.targets.size() && t < default_weights.size(); ++t) any |= default_weights[t] != 0;
+    if (!any) return Status{};
+    for (const char* name : {"POSITION", "NORMAL", "TANGENT"}) {
+        auto base_it = primitive.attributes.find(name);
+        if (base_it == primitive.attributes.end()) continue;
+        std::vector<double> base;
+        int components = 0;
+        std::string error;
+        if (!readAccessor(model, base_it->second, base, components, error)) return Status::error(what + ": " + error);
+        bool changed = false;
+        for (size_t t = 0; t < primitive.targets.size() && t < default_weights.size(); ++t) {
+            auto target_it = primitive.targets[t].find(name);
+            if (default_weights[t] == 0 || target_it == primitive.targets[t].end()) continue;
+            std::vector<double> delta;
+            int delta_components = 0;
+            if (!readAccessor(model, target_it->second, delta, delta_components, error))
+                return Status::error(what + ": " + error);
+            const size_t count = base.size() / size_t(components);
+            if (delta.size() / size_t(delta_components) != count)
+                return Status::error(what + ": morph target " + std::to_string(t) + " " + name + " count differs");
+            for (size_t e = 0; e < count; ++e)
+                for (int c = 0; c < std::min(3, delta_components); ++c)
+                    base[e * size_t(components) + size_t(c)] += default_weights[t] * delta[e * size_t(delta_components) + size_t(c)];
+            changed = true;
+        }
+        if (!changed) continue;
+        if (std::string(name) != "POSITION") {
+            const size_t count = base.size() / size_t(components);
+            for (size_t e = 0; e < count; ++e) {
+                Eigen::Map<Eigen::Vector3d> v(&base[e * size_t(components)]);
+                if (v.norm() > 0) v.normalize();
+            }
+        }
+        std::vector<float> values(base.begin(), base.end());
+        base_it->second = appendAccessor(model, pending_buffer, values, kFloat,
+                                         components == 4 ? TINYGLTF_TYPE_VEC4 : TINYGLTF_TYPE_VEC3, false,
+                                         kArrayBuffer, std::string(name) == "POSITION");
+    }
+    return Status{};
+}
+
+Status Exporter::convertNode(int node_index, const std::vector<size_t>& instances, const std::set<int>& converted_nodes,
+                             std::set<int>& claimed_meshes) {
+    const std::string& node_name = model.nodes[size_t(node_index)].name;
+    const std::string node_label = "node " + quote(node_name.empty() ? std::to_string(node_index) : node_name);
+    const int original_mesh = model.nodes[size_t(node_index)].mesh;
+    if (original_mesh < 0 || size_t(original_mesh) >= model.meshes.size())
+        return Status::error(node_label + ": has no mesh");
+
+    // A mesh that another node keeps showing, or that a converted node already owns, is copied:
+    // the skinned mesh gets its own JOINTS/WEIGHTS and loses its morph targets.
+    bool copy = claimed_meshes.count(original_mesh) > 0;
+    for (size_t n = 0; n < model.nodes.size(); ++n)
+        if (int(n) != node_index && model.nodes[n].mesh == original_mesh && !converted_nodes.count(int(n))) copy = true;
+    int mesh_index = original_mesh;
+    if (copy) {
+        model.meshes.push_back(model.meshes[size_t(original_mesh)]);
+        mesh_index = int(model.meshes.size()) - 1;
+    } else {
+        claimed_meshes.insert(original_mesh);
+    }
+    model.nodes[size_t(node_index)].mesh = mesh_index;
+    tinygltf::Mesh& mesh = model.meshes[size_t(mesh_index)];  // model.meshes does not grow below
+    const std::vector<double> default_weights =
+        !model.nodes[size_t(node_index)].weights.empty() ? model.nodes[size_t(node_index)].weights : mesh.weights;
+
+    // Joint list: every instance's bones in primitive order, then the static joint if needed.
+    std::vector<size_t> ordered = instances;
+    std::sort(ordered.begin(), ordered.end(), [&](size_t a, size_t b) { return inst_prim[a] < inst_prim[b]; });
+    std::vector<int> joint_offset(ordered.size());
+    int joint_count = 0;
+    std::set<int> converted_prims;
+    for (size_t o = 0; o < ordered.size(); ++o) {
+        const int prim = inst_prim[ordered[o]];
+        if (prim < 0 || size_t(prim) >= mesh.primitives.size())
+            return Status::error(scene.meshes[ordered[o]].label + ": primitive " + std::to_string(prim) + " does not exist");
+        if (!converted_prims.insert(prim).second)
+            return Status::error(scene.meshes[ordered[o]].label + ": primitive solved twice");
+        joint_offset[o] = joint_count;
+        joint_count += int(skinnings[ordered[o]].weights.rows());
+    }
+    const bool needs_static = converted_prims.size() < mesh.primitives.size();
+    const int static_joint = needs_static ? joint_count++ : -1;
+    const int joint_type = joint_count <= 256 ? kUByte : kUShort;
+
+    // Skeleton root.
+    tinygltf::Node skeleton;
+    skeleton.name = "hs_skeleton";
+    model.nodes.push_back(skeleton);
+    const int skeleton_index = int(model.nodes.size()) - 1;
+    tinygltf::Skin skin;
+    skin.name = "hs_skin";
+    skin.skeleton = skeleton_index;
+    std::vector<float> ibm_values;
+    auto pushMatrix = [&](const Matrix4d& m) {
+        for (int c = 0; c < 4; ++c)
+            for (int r = 0; r < 4; ++r) ibm_values.push_back(float(m(r, c)));
+    };
+
+    for (size_t o = 0; o < ordered.size(); ++o) {
+        const size_t m = ordered[o];
+        const AnimatedMesh& am = scene.meshes[m];
+        const Skinning& skinning = skinnings[m];
+        const int B = int(skinning.weights.rows());
+        const int V = int(am.rest.cols());
+        const int F = int(am.times.size());
+        tinygltf::Primitive& primitive = mesh.primitives[size_t(inst_prim[m])];
+        auto position = primitive.attributes.find("POSITION");
+        if (position == primitive.attributes.end() || model.accessors[size_t(position->second)].count != size_t(V))
+            return Status::error(am.label + ": POSITION does not have " + std::to_string(V) + " vertices");
+
+        // Pivots: weighted centroid of the driven rest vertices.
+        Vector3d centroid = am.rest.cast<double>().rowwise().mean();
+        std::vector<Vector3d> sum(size_t(B), Vector3d::Zero());
+        std::vector<double> total(size_t(B), 0.0);
+        for (int i = 0; i < V; ++i)
+            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it) {
+                sum[size_t(it.row())] += it.value() * am.rest.col(i).cast<double>();
+                total[size_t(it.row())] += it.value();
+            }
+        std::vector<BoneKeys> bones(static_cast<size_t>(B));
+        std::vector<int> bone_nodes(static_cast<size_t>(B)), joint_nodes(static_cast<size_t>(B));
+        for (int j = 0; j < B; ++j) {
+            BoneKeys& bone = bones[size_t(j)];
+            bone.pivot = total[size_t(j)] > 1e-12 ? Vector3d(sum[size_t(j)] / total[size_t(j)]) : centroid;
+            Decomposition previous;
+            Quaterniond q1_prev, q2_prev;
+            for (int k = 0; k < F; ++k) {
+                const Eigen::Matrix<double, 3, 4> T = skinning.transforms.block<3, 4>(3 * k, 4 * j);
+                const Matrix3d A = T.leftCols<3>();
+                const Decomposition d = decomposeAffine(A, k > 0 ? &previous : nullptr);
+                previous = d;
+                bone.translation.push_back(A * bone.pivot + T.col(3));
+                bone.scale.push_back(d.s);
+                bone.rotation.push_back(toQuaternion(d.R1, k > 0 ? &q1_prev : nullptr));
+                bone.joint_rotation.push_back(toQuaternion(d.R2, k > 0 ? &q2_prev : nullptr));
+                q1_prev = bone.rotation.back();
+                q2_prev = bone.joint_rotation.back();
+                if (!bone.translation.back().allFinite() || !d.s.allFinite() || !q1_prev.coeffs().allFinite() ||
+                    !q2_prev.coeffs().allFinite())
+                    return Status::error(am.label + ": bone " + std::to_string(j) + " frame " + std::to_string(k) +
+                                         ": transform is not finite");
+            }
+            // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2).
+            tinygltf::Node bone_node, joint_node;
+            bone_node.name = "hs_bone_" + std::to_string(bone_counter);
+            joint_node.name = "hs_joint_" + std::to_string(bone_counter);
+            ++bone_counter;
+            bone_node.translation = {bone.pivot.x(), bone.pivot.y(), bone.pivot.z()};
+            model.nodes.push_back(joint_node);
+            joint_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+            bone_node.children.push_back(joint_nodes[size_t(j)]);
+            model.nodes.push_back(bone_node);
+            bone_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+            model.nodes[size_t(skeleton_index)].children.push_back(bone_nodes[size_t(j)]);
+            skin.joints.push_back(joint_nodes[size_t(j)]);
+            Eigen::Affine3d untranslate = Eigen::Affine3d::Identity();
+            untranslate.translate(-bone.pivot);
+            pushMatrix(untranslate.matrix() * am.bind);
+        }
+
+        // Mesh attributes.
+        SkinStreams streams;
+        Status status = buildStreams(am, skinning, quantized.empty() ? nullptr : &quantized[m], joint_offset[o], streams);
+        if (!status.ok) return status;
+        for (auto it = primitive.attributes.begin(); it != primitive.attributes.end();)
+            it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);
+        for (size_t s = 0; s < streams.joints.size(); ++s) {
+            int joints_accessor;
+            if (joint_type == kUByte) {
+                std::vector<uint8_t> values(streams.joints[s].begin(), streams.joints[s].end());
+                joints_accessor = appendAccessor(model, pending_buffer, values, kUByte, TINYGLTF_TYPE_VEC4, false,
+                                                 kArrayBuffer, false);
+            } else {
+                joints_accessor = appendAccessor(model, pending_buffer, streams.joints[s], kUShort, TINYGLTF_TYPE_VEC4,
+                                                 false, kArrayBuffer, false);
+            }
+            int weights_accessor;
+            if (streams.weight_bits == 8) {
+                std::vector<uint8_t> values(streams.weights_int[s].begin(), streams.weights_int[s].end());
+                weights_accessor = appendAccessor(model, pending_buffer, values, kUByte, TINYGLTF_TYPE_VEC4, true,
+                                                  kArrayBuffer, false);
+            } else if (streams.weight_bits == 16) {
+                weights_accessor = appendAccessor(model, pending_buffer, streams.weights_int[s], kUShort,
+                                                  TINYGLTF_TYPE_VEC4, true, kArrayBuffer, false);
+            } else {
+                weights_accessor = appendAccessor(model, pending_buffer, streams.weights_float[s], kFloat,
+                                                  TINYGLTF_TYPE_VEC4, false, kArrayBuffer, false);
+            }
+            primitive.attributes["JOINTS_" + std::to_string(s)] = joints_accessor;
+            primitive.attributes["WEIGHTS_" + std::to_string(s)] = weights_accessor;
+            skin_accessors.insert(joints_accessor);
+            skin_accessors.insert(weights_accessor);
+        }
+        primitive.targets.clear();
+
+        status = addAnimation(m, bones, bone_nodes, joint_nodes);
+        if (!status.ok) return status;
+    }
+
+    // Primitives without a solve: bound to the static joint (identity under the skeleton, IBM = the
+    // node's bind matrix), because every primitive of a skinned mesh needs JOINTS_0/WEIGHTS_0.
+    if (needs_static) {
+        tinygltf::Node static_node;
+        static_node.name = "hs_static_joint";
+        model.nodes.push_back(static_node);
+        const int static_index = int(model.nodes.size()) - 1;
+        model.nodes[size_t(skeleton_index)].children.push_back(static_index);
+        skin.joints.push_back(static_index);
+        pushMatrix(scene.meshes[ordered.front()].bind);
+        for (size_t p = 0; p < mesh.primitives.size(); ++p) {
+            if (converted_prims.count(int(p))) continue;
+            tinygltf::Primitive& primitive = mesh.primitives[p];
+            const std::string what = node_label + " primitive " + std::to_string(p);
+            Status status = bakeStaticMorphs(primitive, default_weights, what);
+            if (!status.ok) return status;
+            primitive.targets.clear();
+            for (auto it = primitive.attributes.begin(); it != primitive.attributes.end();)
+                it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);
+            auto position = primitive.attributes.find("POSITION");
+            if (position == primitive.attributes.end()) {
+                warn("Warning: " + what + " has no POSITION; it is left without joints");
+                continue;
+            }
+            const size_t count = model.accessors[size_t(position->second)].count;
+            std::vector<uint8_t> weights(4 * count, 0);
+            for (size_t i = 0; i < count; ++i) weights[4 * i] = 255;
+            int joints_accessor;
+            if (joint_type == kUByte) {
+                std::vector<uint8_t> joints(4 * count, 0);
+                for (size_t i = 0; i < count; ++i) joints[4 * i] = uint8_t(static_joint);
+                joints_accessor = appendAccessor(model, pending_buffer, joints, kUByte, TINYGLTF_TYPE_VEC4, false,
+                                                 kArrayBuffer, false);
+            } else {
+                std::vector<uint16_t> joints(4 * count, 0);
+                for (size_t i = 0; i < count; ++i) joints[4 * i] = uint16_t(static_joint);
+                joints_accessor = appendAccessor(model, pending_buffer, joints, kUShort, TINYGLTF_TYPE_VEC4, false,
+                                                 kArrayBuffer, false);
+            }
+            const int weights_accessor =
+                appendAccessor(model, pending_buffer, weights, kUByte, TINYGLTF_TYPE_VEC4, true, kArrayBuffer, false);
+            primitive.attributes["JOINTS_0"] = joints_accessor;
+            primitive.attributes["WEIGHTS_0"] = weights_accessor;
+            skin_accessors.insert(joints_accessor);
+            skin_accessors.insert(weights_accessor);
+        }
+        // The static joint holds the rest pose; TRS animation of the node no longer moves these parts.
+        bool node_animated = false;
+        for (const tinygltf::Animation& animation : model.animations)
+            for (const tinygltf::AnimationChannel& channel : animation.channels)
+                node_animated |= channel.target_node == node_index && channel.target_path != "weights";
+        if (node_animated)
+            warn("Warning: " + node_label + ": the primitives that were not solved stay at the rest pose; "
+                 "the node's own animation no longer moves them");
+    }
+
+    // The mesh has no morph targets left.
+    for (tinygltf::Primitive& primitive : mesh.primitives) primitive.targets.clear();
+    mesh.weights.clear();
+    if (mesh.extras.IsObject() && mesh.extras.Has("targetNames")) {
+        tinygltf::Value::Object extras = mesh.extras.Get<tinygltf::Value::Object>();
+        extras.erase("targetNames");
+        mesh.extras = extras.empty() ? tinygltf::Value() : tinygltf::Value(std::move(extras));
+    }
+    model.nodes[size_t(node_index)].weights.clear();
+    for (tinygltf::Animation& animation : model.animations)
+        animation.channels.erase(std::remove_if(animation.channels.begin(), animation.channels.end(),
+                                                [&](const tinygltf::AnimationChannel& channel) {
+                                                    return channel.target_node == node_index &&
+                                                           channel.target_path == "weights";
+                                                }),
+                                 animation.channels.end());
+
+    skin.inverseBindMatrices = appendAccessor(model, pending_buffer, ibm_values, kFloat, TINYGLTF_TYPE_MAT4, false, -1, false);
+    ibm_accessors.insert(skin.inverseBindMatrices);
+    model.skins.push_back(skin);
+    model.nodes[size_t(node_index)].skin = int(model.skins.size()) - 1;
+
+    // Show the skeleton in every scene that shows the node (scene 0 if none does).
+    bool shown = false;
+    for (tinygltf::Scene& gltf_scene : model.scenes) {
+        std::vector<int> stack(gltf_scene.nodes.begin(), gltf_scene.nodes.end());
+        std::set<int> seen;
+        bool contains = false;
+        while (!stack.empty() && !contains) {
+            const int n = stack.back();
+            stack.pop_back();
+            if (n < 0 || size_t(n) >= model.nodes.size() || !seen.insert(n).second) continue;
+            contains = n == node_index;
+            for (int child : model.nodes[size_t(n)].children) stack.push_back(child);
+        }
+        if (contains) {
+            gltf_scene.nodes.push_back(skeleton_index);
+            shown = true;
+        }
+    }
+    if (!shown && !model.scenes.empty()) model.scenes[0].nodes.push_back(skeleton_index);
+    return Status{};
+}
+
+Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, const std::vector<int>& bone_nodes,
+                              const std::vector<int>& joint_nodes) {
+    const AnimatedMesh& mesh = scene.meshes[m];
+    for (const ClipRange& clip : mesh.clips) {
+        if (size_t(clip.animation) >= model.animations.size()) {
+            if (scene.document)
+                return Status::error(mesh.label + ": clip " + quote(clip.name) + " names animation " +
+                                     std::to_string(clip.animation) + ", but the file has " +
+                                     std::to_string(model.animations.size()));
+            model.animations.resize(size_t(clip.animation) + 1);
+        }
+        tinygltf::Animation& animation = model.animations[size_t(clip.animation)];
+        if (!scene.document && animation.name.empty()) animation.name = clip.name;
+        const size_t first = size_t(clip.first_frame), count = size_t(clip.frame_count);
+        std::vector<float> times(count);
+        for (size_t k = 0; k < count; ++k) times[k] = mesh.times(Eigen::Index(first + k));
+        const int input = appendAccessor(model, pending_buffer, times, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, true);
+        animation_accessors.insert(input);
+        const std::string interpolation = clip.step ? "STEP" : "LINEAR";
+        auto addChannel = [&](int node, const char* path_name, const std::vector<float>& values, int type) {
+            const int output = appendAccessor(model, pending_buffer, values, kFloat, type, false, -1, false);
+            animation_accessors.insert(output);
+            tinygltf::AnimationSampler sampler;
+            sampler.input = input;
+            sampler.output = output;
+            sampler.interpolation = interpolation;
+            animation.samplers.push_back(sampler);
+            tinygltf::AnimationChannel channel;
+            channel.sampler = int(animation.samplers.size()) - 1;
+            channel.target_node = node;
+            channel.target_path = path_name;
+            animation.channels.push_back(channel);
+        };
+        for (size_t j = 0; j < bones.size(); ++j) {
+            const BoneKeys& bone = bones[j];
+            std::vector<float> translation, rotation, scale, joint_rotation;
+            bool scaled = false, twisted = false;
+            for (size_t k = first; k < first + count; ++k) {
+                for (int r = 0; r < 3; ++r) translation.push_back(float(bone.translation[k](r)));
+                for (int r = 0; r < 4; ++r) rotation.push_back(float(bone.rotation[k].coeffs()(r)));  // x y z w
+                for (int r = 0; r < 3; ++r) scale.push_back(float(bone.scale[k](r)));
+                for (int r = 0; r < 4; ++r) joint_rotation.push_back(float(bone.joint_rotation[k].coeffs()(r)));
+                scaled |= (bone.scale[k] - Vector3d::Ones()).cwiseAbs().maxCoeff() > kDefaultTolerance;
+                twisted |= bone.joint_rotation[k].vec().norm() > kDefaultTolerance;
+            }
+            addChannel(bone_nodes[j], "translation", translation, TINYGLTF_TYPE_VEC3);
+            addChannel(bone_nodes[j], "rotation", rotation, TINYGLTF_TYPE_VEC4);
+            if (scaled) addChannel(bone_nodes[j], "scale", scale, TINYGLTF_TYPE_VEC3);
+            if (twisted) addChannel(joint_nodes[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4);
+        }
+    }
+    return Status{};
+}
+
+Status Exporter::rebuildBuffers() {
+    // Every accessor still referenced, and how: vertex attributes need 4-byte aligned elements.
+    std::set<int> live, attributes, indices;
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            for (const auto& attribute : primitive.attributes) attributes.insert(attribute.second);
+            for (const auto& target : primitive.targets)
+                for (const auto& attribute : target) attributes.insert(attribute.second);
+            if (primitive.indices >= 0) indices.insert(primitive.indices);
+        }
+    for (const tinygltf::Node& node : model.nodes) {
+        auto it = node.extensions.find("EXT_mesh_gpu_instancing");
+        if (it != node.extensions.end() && it->second.Has("attributes"))
+            for (const std::string& key : it->second.Get("attributes").Keys())
+                attributes.insert(it->second.Get("attributes").Get(key).GetNumberAsInt());
+    }
+    live.insert(attributes.begin(), attributes.end());
+    live.insert(indices.begin(), indices.end());
+    for (const tinygltf::Skin& skin : model.skins)
+        if (skin.inverseBindMatrices >= 0) live.insert(skin.inverseBindMatrices);
+    for (const tinygltf::Animation& animation : model.animations)
+        for (const tinygltf::AnimationSampler& sampler : animation.samplers) {
+            live.insert(sampler.input);
+            live.insert(sampler.output);
+        }
+    for (int a : live)
+        if (a < 0 || size_t(a) >= model.accessors.size())
+            return Status::error("accessor " + std::to_string(a) + " is referenced but does not exist");
+
+    tinygltf::Model out_data;  // only buffers and views are used
+    out_data.buffers.emplace_back();
+    auto viewRange = [&](int view_index, size_t offset, size_t size, const unsigned char*& p,
+                         const std::string& what) -> Status {
+        if (view_index < 0 || size_t(view_index) >= model.bufferViews.size())
+            return Status::error(what + ": buffer view " + std::to_string(view_index) + " does not exist");
+        const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
+        if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
+            return Status::error(what + ": buffer " + std::to_string(view.buffer) + " does not exist");
+        const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
+        if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size())
+            return Status::error(what + ": data lies outside buffer view " + std::to_string(view_index));
+        p = data.data() + view.byteOffset + offset;
+        return Status{};
+    };
+
+    std::map<int, int> accessor_map, view_map;  // old -> new
+    std::vector<tinygltf::Accessor> accessors;
+    for (int a : live) {
+        tinygltf::Accessor accessor = model.accessors[size_t(a)];
+        const std::string what = "accessor " + std::to_string(a);
+        const size_t element = elementSize(accessor);
+        if (accessor.bufferView >= 0) {
+            const tinygltf::BufferView& view = model.bufferViews[size_t(accessor.bufferView)];
+            const size_t stride = view.byteStride ? view.byteStride : element;
+            const size_t extent = accessor.count ? (accessor.count - 1) * stride + element : 0;
+            const unsigned char* p = nullptr;
+            Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
+            if (!status.ok) return status;
+            const bool attribute = attributes.count(a) > 0;
+            const size_t new_stride = attribute ? (element + 3) / 4 * 4 : element;
+            std::vector<unsigned char> bytes(accessor.count * new_stride, 0);
+            for (size_t e = 0; e < accessor.count; ++e) std::memcpy(&bytes[e * new_stride], p + e * stride, element);
+            const int target = attribute ? kArrayBuffer : indices.count(a) ? kElementArrayBuffer : 0;
+            accessor.bufferView = appendView(out_data, 0, bytes.data(), bytes.size(), target,
+                                             new_stride != element ? new_stride : 0);
+            accessor.byteOffset = 0;
+        }
+        if (accessor.sparse.isSparse) {
+            const size_t count = size_t(accessor.sparse.count);
+            const size_t index_size =
+                size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.sparse.indices.componentType)));
+            const unsigned char* p = nullptr;
+            Status status = viewRange(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
+                                      count * index_size, p, what + " sparse indices");
+            if (!status.ok) return status;
+            accessor.sparse.indices.bufferView = appendView(out_data, 0, p, count * index_size, 0);
+            accessor.sparse.indices.byteOffset = 0;
+            status = viewRange(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset),
+                               count * element, p, what + " sparse values");
+            if (!status.ok) return status;
+            accessor.sparse.values.bufferView = appendView(out_data, 0, p, count * element, 0);
+            accessor.sparse.values.byteOffset = 0;
+        }
+        accessor_map[a] = int(accessors.size());
+        accessors.push_back(accessor);
+    }
+
+    // Draco-compressed primitives name their data by buffer view.
+    for (tinygltf::Mesh& mesh : model.meshes)
+        for (tinygltf::Primitive& primitive : mesh.primitives) {
+            auto it = primitive.extensions.find("KHR_draco_mesh_compression");
+            if (it == primitive.extensions.end() || !it->second.IsObject() || !it->second.Has("bufferView")) continue;
+            const int old_view = it->second.Get("bufferView").GetNumberAsInt();
+            if (!view_map.count(old_view)) {
+                const unsigned char* p = nullptr;
+                const size_t size = size_t(old_view) < model.bufferViews.size() ? model.bufferViews[size_t(old_view)].byteLength : 0;
+                Status status = viewRange(old_view, 0, size, p, "KHR_draco_mesh_compression");
+                if (!status.ok) return status;
+                view_map[old_view] = appendView(out_data, 0, p, size, 0);
+            }
+            tinygltf::Value::Object object = it->second.Get<tinygltf::Value::Object>();
+            object["bufferView"] = tinygltf::Value(view_map[old_view]);
+            it->second = tinygltf::Value(std::move(object));
+        }
+
+    // Images: bytes of buffer-view images are copied; external and data: images are embedded when
+    // the output must be self-contained (GLB) or when the URI would not resolve next to the output.
+    const fs::path out_folder = fs::path(path).parent_path();
+    for (size_t i = 0; i < model.images.size(); ++i) {
+        tinygltf::Image& image = model.images[i];
+        const std::string what = "image " + std::to_string(i) + (image.name.empty() ? "" : " " + quote(image.name));
+        const bool data_uri = image.uri.rfind("data:", 0) == 0;
+        if (image.bufferView >= 0) {
+            const int old_view = image.bufferView;
+            if (!view_map.count(old_view)) {
+                const unsigned char* p = nullptr;
+                const size_t size = size_t(old_view) < model.bufferViews.size() ? model.bufferViews[size_t(old_view)].byteLength : 0;
+                Status status = viewRange(old_view, 0, size, p, what);
+                if (!status.ok) return status;
+                view_map[old_view] = appendView(out_data, 0, p, size, 0);
+                if (image.mimeType.empty()) image.mimeType = mimeFromBytes(std::vector<unsigned char>(p, p + std::min<size_t>(size, 16)), "");
+            }
+            image.bufferView = view_map[old_view];
+            image.uri.clear();
+            continue;
+        }
+        if (data_uri) continue;  // self-contained already
+        std::vector<unsigned char> bytes;
+        if (image.as_is && !image.image.empty()) bytes = image.image;
+        if (!image.uri.empty()) {
+            const std::string decoded = percentDecode(image.uri);
+            std::error_code ec;
+            if (!settings.binary && fs::exists(out_folder / decoded, ec)) {
+                // Resolves next to the output (the same file when writing into the input folder).
+                continue;
+            }
+            if (bytes.empty() && !readFile(fs::path(base_dir) / decoded, bytes)) bytes.clear();
+            if (bytes.empty()) {
+                warn("Warning: " + what + ": cannot read " + quote(image.uri) + "; the output refers to it unchanged");
+                continue;
+            }
+        }
+        if (bytes.empty()) {
+            warn("Warning: " + what + " has no data; it is written without a source");
+            continue;
+        }
+        if (image.mimeType.empty()) image.mimeType = mimeFromBytes(bytes, image.uri);
+        if (settings.binary) {
+            image.bufferView = appendView(out_data, 0, bytes.data(), bytes.size(), 0);
+            image.uri.clear();
+        } else {
+            image.uri = "data:" + image.mimeType + ";base64," + base64(bytes);
+        }
+    }
+
+    // Re-index the references.
+    auto remap = [&](int a) { return a < 0 ? a : accessor_map.at(a); };
+    for (tinygltf::Mesh& mesh : model.meshes)
+        for (tinygltf::Primitive& primitive : mesh.primitives) {
+            for (auto& attribute : primitive.attributes) attribute.second = remap(attribute.second);
+            for (auto& target : primitive.targets)
+                for (auto& attribute : target) attribute.second = remap(attribute.second);
+            primitive.indices = remap(primitive.indices);
+        }
+    for (tinygltf::Node& node : model.nodes) {
+        auto it = node.extensions.find("EXT_mesh_gpu_instancing");
+        if (it == node.extensions.end() || !it->second.Has("attributes")) continue;
+        tinygltf::Value::Object object = it->second.Get<tinygltf::Value::Object>();
+        tinygltf::Value::Object mapped;
+        for (const std::string& key : it->second.Get("attributes").Keys())
+            mapped[key] = remapIndexValue(it->second.Get("attributes").Get(key), remap);
+        object["attributes"] = tinygltf::Value(std::move(mapped));
+        it->second = tinygltf::Value(std::move(object));
+    }
+    for (tinygltf::Skin& skin : model.skins) skin.inverseBindMatrices = remap(skin.inverseBindMatrices);
+    for (tinygltf::Animation& animation : model.animations)
+        for (tinygltf::AnimationSampler& sampler : animation.samplers) {
+            sampler.input = remap(sampler.input);
+            sampler.output = remap(sampler.output);
+        }
+    auto remapSet = [&](std::set<int>& set) {
+        std::set<int> mapped;
+        for (int a : set) mapped.insert(remap(a));
+        set = mapped;
+    };
+    remapSet(skin_accessors);
+    remapSet(animation_accessors);
+    remapSet(ibm_accessors);
+
+    model.accessors = std::move(accessors);
+    model.bufferViews = std::move(out_data.bufferViews);
+    model.buffers.clear();
+    if (!out_data.buffers[0].data.empty()) {
+        while (out_data.buffers[0].data.size() % 4) out_data.buffers[0].data.push_back(0);
+        model.buffers.push_back(std::move(out_data.buffers[0]));
+    }
+    return Status{};
+}
+
+// glTF core accepts these component types for the standard attributes; anything else needs
+// KHR_mesh_quantization.
+bool coreAttribute(const std::string& name, const tinygltf::Accessor& accessor, bool target) {
+    const int type = accessor.componentType;
+    const bool normalized_int = (type == kUByte || type == kUShort) && accessor.normalized;
+    if (name == "POSITION" || name == "NORMAL" || name == "TANGENT") return type == kFloat;
+    if (target) return type == kFloat || name.rfind("_", 0) == 0;
+    if (name.rfind("TEXCOORD_", 0) == 0 || name.rfind("COLOR_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0)
+        return type == kFloat || normalized_int;
+    return true;
+}
+
+void Exporter::cleanExtensions(const std::set<std::string>& source_used) {
+    bool quantization = false, draco = false;
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            draco |= primitive.extensions.count("KHR_draco_mesh_compression") > 0;
+            for (const auto& attribute : primitive.attributes)
+                quantization |= !coreAttribute(attribute.first, model.accessors[size_t(attribute.second)], false);
+            for (const auto& target : primitive.targets)
+                for (const auto& attribute : target)
+                    quantization |= !coreAttribute(attribute.first, model.accessors[size_t(attribute.second)], true);
+        }
+    auto gone = [&](const std::string& name) {
+        return (name == "KHR_mesh_quantization" && !quantization) ||
+               (name == "KHR_draco_mesh_compression" && !draco) || name == "EXT_meshopt_compression";
+    };
+    auto clean = [&](std::vector<std::string>& list) {
+        list.erase(std::remove_if(list.begin(), list.end(), gone), list.end());
+    };
+    clean(model.extensionsUsed);
+    clean(model.extensionsRequired);
+    for (const std::string& name : source_used)
+        if (!knownExtension(name))
+            warn("Warning: extension " + name + " is carried over unchanged; accessor and buffer view indices "
+                 "inside it were not updated");
+}
+
+int64_t accessorBytes(const tinygltf::Model& model, const std::set<int>& accessors) {
+    int64_t bytes = 0;
+    for (int a : accessors)
+        if (a >= 0 && size_t(a) < model.accessors.size())
+            bytes += int64_t(model.accessors[size_t(a)].count * elementSize(model.accessors[size_t(a)]));
+    return bytes;
+}
+
+// Writes `content` to path.tmp-XXXXXX next to `path`, then renames it over `path`.
+Status writeAtomically(const std::string& path, const std::string& content) {
+    const std::string prefix = path + ": could not write: ";
+    std::random_device random;
+    fs::path temp;
+    std::error_code ec;
+    for (int attempt = 0; attempt < 100; ++attempt) {
+        char suffix[16];
+        std::snprintf(suffix, sizeof(suffix), ".tmp-%06x", unsigned(random()) & 0xffffffu);
+        temp = fs::path(path + suffix);
+        if (!fs::exists(temp, ec)) break;
+    }
+    {
+        std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+        if (!out) return Status::error(prefix + std::strerror(errno));
+        out.write(content.data(), std::streamsize(content.size()));
+        out.close();
+        if (!out) {
+            const std::string reason = std::strerror(errno);
+            fs::remove(temp, ec);
+            return Status::error(prefix + reason);
+        }
+    }
+    fs::rename(temp, fs::path(path), ec);
+    if (ec) {
+        std::error_code ignored;
+        fs::remove(temp, ignored);
+        return Status::error(prefix + ec.message());
+    }
+    return Status{};
+}
+
+Status Exporter::run(std::string& file) {
+    Status status = checkInputs();
+    if (!status.ok) return status;
+    std::set<std::string> source_used;
+    if (scene.document) {
+        model = scene.document->model;
+        base_dir = scene.document->base_dir;
+        source_used.insert(model.extensionsUsed.begin(), model.extensionsUsed.end());
+        for (size_t m = 0; m < scene.meshes.size(); ++m) {
+            const AnimatedMesh& mesh = scene.meshes[m];
+            if (solved(m) && (mesh.node < 0 || size_t(mesh.node) >= model.nodes.size()))
+                return Status::error(mesh.label + ": node " + std::to_string(mesh.node) + " does not exist");
+            inst_node.push_back(mesh.node);
+            inst_mesh.push_back(mesh.mesh);
+            inst_prim.push_back(mesh.primitive);
+        }
+    } else {
+        status = buildObjModel();
+        if (!status.ok) return status;
+    }
+    model.buffers.emplace_back();
+    pending_buffer = int(model.buffers.size()) - 1;
+
+    std::map<int, std::vector<size_t>> by_node;  // ordered: output does not depend on pointers
+    for (size_t m = 0; m < scene.meshes.size(); ++m)
+        if (solved(m)) by_node[inst_node[m]].push_back(m);
+    std::set<int> converted_nodes, claimed_meshes;
+    for (const auto& entry : by_node) converted_nodes.insert(entry.first);
+    for (const auto& entry : by_node) {
+        if (model.nodes[size_t(entry.first)].mesh != inst_mesh[entry.second.front()] && scene.document)
+            return Status::error(scene.meshes[entry.second.front()].label + ": node " + std::to_string(entry.first) +
+                                 " does not show mesh " + std::to_string(inst_mesh[entry.second.front()]));
+        status = convertNode(entry.first, entry.second, converted_nodes, claimed_meshes);
+        if (!status.ok) return status;
+    }
+
+    // Samplers no channel uses any more (the removed weight channels) go; so do empty animations.
+    for (size_t a = 0; a < model.animations.size();) {
+        tinygltf::Animation& animation = model.animations[a];
+        std::map<int, int> sampler_map;
+        std::vector<tinygltf::AnimationSampler> samplers;
+        for (tinygltf::AnimationChannel& channel : animation.channels) {
+            if (!sampler_map.count(channel.sampler)) {
+                if (channel.sampler < 0 || size_t(channel.sampler) >= animation.samplers.size())
+                    return Status::error("animation " + quote(animation.name) + ": channel names sampler " +
+                                         std::to_string(channel.sampler) + ", which does not exist");
+                sampler_map[channel.sampler] = int(samplers.size());
+                samplers.push_back(animation.samplers[size_t(channel.sampler)]);
+            }
+            channel.sampler = sampler_map[channel.sampler];
+        }
+        animation.samplers = std::move(samplers);
+        if (animation.channels.empty()) {
+            if (scene.document)
+                warn("Warning: animation " + std::to_string(a) + " " + quote(animation.name) +
+                     " animated only the replaced morph weights and is left out");
+            model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
+        } else {
+            ++a;
+        }
+    }
+
+    stats.skin_bytes = accessorBytes(model, skin_accessors);
+    stats.animation_bytes = accessorBytes(model, animation_accessors);
+    stats.inverse_bind_bytes = accessorBytes(model, ibm_accessors);
+
+    status = rebuildBuffers();
+    if (!status.ok) return status;
+    cleanExtensions(source_used);
+    model.asset.version = "2.0";
+    model.asset.generator = "hyperskin " HYPERSKIN_VERSION;
+
+    tinygltf::TinyGLTF writer;
+    writer.SetImageWriter(&writeImageAsIs, nullptr);
+    std::ostringstream stream;
+    if (!writer.WriteGltfSceneToStream(&model, stream, !settings.binary, settings.binary))
+        return Status::error(path + ": could not write: serialisation failed");
+    file = stream.str();
+    stats.file_bytes = int64_t(file.size());
+    return Status{};
+}
+
+}  // namespace
+
+Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings, const std::vector<QuantizedSkin>& quantized,
+                 const std::string& path, const ExportSettings& settings, ExportStats* stats,
+                 std::vector<std::string>* warnings) {
+    try {
+        // Never replace the input.
+        std::error_code ec;
+        const std::string input = scene.document ? scene.document->path : scene.path;
+        if (!input.empty() && fs::exists(path, ec) && fs::exists(input, ec) && fs::equivalent(path, input, ec))
+            return Status::error(path + ": could not write: it is the input file");
+        Exporter exporter(scene, skinnings, quantized, path, settings, warnings);
+        std::string file;
+        Status status = exporter.run(file);
+        if (!status.ok) return status;
+        status = writeAtomically(path, file);
+        if (!status.ok) return status;
+        if (stats) *stats = exporter.stats;
+        return Status{};
+    } catch (const std::exception& e) {
+        return Status::error(path + ": could not write: " + e.what());
+    }
+}
+
+}  // namespace hyperskin
