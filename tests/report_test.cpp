@@ -21,7 +21,8 @@ AnimatedMesh makeCube(const std::string& label) {
     mesh.frames.resize(6, 8);
     mesh.frames.topRows(3) = mesh.rest;
     mesh.frames.bottomRows(3) = mesh.rest.colwise() + Eigen::Vector3f(1, 0, 0);
-    mesh.times = Eigen::Vector2f(0, 1.0f / 30);
+    mesh.times.resize(2);
+    mesh.times << 0.0f, 1.0f / 30;
     mesh.clips.push_back(ClipRange{0, "move", 0, 2, false});
     mesh.morph_target_bytes = 96;  // 8 vertices x 12 bytes, as one target would store
     return mesh;
