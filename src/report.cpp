@@ -134,7 +134,7 @@ struct Lines {
     std::string text;
     void add(const std::string& name, const std::string& value, const std::string& unit = "") {
         char line[512];
-        std::snprintf(line, sizeof line, "%-18s %-12s %s", name.c_str(), value.c_str(), unit.c_str());
+        std::snprintf(line, sizeof line, "%-20s %-12s %s", name.c_str(), value.c_str(), unit.c_str());
         std::string s = line;
         s.erase(s.find_last_not_of(' ') + 1);
         text += s + "\n";
@@ -156,16 +156,22 @@ std::string reportText(const Report& r) {
     out.add("max error", number(r.max_error), "mesh units (" + percent(r.max_error_relative) + " of diagonal)");
     out.add("kg error", number(r.kg_error), "% (Karni-Gotsman)");
     out.add("diagonal", number(r.diagonal), "mesh units (rest-pose bounding box)");
-    out.add("bpvf model", number(r.bpvf_model), "bits/vertex/frame (paper's model, float bones and weights)");
-    out.add("bpvf animation", number(r.bpvf_animation), "bits/vertex/frame (joint animation + skin + inverse binds)");
+    const bool skinned = r.bones > 0;
+    const bool measured = r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0;
+    out.add("bpvf model", skinned ? number(r.bpvf_model) : "-",
+            "bits/vertex/frame (paper's model, float bones and weights)");
+    out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
+            "bits/vertex/frame (joint animation + skin + inverse binds)");
     out.add("bpvf file", number(r.bpvf_file), "bits/vertex/frame (whole output file)");
     out.add("bpvf input morph", number(r.bpvf_input_morph), "bits/vertex/frame (input morph targets)");
     out.add("input size", std::to_string(r.input_bytes), "bytes");
-    out.add("output size", std::to_string(r.output_bytes),
-            r.output_bytes > 0 && r.input_bytes > 0
-                ? "bytes (" + number(double(r.input_bytes) / double(r.output_bytes)) + "x smaller)"
-                : "bytes");
-    if (r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0) {
+    std::string ratio;
+    if (r.output_bytes > 0 && r.input_bytes > 0) {
+        const double x = double(r.input_bytes) / double(r.output_bytes);
+        ratio = x >= 1 ? " (" + number(x) + "x smaller than the input)" : " (" + number(1 / x) + "x larger than the input)";
+    }
+    out.add("output size", std::to_string(r.output_bytes), "bytes" + ratio);
+    if (measured) {
         out.add("animation data", std::to_string(r.animation_bytes), "bytes");
         out.add("skin attributes", std::to_string(r.skin_bytes), "bytes");
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");

@@ -40,8 +40,21 @@ const char* const kFooter =
     "OUTPUT is written as binary glTF for .glb and as .gltf with embedded buffers for .gltf.\n"
     "Exit codes: 0 ok, 1 usage error, 2 input unreadable or invalid, 3 solve failed, 4 output not written.";
 
+// What an unexpected exception (e.g. out of memory) means for the exit code: the stage that was running.
+int g_stage_exit = kExitInput;
+std::string g_stage_path;
+void enterStage(int exit_code, const std::string& path) {
+    g_stage_exit = exit_code;
+    g_stage_path = path;
+}
+
 using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+std::string seconds(double s) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.2f s", s);
+    return text;
+}
 
 // Library messages already start with the file they are about; others get it in front.
 std::string aboutFile(const std::string& path, const std::string& message) {
@@ -89,7 +102,7 @@ CLI::Validator integerIn(long lo, long hi) {
             if (value < lo || value > hi) return "'" + text + "' is out of range (accepted: " + range + ")";
             return {};
         },
-        "INT in [" + std::to_string(lo) + ".." + std::to_string(hi) + "]");
+        "");
 }
 
 // Writes `text` to `path` ("-" = stdout). Returns false with the reason in `error`.
@@ -173,6 +186,7 @@ int runCompress(const CompressOptions& o) {
         return fail(kExitOutput, o.output, "folder '" + out_folder.string() + "' does not exist");
 
     // Import. include_static keeps every instance, so instance m of the input is instance m of the output.
+    enterStage(kExitInput, o.input);
     Clock::time_point t = Clock::now();
     Scene scene;
     ImportSettings import_settings;
@@ -184,7 +198,7 @@ int runCompress(const CompressOptions& o) {
     const double import_seconds = secondsSince(t);
     if (!o.quiet)
         std::cerr << "import: " << scene.meshes.size() << " instance(s), " << animatedCount(scene) << " animated, "
-                  << import_seconds << " s\n";
+                  << seconds(import_seconds) << "\n";
 
     // Solve and quantize each animated instance; static ones pass through (empty results).
     std::vector<Skinning> skinnings(scene.meshes.size());
@@ -228,6 +242,7 @@ int runCompress(const CompressOptions& o) {
                 std::cerr << line;
                 return true;
             };
+        enterStage(kExitSolve, o.input);
         SolveTimings mesh_timings;
         status = solveSkinning(mesh, settings, skinnings[m], &mesh_timings, &warnings);
         warn.print(o.input, warnings);
@@ -244,6 +259,7 @@ int runCompress(const CompressOptions& o) {
     if (solved == 0) return fail(kExitInput, o.input, "no animated mesh with vertices: nothing to skin");
 
     // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
+    enterStage(kExitOutput, o.output);
     t = Clock::now();
     ExportSettings export_settings;
     export_settings.binary = extension == ".glb";
@@ -252,7 +268,7 @@ int runCompress(const CompressOptions& o) {
     warn.print(o.output, warnings);
     if (!status.ok) return fail(kExitOutput, o.output, status.message);
     const double export_seconds = secondsSince(t);
-    if (!o.quiet) std::cerr << "export: " << stats.file_bytes << " bytes, " << export_seconds << " s\n";
+    if (!o.quiet) std::cerr << "export: " << stats.file_bytes << " bytes, " << seconds(export_seconds) << "\n";
 
     // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would. An output that does not read
     // back is not a result: it is removed (exit 4) rather than left half-right.
@@ -300,6 +316,7 @@ int runReport(const ReportOptions& o) {
     if (!exists(o.reference)) return fail(kExitInput, o.reference, "no such file or folder");
     if (!exists(o.candidate)) return fail(kExitInput, o.candidate, "no such file or folder");
 
+    enterStage(kExitInput, o.reference);
     Clock::time_point t = Clock::now();
     Scene reference;
     ImportSettings settings;
@@ -314,6 +331,7 @@ int runReport(const ReportOptions& o) {
     t = Clock::now();
     const SampleTimes sample = sampleTimesOf(reference);
     settings.sample = &sample;
+    enterStage(kExitInput, o.candidate);
     Scene candidate;
     status = importAnimation(o.candidate, "", settings, candidate, &warnings);
     warn.print(o.candidate, warnings);
@@ -324,8 +342,8 @@ int runReport(const ReportOptions& o) {
     Report report;
     status = compareScenes(reference, candidate, report);
     if (!status.ok) return fail(kExitInput, o.candidate, status.message);
-    report.seconds = {{"import_reference", reference_seconds},
-                      {"import_candidate", candidate_seconds},
+    report.seconds = {{"reference", reference_seconds},
+                      {"candidate", candidate_seconds},
                       {"compare", secondsSince(t)},
                       {"total", secondsSince(start)}};
     return printReports(report, o.json, false);
@@ -338,6 +356,10 @@ int main(int argc, char** argv) {
         std::cerr << kUsage;
         return kExitUsage;
     }
+
+    const std::string first = argv[1];
+    if (first.empty() || (first[0] != '-' && first != "compress" && first != "report"))
+        return usageError("unknown command '" + first + "' (expected compress or report)");
 
     CLI::App app{"hyperskin " HYPERSKIN_VERSION
                  ": morph-target / vertex-animated glTF -> linear-blend-skinned glTF\n"
@@ -354,20 +376,31 @@ int main(int argc, char** argv) {
     CLI::App* compress =
         app.add_subcommand("compress", "Fit bones and sparse weights to the animation and write skinned glTF");
     compress->add_option("INPUT", c.input, "Animated .glb/.gltf file, or a folder of .obj frames (natural name order)")
-        ->required();
-    compress->add_option("-o,--output", c.output, "Output .glb or .gltf (kind by extension)")->required();
-    compress->add_option("-b,--bones", c.bones, "Bones B (clamped to the vertex count with a warning)")
+        ->required()
+        ->type_name("PATH");
+    compress->add_option("-o,--output", c.output, "Output .glb or .gltf (kind by extension)")->required()->type_name("FILE");
+    compress->add_option("-b,--bones", c.bones, "Bones B, 1 .. 65535 (above a mesh's vertex count: that count, with a warning)")
+        ->type_name("N")
         ->capture_default_str()
         ->check(integerIn(1, 65535));
     compress->add_option("-k,--influences", c.influences, "Bones per vertex K, 1 .. --bones")
+        ->type_name("K")
         ->capture_default_str()
         ->check(integerIn(1, 65535));
     compress->add_option("--weight-bits", c.weight_bits, "Bits per stored weight: 8 or 16")
+        ->type_name("8|16")
         ->capture_default_str()
-        ->check(CLI::IsMember({8, 16}));
-    compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)");
-    compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)");
-    compress->add_option("-t,--threads", c.threads, "Worker threads (0 = all cores)")
+        ->check(CLI::Validator(
+            [](std::string& text) -> std::string {
+                return text == "8" || text == "16" ? "" : "'" + text + "' is not 8 or 16";
+            },
+            ""));
+    compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
+        ->type_name("FILE.obj");
+    compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
+        ->type_name("FILE.json");
+    compress->add_option("-t,--threads", c.threads, "Worker threads, 0 .. 1024 (0 = all cores)")
+        ->type_name("N")
         ->capture_default_str()
         ->check(integerIn(0, 1024));
     compress->add_flag("-q,--quiet", c.quiet, "No progress or warnings on stderr (errors and the report still print)");
@@ -375,10 +408,13 @@ int main(int argc, char** argv) {
     ReportOptions r;
     CLI::App* compare = app.add_subcommand(
         "report", "Compare two animations with the same vertices (e.g. input and output) and print every metric");
-    compare->add_option("REFERENCE", r.reference, "The reference animation (.glb/.gltf or OBJ folder)")->required();
+    compare->add_option("REFERENCE", r.reference, "The reference animation (.glb/.gltf or OBJ folder)")
+        ->required()
+        ->type_name("PATH");
     compare->add_option("CANDIDATE", r.candidate, "The animation to measure, evaluated at the reference's key times")
-        ->required();
-    compare->add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)");
+        ->required()
+        ->type_name("PATH");
+    compare->add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)")->type_name("FILE");
 
     try {
         app.parse(argc, argv);
@@ -397,7 +433,6 @@ int main(int argc, char** argv) {
         return runReport(r);
     } catch (const std::exception& e) {
         // The library does not throw; this is the last guard (e.g. out of memory) so no run ends in abort().
-        std::cerr << "Error: " << e.what() << "\n";
-        return kExitOutput;
+        return fail(g_stage_exit, g_stage_path, std::string("unexpected failure: ") + e.what());
     }
 }

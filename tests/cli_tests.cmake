@@ -1,0 +1,182 @@
+# hyperskin tests: the command-line tool on samples/ and tests/data/ (included by tests/CMakeLists.txt).
+# Each test runs tests/run_cli.cmake, which checks the exit code, stdout/stderr and the files left behind.
+# Outputs go to <build>/tests/cli/. Whole-sample runs carry the label `slow`; the validator checks
+# (label `validator`) are added when node and node_modules/gltf-validator (`npm ci`) are present.
+if(NOT TARGET hyperskin_cli)
+  return()
+endif()
+
+set(HYPERSKIN_CLI_OUT ${CMAKE_CURRENT_BINARY_DIR}/cli)
+file(MAKE_DIRECTORY ${HYPERSKIN_CLI_OUT})
+set(SAMPLES ${PROJECT_SOURCE_DIR}/samples)
+set(DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set(OUT ${HYPERSKIN_CLI_OUT})
+
+# hyperskin_cli_test(NAME ARGS a b ... [EXIT n] [STDOUT re...] [STDERR re...] [STDOUT_NOT re...]
+#   [STDERR_NOT re...] [REMOVE path...] [ABSENT path...] [PRESENT path...] [TRUNCATE src dst bytes]
+#   [JSON file key op value ...] [JSON_SAME file1 file2 key...] [LABELS l...] [SETUP fixture]
+#   [REQUIRES fixture...] [TIMEOUT s])
+function(hyperskin_cli_test name)
+  cmake_parse_arguments(PARSE_ARGV 1 T "" "EXIT;SETUP;TIMEOUT"
+    "ARGS;STDOUT;STDERR;STDOUT_NOT;STDERR_NOT;REMOVE;ABSENT;PRESENT;TRUNCATE;JSON;JSON_SAME;LABELS;REQUIRES;COMMAND")
+  if(T_COMMAND)
+    set(command ${T_COMMAND})
+  else()
+    set(command $<TARGET_FILE:hyperskin_cli> ${T_ARGS})
+  endif()
+  string(REPLACE ";" "@@" command "${command}")
+  set(defines -DCOMMAND=${command})
+  if(DEFINED T_EXIT)
+    list(APPEND defines -DEXIT=${T_EXIT})
+  endif()
+  foreach(v STDOUT STDERR STDOUT_NOT STDERR_NOT REMOVE ABSENT PRESENT TRUNCATE JSON JSON_SAME)
+    if(T_${v})
+      string(REPLACE ";" "@@" joined "${T_${v}}")
+      list(APPEND defines "-D${v}=${joined}")
+    endif()
+  endforeach()
+  add_test(NAME cli.${name} COMMAND ${CMAKE_COMMAND} ${defines} -P ${CMAKE_CURRENT_SOURCE_DIR}/run_cli.cmake)
+  set(timeout 60)
+  if(T_TIMEOUT)
+    set(timeout ${T_TIMEOUT})
+  endif()
+  set_tests_properties(cli.${name} PROPERTIES TIMEOUT ${timeout} LABELS "cli;${T_LABELS}")
+  if(T_SETUP)
+    set_tests_properties(cli.${name} PROPERTIES FIXTURES_SETUP ${T_SETUP})
+  endif()
+  if(T_REQUIRES)
+    set_tests_properties(cli.${name} PROPERTIES FIXTURES_REQUIRED "${T_REQUIRES}")
+  endif()
+endfunction()
+
+# --- usage: exit 1 -----------------------------------------------------------------------------
+hyperskin_cli_test(version ARGS --version EXIT 0 STDOUT "^0\\.1\\.0")
+hyperskin_cli_test(help ARGS --help EXIT 0
+  STDOUT "compress" "report" "--bones.*16" "--influences.*4" "--weight-bits.*8" "--threads.*0" "--report"
+         "--quiet" "--rest" "--json" "-o,--output" "Exit codes: 0 ok, 1 usage error, 2 input")
+hyperskin_cli_test(no_arguments EXIT 1 STDERR "Usage: hyperskin compress" "hyperskin report")
+hyperskin_cli_test(unknown_flag ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/unknown.glb --frobnicate
+  EXIT 1 STDERR "^Error: .*--frobnicate" REMOVE ${OUT}/unknown.glb ABSENT ${OUT}/unknown.glb)
+hyperskin_cli_test(unknown_command ARGS squash ${SAMPLES}/tentacle.glb EXIT 1 STDERR "^Error: .*squash")
+hyperskin_cli_test(bones_zero ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/b0.glb --bones 0
+  EXIT 1 STDERR "^Error: --bones: '0' is out of range \\(accepted: 1 \\.\\. 65535\\)" ABSENT ${OUT}/b0.glb)
+hyperskin_cli_test(bones_not_a_number ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/babc.glb --bones abc
+  EXIT 1 STDERR "^Error: --bones: 'abc' is not an integer" ABSENT ${OUT}/babc.glb)
+hyperskin_cli_test(influences_above_bones
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/k9.glb --bones 4 --influences 9
+  EXIT 1 STDERR "^Error: --influences 9 exceeds --bones 4" ABSENT ${OUT}/k9.glb)
+hyperskin_cli_test(influences_zero ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/k0.glb --influences 0
+  EXIT 1 STDERR "^Error: --influences: '0' is out of range")
+hyperskin_cli_test(weight_bits_12 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/w12.glb --weight-bits 12
+  EXIT 1 STDERR "^Error: --weight-bits" ABSENT ${OUT}/w12.glb)
+hyperskin_cli_test(threads_negative ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/tneg.glb --threads -1
+  EXIT 1 STDERR "^Error: --threads")
+hyperskin_cli_test(output_txt ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/out.txt
+  EXIT 1 STDERR "^Error: -o .*out\\.txt: the output must end in \\.glb or \\.gltf" REMOVE ${OUT}/out.txt
+  ABSENT ${OUT}/out.txt)
+hyperskin_cli_test(output_missing ARGS compress ${SAMPLES}/tentacle.glb EXIT 1 STDERR "^Error: .*--output")
+hyperskin_cli_test(rest_with_glb_input
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rest.glb --rest ${SAMPLES}/tentacle-rest.obj
+  EXIT 1 STDERR "^Error: --rest .*folder of OBJ" ABSENT ${OUT}/rest.glb)
+hyperskin_cli_test(report_one_file ARGS report ${SAMPLES}/tentacle.glb EXIT 1 STDERR "^Error: .*CANDIDATE")
+
+# --- unreadable or invalid input: exit 2, a message naming the file, no output ------------------
+hyperskin_cli_test(missing_input ARGS compress ${OUT}/no-such-file.glb -o ${OUT}/missing.glb
+  EXIT 2 STDERR "^Error: [^\n]*no-such-file\\.glb: " REMOVE ${OUT}/missing.glb ABSENT ${OUT}/missing.glb)
+hyperskin_cli_test(missing_rest
+  ARGS compress ${SAMPLES}/tentacle-obj -o ${OUT}/missing-rest.glb --rest ${OUT}/no-such-rest.obj
+  EXIT 2 STDERR "^Error: [^\n]*no-such-rest\\.obj: " ABSENT ${OUT}/missing-rest.glb)
+hyperskin_cli_test(truncated_glb ARGS compress ${OUT}/truncated.glb -o ${OUT}/truncated-out.glb
+  TRUNCATE ${SAMPLES}/tentacle.glb ${OUT}/truncated.glb 40000
+  EXIT 2 STDERR "^Error: [^\n]*truncated\\.glb: " REMOVE ${OUT}/truncated-out.glb ABSENT ${OUT}/truncated-out.glb)
+hyperskin_cli_test(truncated_header ARGS compress ${OUT}/header.glb -o ${OUT}/header-out.glb
+  TRUNCATE ${SAMPLES}/tentacle.glb ${OUT}/header.glb 10
+  EXIT 2 STDERR "^Error: [^\n]*header\\.glb: " ABSENT ${OUT}/header-out.glb)
+hyperskin_cli_test(report_missing_candidate ARGS report ${SAMPLES}/tentacle.glb ${OUT}/no-such-candidate.glb
+  EXIT 2 STDERR "^Error: [^\n]*no-such-candidate\\.glb: ")
+hyperskin_cli_test(report_different_meshes
+  ARGS report ${SAMPLES}/tentacle.glb ${DATA}/groundtruth/cylinder-poses-1.glb
+  EXIT 2 STDERR "^Error: [^\n]*: candidate has 420 vertices, expected 290")
+file(GLOB bad_inputs LIST_DIRECTORIES false ${DATA}/bad/*)
+foreach(bad ${bad_inputs})
+  get_filename_component(bad_name ${bad} NAME)
+  if(bad_name MATCHES "\\.(md|txt|bin)$")  # notes and the external buffers of .gltf cases
+    continue()
+  endif()
+  string(REGEX REPLACE "[^A-Za-z0-9_.-]" "_" test_name "${bad_name}")
+  string(REPLACE "." "\\." bad_re "${bad_name}")
+  hyperskin_cli_test(bad.${test_name} ARGS compress ${bad} -o ${OUT}/bad-${test_name}.glb
+    EXIT 2 STDERR "^Error: [^\n]*${bad_re}" STDERR_NOT "terminate called|Segmentation|Aborted"
+    REMOVE ${OUT}/bad-${test_name}.glb ABSENT ${OUT}/bad-${test_name}.glb)
+endforeach()
+
+# --- report: any two animated files with the same vertices ------------------------------------
+hyperskin_cli_test(report_self ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${OUT}/self.json
+  EXIT 0 STDOUT "\ne_rms +0 " "\nmax error +0 " "\nframes +40\n" "\nvertices +290\n"
+  REMOVE ${OUT}/self.json
+  JSON ${OUT}/self.json e_rms EQUAL 0 rms EQUAL 0 max_error EQUAL 0 kg_error EQUAL 0 vertices EQUAL 290
+       frames EQUAL 40 bones EQUAL 0)
+hyperskin_cli_test(report_self_json_stdout ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json -
+  EXIT 0 STDOUT "^{\n *\"version\"" "\"e_rms\": 0")
+foreach(sample AnimatedMorphCube/AnimatedMorphCube.gltf MorphStressTest/MorphStressTest.gltf
+               SimpleSkin/SimpleSkin.gltf Fox/Fox.glb)
+  get_filename_component(stem ${sample} NAME_WE)
+  if(EXISTS ${DATA}/gltf-samples/${sample})
+    hyperskin_cli_test(report_self.${stem} ARGS report ${DATA}/gltf-samples/${sample} ${DATA}/gltf-samples/${sample}
+      EXIT 0 STDOUT "\ne_rms +0 ")
+  endif()
+endforeach()
+
+# --- compress: the sample, each output format, an OBJ folder; each output must validate ----------
+set(validated "")
+macro(hyperskin_compress_test name input output)
+  hyperskin_cli_test(compress.${name} ARGS compress ${input} -o ${output} --report ${output}.json ${ARGN}
+    EXIT 0 STDOUT "\ne_rms +[0-9]" "\nbpvf file +[0-9]" STDERR_NOT "Error"
+    REMOVE ${output} ${output}.json PRESENT ${output} ${output}.json
+    JSON ${output}.json e_rms LESS 1000 bpvf_file GREATER 0 output_bytes GREATER 0 frames GREATER 0
+    SETUP compressed.${name} LABELS slow TIMEOUT 300)
+  list(APPEND validated ${name} ${output})
+endmacro()
+
+hyperskin_compress_test(tentacle ${SAMPLES}/tentacle.glb ${OUT}/tentacle.glb)
+hyperskin_compress_test(tentacle_gltf_16bit ${SAMPLES}/tentacle.glb ${OUT}/tentacle.gltf
+  --bones 8 --influences 2 --weight-bits 16 --threads 1)
+hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj.glb
+  --rest ${SAMPLES}/tentacle-rest.obj --bones 6)
+hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb --bones 4)
+hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
+  ${OUT}/morph-cube.glb --bones 4 --quiet)
+
+# The report of the written file against its input reproduces the numbers compress printed.
+hyperskin_cli_test(report_reproduces_compress
+  ARGS report ${SAMPLES}/tentacle.glb ${OUT}/tentacle.glb --json ${OUT}/tentacle-report.json
+  EXIT 0 STDOUT "\ne_rms +[0-9]" REMOVE ${OUT}/tentacle-report.json
+  JSON_SAME ${OUT}/tentacle.glb.json ${OUT}/tentacle-report.json e_rms rms max_error kg_error vertices frames
+  REQUIRES compressed.tentacle LABELS slow)
+hyperskin_cli_test(quiet ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/quiet.glb --bones 4 --quiet
+  EXIT 0 STDOUT "\ne_rms " STDERR_NOT "." REMOVE ${OUT}/quiet.glb PRESENT ${OUT}/quiet.glb LABELS slow)
+hyperskin_cli_test(progress ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/progress.glb --bones 4
+  EXIT 0 STDERR "import:" "solve: " "rms" "export:" REMOVE ${OUT}/progress.glb LABELS slow)
+hyperskin_cli_test(bones_above_vertices
+  ARGS compress ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf -o ${OUT}/many-bones.glb
+       --bones 500 --influences 4
+  EXIT 0 STDERR "Warning: .*--bones 500 exceeds its [0-9]+ vertices" REMOVE ${OUT}/many-bones.glb LABELS slow)
+hyperskin_cli_test(output_folder_missing ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/x.glb
+  EXIT 4 STDERR "^Error: [^\n]*x\\.glb: folder" ABSENT ${OUT}/no/such/folder/x.glb)
+hyperskin_cli_test(report_json_unwritable
+  ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${OUT}/no/such/folder/r.json
+  EXIT 4 STDERR "^Error: [^\n]*r\\.json: ")
+
+# --- Khronos glTF validator on every output (needs `npm ci`) ------------------------------------
+find_program(HYPERSKIN_NODE node)
+if(HYPERSKIN_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/node_modules/gltf-validator
+   AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs)
+  while(validated)
+    list(POP_FRONT validated name output)
+    hyperskin_cli_test(validate.${name}
+      COMMAND ${HYPERSKIN_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs ${output}
+      EXIT 0 STDOUT ": 0 errors" REQUIRES compressed.${name} LABELS "slow;validator")
+  endwhile()
+else()
+  message(STATUS "hyperskin: glTF validator checks off (run `npm ci` in ${PROJECT_SOURCE_DIR}, then re-run cmake)")
+endif()
