@@ -880,7 +880,10 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
     }
 
     // The mesh has no morph targets left.
-    for (tinygltf::Primitive& primitive : mesh.primitives) primitive.targets.clear();
+    for (tinygltf::Primitive& primitive : mesh.primitives) {
+        primitive.targets.clear();
+        if (primitive.mode < 0) primitive.mode = TINYGLTF_MODE_TRIANGLES;  // tinygltf's "unset"
+    }
     mesh.weights.clear();
     if (mesh.extras.IsObject() && mesh.extras.Has("targetNames")) {
         tinygltf::Value::Object extras = mesh.extras.Get<tinygltf::Value::Object>();
@@ -895,6 +898,22 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                                            channel.target_path == "weights";
                                                 }),
                                  animation.channels.end());
+
+    // A skinned mesh ignores its node's transform; a node without children or TRS channels drops it,
+    // so that viewers and validators do not flag it (the joints carry the world pose).
+    {
+        tinygltf::Node& node = model.nodes[size_t(node_index)];
+        bool trs_animated = false;
+        for (const tinygltf::Animation& animation : model.animations)
+            for (const tinygltf::AnimationChannel& channel : animation.channels)
+                trs_animated |= channel.target_node == node_index && channel.target_path != "weights";
+        if (node.children.empty() && !trs_animated) {
+            node.translation.clear();
+            node.rotation.clear();
+            node.scale.clear();
+            node.matrix.clear();
+        }
+    }
 
     skin.inverseBindMatrices = appendAccessor(model, pending_buffer, ibm_values, kFloat, TINYGLTF_TYPE_MAT4, false, -1, false);
     ibm_accessors.insert(skin.inverseBindMatrices);

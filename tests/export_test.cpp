@@ -1,0 +1,777 @@
+// hyperskin tests: glTF export (skin, joints, animation, buffers). API and license in src/hyperskin.h.
+#include "helpers.h"
+#include "internal.h"
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+namespace hyperskin::test {
+namespace {
+
+namespace fs = std::filesystem;
+using Eigen::Matrix3d;
+using Eigen::Matrix4d;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+
+// ---------------------------------------------------------------------------------------------
+// Inputs
+// ---------------------------------------------------------------------------------------------
+
+// Largest-remainder rounding of the weights to 8 or 16 bits (exact column sums), 4S x V streams;
+// `skinning.weights` becomes the dequantised values. Local so the export tests need no quantize.cpp.
+QuantizedSkin localQuantize(Skinning& skinning, int bits) {
+    const int V = int(skinning.weights.cols());
+    const int full = (1 << bits) - 1;
+    int K = 1;
+    for (int i = 0; i < V; ++i) K = std::max(K, int(skinning.weights.col(i).nonZeros()));
+    const int rows = (K + 3) / 4 * 4;
+    QuantizedSkin q;
+    q.weight_bits = bits;
+    q.joints.setZero(rows, V);
+    q.weights.setZero(rows, V);
+    std::vector<Eigen::Triplet<double>> dequantised;
+    for (int i = 0; i < V; ++i) {
+        std::vector<std::pair<int, double>> entries;
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            entries.emplace_back(int(it.row()), it.value());
+        std::vector<int> units(entries.size());
+        std::vector<std::pair<double, int>> remainders;
+        int sum = 0;
+        for (size_t e = 0; e < entries.size(); ++e) {
+            const double scaled = entries[e].second * full;
+            units[e] = int(std::floor(scaled));
+            sum += units[e];
+            remainders.emplace_back(-(scaled - units[e]), int(e));
+        }
+        std::sort(remainders.begin(), remainders.end());
+        for (int r = 0; sum < full; ++r, ++sum) ++units[size_t(remainders[size_t(r)].second)];
+        for (size_t e = 0; e < entries.size(); ++e) {
+            q.joints(int(e), i) = uint16_t(entries[e].first);
+            q.weights(int(e), i) = uint16_t(units[e]);
+            if (units[e] > 0) dequantised.emplace_back(entries[e].first, i, double(units[e]) / full);
+        }
+    }
+    skinning.weights.setFromTriplets(dequantised.begin(), dequantised.end());
+    return q;
+}
+
+// LBS of the rest pose: 3F x V (local, so the test does not depend on solve.cpp's skinVertices).
+Eigen::MatrixXd localSkin(const Eigen::Matrix3Xf& rest, const Skinning& skinning) {
+    const int F = int(skinning.transforms.rows() / 3), V = int(rest.cols());
+    Eigen::MatrixXd out = Eigen::MatrixXd::Zero(3 * F, V);
+    for (int i = 0; i < V; ++i)
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            for (int k = 0; k < F; ++k)
+                out.block<3, 1>(3 * k, i) +=
+                    it.value() * skinning.transforms.block<3, 4>(3 * k, 4 * int(it.row())) *
+                    Eigen::Vector4d(rest(0, i), rest(1, i), rest(2, i), 1.0);
+    return out;
+}
+
+std::string tempPath(const std::string& name) {
+    const fs::path folder = fs::temp_directory_path() / "hyperskin_export_test";
+    fs::create_directories(folder);
+    return (folder / name).string();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading the output back and evaluating its skin
+// ---------------------------------------------------------------------------------------------
+
+bool keepImageBytes(tinygltf::Image* image, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
+                    int size, void*) {
+    image->image.assign(bytes, bytes + size);
+    image->as_is = true;
+    return true;
+}
+
+tinygltf::Model loadModel(const std::string& path) {
+    tinygltf::TinyGLTF loader;
+    loader.SetImageLoader(&keepImageBytes, nullptr);
+    tinygltf::Model model;
+    std::string error, warning;
+    const bool binary = path.size() > 4 && path.substr(path.size() - 4) == ".glb";
+    const bool ok = binary ? loader.LoadBinaryFromFile(&model, &error, &warning, path)
+                           : loader.LoadASCIIFromFile(&model, &error, &warning, path);
+    EXPECT_TRUE(ok) << path << ": " << error << warning;
+    return model;
+}
+
+// count x components doubles (float and normalized/unnormalized integer components).
+std::vector<double> readAccessor(const tinygltf::Model& model, int index, bool raw = false) {
+    const tinygltf::Accessor& accessor = model.accessors.at(size_t(index));
+    const tinygltf::BufferView& view = model.bufferViews.at(size_t(accessor.bufferView));
+    const bool normalized = accessor.normalized && !raw;
+    const int components = tinygltf::GetNumComponentsInType(uint32_t(accessor.type));
+    const int size = tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType));
+    const size_t stride = accessor.ByteStride(view);
+    const unsigned char* base = model.buffers.at(size_t(view.buffer)).data.data() + view.byteOffset + accessor.byteOffset;
+    std::vector<double> out;
+    for (size_t e = 0; e < accessor.count; ++e)
+        for (int c = 0; c < components; ++c) {
+            const unsigned char* p = base + e * stride + size_t(c * size);
+            double v = 0;
+            switch (accessor.componentType) {
+                case TINYGLTF_COMPONENT_TYPE_FLOAT: {
+                    float f;
+                    std::memcpy(&f, p, 4);
+                    v = f;
+                    break;
+                }
+                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: v = normalized ? p[0] / 255.0 : p[0]; break;
+                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+                    uint16_t u;
+                    std::memcpy(&u, p, 2);
+                    v = normalized ? u / 65535.0 : u;
+                    break;
+                }
+                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+                    uint32_t u;
+                    std::memcpy(&u, p, 4);
+                    v = u;
+                    break;
+                }
+                default: ADD_FAILURE() << "unexpected component type " << accessor.componentType;
+            }
+            out.push_back(v);
+        }
+    return out;
+}
+
+// Raw integer components (for the weight sums).
+std::vector<uint32_t> readIntegers(const tinygltf::Model& model, int index) {
+    const std::vector<double> values = readAccessor(model, index, /*raw=*/true);
+    return std::vector<uint32_t>(values.begin(), values.end());
+}
+
+struct Trs {
+    Vector3d t = Vector3d::Zero();
+    Quaterniond r = Quaterniond::Identity();
+    Vector3d s = Vector3d::Ones();
+    Matrix4d matrix;  // used when `has_matrix`
+    bool has_matrix = false;
+};
+
+Trs defaultTrs(const tinygltf::Node& node) {
+    Trs trs;
+    if (node.matrix.size() == 16) {
+        trs.has_matrix = true;
+        for (int c = 0; c < 4; ++c)
+            for (int r = 0; r < 4; ++r) trs.matrix(r, c) = node.matrix[size_t(4 * c + r)];
+    }
+    if (node.translation.size() == 3) trs.t = Vector3d(node.translation[0], node.translation[1], node.translation[2]);
+    if (node.rotation.size() == 4) trs.r = Quaterniond(node.rotation[3], node.rotation[0], node.rotation[1], node.rotation[2]);
+    if (node.scale.size() == 3) trs.s = Vector3d(node.scale[0], node.scale[1], node.scale[2]);
+    return trs;
+}
+
+Matrix4d trsMatrix(const Trs& trs) {
+    if (trs.has_matrix) return trs.matrix;
+    Eigen::Affine3d a = Eigen::Affine3d::Identity();
+    a.translate(trs.t);
+    a.rotate(trs.r.normalized());
+    a.scale(trs.s);
+    return a.matrix();
+}
+
+// Node poses of `animation` at time t (-1: no animation, the default pose).
+std::vector<Trs> samplePose(const tinygltf::Model& model, int animation, double t) {
+    std::vector<Trs> pose;
+    for (const tinygltf::Node& node : model.nodes) pose.push_back(defaultTrs(node));
+    if (animation < 0) return pose;
+    const tinygltf::Animation& anim = model.animations.at(size_t(animation));
+    for (const tinygltf::AnimationChannel& channel : anim.channels) {
+        const tinygltf::AnimationSampler& sampler = anim.samplers.at(size_t(channel.sampler));
+        const std::vector<double> input = readAccessor(model, sampler.input);
+        const std::vector<double> output = readAccessor(model, sampler.output);
+        const size_t n = input.size(), width = output.size() / n;
+        size_t k = 0;
+        while (k + 1 < n && input[k + 1] <= t) ++k;
+        size_t k1 = std::min(k + 1, n - 1);
+        double u = (k1 == k || t <= input[k]) ? 0.0 : (t - input[k]) / (input[k1] - input[k]);
+        if (sampler.interpolation == "STEP") u = 0;
+        u = std::clamp(u, 0.0, 1.0);
+        Trs& trs = pose[size_t(channel.target_node)];
+        if (channel.target_path == "rotation") {
+            Quaterniond a(output[k * 4 + 3], output[k * 4], output[k * 4 + 1], output[k * 4 + 2]);
+            Quaterniond b(output[k1 * 4 + 3], output[k1 * 4], output[k1 * 4 + 1], output[k1 * 4 + 2]);
+            trs.r = a.slerp(u, b);
+        } else if (channel.target_path == "translation" || channel.target_path == "scale") {
+            Vector3d a(output[k * 3], output[k * 3 + 1], output[k * 3 + 2]);
+            Vector3d b(output[k1 * 3], output[k1 * 3 + 1], output[k1 * 3 + 2]);
+            (channel.target_path == "translation" ? trs.t : trs.s) = (1 - u) * a + u * b;
+        }
+        (void)width;
+    }
+    return pose;
+}
+
+std::vector<Matrix4d> worldMatrices(const tinygltf::Model& model, const std::vector<Trs>& pose) {
+    std::vector<int> parent(model.nodes.size(), -1);
+    for (size_t n = 0; n < model.nodes.size(); ++n)
+        for (int child : model.nodes[n].children) parent[size_t(child)] = int(n);
+    std::vector<Matrix4d> world(model.nodes.size());
+    std::function<Matrix4d(int)> compute = [&](int n) -> Matrix4d {
+        const Matrix4d local = trsMatrix(pose[size_t(n)]);
+        return parent[size_t(n)] < 0 ? local : Matrix4d(compute(parent[size_t(n)]) * local);
+    };
+    for (size_t n = 0; n < model.nodes.size(); ++n) world[n] = compute(int(n));
+    return world;
+}
+
+// Skinned POSITION of primitive `p` of the mesh of skinned node `node`: 3 x V.
+Eigen::Matrix3Xd skinnedPositions(const tinygltf::Model& model, int node, int p, const std::vector<Matrix4d>& world) {
+    const tinygltf::Node& n = model.nodes.at(size_t(node));
+    const tinygltf::Skin& skin = model.skins.at(size_t(n.skin));
+    const tinygltf::Primitive& primitive = model.meshes.at(size_t(n.mesh)).primitives.at(size_t(p));
+    const std::vector<double> ibm = readAccessor(model, skin.inverseBindMatrices);
+    std::vector<Matrix4d> joint(skin.joints.size());
+    for (size_t j = 0; j < skin.joints.size(); ++j)
+        joint[j] = world[size_t(skin.joints[j])] * Eigen::Map<const Matrix4d>(&ibm[16 * j]);
+    const std::vector<double> position = readAccessor(model, primitive.attributes.at("POSITION"));
+    const size_t V = position.size() / 3;
+    Eigen::Matrix3Xd out = Eigen::Matrix3Xd::Zero(3, Eigen::Index(V));
+    for (int set = 0; primitive.attributes.count("JOINTS_" + std::to_string(set)); ++set) {
+        const std::vector<double> joints = readAccessor(model, primitive.attributes.at("JOINTS_" + std::to_string(set)));
+        const std::vector<double> weights = readAccessor(model, primitive.attributes.at("WEIGHTS_" + std::to_string(set)));
+        for (size_t i = 0; i < V; ++i)
+            for (int c = 0; c < 4; ++c) {
+                const double w = weights[4 * i + size_t(c)];
+                if (w == 0) continue;
+                const Eigen::Vector4d x(position[3 * i], position[3 * i + 1], position[3 * i + 2], 1.0);
+                out.col(Eigen::Index(i)) += w * (joint[size_t(joints[4 * i + size_t(c)])] * x).head<3>();
+            }
+    }
+    return out;
+}
+
+// Checks the skinned output of node `node` primitive `p` against 3F x V `expected` at the clip's keys.
+void expectAnimationMatches(const tinygltf::Model& model, int animation, int node, int p, const AnimatedMesh& mesh,
+                            const Eigen::MatrixXd& expected, double tolerance) {
+    for (int k = 0; k < int(mesh.times.size()); ++k) {
+        const std::vector<Matrix4d> world = worldMatrices(model, samplePose(model, animation, mesh.times(k)));
+        const Eigen::Matrix3Xd got = skinnedPositions(model, node, p, world);
+        const Eigen::MatrixXd want = expected.middleRows(3 * k, 3);
+        expectMatrixNear(got, want, tolerance, "frame " + std::to_string(k));
+    }
+}
+
+// Runs tests/validate.mjs on the files; skips when node or the validator package is missing.
+void expectValid(const std::vector<std::string>& files) {
+    const fs::path root = fs::path(dataDir()) / ".." / "..";
+    const fs::path script = root / "tests" / "validate.mjs";
+    if (!fs::exists(root / "node_modules" / "gltf-validator") || std::system("node --version > /dev/null 2>&1") != 0)
+        GTEST_SKIP() << "glTF validator not installed (run `npm install` at " << root.string() << ")";
+    const std::string log = tempPath("validate.log");
+    std::string command = "node \"" + script.string() + "\"";
+    for (const std::string& file : files) command += " \"" + file + "\"";
+    command += " > \"" + log + "\" 2>&1";
+    const int rc = std::system(command.c_str());
+    std::ifstream in(log);
+    const std::string output((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(rc, 0) << output;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------------------------
+
+struct BarCase {
+    AnimatedMesh mesh;
+    Skinning skinning;
+    QuantizedSkin quantized;
+    Eigen::MatrixXd expected;  // 3F x V: LBS with the dequantised weights
+};
+
+BarCase makeBarCase(int frames) {
+    BarCase c;
+    c.mesh = makeTwoBoneBar(frames, &c.skinning);
+    c.quantized = localQuantize(c.skinning, 8);
+    c.expected = localSkin(c.mesh.rest, c.skinning);
+    return c;
+}
+
+class ExportBar : public ::testing::TestWithParam<bool> {};
+
+TEST_P(ExportBar, ObjInputRoundTripsThroughTheSkin) {
+    const bool binary = GetParam();
+    BarCase c = makeBarCase(10);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    const std::string path = tempPath(binary ? "bar.glb" : "bar.gltf");
+    ExportSettings settings;
+    settings.binary = binary;
+    ExportStats stats;
+    std::vector<std::string> warnings;
+    const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, &stats, &warnings);
+    ASSERT_TRUE(status.ok) << status.message;
+    EXPECT_TRUE(warnings.empty()) << warnings.front();
+    EXPECT_EQ(stats.file_bytes, int64_t(fs::file_size(path)));
+    const int64_t V = c.mesh.rest.cols(), F = c.mesh.times.size();
+    EXPECT_EQ(stats.skin_bytes, 8 * V);          // JOINTS_0 + WEIGHTS_0, one byte per component
+    EXPECT_EQ(stats.inverse_bind_bytes, 2 * 64);  // two bones, no static joint
+    // Per bone translation + rotation (+ joint rotation/scale when needed), 4 bytes per float.
+    EXPECT_GE(stats.animation_bytes, 4 * F + 2 * (12 + 16) * F);
+
+    tinygltf::Model model = loadModel(path);
+    ASSERT_EQ(model.skins.size(), 1u);
+    ASSERT_EQ(model.meshes.size(), 1u);
+    ASSERT_EQ(model.animations.size(), 1u);
+    EXPECT_EQ(model.animations[0].name, "bend");
+    EXPECT_EQ(model.asset.generator, "hyperskin " HYPERSKIN_VERSION);
+    EXPECT_EQ(model.buffers.size(), 1u);
+    const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
+    EXPECT_TRUE(primitive.targets.empty());
+    const tinygltf::Accessor& joints = model.accessors[size_t(primitive.attributes.at("JOINTS_0"))];
+    const tinygltf::Accessor& weights = model.accessors[size_t(primitive.attributes.at("WEIGHTS_0"))];
+    EXPECT_EQ(joints.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
+    EXPECT_EQ(weights.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
+    EXPECT_TRUE(weights.normalized);
+    EXPECT_EQ(primitive.attributes.count("JOINTS_1"), 0u);
+    const std::vector<uint32_t> raw = readIntegers(model, primitive.attributes.at("WEIGHTS_0"));
+    for (size_t i = 0; i < raw.size() / 4; ++i)
+        ASSERT_EQ(raw[4 * i] + raw[4 * i + 1] + raw[4 * i + 2] + raw[4 * i + 3], 255u) << "vertex " << i;
+
+    int skinned_node = -1;
+    for (size_t n = 0; n < model.nodes.size(); ++n)
+        if (model.nodes[n].skin >= 0) skinned_node = int(n);
+    ASSERT_GE(skinned_node, 0);
+    // Rest pose (no animation) shows POSITION = rest.
+    const Eigen::Matrix3Xd rest = skinnedPositions(model, skinned_node, 0, worldMatrices(model, samplePose(model, -1, 0)));
+    expectMatrixNear(rest, c.mesh.rest.cast<double>(), 1e-6, "rest pose");
+    expectAnimationMatches(model, 0, skinned_node, 0, c.mesh, c.expected, 1e-5);
+    expectValid({path});
+}
+
+INSTANTIATE_TEST_SUITE_P(Export, ExportBar, ::testing::Values(true, false),
+                         [](const ::testing::TestParamInfo<bool>& param) { return param.param ? "Glb" : "Gltf"; });
+
+TEST(Export, SixteenBitAndFloatWeights) {
+    BarCase c = makeBarCase(6);
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    Skinning skinning16;
+    makeTwoBoneBar(6, &skinning16);
+    const QuantizedSkin q16 = localQuantize(skinning16, 16);
+    const std::string path16 = tempPath("bar16.glb");
+    ASSERT_TRUE(writeGltf(scene, {skinning16}, {q16}, path16, ExportSettings{}, nullptr, nullptr).ok);
+    tinygltf::Model model = loadModel(path16);
+    const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
+    EXPECT_EQ(model.accessors[size_t(primitive.attributes.at("WEIGHTS_0"))].componentType,
+              TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+    const std::vector<uint32_t> raw = readIntegers(model, primitive.attributes.at("WEIGHTS_0"));
+    for (size_t i = 0; i < raw.size() / 4; ++i)
+        ASSERT_EQ(raw[4 * i] + raw[4 * i + 1] + raw[4 * i + 2] + raw[4 * i + 3], 65535u) << "vertex " << i;
+    expectAnimationMatches(model, 0, 0, 0, c.mesh, localSkin(c.mesh.rest, skinning16), 1e-5);
+
+    // No quantized streams: float weights from the solve.
+    Skinning truth;
+    makeTwoBoneBar(6, &truth);
+    const std::string path_float = tempPath("bar_float.glb");
+    ASSERT_TRUE(writeGltf(scene, {truth}, {}, path_float, ExportSettings{}, nullptr, nullptr).ok);
+    model = loadModel(path_float);
+    EXPECT_EQ(model.accessors[size_t(model.meshes[0].primitives[0].attributes.at("WEIGHTS_0"))].componentType,
+              TINYGLTF_COMPONENT_TYPE_FLOAT);
+    expectAnimationMatches(model, 0, 0, 0, c.mesh, c.mesh.frames.cast<double>(), 1e-5);
+    expectValid({path16, path_float});
+}
+
+// A hand-built morph-target document: node 0 (translated, rotated, scaled) shows mesh 0 with the bar
+// as primitive 0 (one target per frame, one-hot weights animation) and a static quad as primitive 1;
+// node 1 shows the same mesh and is not converted; animation 1 moves node 1; a PNG texture.
+struct MorphDocument {
+    std::shared_ptr<Document> document;
+    AnimatedMesh mesh;
+    Matrix4d bind;
+};
+
+template <typename T>
+int addData(tinygltf::Model& model, const std::vector<T>& values, int component_type, int type, int count,
+            bool min_max = false, int target = 0) {
+    std::vector<unsigned char>& data = model.buffers[0].data;
+    while (data.size() % 4) data.push_back(0);
+    tinygltf::BufferView view;
+    view.buffer = 0;
+    view.byteOffset = data.size();
+    view.byteLength = values.size() * sizeof(T);
+    view.target = target;
+    const auto* bytes = reinterpret_cast<const unsigned char*>(values.data());
+    data.insert(data.end(), bytes, bytes + view.byteLength);
+    model.bufferViews.push_back(view);
+    tinygltf::Accessor accessor;
+    accessor.bufferView = int(model.bufferViews.size()) - 1;
+    accessor.componentType = component_type;
+    accessor.type = type;
+    accessor.count = size_t(count);
+    if (min_max) {
+        const int components = tinygltf::GetNumComponentsInType(uint32_t(type));
+        accessor.minValues.assign(size_t(components), 1e300);
+        accessor.maxValues.assign(size_t(components), -1e300);
+        for (size_t e = 0; e < values.size(); ++e) {
+            accessor.minValues[e % size_t(components)] = std::min(accessor.minValues[e % size_t(components)], double(values[e]));
+            accessor.maxValues[e % size_t(components)] = std::max(accessor.maxValues[e % size_t(components)], double(values[e]));
+        }
+    }
+    model.accessors.push_back(accessor);
+    return int(model.accessors.size()) - 1;
+}
+
+MorphDocument makeMorphDocument(const BarCase& c) {
+    MorphDocument d;
+    d.document = std::make_shared<Document>();
+    d.document->path = tempPath("hand_built_input.gltf");
+    tinygltf::Model& model = d.document->model;
+    model.asset.version = "2.0";
+    model.buffers.emplace_back();
+    const int F = int(c.mesh.times.size()), V = int(c.mesh.rest.cols());
+    Eigen::Affine3d bind = Eigen::Affine3d::Identity();
+    bind.translate(Vector3d(0.5, -0.25, 0.1));
+    bind.rotate(Eigen::AngleAxisd(0.7, Vector3d(1, 2, 3).normalized()));
+    bind.scale(2.0);
+    d.bind = bind.matrix();
+    const Matrix3d linear_inverse = bind.linear().inverse();
+    const Eigen::Affine3d inverse = bind.inverse();
+
+    std::vector<float> positions, texcoords;
+    for (int i = 0; i < V; ++i) {
+        const Vector3d local = inverse * c.mesh.rest.col(i).cast<double>();
+        for (int r = 0; r < 3; ++r) positions.push_back(float(local(r)));
+        texcoords.push_back(float(i % 12) / 12.0f);
+        texcoords.push_back(float(i / 12) / 20.0f);
+    }
+    tinygltf::Primitive bar;
+    bar.attributes["POSITION"] = addData(model, positions, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, true, 34962);
+    bar.attributes["TEXCOORD_0"] = addData(model, texcoords, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC2, V, false, 34962);
+    std::vector<uint16_t> indices;
+    for (Eigen::Index e = 0; e < c.mesh.triangles.size(); ++e) indices.push_back(uint16_t(c.mesh.triangles(e)));
+    bar.indices = addData(model, indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR,
+                          int(indices.size()), false, 34963);
+    bar.material = 0;
+    bar.mode = TINYGLTF_MODE_TRIANGLES;
+    tinygltf::Primitive quad;
+    quad.mode = TINYGLTF_MODE_TRIANGLES;
+    const std::vector<float> quad_positions = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
+    quad.attributes["POSITION"] = addData(model, quad_positions, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
+    const std::vector<uint16_t> quad_indices = {0, 1, 2, 0, 2, 3};
+    quad.indices = addData(model, quad_indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, 6, false, 34963);
+    const std::vector<float> zeros(12, 0.0f);
+    const int quad_target = addData(model, zeros, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
+    for (int k = 0; k < F; ++k) {
+        std::vector<float> delta;
+        for (int i = 0; i < V; ++i) {
+            const Vector3d dw = c.mesh.frames.block<3, 1>(3 * k, i).cast<double>() - c.mesh.rest.col(i).cast<double>();
+            const Vector3d dl = linear_inverse * dw;
+            for (int r = 0; r < 3; ++r) delta.push_back(float(dl(r)));
+        }
+        bar.targets.push_back({{"POSITION", addData(model, delta, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, true, 34962)}});
+        quad.targets.push_back({{"POSITION", quad_target}});
+    }
+    tinygltf::Mesh mesh;
+    mesh.name = "Bar";
+    mesh.primitives = {bar, quad};
+    mesh.weights.assign(size_t(F), 0.0);
+    tinygltf::Value::Object extras;
+    tinygltf::Value::Array names;
+    for (int k = 0; k < F; ++k) names.emplace_back("frame" + std::to_string(k));
+    extras["targetNames"] = tinygltf::Value(names);
+    mesh.extras = tinygltf::Value(extras);
+    model.meshes.push_back(mesh);
+
+    tinygltf::Node node0, node1;
+    node0.name = "BarNode";
+    node0.mesh = 0;
+    const Quaterniond rotation(bind.linear() / 2.0);
+    node0.translation = {0.5, -0.25, 0.1};
+    node0.rotation = {rotation.x(), rotation.y(), rotation.z(), rotation.w()};
+    node0.scale = {2, 2, 2};
+    node1.name = "Copy";
+    node1.mesh = 0;
+    node1.translation = {0, 3, 0};
+    model.nodes = {node0, node1};
+    tinygltf::Scene gltf_scene;
+    gltf_scene.nodes = {0, 1};
+    model.scenes.push_back(gltf_scene);
+    model.defaultScene = 0;
+
+    // Animation 0: one-hot weights at each key, one sampler shared by both nodes' channels.
+    std::vector<float> times(c.mesh.times.data(), c.mesh.times.data() + F), one_hot;
+    for (int k = 0; k < F; ++k)
+        for (int t = 0; t < F; ++t) one_hot.push_back(t == k ? 1.0f : 0.0f);
+    tinygltf::Animation bend;
+    bend.name = "bend";
+    tinygltf::AnimationSampler sampler;
+    sampler.input = addData(model, times, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, F, true);
+    sampler.output = addData(model, one_hot, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, F * F);
+    sampler.interpolation = "LINEAR";
+    bend.samplers.push_back(sampler);
+    for (int n = 0; n < 2; ++n) {
+        tinygltf::AnimationChannel channel;
+        channel.sampler = 0;
+        channel.target_node = n;
+        channel.target_path = "weights";
+        bend.channels.push_back(channel);
+    }
+    tinygltf::Animation idle;
+    idle.name = "idle";
+    const std::vector<float> idle_times = {0, 1}, idle_translation = {0, 3, 0, 0, 3.5f, 0};
+    tinygltf::AnimationSampler idle_sampler;
+    idle_sampler.input = addData(model, idle_times, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, 2, true);
+    idle_sampler.output = addData(model, idle_translation, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 2);
+    idle.samplers.push_back(idle_sampler);
+    tinygltf::AnimationChannel idle_channel;
+    idle_channel.sampler = 0;
+    idle_channel.target_node = 1;
+    idle_channel.target_path = "translation";
+    idle.channels.push_back(idle_channel);
+    model.animations = {bend, idle};
+
+    // Texture: a 1x1 PNG in a buffer view.
+    static const unsigned char kPng[] = {
+        0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48, 0x44, 0x52, 0x00,
+        0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x04, 0x00, 0x00, 0x00, 0xb5, 0x1c, 0x0c, 0x02, 0x00,
+        0x00, 0x00, 0x0b, 0x49, 0x44, 0x41, 0x54, 0x78, 0xda, 0x63, 0x64, 0x60, 0x00, 0x00, 0x00, 0x06, 0x00,
+        0x02, 0x30, 0x81, 0xd0, 0x2f, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4e, 0x44, 0xae, 0x42, 0x60, 0x82};
+    std::vector<unsigned char>& data = model.buffers[0].data;
+    while (data.size() % 4) data.push_back(0);
+    tinygltf::BufferView image_view;
+    image_view.buffer = 0;
+    image_view.byteOffset = data.size();
+    image_view.byteLength = sizeof(kPng);
+    data.insert(data.end(), kPng, kPng + sizeof(kPng));
+    model.bufferViews.push_back(image_view);
+    tinygltf::Image image;
+    image.name = "pixel";
+    image.bufferView = int(model.bufferViews.size()) - 1;
+    image.mimeType = "image/png";
+    image.as_is = true;
+    image.image.assign(kPng, kPng + sizeof(kPng));
+    model.images.push_back(image);
+    tinygltf::Texture texture;
+    texture.source = 0;
+    model.textures.push_back(texture);
+    tinygltf::Material material;
+    material.name = "Checker";
+    material.pbrMetallicRoughness.baseColorTexture.index = 0;
+    model.materials.push_back(material);
+
+    d.mesh = c.mesh;
+    d.mesh.label = "node 'BarNode' mesh 'Bar' primitive 0";
+    d.mesh.node = 0;
+    d.mesh.mesh = 0;
+    d.mesh.primitive = 0;
+    d.mesh.bind = d.bind;
+    return d;
+}
+
+TEST(Export, MorphDocumentKeepsEverythingElse) {
+    BarCase c = makeBarCase(8);
+    MorphDocument d = makeMorphDocument(c);
+    // The hand-built input is itself valid glTF.
+    {
+        tinygltf::TinyGLTF writer;
+        std::ofstream out(tempPath("hand_built_input.glb"), std::ios::binary);
+        ASSERT_TRUE(writer.WriteGltfSceneToStream(&d.document->model, out, false, true));
+    }
+    Scene scene;
+    scene.path = d.document->path;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    for (bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string path = tempPath(binary ? "morph.glb" : "morph.gltf");
+        ExportSettings settings;
+        settings.binary = binary;
+        std::vector<std::string> warnings;
+        ExportStats stats;
+        const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, &stats, &warnings);
+        ASSERT_TRUE(status.ok) << status.message;
+        EXPECT_TRUE(warnings.empty()) << warnings.front();
+        EXPECT_EQ(stats.inverse_bind_bytes, 3 * 64);  // two bones and the static joint
+
+        tinygltf::Model model = loadModel(path);
+        ASSERT_EQ(model.animations.size(), 2u);
+        EXPECT_EQ(model.animations[0].name, "bend");
+        EXPECT_EQ(model.animations[1].name, "idle");
+        // Node 1 keeps the original mesh with its targets and weight channel; node 0 has a copy.
+        ASSERT_EQ(model.meshes.size(), 2u);
+        EXPECT_EQ(model.nodes[1].mesh, 0);
+        EXPECT_EQ(model.meshes[0].primitives[0].targets.size(), 8u);
+        EXPECT_EQ(model.nodes[0].mesh, 1);
+        EXPECT_EQ(model.nodes[0].skin, 0);
+        const tinygltf::Mesh& skinned = model.meshes[1];
+        EXPECT_TRUE(skinned.weights.empty());
+        EXPECT_FALSE(skinned.extras.IsObject() && skinned.extras.Has("targetNames"));
+        for (const tinygltf::Primitive& primitive : skinned.primitives) {
+            EXPECT_TRUE(primitive.targets.empty());
+            EXPECT_EQ(primitive.attributes.count("JOINTS_0"), 1u);
+            EXPECT_EQ(primitive.attributes.count("WEIGHTS_0"), 1u);
+        }
+        EXPECT_EQ(skinned.primitives[0].attributes.count("TEXCOORD_0"), 1u);
+        EXPECT_EQ(skinned.primitives[0].material, 0);
+        int weight_channels = 0;
+        for (const tinygltf::AnimationChannel& channel : model.animations[0].channels)
+            if (channel.target_path == "weights") {
+                EXPECT_EQ(channel.target_node, 1);
+                ++weight_channels;
+            }
+        EXPECT_EQ(weight_channels, 1);
+        ASSERT_EQ(model.images.size(), 1u);
+        EXPECT_GE(model.images[0].bufferView, 0);
+        EXPECT_EQ(model.images[0].image.size(), 68u);
+        EXPECT_EQ(model.materials.size(), 1u);
+        EXPECT_EQ(model.buffers.size(), 1u);
+
+        expectAnimationMatches(model, 0, 0, 0, d.mesh, c.expected, 1e-5);
+        // The static quad stays where node 0 showed it.
+        const std::vector<Matrix4d> world = worldMatrices(model, samplePose(model, 0, 0.1));
+        const Eigen::Matrix3Xd quad = skinnedPositions(model, 0, 1, world);
+        Eigen::Matrix3Xd want(3, 4);
+        const Eigen::Affine3d bind(d.bind);
+        want << bind * Vector3d(0, 0, 0), bind * Vector3d(1, 0, 0), bind * Vector3d(1, 1, 0), bind * Vector3d(0, 1, 0);
+        expectMatrixNear(quad, want, 1e-6, "static primitive");
+        expectValid({tempPath("hand_built_input.glb"), path});
+    }
+}
+
+TEST(Export, AffineBoneDecompositionIsContinuous) {
+    // Two bones with scale, shear, a mirror and a rotation of more than a full turn; the singular
+    // values of bone 0 cross at the middle frame.
+    const int F = 41;
+    AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    Skinning skinning;
+    makeTwoBoneBar(F, &skinning);
+    for (int k = 0; k < F; ++k) {
+        const double u = double(k) / (F - 1);
+        Matrix3d shear = Matrix3d::Identity();
+        shear(0, 1) = 0.3 + 0.3 * std::sin(3 * u);  // stays sheared: distinct singular values
+        const Matrix3d scale0 = Eigen::Vector3d(0.5 + 1.5 * u, 2.0 - 1.5 * u, 1.0 + 0.2 * u).asDiagonal();
+        const Matrix3d spin = Eigen::AngleAxisd(2.5 * M_PI * u, Vector3d(0.3, 1, 0.2).normalized()).toRotationMatrix();
+        skinning.transforms.block<3, 3>(3 * k, 0) = spin * scale0;
+        skinning.transforms.block<3, 1>(3 * k, 3) = Vector3d(u, 0.5 * u, 0);
+        const Matrix3d mirror = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+        const Matrix3d turn = Eigen::AngleAxisd(-1.5 * M_PI * u, Vector3d(0, 0, 1)).toRotationMatrix();
+        skinning.transforms.block<3, 3>(3 * k, 4) = turn * shear * mirror;
+        skinning.transforms.block<3, 1>(3 * k, 7) = Vector3d(0, u, -u);
+    }
+    mesh.frames = localSkin(mesh.rest, skinning).cast<float>();
+    const QuantizedSkin quantized = localQuantize(skinning, 16);
+    const Eigen::MatrixXd expected = localSkin(mesh.rest, skinning);
+    Scene scene;
+    scene.meshes.push_back(mesh);
+    const std::string path = tempPath("affine.glb");
+    const Status status = writeGltf(scene, {skinning}, {quantized}, path, ExportSettings{}, nullptr, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+    tinygltf::Model model = loadModel(path);
+    expectAnimationMatches(model, 0, 0, 0, mesh, expected, 2e-5);
+
+    int rotation_channels = 0, scale_channels = 0;
+    for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) {
+        const tinygltf::AnimationSampler& sampler = model.animations[0].samplers[size_t(channel.sampler)];
+        const std::vector<double> values = readAccessor(model, sampler.output);
+        if (channel.target_path == "scale") {
+            ++scale_channels;
+            for (size_t k = 1; k < values.size() / 3; ++k)
+                EXPECT_LT((Eigen::Map<const Vector3d>(&values[3 * k]) - Eigen::Map<const Vector3d>(&values[3 * k - 3])).norm(), 0.2)
+                    << model.nodes[size_t(channel.target_node)].name << " key " << k;
+        }
+        if (channel.target_path != "rotation") continue;
+        ++rotation_channels;
+        for (size_t k = 1; k < values.size() / 4; ++k) {
+            const Eigen::Map<const Eigen::Vector4d> a(&values[4 * k - 4]), b(&values[4 * k]);
+            EXPECT_GE(a.dot(b), 0.0) << model.nodes[size_t(channel.target_node)].name << " key " << k;
+            // Smooth input: consecutive keys differ by well under 90 degrees.
+            EXPECT_GT(a.dot(b), std::cos(M_PI / 8)) << model.nodes[size_t(channel.target_node)].name << " key " << k;
+        }
+    }
+    EXPECT_EQ(rotation_channels, 4);  // R1 and R2 of both bones
+    EXPECT_EQ(scale_channels, 2);
+    expectValid({path});
+}
+
+TEST(Export, RigidBonesNeedNoScaleOrJointRotation) {
+    BarCase c = makeBarCase(5);
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    const std::string path = tempPath("rigid.glb");
+    ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, ExportSettings{}, nullptr, nullptr).ok);
+    tinygltf::Model model = loadModel(path);
+    ASSERT_EQ(model.animations.size(), 1u);
+    for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) {
+        EXPECT_NE(channel.target_path, "scale");
+        EXPECT_EQ(model.nodes[size_t(channel.target_node)].name.rfind("hs_bone_", 0), 0u);
+    }
+    EXPECT_EQ(model.animations[0].channels.size(), 4u);
+}
+
+TEST(Export, StepClipsAndDeterministicOutput) {
+    BarCase c = makeBarCase(4);
+    c.mesh.clips[0].step = true;
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    const std::string a = tempPath("step_a.glb"), b = tempPath("step_b.glb");
+    ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, a, ExportSettings{}, nullptr, nullptr).ok);
+    ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, b, ExportSettings{}, nullptr, nullptr).ok);
+    std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
+    const std::string da((std::istreambuf_iterator<char>(fa)), std::istreambuf_iterator<char>());
+    const std::string db((std::istreambuf_iterator<char>(fb)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(da, db);
+    tinygltf::Model model = loadModel(a);
+    for (const tinygltf::AnimationSampler& sampler : model.animations[0].samplers) EXPECT_EQ(sampler.interpolation, "STEP");
+}
+
+TEST(Export, UnwritableFolderFailsAndLeavesNoFile) {
+    BarCase c = makeBarCase(3);
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    const fs::path folder = fs::path(tempPath("missing_folder_parent")) / "does" / "not" / "exist";
+    const std::string path = (folder / "out.glb").string();
+    const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, ExportSettings{}, nullptr, nullptr);
+    EXPECT_FALSE(status.ok);
+    EXPECT_EQ(status.message.rfind(path + ": could not write", 0), 0u) << status.message;
+    EXPECT_FALSE(fs::exists(folder));
+}
+
+TEST(Export, RefusesToOverwriteTheInput) {
+    BarCase c = makeBarCase(3);
+    MorphDocument d = makeMorphDocument(c);
+    const std::string input = tempPath("input_to_keep.glb");
+    {
+        std::ofstream out(input, std::ios::binary);
+        out << "original";
+    }
+    d.document->path = input;
+    Scene scene;
+    scene.path = input;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, input, ExportSettings{}, nullptr, nullptr);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("input"), std::string::npos) << status.message;
+    std::ifstream in(input, std::ios::binary);
+    const std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(content, "original");
+}
+
+TEST(Export, NonFiniteTransformIsAnError) {
+    BarCase c = makeBarCase(3);
+    c.skinning.transforms(4, 5) = std::numeric_limits<double>::quiet_NaN();
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    const std::string path = tempPath("nan.glb");
+    fs::remove(path);
+    const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, ExportSettings{}, nullptr, nullptr);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("not finite"), std::string::npos) << status.message;
+    EXPECT_FALSE(fs::exists(path));
+}
+
+}  // namespace
+}  // namespace hyperskin::test
