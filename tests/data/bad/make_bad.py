@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+# hyperskin test data: writes the small broken glTF/GLB inputs of this folder (run: python3 make_bad.py).
+# Each file starts from one valid morph-target triangle and breaks one thing; tests/import_test.cpp
+# lists the message phrase each must produce. The import must fail cleanly (exit 2 in the CLI).
+import base64
+import copy
+import json
+import math
+import os
+import struct
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def f32(*values):
+    return struct.pack("<%df" % len(values), *values)
+
+
+def pad4(b, fill=b"\0"):
+    return b + fill * ((4 - len(b) % 4) % 4)
+
+
+def base_parts():
+    """The valid file: mesh 'tri' (3 vertices, 2 morph targets), one weights animation with 3 keys."""
+    parts = [
+        f32(0, 0, 0, 1, 0, 0, 0, 1, 0),              # 0 POSITION
+        f32(0, 0, 1, 0, 0, 1, 0, 0, 1),              # 1 target 0
+        f32(1, 0, 0, 0, 1, 0, 0, 0, 0),              # 2 target 1
+        struct.pack("<3H", 0, 1, 2),                 # 3 indices
+        f32(0, 0.5, 1),                              # 4 key times
+        f32(0, 0, 1, 0, 0, 1),                       # 5 weights per key
+    ]
+    gltf = {
+        "asset": {"version": "2.0", "generator": "hyperskin make_bad.py"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"name": "n", "mesh": 0}],
+        "meshes": [{
+            "name": "tri",
+            "primitives": [{"attributes": {"POSITION": 0}, "indices": 3,
+                            "targets": [{"POSITION": 1}, {"POSITION": 2}]}],
+            "weights": [0, 0],
+        }],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 3, "componentType": 5123, "count": 3, "type": "SCALAR"},
+            {"bufferView": 4, "componentType": 5126, "count": 3, "type": "SCALAR"},
+            {"bufferView": 5, "componentType": 5126, "count": 6, "type": "SCALAR"},
+        ],
+        "animations": [{
+            "name": "a",
+            "samplers": [{"input": 4, "output": 5, "interpolation": "LINEAR"}],
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+        }],
+    }
+    return gltf, parts
+
+
+def assemble(gltf, parts):
+    """Packs the parts into one buffer (4-byte aligned views); returns (gltf, bin)."""
+    gltf = copy.deepcopy(gltf)
+    blob = b""
+    views = []
+    for p in parts:
+        blob = pad4(blob)
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(p)})
+        blob += p
+    blob = pad4(blob)
+    # Fields a variant set in bufferViews[i] override the computed view i.
+    given = gltf.get("bufferViews", [])
+    gltf["bufferViews"] = [dict(views[i], **(given[i] if i < len(given) else {})) for i in range(len(views))] + given[len(views):]
+    gltf["buffers"] = [{"byteLength": len(blob)}]
+    return gltf, blob
+
+
+def glb_bytes(gltf, blob, json_length_delta=0, bin_length_delta=0, version=2, magic=b"glTF"):
+    text = pad4(json.dumps(gltf, allow_nan=True).encode(), b" ")
+    body = struct.pack("<I4s", len(text) + json_length_delta, b"JSON") + text
+    if blob:
+        body += struct.pack("<I4s", len(blob) + bin_length_delta, b"BIN\0") + blob
+    return magic + struct.pack("<II", version, 12 + len(body)) + body
+
+
+def write(name, data):
+    with open(os.path.join(HERE, name), "wb") as f:
+        f.write(data)
+
+
+def glb(name, gltf, parts, **kw):
+    g, blob = assemble(gltf, parts)
+    write(name, glb_bytes(g, blob, **kw))
+
+
+def gltf_file(name, gltf, parts, uri=None):
+    g, blob = assemble(gltf, parts)
+    g["buffers"][0]["uri"] = uri if uri is not None else "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+    write(name, json.dumps(g, indent=1, allow_nan=True).encode())
+
+
+def variant(edit):
+    g, p = base_parts()
+    edit(g, p)
+    return g, p
+
+
+def main():
+    g, p = base_parts()
+    good_g, good_blob = assemble(g, p)
+    good = glb_bytes(good_g, good_blob)
+
+    # Container
+    write("empty.glb", b"")
+    write("truncated.glb", good[: len(good) // 2])
+    write("tiny.glb", good[:10])
+    write("bad_magic.glb", b"glTX" + good[4:])
+    write("bad_version.glb", glb_bytes(good_g, good_blob, version=1))
+    write("json_chunk_past_end.glb", glb_bytes(good_g, good_blob, json_length_delta=4096))
+    write("bin_chunk_past_end.glb", glb_bytes(good_g, good_blob, bin_length_delta=64))
+    write("bad_json.gltf", b'{"asset": {"version": "2.0"}, "nodes": [')
+
+    # Data layer
+    glb("buffer_view_past_buffer.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteLength": 4096}])))
+    glb("accessor_past_view.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=24)))
+    glb("stride_too_small.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 8}])))
+
+    def sparse(index, values_offset):
+        def edit(g, p):
+            p.append(struct.pack("<H", index))   # view 6: sparse indices
+            p.append(f32(5, 5, 5))              # view 7: sparse values
+            g["accessors"][2]["sparse"] = {"count": 1,
+                                           "indices": {"bufferView": 6, "componentType": 5123},
+                                           "values": {"bufferView": 7, "byteOffset": values_offset}}
+        return edit
+    glb("sparse_past_view.glb", *variant(sparse(1, 100)))
+    glb("sparse_index_out_of_range.glb", *variant(sparse(7, 0)))
+
+    # Types and counts per use
+    glb("position_vec2.glb", *variant(lambda g, p: g["accessors"][0].update(type="VEC2")))
+    glb("indices_float.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0].update(indices=4)))
+    glb("index_out_of_range.glb", *variant(lambda g, p: p.__setitem__(3, struct.pack("<3H", 0, 1, 3))))
+    glb("target_count_mismatch.glb", *variant(lambda g, p: g["accessors"][2].update(count=2)))
+    glb("weights_output_count.glb", *variant(lambda g, p: g["accessors"][5].update(count=5)))
+    glb("cubic_output_count.glb", *variant(lambda g, p: g["animations"][0]["samplers"][0].update(interpolation="CUBICSPLINE")))
+    glb("input_not_float.glb", *variant(lambda g, p: g["accessors"][4].update(componentType=5123)))
+    glb("bad_interpolation.glb", *variant(lambda g, p: g["animations"][0]["samplers"][0].update(interpolation="SMOOTH")))
+
+    # Values
+    glb("nan_position.glb", *variant(lambda g, p: p.__setitem__(0, f32(0, 0, 0, math.nan, 0, 0, 0, 1, 0))))
+    glb("inf_target.glb", *variant(lambda g, p: p.__setitem__(2, f32(1, 0, 0, 0, 1, 0, 0, 0, math.inf))))
+    glb("non_increasing_times.glb", *variant(lambda g, p: p.__setitem__(4, f32(0, 0.5, 0.5))))
+    glb("nan_key_time.glb", *variant(lambda g, p: p.__setitem__(4, f32(0, math.nan, 1))))
+    glb("nan_weight_output.glb", *variant(lambda g, p: p.__setitem__(5, f32(0, 0, 1, math.nan, 0, 1))))
+
+    # Node graph and animation targets
+    glb("node_cycle.glb", *variant(lambda g, p: g.update(nodes=[{"name": "n", "mesh": 0, "children": [1]}, {"children": [0]}])))
+    glb("two_parents.glb", *variant(lambda g, p: g.update(
+        nodes=[{"name": "n", "mesh": 0, "children": [2]}, {"children": [2]}, {}], scenes=[{"nodes": [0, 1]}])))
+    glb("child_missing.glb", *variant(lambda g, p: g["nodes"][0].update(children=[9])))
+
+    def weights_on_empty_node(g, p):
+        g["nodes"].append({"name": "empty"})
+        g["animations"][0]["channels"][0]["target"]["node"] = 1
+    glb("weights_without_targets.glb", *variant(weights_on_empty_node))
+
+    def required(g, p):
+        g["extensionsUsed"] = ["KHR_draco_mesh_compression"]
+        g["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    glb("draco_required.glb", *variant(required))
+
+    # URIs outside the input's folder, and a missing external buffer
+    gltf_file("uri_parent.gltf", g, p, uri="../x.bin")
+    gltf_file("uri_absolute.gltf", g, p, uri="/etc/hostname")
+    gltf_file("missing_bin.gltf", g, p, uri="missing.bin")
+
+    def image(g, p):
+        g["images"] = [{"uri": "..%2Fsecret.png"}]
+    gltf_file("image_uri_parent.gltf", *variant(image))
+
+
+if __name__ == "__main__":
+    main()
