@@ -1299,14 +1299,34 @@ Status Exporter::run(std::string& file) {
     std::map<int, std::vector<size_t>> by_node;  // ordered: output does not depend on pointers
     for (size_t m = 0; m < scene.meshes.size(); ++m)
         if (solved(m)) by_node[inst_node[m]].push_back(m);
-    std::set<int> converted_nodes, claimed_meshes;
-    for (const auto& entry : by_node) converted_nodes.insert(entry.first);
+    std::set<int> converted_nodes, claimed_meshes, replaced_skins;
+    for (const auto& entry : by_node) {
+        converted_nodes.insert(entry.first);
+        if (model.nodes[size_t(entry.first)].skin >= 0) replaced_skins.insert(model.nodes[size_t(entry.first)].skin);
+    }
     for (const auto& entry : by_node) {
         if (model.nodes[size_t(entry.first)].mesh != inst_mesh[entry.second.front()] && scene.document)
             return Status::error(scene.meshes[entry.second.front()].label + ": node " + std::to_string(entry.first) +
                                  " does not show mesh " + std::to_string(inst_mesh[entry.second.front()]));
         status = convertNode(entry.first, entry.second, converted_nodes, claimed_meshes);
         if (!status.ok) return status;
+    }
+
+    // Skins that only the converted nodes used (skinned input baked into frames) go.
+    {
+        std::set<int> used;
+        for (const tinygltf::Node& node : model.nodes)
+            if (node.skin >= 0) used.insert(node.skin);
+        std::map<int, int> skin_map;
+        std::vector<tinygltf::Skin> skins;
+        for (size_t k = 0; k < model.skins.size(); ++k)
+            if (used.count(int(k)) || !replaced_skins.count(int(k))) {
+                skin_map[int(k)] = int(skins.size());
+                skins.push_back(model.skins[k]);
+            }
+        model.skins = std::move(skins);
+        for (tinygltf::Node& node : model.nodes)
+            if (node.skin >= 0) node.skin = skin_map.at(node.skin);
     }
 
     // Samplers no channel uses any more (the removed weight channels) go; so do empty animations.

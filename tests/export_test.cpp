@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 
 namespace hyperskin::test {
 namespace {
@@ -639,6 +640,104 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
         expectMatrixNear(quad, want, 1e-6, "static primitive");
         expectValid({tempPath("hand_built_input.glb"), path});
     }
+}
+
+TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
+    BarCase c = makeBarCase(5);
+    MorphDocument d = makeMorphDocument(c);
+    // Node 1 shows the same mesh at translation (0, 3, 0); its instance is solved too.
+    AnimatedMesh second = d.mesh;
+    second.label = "node 'Copy' mesh 'Bar' primitive 0";
+    second.node = 1;
+    Eigen::Affine3d bind1 = Eigen::Affine3d::Identity();
+    bind1.translate(Vector3d(0, 3, 0));
+    second.bind = bind1.matrix();
+    const Eigen::Affine3d to_second = bind1 * Eigen::Affine3d(d.bind).inverse();
+    for (int i = 0; i < int(second.rest.cols()); ++i)
+        second.rest.col(i) = (to_second * d.mesh.rest.col(i).cast<double>()).cast<float>();
+    Skinning skinning1 = c.skinning;
+    for (int k = 0; k < int(second.times.size()); ++k)
+        for (int j = 0; j < 2; ++j)
+            skinning1.transforms.block<3, 1>(3 * k, 4 * j + 3) -= skinning1.transforms.block<3, 3>(3 * k, 4 * j) * Vector3d(0, 0.5, 0);
+    const Eigen::MatrixXd expected1 = localSkin(second.rest, skinning1);
+    second.frames = expected1.cast<float>();
+    Scene scene;
+    scene.document = d.document;
+    scene.meshes = {d.mesh, second};
+    const std::string path = tempPath("two_nodes.glb");
+    std::vector<std::string> warnings;
+    const Status status = writeGltf(scene, {c.skinning, skinning1}, {c.quantized, localQuantize(skinning1, 8)}, path,
+                                    ExportSettings{}, nullptr, &warnings);
+    ASSERT_TRUE(status.ok) << status.message;
+    // Node 1 has its own TRS animation ('idle'), which no longer moves its static quad.
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_NE(warnings[0].find("'Copy'"), std::string::npos) << warnings[0];
+    tinygltf::Model model = loadModel(path);
+    ASSERT_EQ(model.skins.size(), 2u);
+    ASSERT_EQ(model.meshes.size(), 2u);
+    EXPECT_NE(model.nodes[0].mesh, model.nodes[1].mesh);
+    EXPECT_NE(model.nodes[0].skin, model.nodes[1].skin);
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) EXPECT_TRUE(primitive.targets.empty());
+    ASSERT_EQ(model.animations.size(), 2u);
+    for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) EXPECT_NE(channel.target_path, "weights");
+    std::set<std::string> names;
+    for (const tinygltf::Node& node : model.nodes) names.insert(node.name);
+    EXPECT_TRUE(names.count("hs_bone_3") && names.count("hs_joint_3") && !names.count("hs_bone_4"));
+    expectAnimationMatches(model, 0, 0, 0, d.mesh, c.expected, 1e-5);
+    expectAnimationMatches(model, 0, 1, 0, second, localSkin(second.rest, skinning1), 1e-5);
+    expectValid({path});
+}
+
+// Each vertex blends 5 of 6 bones (two JOINTS/WEIGHTS sets), or 300 bones (UNSIGNED_SHORT joints).
+Skinning spreadWeights(const AnimatedMesh& mesh, int bones, int influences) {
+    const int V = int(mesh.rest.cols()), F = int(mesh.times.size());
+    Skinning s;
+    std::vector<Eigen::Triplet<double>> w;
+    for (int i = 0; i < V; ++i) {
+        double sum = 0;
+        std::vector<double> raw;
+        for (int e = 0; e < influences; ++e) raw.push_back(1.0 + (i * 7 + e * 3) % 5), sum += raw.back();
+        for (int e = 0; e < influences; ++e) w.emplace_back((i + e * 37) % bones, i, raw[size_t(e)] / sum);
+    }
+    s.weights.resize(bones, V);
+    s.weights.setFromTriplets(w.begin(), w.end());
+    s.transforms.resize(3 * F, 4 * bones);
+    for (int k = 0; k < F; ++k)
+        for (int j = 0; j < bones; ++j)
+            s.transforms.block<3, 4>(3 * k, 4 * j) =
+                rigid(Vector3d(1, j % 3, 1), 0.01 * k * (j % 7), Vector3d(0.01 * k, 0.002 * j, 0));
+    return s;
+}
+
+TEST(Export, ManyInfluencesAndManyJoints) {
+    std::vector<std::string> written;
+    for (const auto& [bones, influences] : {std::pair<int, int>{6, 5}, std::pair<int, int>{300, 2}}) {
+        SCOPED_TRACE(std::to_string(bones) + " bones");
+        AnimatedMesh mesh = makeTwoBoneBar(4, nullptr);
+        const Skinning truth = spreadWeights(mesh, bones, influences);
+        mesh.frames = localSkin(mesh.rest, truth).cast<float>();
+        Scene scene;
+        scene.meshes.push_back(mesh);
+        for (bool quantize : {true, false}) {
+            Skinning skinning = truth;
+            std::vector<QuantizedSkin> quantized;
+            if (quantize) quantized.push_back(localQuantize(skinning, 16));
+            const std::string path =
+                tempPath("many_" + std::to_string(bones) + (quantize ? "_q" : "_f") + ".glb");
+            const Status status = writeGltf(scene, {skinning}, quantized, path, ExportSettings{}, nullptr, nullptr);
+            ASSERT_TRUE(status.ok) << status.message;
+            tinygltf::Model model = loadModel(path);
+            const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
+            EXPECT_EQ(primitive.attributes.count("JOINTS_1"), influences > 4 ? 1u : 0u);
+            EXPECT_EQ(primitive.attributes.count("WEIGHTS_1"), influences > 4 ? 1u : 0u);
+            EXPECT_EQ(model.accessors[size_t(primitive.attributes.at("JOINTS_0"))].componentType,
+                      bones > 256 ? TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT : TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE);
+            expectAnimationMatches(model, 0, 0, 0, mesh, localSkin(mesh.rest, skinning), 1e-5);
+            written.push_back(path);
+        }
+    }
+    expectValid(written);
 }
 
 TEST(Export, AffineBoneDecompositionIsContinuous) {
