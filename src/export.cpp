@@ -583,9 +583,6 @@ Status Exporter::checkInputs() {
     if (skinnings.size() != scene.meshes.size())
         return Status::error(path + ": " + std::to_string(skinnings.size()) + " skinnings for " +
                              std::to_string(scene.meshes.size()) + " meshes");
-    if (!quantized.empty() && quantized.size() != scene.meshes.size())
-        return Status::error(path + ": " + std::to_string(quantized.size()) + " quantized skins for " +
-                             std::to_string(scene.meshes.size()) + " meshes");
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         if (!solved(m)) continue;
         const AnimatedMesh& mesh = scene.meshes[m];
@@ -600,6 +597,8 @@ Status Exporter::checkInputs() {
                                  " and " + std::to_string(3 * F) + " x 4B");
         if (!skinning.transforms.allFinite())
             return Status::error(mesh.label + ": bone transforms are not finite");
+        if (!mesh.bind.allFinite() || !mesh.rest.allFinite())
+            return Status::error(mesh.label + ": bind matrix or rest pose is not finite");
         if (mesh.clips.empty()) return Status::error(mesh.label + ": no clips");
         for (const ClipRange& clip : mesh.clips) {
             if (clip.first_frame < 0 || clip.frame_count < 1 || clip.first_frame + clip.frame_count > F)
@@ -786,7 +785,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
 
         // Mesh attributes.
         SkinStreams streams;
-        Status status = buildStreams(am, skinning, quantized.empty() ? nullptr : &quantized[m], joint_offset[o], streams);
+        Status status = buildStreams(am, skinning, m < quantized.size() ? &quantized[m] : nullptr, joint_offset[o], streams);
         if (!status.ok) return status;
         for (auto it = primitive.attributes.begin(); it != primitive.attributes.end();)
             it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);

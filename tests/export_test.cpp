@@ -463,8 +463,31 @@ MorphDocument makeMorphDocument(const BarCase& c) {
     quad.attributes["POSITION"] = addData(model, quad_positions, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
     const std::vector<uint16_t> quad_indices = {0, 1, 2, 0, 2, 3};
     quad.indices = addData(model, quad_indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, 6, false, 34963);
-    const std::vector<float> zeros(12, 0.0f);
-    const int quad_target = addData(model, zeros, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
+    // Quad targets: target 0 lifts it by 0.1 in z (default weight 0.5, baked into the skinned copy);
+    // the others are sparse accessors without a buffer view that change nothing.
+    const std::vector<float> lift = {0, 0, 0.1f, 0, 0, 0.1f, 0, 0, 0.1f, 0, 0, 0.1f};
+    const int quad_lift = addData(model, lift, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
+    const std::vector<uint16_t> sparse_indices = {2};
+    const std::vector<float> sparse_values = {0, 0, 0};
+    const int sparse_index_data = addData(model, sparse_indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, 1);
+    const int sparse_value_data = addData(model, sparse_values, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 1);
+    tinygltf::Accessor sparse;
+    sparse.bufferView = -1;
+    sparse.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    sparse.type = TINYGLTF_TYPE_VEC3;
+    sparse.count = 4;
+    sparse.minValues = {0, 0, 0};
+    sparse.maxValues = {0, 0, 0};
+    sparse.sparse.isSparse = true;
+    sparse.sparse.count = 1;
+    sparse.sparse.indices.bufferView = model.accessors[size_t(sparse_index_data)].bufferView;
+    sparse.sparse.indices.byteOffset = 0;
+    sparse.sparse.indices.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT;
+    sparse.sparse.values.bufferView = model.accessors[size_t(sparse_value_data)].bufferView;
+    sparse.sparse.values.byteOffset = 0;
+    model.accessors.resize(size_t(sparse_index_data));  // the helper accessors were only for the views
+    model.accessors.push_back(sparse);
+    const int quad_target = int(model.accessors.size()) - 1;
     for (int k = 0; k < F; ++k) {
         std::vector<float> delta;
         for (int i = 0; i < V; ++i) {
@@ -473,12 +496,13 @@ MorphDocument makeMorphDocument(const BarCase& c) {
             for (int r = 0; r < 3; ++r) delta.push_back(float(dl(r)));
         }
         bar.targets.push_back({{"POSITION", addData(model, delta, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, true, 34962)}});
-        quad.targets.push_back({{"POSITION", quad_target}});
+        quad.targets.push_back({{"POSITION", k == 0 ? quad_lift : quad_target}});
     }
     tinygltf::Mesh mesh;
     mesh.name = "Bar";
     mesh.primitives = {bar, quad};
     mesh.weights.assign(size_t(F), 0.0);
+    mesh.weights[0] = 0.5;  // frame 0 equals the rest pose: only the quad shows it
     tinygltf::Value::Object extras;
     tinygltf::Value::Array names;
     for (int k = 0; k < F; ++k) names.emplace_back("frame" + std::to_string(k));
@@ -605,6 +629,9 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
         ASSERT_EQ(model.meshes.size(), 2u);
         EXPECT_EQ(model.nodes[1].mesh, 0);
         EXPECT_EQ(model.meshes[0].primitives[0].targets.size(), 8u);
+        const tinygltf::Accessor& kept_sparse = model.accessors[size_t(model.meshes[0].primitives[1].targets[1].at("POSITION"))];
+        EXPECT_TRUE(kept_sparse.sparse.isSparse);
+        EXPECT_EQ(kept_sparse.bufferView, -1);
         EXPECT_EQ(model.nodes[0].mesh, 1);
         EXPECT_EQ(model.nodes[0].skin, 0);
         const tinygltf::Mesh& skinned = model.meshes[1];
@@ -636,7 +663,8 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
         const Eigen::Matrix3Xd quad = skinnedPositions(model, 0, 1, world);
         Eigen::Matrix3Xd want(3, 4);
         const Eigen::Affine3d bind(d.bind);
-        want << bind * Vector3d(0, 0, 0), bind * Vector3d(1, 0, 0), bind * Vector3d(1, 1, 0), bind * Vector3d(0, 1, 0);
+        want << bind * Vector3d(0, 0, 0.05), bind * Vector3d(1, 0, 0.05), bind * Vector3d(1, 1, 0.05),
+            bind * Vector3d(0, 1, 0.05);
         expectMatrixNear(quad, want, 1e-6, "static primitive");
         expectValid({tempPath("hand_built_input.glb"), path});
     }
