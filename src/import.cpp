@@ -338,6 +338,34 @@ std::string checkUri(const std::string& uri) {
     return "";
 }
 
+// tinygltf hands an image's buffer view to the image loader before any range check: check it here.
+Status checkImageView(const std::string& file, const nlohmann::json& root, const nlohmann::json& image, int index) {
+    auto view_index = image.find("bufferView");
+    if (view_index == image.end()) return {};
+    const std::string object = file + ": image " + std::to_string(index) + ": ";
+    auto views = root.find("bufferViews");
+    auto buffers = root.find("buffers");
+    if (!view_index->is_number_unsigned() || views == root.end() || !views->is_array() ||
+        view_index->get<uint64_t>() >= views->size())
+        return Status::error(object + "buffer view " + view_index->dump() + " does not exist");
+    const auto& view = (*views)[view_index->get<size_t>()];
+    auto number = [](const nlohmann::json& o, const char* key) -> int64_t {
+        auto v = o.is_object() ? o.find(key) : o.end();
+        return v != o.end() && v->is_number_unsigned() ? int64_t(std::min<uint64_t>(v->get<uint64_t>(), uint64_t(1) << 60))
+                                                       : -1;
+    };
+    const int64_t buffer = number(view, "buffer"), offset = std::max<int64_t>(0, number(view, "byteOffset"));
+    const int64_t length = number(view, "byteLength");
+    if (buffer < 0 || length < 1 || buffers == root.end() || !buffers->is_array() || uint64_t(buffer) >= buffers->size())
+        return Status::error(object + "buffer view " + view_index->dump() + " is not a valid buffer view");
+    const int64_t buffer_length = number((*buffers)[size_t(buffer)], "byteLength");
+    if (offset + length > buffer_length)
+        return Status::error(object + "buffer view " + view_index->dump() + " byte range " +
+                             rangeText(uint64_t(offset), uint64_t(offset + length)) + " exceeds buffer " +
+                             std::to_string(buffer) + " length " + std::to_string(buffer_length));
+    return {};
+}
+
 // Buffer and image URIs must stay inside `base` (the input's folder); a missing buffer file is an error.
 Status checkUris(const std::string& file, const nlohmann::json& root, const fs::path& base,
                  std::vector<std::string>* warnings) {
@@ -347,6 +375,10 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
         for (size_t i = 0; i < it->size(); ++i) {
             const auto& item = (*it)[i];
             if (!item.is_object()) continue;
+            if (kind[0] == 'i') {
+                Status st = checkImageView(file, root, item, int(i));
+                if (!st.ok) return st;
+            }
             auto uri = item.find("uri");
             if (uri == item.end() || !uri->is_string()) continue;
             const std::string text = uri->get<std::string>();
@@ -359,7 +391,7 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
                 if (kind[0] == 'b')
                     return Status::error(file + ": " + object + ": file '" + text + "' not found next to the input");
                 if (warnings)
-                    warnings->push_back(file + ": " + object + ": file '" + text +
+                    warnings->push_back(object + ": file '" + text +
                                         "' not found next to the input; keeping its uri");
             }
         }

@@ -741,6 +741,7 @@ INSTANTIATE_TEST_SUITE_P(
                       BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},
                       BadFile{"stride_too_small.glb", "is smaller than the element size 12"},
                       BadFile{"sparse_past_view.glb", "sparse values byte range"},
+                      BadFile{"image_view_past_buffer.glb", "image 0: buffer view 6 byte range 152..4248 exceeds buffer 0 length 156"},
                       BadFile{"sparse_index_out_of_range.glb", "sparse index 7"},
                       BadFile{"position_vec2.glb", "POSITION accessor 0 is VEC2 float, expected VEC3"},
                       BadFile{"indices_float.glb", "indices accessor 4 is SCALAR float"},

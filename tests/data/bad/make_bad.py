@@ -136,6 +136,12 @@ def main():
     glb("sparse_past_view.glb", *variant(sparse(1, 100)))
     glb("sparse_index_out_of_range.glb", *variant(sparse(7, 0)))
 
+    def image_view(g, p):
+        p.append(b"\x89PNG")                    # view 6: a (too short) image
+        g["bufferViews"] = [{} for _ in range(6)] + [{"byteLength": 4096}]
+        g["images"] = [{"bufferView": 6, "mimeType": "image/png"}]
+    glb("image_view_past_buffer.glb", *variant(image_view))
+
     # Types and counts per use
     glb("position_vec2.glb", *variant(lambda g, p: g["accessors"][0].update(type="VEC2")))
     glb("indices_float.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0].update(indices=4)))
