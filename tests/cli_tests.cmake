@@ -100,7 +100,7 @@ hyperskin_cli_test(report_different_meshes
 file(GLOB bad_inputs LIST_DIRECTORIES false ${DATA}/bad/*)
 foreach(bad ${bad_inputs})
   get_filename_component(bad_name ${bad} NAME)
-  if(bad_name MATCHES "\\.(md|txt|bin)$")  # notes and the external buffers of .gltf cases
+  if(NOT bad_name MATCHES "\\.(glb|gltf)$")  # notes, generator scripts, external buffers
     continue()
   endif()
   string(REGEX REPLACE "[^A-Za-z0-9_.-]" "_" test_name "${bad_name}")
@@ -158,9 +158,10 @@ hyperskin_cli_test(quiet ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/quiet.g
 hyperskin_cli_test(progress ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/progress.glb --bones 4
   EXIT 0 STDERR "import:" "solve: " "rms" "export:" REMOVE ${OUT}/progress.glb LABELS slow)
 hyperskin_cli_test(bones_above_vertices
-  ARGS compress ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf -o ${OUT}/many-bones.glb
-       --bones 500 --influences 4
-  EXIT 0 STDERR "Warning: .*--bones 500 exceeds its [0-9]+ vertices" REMOVE ${OUT}/many-bones.glb LABELS slow)
+  ARGS compress ${DATA}/gltf-samples/SimpleMorph/SimpleMorph.gltf -o ${OUT}/many-bones.glb --bones 500 --influences 4
+       --report ${OUT}/many-bones.json
+  EXIT 0 STDERR "Warning: .*--bones 500 exceeds its 3 vertices; using 3 bones" REMOVE ${OUT}/many-bones.glb
+  JSON ${OUT}/many-bones.json bones EQUAL 3 influences EQUAL 3)
 hyperskin_cli_test(output_folder_missing ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/x.glb
   EXIT 4 STDERR "^Error: [^\n]*x\\.glb: folder" ABSENT ${OUT}/no/such/folder/x.glb)
 hyperskin_cli_test(report_json_unwritable
