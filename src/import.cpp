@@ -421,11 +421,11 @@ Status checkGlb(const std::string& file, const std::vector<unsigned char>& bytes
     if (json_length == 0 || 20 + json_length > length)
         return Status::error(file + ": GLB JSON chunk length " + std::to_string(json_length) +
                              " runs past the end of the file (" + std::to_string(length) + " bytes)");
-    uint64_t pos = 20 + ((json_length + 3) / 4) * 4;
-    if (20 + json_length < length) {
+    // Chunk 1 starts right after the JSON chunk (whose length the spec pads to 4), as tinygltf reads it.
+    const uint64_t pos = 20 + json_length;
+    if (pos < length) {
         if (pos + 8 > length)
-            return Status::error(file + ": GLB chunk header at byte " + std::to_string(20 + json_length) +
-                                 " is truncated");
+            return Status::error(file + ": GLB chunk header at byte " + std::to_string(pos) + " is truncated");
         const uint64_t chunk_length = readU32(&bytes[size_t(pos)]);
         if (pos + 8 + chunk_length > length)
             return Status::error(file + ": GLB chunk 1 length " + std::to_string(chunk_length) +
@@ -499,6 +499,12 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         return Status::error(file + ": invalid JSON: " + e.what());
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
+    // Compressed geometry is not decoded here (its buffers may hold no plain data at all).
+    auto required = root.find("extensionsRequired");
+    if (required != root.end() && required->is_array())
+        for (const auto& ext : *required)
+            if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression" || ext == "KHR_meshopt_compression")
+                return Status::error(file + ": requires " + ext.get<std::string>() + ", which the importer cannot decode");
     doc.path = path;
     doc.base_dir = fs::path(path).parent_path().string();
     st = checkUris(file, root, fs::path(doc.base_dir), warnings);
@@ -1291,10 +1297,6 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     Status st = loadModel(path, file, settings.max_bytes, *doc, input_bytes, warnings);
     if (!st.ok) return st;
     Model& m = doc->model;
-
-    for (const std::string& ext : m.extensionsRequired)
-        if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression" || ext == "KHR_meshopt_compression")
-            return Status::error(file + ": requires " + ext + ", which the importer cannot decode");
 
     Validator val(file, m, settings.max_bytes);
     st = val.validateData();
