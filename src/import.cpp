@@ -524,7 +524,7 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     else
         loaded = loader.LoadASCIIFromString(&doc.model, &err, &warn, json_text.data(), unsigned(json_text.size()),
                                             doc.base_dir);
-    if (!loaded) return Status::error(file + ": " + (err.empty() ? std::string("tinygltf could not load it") : joinLines(err)));
+    if (!loaded) return Status::error(file + ": " + (err.empty() ? std::string("tinygltf could not parse it (a property has the wrong type?)") : joinLines(err)));
     input_bytes = int64_t(bytes.size()) + ctx.external_bytes;
     return {};
 }
