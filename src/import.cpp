@@ -190,17 +190,18 @@ void decodeAccessor(const Model& model, int index, std::vector<T>& out) {
         const uint64_t stride = view.byteStride ? view.byteStride : elementSize(a.type, a.componentType);
         for (size_t i = 0; i < a.count; ++i)
             for (int c = 0; c < comps; ++c)
-                out[i * size_t(comps) + size_t(c)] =
-                    T(readComponent(base + i * stride + componentOffset(a.type, a.componentType, c), a.componentType,
-                                    a.normalized));
+                out[i * size_t(comps) + size_t(c)] = T(readComponent(
+                    base + i * stride + componentOffset(a.type, a.componentType, c), a.componentType, a.normalized));
     }
     if (a.sparse.isSparse) {
         const auto& si = a.sparse.indices;
         const auto& sv = a.sparse.values;
         const tinygltf::BufferView& iview = model.bufferViews[size_t(si.bufferView)];
         const tinygltf::BufferView& vview = model.bufferViews[size_t(sv.bufferView)];
-        const unsigned char* ip = model.buffers[size_t(iview.buffer)].data.data() + iview.byteOffset + size_t(si.byteOffset);
-        const unsigned char* vp = model.buffers[size_t(vview.buffer)].data.data() + vview.byteOffset + size_t(sv.byteOffset);
+        const unsigned char* ip =
+            model.buffers[size_t(iview.buffer)].data.data() + iview.byteOffset + size_t(si.byteOffset);
+        const unsigned char* vp =
+            model.buffers[size_t(vview.buffer)].data.data() + vview.byteOffset + size_t(sv.byteOffset);
         const uint64_t isize = uint64_t(componentSize(si.componentType));
         const uint64_t esize = elementSize(a.type, a.componentType);
         for (int k = 0; k < a.sparse.count; ++k) {
@@ -234,8 +235,8 @@ std::string rangeText(uint64_t begin, uint64_t end) { return std::to_string(begi
 // ---------------------------------------------------------------------------------------------
 
 struct FsContext {
-    fs::path base;              // the input's folder ("" = current directory)
-    int64_t external_bytes = 0; // sizes of the external files read
+    fs::path base;               // the input's folder ("" = current directory)
+    int64_t external_bytes = 0;  // sizes of the external files read
 };
 
 bool insideFolder(const fs::path& base, const std::string& path) {
@@ -326,7 +327,8 @@ std::string checkUri(const std::string& uri) {
     const size_t slash = path.find_first_of("/\\");
     if (colon != std::string::npos && (slash == std::string::npos || colon < slash))
         return "uri '" + uri + "' is not a relative file path (only data: URIs and files next to the input are read)";
-    if (path[0] == '/' || path[0] == '\\') return "uri '" + uri + "' is an absolute path, expected a path inside the input's folder";
+    if (path[0] == '/' || path[0] == '\\')
+        return "uri '" + uri + "' is an absolute path, expected a path inside the input's folder";
     size_t start = 0;
     while (start <= path.size()) {
         size_t end = path.find_first_of("/\\", start);
@@ -351,12 +353,14 @@ Status checkImageView(const std::string& file, const nlohmann::json& root, const
     const auto& view = (*views)[view_index->get<size_t>()];
     auto number = [](const nlohmann::json& o, const char* key) -> int64_t {
         auto v = o.is_object() ? o.find(key) : o.end();
-        return v != o.end() && v->is_number_unsigned() ? int64_t(std::min<uint64_t>(v->get<uint64_t>(), uint64_t(1) << 60))
-                                                       : -1;
+        return v != o.end() && v->is_number_unsigned()
+                   ? int64_t(std::min<uint64_t>(v->get<uint64_t>(), uint64_t(1) << 60))
+                   : -1;
     };
     const int64_t buffer = number(view, "buffer"), offset = std::max<int64_t>(0, number(view, "byteOffset"));
     const int64_t length = number(view, "byteLength");
-    if (buffer < 0 || length < 1 || buffers == root.end() || !buffers->is_array() || uint64_t(buffer) >= buffers->size())
+    if (buffer < 0 || length < 1 || buffers == root.end() || !buffers->is_array() ||
+        uint64_t(buffer) >= buffers->size())
         return Status::error(object + "buffer view " + view_index->dump() + " is not a valid buffer view");
     const int64_t buffer_length = number((*buffers)[size_t(buffer)], "byteLength");
     if (offset + length > buffer_length)
@@ -391,8 +395,7 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
                 if (kind[0] == 'b')
                     return Status::error(file + ": " + object + ": file '" + text + "' not found next to the input");
                 if (warnings)
-                    warnings->push_back(object + ": file '" + text +
-                                        "' not found next to the input; keeping its uri");
+                    warnings->push_back(object + ": file '" + text + "' not found next to the input; keeping its uri");
             }
         }
     }
@@ -462,8 +465,8 @@ std::string joinLines(std::string text) {
     return out;
 }
 
-Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc, int64_t& input_bytes,
-                 std::vector<std::string>* warnings) {
+Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
+                 int64_t& input_bytes, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
     Status st = readBytes(path, file, max_bytes, bytes);
     if (!st.ok) return st;
@@ -503,8 +506,10 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     auto required = root.find("extensionsRequired");
     if (required != root.end() && required->is_array())
         for (const auto& ext : *required)
-            if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression" || ext == "KHR_meshopt_compression")
-                return Status::error(file + ": requires " + ext.get<std::string>() + ", which the importer cannot decode");
+            if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression" ||
+                ext == "KHR_meshopt_compression")
+                return Status::error(file + ": requires " + ext.get<std::string>() +
+                                     ", which the importer cannot decode");
     doc.path = path;
     doc.base_dir = fs::path(path).parent_path().string();
     st = checkUris(file, root, fs::path(doc.base_dir), warnings);
@@ -516,7 +521,8 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
 
     tinygltf::TinyGLTF loader;
     loader.SetImageLoader(&keepEncodedImage, nullptr);
-    loader.SetFsCallbacks(tinygltf::FsCallbacks{&fsFileExists, &fsExpandFilePath, &fsReadWholeFile, &fsWriteWholeFile, &ctx});
+    loader.SetFsCallbacks(
+        tinygltf::FsCallbacks{&fsFileExists, &fsExpandFilePath, &fsReadWholeFile, &fsWriteWholeFile, &ctx});
     std::string err, warn;
     bool loaded = false;
     if (glb)
@@ -524,7 +530,10 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     else
         loaded = loader.LoadASCIIFromString(&doc.model, &err, &warn, json_text.data(), unsigned(json_text.size()),
                                             doc.base_dir);
-    if (!loaded) return Status::error(file + ": " + (err.empty() ? std::string("tinygltf could not parse it (a property has the wrong type?)") : joinLines(err)));
+    if (!loaded)
+        return Status::error(file + ": " +
+                             (err.empty() ? std::string("tinygltf could not parse it (a property has the wrong type?)")
+                                          : joinLines(err)));
     input_bytes = int64_t(bytes.size()) + ctx.external_bytes;
     return {};
 }
@@ -554,7 +563,8 @@ public:
             const uint64_t length = m.buffers[size_t(view.buffer)].data.size();
             if (!byteRangeEnd(view.byteOffset, 1, 0, view.byteLength, end) || end > length)
                 return error(name, "byte range " + rangeText(view.byteOffset, view.byteOffset + view.byteLength) +
-                                       " exceeds buffer " + std::to_string(view.buffer) + " length " + std::to_string(length));
+                                       " exceeds buffer " + std::to_string(view.buffer) + " length " +
+                                       std::to_string(length));
             if (view.byteStride != 0 && (view.byteStride < 4 || view.byteStride > 252))
                 return error(name, "byteStride " + std::to_string(view.byteStride) + ", expected 4..252");
         }
@@ -565,7 +575,8 @@ public:
         for (size_t i = 0; i < m.images.size(); ++i) {
             const auto& image = m.images[i];
             if (image.bufferView >= 0 && size_t(image.bufferView) >= m.bufferViews.size())
-                return error("image " + std::to_string(i), "buffer view " + std::to_string(image.bufferView) + " does not exist");
+                return error("image " + std::to_string(i),
+                             "buffer view " + std::to_string(image.bufferView) + " does not exist");
         }
         return {};
     }
@@ -602,7 +613,8 @@ public:
         if (a.sparse.isSparse) {
             const auto& s = a.sparse;
             if (s.count < 1 || uint64_t(s.count) > a.count)
-                return error(name, "sparse count " + std::to_string(s.count) + ", expected 1.." + std::to_string(a.count));
+                return error(name,
+                             "sparse count " + std::to_string(s.count) + ", expected 1.." + std::to_string(a.count));
             const int isize = componentSize(s.indices.componentType);
             if (s.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
                 s.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
@@ -615,10 +627,12 @@ public:
                 int offset;
                 uint64_t element;
             };
-            for (const Part& part : {Part{"sparse indices", s.indices.bufferView, s.indices.byteOffset, uint64_t(isize)},
-                                     Part{"sparse values", s.values.bufferView, s.values.byteOffset, element}}) {
+            for (const Part& part :
+                 {Part{"sparse indices", s.indices.bufferView, s.indices.byteOffset, uint64_t(isize)},
+                  Part{"sparse values", s.values.bufferView, s.values.byteOffset, element}}) {
                 if (part.view < 0 || size_t(part.view) >= m_.bufferViews.size())
-                    return error(name, std::string(part.what) + " buffer view " + std::to_string(part.view) + " does not exist");
+                    return error(
+                        name, std::string(part.what) + " buffer view " + std::to_string(part.view) + " does not exist");
                 if (part.offset < 0) return error(name, std::string(part.what) + " byte offset is negative");
                 const auto& view = m_.bufferViews[size_t(part.view)];
                 uint64_t end = 0;
@@ -629,15 +643,15 @@ public:
                                            std::to_string(view.byteLength));
             }
             const auto& iview = m_.bufferViews[size_t(s.indices.bufferView)];
-            const unsigned char* ip = m_.buffers[size_t(iview.buffer)].data.data() + iview.byteOffset + size_t(s.indices.byteOffset);
+            const unsigned char* ip =
+                m_.buffers[size_t(iview.buffer)].data.data() + iview.byteOffset + size_t(s.indices.byteOffset);
             double previous = -1;
             for (int k = 0; k < s.count; ++k) {
                 const double i = readComponent(ip + size_t(k) * size_t(isize), s.indices.componentType, false);
                 if (i >= double(a.count))
                     return error(name, "sparse index " + std::to_string(uint64_t(i)) + " at " + std::to_string(k) +
                                            " is not below the count " + std::to_string(a.count));
-                if (i <= previous)
-                    return error(name, "sparse indices not strictly increasing at " + std::to_string(k));
+                if (i <= previous) return error(name, "sparse indices not strictly increasing at " + std::to_string(k));
                 previous = i;
             }
         }
@@ -650,8 +664,8 @@ public:
         int type;
         int normalized;
     };
-    Status expectAccessor(int index, const std::string& object, const std::string& what, std::initializer_list<int> types,
-                          std::initializer_list<Component> components) const {
+    Status expectAccessor(int index, const std::string& object, const std::string& what,
+                          std::initializer_list<int> types, std::initializer_list<Component> components) const {
         if (index < 0 || size_t(index) >= m_.accessors.size())
             return error(object, what + " accessor " + std::to_string(index) + " does not exist (" +
                                      std::to_string(m_.accessors.size()) + " accessors)");
@@ -659,9 +673,8 @@ public:
         const bool type_ok = std::find(types.begin(), types.end(), a.type) != types.end();
         bool component_ok = false;
         for (const Component& c : components)
-            if (c.type == a.componentType &&
-                (c.normalized == 2 || (c.normalized == 1) == a.normalized ||
-                 (c.type == TINYGLTF_COMPONENT_TYPE_FLOAT && !a.normalized)))
+            if (c.type == a.componentType && (c.normalized == 2 || (c.normalized == 1) == a.normalized ||
+                                              (c.type == TINYGLTF_COMPONENT_TYPE_FLOAT && !a.normalized)))
                 component_ok = true;
         if (type_ok && component_ok) return {};
         std::string expected;
@@ -670,10 +683,14 @@ public:
         bool first = true;
         for (const Component& c : components) {
             expected += std::string(first ? "" : ", ") + componentName(c.type) +
-                        (c.type == TINYGLTF_COMPONENT_TYPE_FLOAT ? "" : c.normalized == 1 ? " normalized" : c.normalized == 0 ? "" : " (normalized or not)");
+                        (c.type == TINYGLTF_COMPONENT_TYPE_FLOAT ? ""
+                         : c.normalized == 1                     ? " normalized"
+                         : c.normalized == 0                     ? ""
+                                                                 : " (normalized or not)");
             first = false;
         }
-        return error(object, what + " accessor " + std::to_string(index) + " is " + describeAccessor(a) + ", expected " + expected);
+        return error(object, what + " accessor " + std::to_string(index) + " is " + describeAccessor(a) +
+                                 ", expected " + expected);
     }
 
     const std::string& file() const { return file_; }
@@ -738,7 +755,8 @@ Status validateMeshes(const Validator& val, const Model& m) {
             for (size_t t = 0; t < prim.targets.size(); ++t) {
                 const int tp = attribute(prim.targets[t], "POSITION");
                 if (tp < 0) continue;
-                st = val.expectAccessor(tp, pname, "morph target " + std::to_string(t) + " POSITION", {TINYGLTF_TYPE_VEC3},
+                st = val.expectAccessor(tp, pname, "morph target " + std::to_string(t) + " POSITION",
+                                        {TINYGLTF_TYPE_VEC3},
                                         {{kFloat, 0}, {kByte, 2}, {kUByte, 2}, {kShort, 2}, {kUShort, 2}});
                 if (!st.ok) return st;
                 const size_t count = m.accessors[size_t(tp)].count;
@@ -754,7 +772,8 @@ Status validateMeshes(const Validator& val, const Model& m) {
                 if (joints < 0 || weights < 0)
                     return val.error(pname, (joints < 0 ? "WEIGHTS_" : "JOINTS_") + s + " without " +
                                                 (joints < 0 ? "JOINTS_" : "WEIGHTS_") + s);
-                st = val.expectAccessor(joints, pname, "JOINTS_" + s, {TINYGLTF_TYPE_VEC4}, {{kUByte, 0}, {kUShort, 0}});
+                st =
+                    val.expectAccessor(joints, pname, "JOINTS_" + s, {TINYGLTF_TYPE_VEC4}, {{kUByte, 0}, {kUShort, 0}});
                 if (!st.ok) return st;
                 st = val.expectAccessor(weights, pname, "WEIGHTS_" + s, {TINYGLTF_TYPE_VEC4},
                                         {{kFloat, 0}, {kUByte, 1}, {kUShort, 1}});
@@ -762,8 +781,8 @@ Status validateMeshes(const Validator& val, const Model& m) {
                 for (int a : {joints, weights})
                     if (m.accessors[size_t(a)].count != V)
                         return val.error(pname, std::string(a == joints ? "JOINTS_" : "WEIGHTS_") + s + " has " +
-                                                    std::to_string(m.accessors[size_t(a)].count) + " elements, expected " +
-                                                    std::to_string(V));
+                                                    std::to_string(m.accessors[size_t(a)].count) +
+                                                    " elements, expected " + std::to_string(V));
             }
         }
         if (!mesh.weights.empty() && mesh.weights.size() != target_count)
@@ -801,7 +820,8 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         if (!node.matrix.empty() && node.matrix.size() != 16)
             return val.error(name, "matrix has " + std::to_string(node.matrix.size()) + " numbers, expected 16");
         if (!node.translation.empty() && node.translation.size() != 3)
-            return val.error(name, "translation has " + std::to_string(node.translation.size()) + " numbers, expected 3");
+            return val.error(name,
+                             "translation has " + std::to_string(node.translation.size()) + " numbers, expected 3");
         if (!node.rotation.empty() && node.rotation.size() != 4)
             return val.error(name, "rotation has " + std::to_string(node.rotation.size()) + " numbers, expected 4");
         if (!node.scale.empty() && node.scale.size() != 3)
@@ -850,7 +870,8 @@ Status validateSkins(const Validator& val, const Model& m) {
         const auto& skin = m.skins[s];
         const std::string name = quoted("skin", skin.name, int(s));
         for (int j : skin.joints)
-            if (j < 0 || j >= int(m.nodes.size())) return val.error(name, "joint node " + std::to_string(j) + " does not exist");
+            if (j < 0 || j >= int(m.nodes.size()))
+                return val.error(name, "joint node " + std::to_string(j) + " does not exist");
         if (skin.skeleton < -1 || skin.skeleton >= int(m.nodes.size()))
             return val.error(name, "skeleton node " + std::to_string(skin.skeleton) + " does not exist");
         if (skin.inverseBindMatrices >= 0 || skin.inverseBindMatrices < -1) {
@@ -914,10 +935,14 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             ChannelData c;
             c.sampler = ch.sampler;
             c.node = ch.target_node;
-            if (ch.target_path == "translation") c.path = Path::kTranslation, c.width = 3;
-            else if (ch.target_path == "rotation") c.path = Path::kRotation, c.width = 4;
-            else if (ch.target_path == "scale") c.path = Path::kScale, c.width = 3;
-            else if (ch.target_path == "weights") c.path = Path::kWeights;
+            if (ch.target_path == "translation")
+                c.path = Path::kTranslation, c.width = 3;
+            else if (ch.target_path == "rotation")
+                c.path = Path::kRotation, c.width = 4;
+            else if (ch.target_path == "scale")
+                c.path = Path::kScale, c.width = 3;
+            else if (ch.target_path == "weights")
+                c.path = Path::kWeights;
             else {
                 if (warnings) warnings->push_back(cname + ": ignoring path '" + ch.target_path + "'");
                 continue;
@@ -932,7 +957,8 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             if (c.path == Path::kWeights) {
                 c.width = int(meshTargetCount(m, node.mesh));
                 if (c.width == 0)
-                    return val.error(cname, "animates the weights of " + nodeName(m, c.node) + ", which has no morph targets");
+                    return val.error(cname,
+                                     "animates the weights of " + nodeName(m, c.node) + ", which has no morph targets");
             } else if (!node.matrix.empty()) {
                 return val.error(cname, "animates " + ch.target_path + " of " + nodeName(m, c.node) +
                                             ", which has a matrix (glTF allows animating TRS nodes only)");
@@ -940,10 +966,15 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             const auto& sampler = anim.samplers[size_t(ch.sampler)];
             const std::string sname = aname + " sampler " + std::to_string(ch.sampler);
             SamplerData& sd = data.samplers[size_t(ch.sampler)];
-            if (sampler.interpolation == "LINEAR") sd.interpolation = Interpolation::kLinear;
-            else if (sampler.interpolation == "STEP") sd.interpolation = Interpolation::kStep;
-            else if (sampler.interpolation == "CUBICSPLINE") sd.interpolation = Interpolation::kCubic;
-            else return val.error(sname, "interpolation '" + sampler.interpolation + "', expected LINEAR, STEP or CUBICSPLINE");
+            if (sampler.interpolation == "LINEAR")
+                sd.interpolation = Interpolation::kLinear;
+            else if (sampler.interpolation == "STEP")
+                sd.interpolation = Interpolation::kStep;
+            else if (sampler.interpolation == "CUBICSPLINE")
+                sd.interpolation = Interpolation::kCubic;
+            else
+                return val.error(sname,
+                                 "interpolation '" + sampler.interpolation + "', expected LINEAR, STEP or CUBICSPLINE");
             Status st = val.expectAccessor(sampler.input, sname, "input", {TINYGLTF_TYPE_SCALAR}, {{kFloat, 0}});
             if (!st.ok) return st;
             switch (c.path) {
@@ -962,16 +993,19 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             }
             if (!st.ok) return st;
             const size_t N = m.accessors[size_t(sampler.input)].count;
-            const size_t per_key = (sd.interpolation == Interpolation::kCubic ? 3 : 1) * size_t(c.path == Path::kWeights ? c.width : 1);
+            const size_t per_key =
+                (sd.interpolation == Interpolation::kCubic ? 3 : 1) * size_t(c.path == Path::kWeights ? c.width : 1);
             const size_t outputs = m.accessors[size_t(sampler.output)].count;
             if (N == 0) return val.error(sname, "input has no key times");
             if (sd.interpolation == Interpolation::kCubic && N < 2)
                 return val.error(sname, "CUBICSPLINE needs at least 2 keys, got " + std::to_string(N));
             if (outputs != N * per_key)
-                return val.error(cname, "output has " + std::to_string(outputs) + " elements, expected " +
-                                            std::to_string(N * per_key) + " (" + std::to_string(N) + " keys" +
-                                            (sd.interpolation == Interpolation::kCubic ? " x 3 for CUBICSPLINE" : "") +
-                                            (c.path == Path::kWeights ? " x " + std::to_string(c.width) + " morph targets" : "") + ")");
+                return val.error(
+                    cname, "output has " + std::to_string(outputs) + " elements, expected " +
+                               std::to_string(N * per_key) + " (" + std::to_string(N) + " keys" +
+                               (sd.interpolation == Interpolation::kCubic ? " x 3 for CUBICSPLINE" : "") +
+                               (c.path == Path::kWeights ? " x " + std::to_string(c.width) + " morph targets" : "") +
+                               ")");
             if (!sampler_checked[size_t(ch.sampler)]) {
                 sampler_checked[size_t(ch.sampler)] = 1;
                 decodeAccessor(m, sampler.input, sd.times);
@@ -1014,9 +1048,9 @@ void sampleAt(const SamplerData& s, int width, bool quaternion, double t, double
     } else if (t >= double(s.times[n - 1])) {
         copyKey(n - 1);
     } else {
-        const size_t k1 = size_t(std::upper_bound(s.times.begin(), s.times.end(), t,
-                                                  [](double a, float b) { return a < double(b); }) -
-                                 s.times.begin());
+        const size_t k1 = size_t(
+            std::upper_bound(s.times.begin(), s.times.end(), t, [](double a, float b) { return a < double(b); }) -
+            s.times.begin());
         const size_t k = k1 - 1;
         const double t0 = s.times[k], t1 = s.times[k1];
         const double u = (t - t0) / (t1 - t0);
@@ -1044,8 +1078,9 @@ void sampleAt(const SamplerData& s, int width, bool quaternion, double t, double
             const double h00 = 2 * u3 - 3 * u2 + 1, h10 = u3 - 2 * u2 + u, h01 = -2 * u3 + 3 * u2, h11 = u3 - u2;
             for (int c = 0; c < width; ++c) {
                 const double p0 = value(k, c), p1 = value(k1, c);
-                const double m0 = td * double(s.values[k * key_stride + 2 * size_t(width) + size_t(c)]);  // out-tangent of k
-                const double m1 = td * double(s.values[k1 * key_stride + size_t(c)]);                    // in-tangent of k+1
+                const double m0 =
+                    td * double(s.values[k * key_stride + 2 * size_t(width) + size_t(c)]);  // out-tangent of k
+                const double m1 = td * double(s.values[k1 * key_stride + size_t(c)]);       // in-tangent of k+1
                 out[c] = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1;
             }
         }
@@ -1061,7 +1096,10 @@ void sampleAt(const SamplerData& s, int width, bool quaternion, double t, double
 class Evaluator {
 public:
     Evaluator(const Model& model, const std::vector<AnimationData>& animations, const std::vector<int>& parent)
-        : m_(model), animations_(animations), parent_(parent), world_(model.nodes.size(), Eigen::Matrix4d::Identity()) {}
+        : m_(model),
+          animations_(animations),
+          parent_(parent),
+          world_(model.nodes.size(), Eigen::Matrix4d::Identity()) {}
 
     // Poses `nodes` (every parent listed before its children, ancestors included) at time t of
     // `animation` (-1: rest, no animation).
@@ -1109,8 +1147,10 @@ public:
         const auto& n = m_.nodes[size_t(node)];
         const size_t T = meshTargetCount(m_, n.mesh);
         w.assign(T, 0.0);
-        if (n.weights.size() == T) w = n.weights;
-        else if (n.mesh >= 0 && m_.meshes[size_t(n.mesh)].weights.size() == T) w = m_.meshes[size_t(n.mesh)].weights;
+        if (n.weights.size() == T)
+            w = n.weights;
+        else if (n.mesh >= 0 && m_.meshes[size_t(n.mesh)].weights.size() == T)
+            w = m_.meshes[size_t(n.mesh)].weights;
         if (animation < 0 || T == 0) return;
         const AnimationData& a = animations_[size_t(animation)];
         for (int c : a.channels_of_node[size_t(node)]) {
@@ -1131,13 +1171,13 @@ private:
 // ---------------------------------------------------------------------------------------------
 
 struct PrimitiveData {
-    Eigen::Matrix3Xf base;                // 3 x V, decoded POSITION
+    Eigen::Matrix3Xf base;                  // 3 x V, decoded POSITION
     std::vector<Eigen::Matrix3Xf> targets;  // per target 3 x V displacement (empty: no POSITION)
-    Eigen::Matrix3Xi triangles;           // 3 x T
+    Eigen::Matrix3Xi triangles;             // 3 x T
     int64_t morph_target_bytes = 0;
-    int sets = 0;                         // JOINTS_n / WEIGHTS_n sets
-    std::vector<uint32_t> joints;         // V * 4 * sets
-    std::vector<float> weights;           // V * 4 * sets
+    int sets = 0;                  // JOINTS_n / WEIGHTS_n sets
+    std::vector<uint32_t> joints;  // V * 4 * sets
+    std::vector<float> weights;    // V * 4 * sets
 };
 
 struct Instance {
@@ -1145,10 +1185,10 @@ struct Instance {
     std::string label;
     std::shared_ptr<const PrimitiveData> data;
     bool skinned = false;
-    std::vector<int> joint_nodes;              // skin joints
-    std::vector<Eigen::Matrix4d> inverse_bind; // per joint
-    std::vector<int> pose_nodes;               // nodes to pose, parents first
-    std::vector<char> drives_trs;              // per node: its TRS channels move this instance
+    std::vector<int> joint_nodes;               // skin joints
+    std::vector<Eigen::Matrix4d> inverse_bind;  // per joint
+    std::vector<int> pose_nodes;                // nodes to pose, parents first
+    std::vector<char> drives_trs;               // per node: its TRS channels move this instance
 };
 
 // Triangles of a primitive from its index list (or 0, 1, 2, ...) by mode; points and lines give none.
@@ -1163,8 +1203,10 @@ Eigen::Matrix3Xi triangulate(const std::vector<uint32_t>& indices, int mode) {
         for (size_t i = 0; i + 2 < n; i += 3) add(indices[i], indices[i + 1], indices[i + 2], false);
     } else if (mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
         for (size_t i = 0; i + 2 < n; ++i)
-            if (i % 2 == 0) add(indices[i], indices[i + 1], indices[i + 2], true);
-            else add(indices[i], indices[i + 2], indices[i + 1], true);
+            if (i % 2 == 0)
+                add(indices[i], indices[i + 1], indices[i + 2], true);
+            else
+                add(indices[i], indices[i + 2], indices[i + 1], true);
     } else if (mode == TINYGLTF_MODE_TRIANGLE_FAN) {
         for (size_t i = 1; i + 1 < n; ++i) add(indices[i], indices[i + 1], indices[0], true);
     }
@@ -1229,8 +1271,8 @@ Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primi
         decodeAccessor(m, ja, joints);
         decodeAccessor(m, wa, weights);
         if (!allFinite(weights, &where))
-            return val.error(pname, "WEIGHTS_" + std::to_string(set) + " of vertex " + std::to_string(where / 4) +
-                                        " is not finite");
+            return val.error(
+                pname, "WEIGHTS_" + std::to_string(set) + " of vertex " + std::to_string(where / 4) + " is not finite");
         out.joints.insert(out.joints.end(), joints.begin(), joints.end());
         out.weights.insert(out.weights.end(), weights.begin(), weights.end());
         out.sets = set + 1;
@@ -1359,7 +1401,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                 if (skin.inverseBindMatrices >= 0) {
                     std::vector<double> ibm;
                     decodeAccessor(m, skin.inverseBindMatrices, ibm);
-                    if (!allFinite(ibm)) return val.error(quoted("skin", skin.name, node.skin), "inverse bind matrices are not finite");
+                    if (!allFinite(ibm))
+                        return val.error(quoted("skin", skin.name, node.skin), "inverse bind matrices are not finite");
                     for (size_t j = 0; j < skin.joints.size(); ++j)
                         inst.inverse_bind[j] = Eigen::Map<const Eigen::Matrix4d>(ibm.data() + 16 * j);
                 }
@@ -1375,7 +1418,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                 roots = {inst.node};
             }
             for (int r : roots)
-                for (int x = r; x >= 0 && !inst.drives_trs[size_t(x)]; x = parent[size_t(x)]) inst.drives_trs[size_t(x)] = 1;
+                for (int x = r; x >= 0 && !inst.drives_trs[size_t(x)]; x = parent[size_t(x)])
+                    inst.drives_trs[size_t(x)] = 1;
             for (int x : order)
                 if (inst.drives_trs[size_t(x)]) inst.pose_nodes.push_back(x);
             instances.push_back(std::move(inst));
@@ -1387,7 +1431,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     if (sample) {
         if (sample->times_per_mesh.size() != instances.size() || sample->clips_per_mesh.size() != instances.size())
             return Status::error(file + ": candidate has " + std::to_string(instances.size()) +
-                                 " primitive instances, reference has " + std::to_string(sample->times_per_mesh.size()));
+                                 " primitive instances, reference has " +
+                                 std::to_string(sample->times_per_mesh.size()));
     }
     std::vector<std::vector<ClipPlan>> plans(instances.size());
     // Memory for the evaluation: the dense morph targets plus every instance's frames.
@@ -1401,7 +1446,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             for (const ClipRange& clip : sample->clips_per_mesh[k]) {
                 if (clip.animation < 0 || clip.animation >= int(animations.size()))
                     return Status::error(file + ": candidate has " + std::to_string(animations.size()) +
-                                         " animations, reference clip needs animation " + std::to_string(clip.animation));
+                                         " animations, reference clip needs animation " +
+                                         std::to_string(clip.animation));
                 if (clip.first_frame < 0 || clip.frame_count < 0 || clip.first_frame + clip.frame_count > times.size())
                     return Status::error(file + ": " + inst.label + ": reference clip frames " +
                                          std::to_string(clip.first_frame) + ".." +
@@ -1446,8 +1492,9 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         if (am.bind.isIdentity(0))
             am.rest = d.base;
         else
-            am.rest = ((am.bind.topLeftCorner<3, 3>() * d.base.cast<double>()).colwise() + am.bind.topRightCorner<3, 1>())
-                          .cast<float>();
+            am.rest =
+                ((am.bind.topLeftCorner<3, 3>() * d.base.cast<double>()).colwise() + am.bind.topRightCorner<3, 1>())
+                    .cast<float>();
         int F = 0;
         for (const ClipPlan& plan : plans[k]) F += int(plan.times.size());
         am.frames.resize(3 * Eigen::Index(F), V);
@@ -1462,8 +1509,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                 ev.morphWeights(clip.animation, double(t), inst.node, w);
                 evaluatePositions(inst, ev, w, P);
                 if (!P.allFinite())
-                    return Status::error(file + ": " + inst.label + ": positions at time " + std::to_string(t) + " of " +
-                                         animationName(m, clip.animation) + " are not finite");
+                    return Status::error(file + ": " + inst.label + ": positions at time " + std::to_string(t) +
+                                         " of " + animationName(m, clip.animation) + " are not finite");
                 am.frames.middleRows(3 * Eigen::Index(f), 3) = P.cast<float>();
                 am.times(f) = t;
                 ++f;
@@ -1501,7 +1548,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
 bool naturalLess(const std::string& a, const std::string& b) {
     size_t i = 0, j = 0;
     while (i < a.size() && j < b.size()) {
-        const bool da = std::isdigit(static_cast<unsigned char>(a[i])), db = std::isdigit(static_cast<unsigned char>(b[j]));
+        const bool da = std::isdigit(static_cast<unsigned char>(a[i])),
+                   db = std::isdigit(static_cast<unsigned char>(b[j]));
         if (da && db) {
             size_t ie = i, je = j;
             while (ie < a.size() && std::isdigit(static_cast<unsigned char>(a[ie]))) ++ie;
@@ -1634,7 +1682,8 @@ Status importObjImpl(const std::string& folder, const std::string& rest_obj, Sce
     am.frames.resize(3 * Eigen::Index(F), V);
     am.times.resize(F);
     for (int k = 0; k < F; ++k) {
-        am.frames.middleRows(3 * Eigen::Index(k), 3) = Eigen::Map<const Eigen::Matrix3Xf>(frames[size_t(k)].positions.data(), 3, V);
+        am.frames.middleRows(3 * Eigen::Index(k), 3) =
+            Eigen::Map<const Eigen::Matrix3Xf>(frames[size_t(k)].positions.data(), 3, V);
         am.times(k) = float(k / 30.0);
     }
     am.clips.push_back(ClipRange{0, folder_name, 0, F, false});
@@ -1643,7 +1692,8 @@ Status importObjImpl(const std::string& folder, const std::string& rest_obj, Sce
     const double diagonal = (am.rest.rowwise().maxCoeff() - am.rest.rowwise().minCoeff()).cast<double>().norm();
     am.animated = false;
     for (int k = 0; k < F && !am.animated; ++k)
-        if ((am.frames.middleRows(3 * Eigen::Index(k), 3) - am.rest).cwiseAbs().maxCoeff() > 1e-7 * diagonal) am.animated = true;
+        if ((am.frames.middleRows(3 * Eigen::Index(k), 3) - am.rest).cwiseAbs().maxCoeff() > 1e-7 * diagonal)
+            am.animated = true;
 
     result = Scene();
     result.path = folder;

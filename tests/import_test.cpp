@@ -22,9 +22,9 @@ std::string samplePath(const std::string& rel) { return dataDir() + "/gltf-sampl
 // The model as tinygltf reads it, images left undecoded.
 tinygltf::Model readModel(const std::string& path) {
     tinygltf::TinyGLTF loader;
-    loader.SetImageLoader(
-        [](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) { return true; },
-        nullptr);
+    loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*,
+                             int, void*) { return true; },
+                          nullptr);
     tinygltf::Model model;
     std::string err, warn;
     const bool ok = path.size() > 4 && path.substr(path.size() - 4) == ".glb"
@@ -59,11 +59,14 @@ Eigen::Matrix4d nodeMatrix(const tinygltf::Node& n) {
         for (int i = 0; i < 16; ++i) m(i % 4, i / 4) = n.matrix[size_t(i)];
         return m;
     }
-    Eigen::Quaterniond q = n.rotation.size() == 4 ? Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2])
-                                                  : Eigen::Quaterniond::Identity();
-    Eigen::Vector3d s = n.scale.size() == 3 ? Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]) : Eigen::Vector3d::Ones();
+    Eigen::Quaterniond q = n.rotation.size() == 4
+                               ? Eigen::Quaterniond(n.rotation[3], n.rotation[0], n.rotation[1], n.rotation[2])
+                               : Eigen::Quaterniond::Identity();
+    Eigen::Vector3d s =
+        n.scale.size() == 3 ? Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]) : Eigen::Vector3d::Ones();
     m.topLeftCorner<3, 3>() = q.normalized().toRotationMatrix() * s.asDiagonal();
-    if (n.translation.size() == 3) m.topRightCorner<3, 1>() = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
+    if (n.translation.size() == 3)
+        m.topRightCorner<3, 1>() = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
     return m;
 }
 
@@ -71,7 +74,9 @@ Eigen::Matrix3Xf transformPoints(const Eigen::Matrix4d& M, const Eigen::Matrix3X
     return ((M.topLeftCorner<3, 3>() * p.cast<double>()).colwise() + M.topRightCorner<3, 1>()).cast<float>();
 }
 
-double diagonal(const Eigen::Matrix3Xf& p) { return (p.rowwise().maxCoeff() - p.rowwise().minCoeff()).cast<double>().norm(); }
+double diagonal(const Eigen::Matrix3Xf& p) {
+    return (p.rowwise().maxCoeff() - p.rowwise().minCoeff()).cast<double>().norm();
+}
 
 std::vector<char> readFileBytes(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
@@ -80,7 +85,8 @@ std::vector<char> readFileBytes(const std::string& path) {
 
 // A fresh empty folder under the system temp folder.
 fs::path tempFolder(const std::string& name) {
-    fs::path p = fs::temp_directory_path() / ("hyperskin_import_test_" + name + "_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+    fs::path p = fs::temp_directory_path() / ("hyperskin_import_test_" + name + "_" +
+                                              std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
     fs::remove_all(p);
     fs::create_directories(p);
     return p;
@@ -114,7 +120,8 @@ struct GltfBuilder {
     nlohmann::json j = {{"asset", {{"version", "2.0"}}}};
     std::vector<unsigned char> bin;
 
-    int addRaw(const void* data, size_t bytes, int component_type, size_t count, const char* type, bool normalized = false) {
+    int addRaw(const void* data, size_t bytes, int component_type, size_t count, const char* type,
+               bool normalized = false) {
         while (bin.size() % 4) bin.push_back(0);
         const size_t offset = bin.size();
         bin.insert(bin.end(), static_cast<const unsigned char*>(data), static_cast<const unsigned char*>(data) + bytes);
@@ -233,10 +240,12 @@ TEST(Import, AnimatedMorphCubeFramesAreWorldTimesMorphBlend) {
     for (size_t k = 0; k < times.size(); ++k) {
         EXPECT_EQ(mesh.times(Eigen::Index(k)), times[k]);
         const Eigen::Matrix3Xf morphed = base + weights[2 * k] * t0 + weights[2 * k + 1] * t1;
-        expectMatrixNear(frameOf(mesh, int(k)), transformPoints(world, morphed), 1e-6 * D, "frame " + std::to_string(k));
+        expectMatrixNear(frameOf(mesh, int(k)), transformPoints(world, morphed), 1e-6 * D,
+                         "frame " + std::to_string(k));
     }
     // The .gltf's size plus its .bin.
-    EXPECT_EQ(scene.input_bytes, int64_t(fs::file_size(path) + fs::file_size(samplePath("AnimatedMorphCube/AnimatedMorphCube.bin"))));
+    EXPECT_EQ(scene.input_bytes,
+              int64_t(fs::file_size(path) + fs::file_size(samplePath("AnimatedMorphCube/AnimatedMorphCube.bin"))));
 }
 
 TEST(Import, SimpleMorphFramesMatchHandBlend) {
@@ -300,7 +309,7 @@ TEST(Import, SparseMorphTargetDecodes) {
     const Eigen::Matrix3Xf delta = frameOf(mesh, 0) - mesh.rest;
     int moved = 0;
     for (Eigen::Index i = 0; i < delta.cols(); ++i) moved += delta.col(i).norm() > 0;
-    EXPECT_EQ(moved, 12);                              // the sparse count
+    EXPECT_EQ(moved, 12);                               // the sparse count
     EXPECT_NEAR(delta.row(0).maxCoeff(), 0.015, 1e-6);  // the accessor's max
     EXPECT_EQ(delta.bottomRows(2).cwiseAbs().maxCoeff(), 0.0f);
     fs::remove_all(folder);
@@ -410,7 +419,8 @@ TEST(Import, MorphStressTestHasThreeClipsPerPrimitive) {
     // External images are kept encoded and counted in input_bytes.
     const auto& images = scene.document->model.images;
     ASSERT_EQ(images.size(), 3u);
-    int64_t expected_bytes = int64_t(fs::file_size(path) + fs::file_size(samplePath("MorphStressTest/MorphStressTest.bin")));
+    int64_t expected_bytes =
+        int64_t(fs::file_size(path) + fs::file_size(samplePath("MorphStressTest/MorphStressTest.bin")));
     for (const auto& image : images) {
         EXPECT_TRUE(image.as_is);
         const std::vector<char> file = readFileBytes(samplePath("MorphStressTest/" + image.uri));
@@ -474,7 +484,8 @@ std::string writeNodeAnimationFile(const fs::path& folder) {
     const int scale = b.addFloats({1, 1, 1, 2, 2, 2}, "VEC3", 3);
     b.j["animations"] = {
         {{"name", "move"},
-         {"samplers", {{{"input", t2}, {"output", cubic}, {"interpolation", "CUBICSPLINE"}}, {{"input", t3}, {"output", rot}}}},
+         {"samplers",
+          {{{"input", t2}, {"output", cubic}, {"interpolation", "CUBICSPLINE"}}, {{"input", t3}, {"output", rot}}}},
          {"channels",
           {{{"sampler", 0}, {"target", {{"node", 0}, {"path", "translation"}}}},
            {{"sampler", 1}, {"target", {{"node", 1}, {"path", "rotation"}}}}}}},
@@ -643,7 +654,8 @@ TEST(Import, ObjSequenceInNaturalOrder) {
     // A quad (fan-triangulated) and a triangle with negative (relative) indices and v/vt/vn forms.
     auto obj = [](float x) {
         std::ostringstream s;
-        s << "# frame\nv " << x << " 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1 4/1\nv 0 0 1\nf -5//1 -4//1 -1//1\n";
+        s << "# frame\nv " << x
+          << " 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1 4/1\nv 0 0 1\nf -5//1 -4//1 -1//1\n";
         return s.str();
     };
     writeText(folder / "f1.obj", obj(0.0f));
@@ -729,42 +741,39 @@ TEST_P(ImportBadFile, FailsWithMessageNamingFileAndProblem) {
 
 INSTANTIATE_TEST_SUITE_P(
     Import, ImportBadFile,
-    ::testing::Values(BadFile{"empty.glb", "empty file"},
-                      BadFile{"truncated.glb", "truncated GLB"},
-                      BadFile{"tiny.glb", "truncated GLB"},
-                      BadFile{"bad_magic.glb", "expected the GLB magic 'glTF'"},
-                      BadFile{"bad_version.glb", "GLB version 1, expected 2"},
-                      BadFile{"json_chunk_past_end.glb", "JSON chunk length"},
-                      BadFile{"bin_chunk_past_end.glb", "chunk 1 length"},
-                      BadFile{"bad_json.gltf", "invalid JSON"},
-                      BadFile{"buffer_view_past_buffer.glb", "buffer view 0: byte range 0..4096 exceeds buffer 0 length"},
-                      BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},
-                      BadFile{"stride_too_small.glb", "is smaller than the element size 12"},
-                      BadFile{"sparse_past_view.glb", "sparse values byte range"},
-                      BadFile{"image_view_past_buffer.glb", "image 0: buffer view 6 byte range 152..4248 exceeds buffer 0 length 156"},
-                      BadFile{"sparse_index_out_of_range.glb", "sparse index 7"},
-                      BadFile{"position_vec2.glb", "POSITION accessor 0 is VEC2 float, expected VEC3"},
-                      BadFile{"indices_float.glb", "indices accessor 4 is SCALAR float"},
-                      BadFile{"index_out_of_range.glb", "index 3 at position 2 is not below the vertex count 3"},
-                      BadFile{"nan_position.glb", "POSITION of vertex 1 is not finite"},
-                      BadFile{"inf_target.glb", "morph target 1 POSITION of vertex 2 is not finite"},
-                      BadFile{"target_count_mismatch.glb", "mesh 'tri' primitive 0: morph target 1 has 2 positions, expected 3"},
-                      BadFile{"non_increasing_times.glb", "key times not strictly increasing at key 2"},
-                      BadFile{"nan_key_time.glb", "key time 1 is not finite"},
-                      BadFile{"nan_weight_output.glb", "output value 3 is not finite"},
-                      BadFile{"weights_output_count.glb", "output has 5 elements, expected 6"},
-                      BadFile{"cubic_output_count.glb", "x 3 for CUBICSPLINE"},
-                      BadFile{"input_not_float.glb", "input accessor 4 is SCALAR unsigned short"},
-                      BadFile{"bad_interpolation.glb", "interpolation 'SMOOTH'"},
-                      BadFile{"node_cycle.glb", "cycle"},
-                      BadFile{"two_parents.glb", "has two parents"},
-                      BadFile{"child_missing.glb", "child 9 does not exist"},
-                      BadFile{"weights_without_targets.glb", "which has no morph targets"},
-                      BadFile{"uri_parent.gltf", "buffer 0: uri '../x.bin' points outside the input's folder"},
-                      BadFile{"uri_absolute.gltf", "absolute path"},
-                      BadFile{"image_uri_parent.gltf", "image 0: uri '..%2Fsecret.png' points outside"},
-                      BadFile{"missing_bin.gltf", "buffer 0: file 'missing.bin' not found"},
-                      BadFile{"draco_required.glb", "KHR_draco_mesh_compression"}),
+    ::testing::Values(
+        BadFile{"empty.glb", "empty file"}, BadFile{"truncated.glb", "truncated GLB"},
+        BadFile{"tiny.glb", "truncated GLB"}, BadFile{"bad_magic.glb", "expected the GLB magic 'glTF'"},
+        BadFile{"bad_version.glb", "GLB version 1, expected 2"},
+        BadFile{"json_chunk_past_end.glb", "JSON chunk length"}, BadFile{"bin_chunk_past_end.glb", "chunk 1 length"},
+        BadFile{"bad_json.gltf", "invalid JSON"},
+        BadFile{"buffer_view_past_buffer.glb", "buffer view 0: byte range 0..4096 exceeds buffer 0 length"},
+        BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},
+        BadFile{"stride_too_small.glb", "is smaller than the element size 12"},
+        BadFile{"sparse_past_view.glb", "sparse values byte range"},
+        BadFile{"image_view_past_buffer.glb",
+                "image 0: buffer view 6 byte range 152..4248 exceeds buffer 0 length 156"},
+        BadFile{"sparse_index_out_of_range.glb", "sparse index 7"},
+        BadFile{"position_vec2.glb", "POSITION accessor 0 is VEC2 float, expected VEC3"},
+        BadFile{"indices_float.glb", "indices accessor 4 is SCALAR float"},
+        BadFile{"index_out_of_range.glb", "index 3 at position 2 is not below the vertex count 3"},
+        BadFile{"nan_position.glb", "POSITION of vertex 1 is not finite"},
+        BadFile{"inf_target.glb", "morph target 1 POSITION of vertex 2 is not finite"},
+        BadFile{"target_count_mismatch.glb", "mesh 'tri' primitive 0: morph target 1 has 2 positions, expected 3"},
+        BadFile{"non_increasing_times.glb", "key times not strictly increasing at key 2"},
+        BadFile{"nan_key_time.glb", "key time 1 is not finite"},
+        BadFile{"nan_weight_output.glb", "output value 3 is not finite"},
+        BadFile{"weights_output_count.glb", "output has 5 elements, expected 6"},
+        BadFile{"cubic_output_count.glb", "x 3 for CUBICSPLINE"},
+        BadFile{"input_not_float.glb", "input accessor 4 is SCALAR unsigned short"},
+        BadFile{"bad_interpolation.glb", "interpolation 'SMOOTH'"}, BadFile{"node_cycle.glb", "cycle"},
+        BadFile{"two_parents.glb", "has two parents"}, BadFile{"child_missing.glb", "child 9 does not exist"},
+        BadFile{"weights_without_targets.glb", "which has no morph targets"},
+        BadFile{"uri_parent.gltf", "buffer 0: uri '../x.bin' points outside the input's folder"},
+        BadFile{"uri_absolute.gltf", "absolute path"},
+        BadFile{"image_uri_parent.gltf", "image 0: uri '..%2Fsecret.png' points outside"},
+        BadFile{"missing_bin.gltf", "buffer 0: file 'missing.bin' not found"},
+        BadFile{"draco_required.glb", "KHR_draco_mesh_compression"}),
     [](const ::testing::TestParamInfo<BadFile>& param_info) {
         std::string name = param_info.param.name;
         for (char& c : name)
