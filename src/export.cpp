@@ -843,7 +843,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                 it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);
             auto position = primitive.attributes.find("POSITION");
             if (position == primitive.attributes.end()) {
-                warn("Warning: " + what + " has no POSITION; it is left without joints");
+                warn(what + " has no POSITION; it is left without joints");
                 continue;
             }
             const size_t count = model.accessors[size_t(position->second)].count;
@@ -874,7 +874,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             for (const tinygltf::AnimationChannel& channel : animation.channels)
                 node_animated |= channel.target_node == node_index && channel.target_path != "weights";
         if (node_animated)
-            warn("Warning: " + node_label + ": the primitives that were not solved stay at the rest pose; "
+            warn(node_label + ": the primitives that were not solved stay at the rest pose; "
                  "the node's own animation no longer moves them");
     }
 
@@ -1133,12 +1133,12 @@ Status Exporter::rebuildBuffers() {
             }
             if (bytes.empty() && !readFile(fs::path(base_dir) / decoded, bytes)) bytes.clear();
             if (bytes.empty()) {
-                warn("Warning: " + what + ": cannot read " + quote(image.uri) + "; the output refers to it unchanged");
+                warn(what + ": cannot read " + quote(image.uri) + "; the output refers to it unchanged");
                 continue;
             }
         }
         if (bytes.empty()) {
-            warn("Warning: " + what + " has no data; it is written without a source");
+            warn(what + " has no data; it is written without a source");
             continue;
         }
         if (image.mimeType.empty()) image.mimeType = mimeFromBytes(bytes, image.uri);
@@ -1228,7 +1228,7 @@ void Exporter::cleanExtensions(const std::set<std::string>& source_used) {
     clean(model.extensionsRequired);
     for (const std::string& name : source_used)
         if (!knownExtension(name))
-            warn("Warning: extension " + name + " is carried over unchanged; accessor and buffer view indices "
+            warn("extension " + name + " is carried over unchanged; accessor and buffer view indices "
                  "inside it were not updated");
 }
 
@@ -1346,7 +1346,7 @@ Status Exporter::run(std::string& file) {
         animation.samplers = std::move(samplers);
         if (animation.channels.empty()) {
             if (scene.document)
-                warn("Warning: animation " + std::to_string(a) + " " + quote(animation.name) +
+                warn("animation " + std::to_string(a) + " " + quote(animation.name) +
                      " animated only the replaced morph weights and is left out");
             model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
         } else {
