@@ -936,11 +936,11 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             c.sampler = ch.sampler;
             c.node = ch.target_node;
             if (ch.target_path == "translation")
-                c.path = Path::kTranslation, c.width = 3;
+                c.path = Path::kTranslation;
             else if (ch.target_path == "rotation")
-                c.path = Path::kRotation, c.width = 4;
+                c.path = Path::kRotation;
             else if (ch.target_path == "scale")
-                c.path = Path::kScale, c.width = 3;
+                c.path = Path::kScale;
             else if (ch.target_path == "weights")
                 c.path = Path::kWeights;
             else {
@@ -954,6 +954,7 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             if (ch.target_node >= int(m.nodes.size()))
                 return val.error(cname, "target node " + std::to_string(ch.target_node) + " does not exist");
             const auto& node = m.nodes[size_t(c.node)];
+            c.width = c.path == Path::kRotation ? 4 : 3;
             if (c.path == Path::kWeights) {
                 c.width = int(meshTargetCount(m, node.mesh));
                 if (c.width == 0)
