@@ -17,6 +17,8 @@ target_include_directories(hyperskin PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hyperskin
   PUBLIC Eigen3::Eigen
   PRIVATE TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
+# Eigen stays single-threaded: our own loops run in fixed chunks so results do not depend on threads.
+target_compile_definitions(hyperskin PRIVATE EIGEN_DONT_PARALLELIZE)
 if(HYPERSKIN_WITH_DRACO)
   target_link_libraries(hyperskin PRIVATE draco::draco)
   target_compile_definitions(hyperskin PUBLIC HYPERSKIN_WITH_DRACO)

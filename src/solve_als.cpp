@@ -1,2 +1,364 @@
-// placeholder: being written
+// hyperskin: step 2, the handle flat by bi-quadratic alternation; the transform solve reused later.
+// API and license in hyperskin.h.
+// Based on: Liu, Tan, Deng, Gingold 2020, Hyperspectral Inverse Skinning, section 4.2 and appendix;
+// the matrix-product formulation of ALGORITHM.md section 7.
 #include "internal.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+namespace hyperskin {
+
+namespace {
+
+constexpr int kChunk = 512;  // vertices per parallel chunk (fixed: results must not depend on threads)
+
+// Rest-pose normalisation for the transform solve: u = [(v - centre) / scale; 1] keeps the 4B x 4B
+// normal matrix well conditioned whatever the mesh's units and offset.
+struct RestFrame {
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    double scale = 1;
+};
+
+RestFrame restFrame(const Eigen::Matrix3Xf& rest) {
+    RestFrame f;
+    if (rest.cols() == 0) return f;
+    Eigen::Vector3d lo = rest.rowwise().minCoeff().cast<double>(), hi = rest.rowwise().maxCoeff().cast<double>();
+    f.centre = 0.5 * (lo + hi);
+    f.scale = std::max((hi - lo).norm(), 1e-30);
+    return f;
+}
+
+}  // namespace
+
+std::vector<std::vector<std::pair<int, double>>> weightColumns(const Eigen::SparseMatrix<double>& weights) {
+    std::vector<std::vector<std::pair<int, double>>> columns(weights.cols());
+    for (int i = 0; i < weights.outerSize(); ++i)
+        for (Eigen::SparseMatrix<double>::InnerIterator it(weights, i); it; ++it)
+            if (it.value() != 0) columns[i].emplace_back(int(it.row()), it.value());
+    return columns;
+}
+
+std::vector<std::vector<std::pair<int, double>>> weightColumns(const Eigen::MatrixXd& weights) {
+    std::vector<std::vector<std::pair<int, double>>> columns(weights.cols());
+    for (int i = 0; i < weights.cols(); ++i)
+        for (int j = 0; j < weights.rows(); ++j)
+            if (weights(j, i) != 0) columns[i].emplace_back(j, weights(j, i));
+    return columns;
+}
+
+Eigen::SparseMatrix<double> weightMatrix(const std::vector<std::vector<std::pair<int, double>>>& columns, int bones) {
+    std::vector<Eigen::Triplet<double>> triplets;
+    for (size_t i = 0; i < columns.size(); ++i)
+        for (auto [j, w] : columns[i]) triplets.emplace_back(j, int(i), w);
+    Eigen::SparseMatrix<double> W(bones, int(columns.size()));
+    W.setFromTriplets(triplets.begin(), triplets.end());
+    return W;
+}
+
+void solveTransformsFromColumns(const AnimatedMesh& mesh,
+                                const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
+                                Eigen::MatrixXd& transforms) {
+    const int V = int(mesh.rest.cols());
+    const int F = int(mesh.frames.rows() / 3);
+    const int nb = 4 * bones;
+    const RestFrame rf = restFrame(mesh.rest);
+    const int chunks = (V + kChunk - 1) / kChunk;
+    std::vector<Eigen::MatrixXd> M_parts(chunks), R_parts(chunks);
+    parallelChunks(V, kChunk, [&](int c, int begin, int end) {
+        // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
+        Eigen::MatrixXd Z = Eigen::MatrixXd::Zero(nb, end - begin);
+        for (int i = begin; i < end; ++i) {
+            Eigen::Vector4d u;
+            u << (mesh.rest.col(i).cast<double>() - rf.centre) / rf.scale, 1.0;
+            for (auto [j, w] : columns[i]) Z.block<4, 1>(4 * j, i - begin) = w * u;
+        }
+        M_parts[c].noalias() = Z * Z.transpose();
+        R_parts[c].noalias() = Z * mesh.frames.middleCols(begin, end - begin).cast<double>().transpose();
+    });
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nb, nb), R = Eigen::MatrixXd::Zero(nb, 3 * F);
+    for (int c = 0; c < chunks; ++c) {
+        M += M_parts[c];
+        R += R_parts[c];
+    }
+    // Previous transforms in the normalised frame: T'' = T [s I, c; 0, 1].
+    Eigen::Matrix4d to_normalised = Eigen::Matrix4d::Identity();
+    to_normalised.topLeftCorner<3, 3>() *= rf.scale;
+    to_normalised.block<3, 1>(0, 3) = rf.centre;
+    Eigen::MatrixXd X_prev(nb, 3 * F);
+    const bool have_prev = transforms.rows() == 3 * F && transforms.cols() == nb;
+    for (int j = 0; j < bones; ++j)
+        for (int k = 0; k < F; ++k) {
+            Eigen::Matrix<double, 3, 4> T = have_prev ? Eigen::Matrix<double, 3, 4>(transforms.block<3, 4>(3 * k, 4 * j))
+                                                      : Eigen::Matrix<double, 3, 4>::Identity();
+            Eigen::Matrix<double, 3, 4> Tn = T * to_normalised;
+            X_prev.block<4, 3>(4 * j, 3 * k) = Tn.transpose();
+        }
+    // A tiny ridge towards the previous transforms: bones without weight keep them, others are unaffected.
+    const double ridge = 1e-12 * std::max(M.trace() / nb, 1e-300) + 1e-300;
+    M.diagonal().array() += ridge;
+    R += ridge * X_prev;
+    const Eigen::MatrixXd X = M.ldlt().solve(R);
+    // Back to world units: T = T'' [I/s, -c/s; 0, 1].
+    Eigen::Matrix4d from_normalised = Eigen::Matrix4d::Identity();
+    from_normalised.topLeftCorner<3, 3>() /= rf.scale;
+    from_normalised.block<3, 1>(0, 3) = -rf.centre / rf.scale;
+    transforms.resize(3 * F, nb);
+    for (int j = 0; j < bones; ++j)
+        for (int k = 0; k < F; ++k)
+            transforms.block<3, 4>(3 * k, 4 * j) = X.block<4, 3>(4 * j, 3 * k).transpose() * from_normalised;
+}
+
+void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms) {
+    solveTransformsFromColumns(mesh, weightColumns(weights), int(weights.rows()), transforms);
+}
+
+double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std::pair<int, double>>>& columns,
+                    const Eigen::MatrixXd& transforms) {
+    const int V = int(mesh.rest.cols());
+    const int chunks = (V + kChunk - 1) / kChunk;
+    std::vector<double> parts(chunks, 0.0);
+    parallelChunks(V, kChunk, [&](int c, int begin, int end) {
+        Eigen::VectorXd p(mesh.frames.rows());
+        double sum = 0;
+        for (int i = begin; i < end; ++i) {
+            const Eigen::Vector4d u = homogeneous(mesh.rest, i);
+            p.setZero();
+            for (auto [j, w] : columns[i]) p.noalias() += w * (transforms.middleCols<4>(4 * j) * u);
+            sum += (p - mesh.frames.col(i).cast<double>()).squaredNorm();
+        }
+        parts[c] = sum;
+    });
+    return std::accumulate(parts.begin(), parts.end(), 0.0);
+}
+
+VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms) {
+    const int V = int(mesh.rest.cols());
+    const int B = int(transforms.cols() / 4);
+    VertexQuadratics q;
+    Eigen::MatrixXd Fa[4];
+    for (int a = 0; a < 4; ++a) {
+        Fa[a].resize(transforms.rows(), B);
+        for (int j = 0; j < B; ++j) Fa[a].col(j) = transforms.col(4 * j + a);
+    }
+    for (int a = 0; a < 4; ++a)
+        for (int b = a; b < 4; ++b) {
+            q.C[a][b].noalias() = Fa[a].transpose() * Fa[b];
+            if (b != a) q.C[b][a] = q.C[a][b].transpose();
+        }
+    for (int a = 0; a < 4; ++a) q.Y[a].resize(B, V);
+    q.a_norm2.resize(V);
+    parallelChunks(V, kChunk, [&](int, int begin, int end) {
+        const Eigen::MatrixXd A = mesh.frames.middleCols(begin, end - begin).cast<double>();
+        for (int a = 0; a < 4; ++a) q.Y[a].middleCols(begin, end - begin).noalias() = Fa[a].transpose() * A;
+        q.a_norm2.segment(begin, end - begin) = A.colwise().squaredNorm().transpose();
+    });
+    return q;
+}
+
+Eigen::MatrixXd VertexQuadratics::assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones) const {
+    const int n = int(bones.size());
+    Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(n, n);
+    for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) {
+            const double s = vt(a) * vt(b);
+            if (s == 0) continue;
+            for (int p = 0; p < n; ++p)
+                for (int r = 0; r < n; ++r) Q(p, r) += s * C[a][b](bones[p], bones[r]);
+        }
+    return Q;
+}
+
+Eigen::VectorXd VertexQuadratics::rhs(const Eigen::Vector4d& vt, int i, const std::vector<int>& bones) const {
+    Eigen::VectorXd r = Eigen::VectorXd::Zero(int(bones.size()));
+    for (int a = 0; a < 4; ++a)
+        for (size_t p = 0; p < bones.size(); ++p) r(p) += vt(a) * Y[a](bones[p], i);
+    return r;
+}
+
+namespace {
+
+// PCA start of the flat: mean plus the first B-1 principal directions of the kept vertex transforms,
+// by a randomised range finder (fixed seed, deterministic) since only B-1 of up to 12F directions are needed.
+Eigen::MatrixXd pcaFlat(const Eigen::MatrixXd& X, int B) {
+    const int n = int(X.cols()), D = int(X.rows());
+    const Eigen::VectorXd mean = X.rowwise().mean();
+    Eigen::MatrixXd points(D, B);
+    points.col(0) = mean;
+    if (B == 1) return points;
+    const Eigen::MatrixXd Xc = X.colwise() - mean;
+    const int l = std::min({B - 1 + 10, D, n});
+    std::mt19937 rng(12345);
+    std::normal_distribution<double> normal;
+    Eigen::MatrixXd Omega(n, l);
+    for (int c = 0; c < l; ++c)
+        for (int r = 0; r < n; ++r) Omega(r, c) = normal(rng);
+    Eigen::MatrixXd Y = Xc * Omega;
+    for (int power = 0; power < 3; ++power) {
+        Y = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ() * Eigen::MatrixXd::Identity(D, l);
+        Y = Xc * (Xc.transpose() * Y);
+    }
+    const Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ() * Eigen::MatrixXd::Identity(D, l);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(Q.transpose() * Xc, Eigen::ComputeThinU);
+    const Eigen::MatrixXd U = Q * svd.matrixU();
+    const Eigen::VectorXd sigma = svd.singularValues() / std::sqrt(double(n));
+    const double floor_sigma = 1e-3 * std::max(sigma(0), 1e-300);
+    for (int j = 1; j < B; ++j) {
+        // Beyond the data's rank (B - 1 > 12F or > kept vertices) the flat is the whole space: any
+        // direction completes it, and the weight solve's ridge picks the minimum-norm coordinates.
+        const bool in_range = j - 1 < U.cols();
+        const Eigen::VectorXd dir = in_range ? Eigen::VectorXd(U.col(j - 1)) : Eigen::VectorXd::Unit(D, (j - 1) % D);
+        points.col(j) = mean + std::max(in_range ? sigma(j - 1) : 0.0, floor_sigma) * dir;
+    }
+    return points;
+}
+
+// Extreme-point start of the flat: B vertex transforms picked by successive projection (each the farthest
+// from the affine hull of those already picked; Araujo et al. 2001, as in VCA/N-FINDR endmember search).
+// Where every bone has vertices it drives alone (their one-ring fits are exact) these are the bones.
+Eigen::MatrixXd extremeFlat(const Eigen::MatrixXd& X, int B) {
+    const int n = int(X.cols()), D = int(X.rows());
+    Eigen::MatrixXd points(D, B);
+    const Eigen::VectorXd mean = X.rowwise().mean();
+    Eigen::Index first = 0;
+    (X.colwise() - mean).colwise().squaredNorm().maxCoeff(&first);
+    points.col(0) = X.col(first);
+    Eigen::MatrixXd R = X.colwise() - X.col(first);  // residuals after projecting out the picked hull
+    for (int j = 1; j < B; ++j) {
+        Eigen::Index pick = 0;
+        const double far = R.colwise().squaredNorm().maxCoeff(&pick);
+        points.col(j) = X.col(pick);
+        if (!(far > 0)) continue;  // all points on the hull already: any pick spans it
+        const Eigen::VectorXd q = R.col(pick) / std::sqrt(far);
+        R -= q * (q.transpose() * R);
+    }
+    (void)n;
+    return points;
+}
+
+}  // namespace
+
+Eigen::MatrixXd Anderson::next(const Eigen::MatrixXd& x, const Eigen::MatrixXd& g) {
+    const Eigen::VectorXd gv = Eigen::Map<const Eigen::VectorXd>(g.data(), g.size());
+    const Eigen::VectorXd fv = gv - Eigen::Map<const Eigen::VectorXd>(x.data(), x.size());
+    if (has_last_ && last_g_.size() == gv.size()) {
+        dg_.push_back(gv - last_g_);
+        df_.push_back(fv - last_f_);
+        if (int(dg_.size()) > history_) {
+            dg_.erase(dg_.begin());
+            df_.erase(df_.begin());
+        }
+    }
+    last_g_ = gv;
+    last_f_ = fv;
+    has_last_ = true;
+    if (dg_.empty()) return g;
+    const int m = int(df_.size());
+    Eigen::MatrixXd DF(fv.size(), m), DG(gv.size(), m);
+    for (int c = 0; c < m; ++c) DF.col(c) = df_[c], DG.col(c) = dg_[c];
+    Eigen::MatrixXd N = DF.transpose() * DF;
+    N.diagonal().array() += 1e-10 * std::max(N.trace() / m, 1e-300);
+    const Eigen::VectorXd gamma = N.ldlt().solve(DF.transpose() * fv);
+    if (!gamma.allFinite()) {
+        reset();
+        return g;
+    }
+    const Eigen::VectorXd out = gv - DG * gamma;
+    return Eigen::Map<const Eigen::MatrixXd>(out.data(), g.rows(), g.cols());
+}
+
+Eigen::MatrixXd pointsToTransforms(const Eigen::MatrixXd& points) {
+    const int F = int(points.rows() / 12), B = int(points.cols());
+    Eigen::MatrixXd T(3 * F, 4 * B);
+    for (int j = 0; j < B; ++j)
+        for (int k = 0; k < F; ++k)
+            T.block<3, 4>(3 * k, 4 * j) = Eigen::Map<const Eigen::Matrix<double, 3, 4>>(points.col(j).data() + 12 * k);
+    return T;
+}
+
+namespace {
+
+// Equality-constrained weight solve of the local step: min || sum_j w_j T_j vt_i - a_i ||^2, sum w = 1,
+// any sign. In the shifted form Q' = (P - a 1^T)^T (P - a 1^T) the solution is Q'^-1 1 / (1^T Q'^-1 1).
+void solveFlatWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    const int V = int(mesh.rest.cols());
+    const int B = int(transforms.cols() / 4);
+    const VertexQuadratics q = vertexQuadratics(mesh, transforms);
+    std::vector<int> all(B);
+    std::iota(all.begin(), all.end(), 0);
+    flat_weights.resize(B, V);
+    parallelChunks(V, kChunk, [&](int, int begin, int end) {
+        const Eigen::VectorXd ones = Eigen::VectorXd::Ones(B);
+        for (int i = begin; i < end; ++i) {
+            const Eigen::Vector4d vt = homogeneous(mesh.rest, i);
+            const Eigen::VectorXd r = q.rhs(vt, i, all);
+            Eigen::MatrixXd Qs = q.assemble(vt, all);
+            Qs -= r * ones.transpose() + ones * r.transpose();
+            Qs.array() += q.a_norm2(i);
+            Qs.diagonal().array() += 1e-12 * std::max(Qs.trace() / B, 1e-300) + 1e-300;
+            const Eigen::VectorXd v = Qs.ldlt().solve(ones);
+            const double s = v.sum();
+            flat_weights.col(i) = std::isfinite(s) && std::abs(s) > 1e-300 ? Eigen::VectorXd(v / s) : Eigen::VectorXd(ones / B);
+        }
+    });
+}
+
+}  // namespace
+
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms, const Eigen::VectorXd& fit_error,
+                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    const auto start = std::chrono::steady_clock::now();
+    const int V = int(mesh.rest.cols());
+    const int B = std::max(1, std::min(settings.bones, V));
+    // Keep the vertices whose one-ring fit is best (ties broken by index: deterministic).
+    std::vector<int> order(V);
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
+    const int kept = std::min(V, std::max(B + 1, int(std::ceil(settings.keep_fraction * V))));
+    Eigen::MatrixXd X(vertex_transforms.rows(), kept);
+    for (int c = 0; c < kept; ++c) X.col(c) = vertex_transforms.col(order[c]);
+    transforms = pointsToTransforms(pcaFlat(X, B));
+
+    // Alternate local (weights) and global (transforms) steps, Anderson-accelerated on the transforms.
+    Anderson anderson;
+    Eigen::MatrixXd best_transforms = transforms;
+    double best = std::numeric_limits<double>::infinity(), previous_best = best;
+    for (int it = 0; it < settings.flat_iterations; ++it) {
+        solveFlatWeights(mesh, transforms, flat_weights);
+        const auto columns = weightColumns(flat_weights);
+        Eigen::MatrixXd image = transforms;
+        solveTransformsFromColumns(mesh, columns, B, image);
+        const double error = squaredError(mesh, columns, image);
+        if (!(error < best)) {
+            // The accelerated point was worse: restart plain alternation from the best iterate.
+            anderson.reset();
+            transforms = best_transforms;
+            continue;
+        }
+        previous_best = best;
+        best = error;
+        best_transforms = image;
+        if (settings.progress) {
+            SolveProgress p;
+            p.stage = "flat";
+            p.iteration = it + 1;
+            p.rms = std::sqrt(error / std::max<double>(1, double(mesh.frames.size()) / 3));
+            p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            if (!settings.progress(p)) break;
+        }
+        if (!(best < previous_best * (1 - settings.tolerance)) || best <= 1e-30) break;
+        transforms = anderson.next(transforms, image);
+    }
+    transforms = best_transforms;
+    // The weights that go with the final transforms.
+    solveFlatWeights(mesh, transforms, flat_weights);
+}
+
+}  // namespace hyperskin
