@@ -40,12 +40,13 @@ function(hyperskin_cli_test name)
   if(T_TIMEOUT)
     set(timeout ${T_TIMEOUT})
   endif()
-  set_tests_properties(cli.${name} PROPERTIES TIMEOUT ${timeout} LABELS "cli;${T_LABELS}")
+  set_property(TEST cli.${name} PROPERTY TIMEOUT ${timeout})
+  set_property(TEST cli.${name} PROPERTY LABELS cli ${T_LABELS})
   if(T_SETUP)
-    set_tests_properties(cli.${name} PROPERTIES FIXTURES_SETUP ${T_SETUP})
+    set_property(TEST cli.${name} PROPERTY FIXTURES_SETUP ${T_SETUP})
   endif()
   if(T_REQUIRES)
-    set_tests_properties(cli.${name} PROPERTIES FIXTURES_REQUIRED "${T_REQUIRES}")
+    set_property(TEST cli.${name} PROPERTY FIXTURES_REQUIRED ${T_REQUIRES})
   endif()
 endfunction()
 
@@ -129,23 +130,37 @@ endforeach()
 
 # --- compress: the sample, each output format, an OBJ folder; each output must validate ----------
 set(validated "")
-macro(hyperskin_compress_test name input output)
+# hyperskin_compress_test(NAME INPUT OUTPUT E_RMS_BELOW [flags...]): exit 0, report on stdout and in JSON, the
+# error below a bound about 3x what the solver reached when the test was written (a quality regression guard).
+macro(hyperskin_compress_test name input output e_rms_below)
   hyperskin_cli_test(compress.${name} ARGS compress ${input} -o ${output} --report ${output}.json ${ARGN}
     EXIT 0 STDOUT "\ne_rms +[0-9]" "\nbpvf file +[0-9]" STDERR_NOT "Error"
     REMOVE ${output} ${output}.json PRESENT ${output} ${output}.json
-    JSON ${output}.json e_rms LESS 1000 bpvf_file GREATER 0 output_bytes GREATER 0 frames GREATER 0
+    JSON ${output}.json e_rms LESS ${e_rms_below} bpvf_file GREATER 0 output_bytes GREATER 0 frames GREATER 0
     SETUP compressed.${name} LABELS slow TIMEOUT 300)
   list(APPEND validated ${name} ${output})
 endmacro()
 
-hyperskin_compress_test(tentacle ${SAMPLES}/tentacle.glb ${OUT}/tentacle.glb)
-hyperskin_compress_test(tentacle_gltf_16bit ${SAMPLES}/tentacle.glb ${OUT}/tentacle.gltf
+# Reached when written (e_rms): 0.16, 2.2, 1.3, 0.21 (ground truth: 4 bones), 2e-5.
+hyperskin_compress_test(tentacle ${SAMPLES}/tentacle.glb ${OUT}/tentacle.glb 0.5)
+hyperskin_compress_test(tentacle_gltf_16bit ${SAMPLES}/tentacle.glb ${OUT}/tentacle.gltf 6
   --bones 8 --influences 2 --weight-bits 16 --threads 1)
-hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj.glb
+hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj.glb 4
   --rest ${SAMPLES}/tentacle-rest.obj --bones 6)
-hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb --bones 4)
+hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb 0.6 --bones 4)
 hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
-  ${OUT}/morph-cube.glb --bones 4 --quiet)
+  ${OUT}/morph-cube.glb 0.01 --bones 4 --quiet)
+
+# Same input and settings give the same bytes with 1 or 2 threads.
+foreach(threads 1 2)
+  hyperskin_cli_test(compress.threads_${threads}
+    ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/threads-${threads}.glb --bones 6 --threads ${threads} --quiet
+    EXIT 0 REMOVE ${OUT}/threads-${threads}.glb PRESENT ${OUT}/threads-${threads}.glb
+    SETUP threads_${threads} LABELS slow)
+endforeach()
+hyperskin_cli_test(deterministic_across_threads
+  COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/threads-1.glb ${OUT}/threads-2.glb
+  EXIT 0 REQUIRES "threads_1;threads_2" LABELS slow)
 
 # The report of the written file against its input reproduces the numbers compress printed.
 hyperskin_cli_test(report_reproduces_compress
