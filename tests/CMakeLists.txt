@@ -11,6 +11,7 @@ set(HYPERSKIN_UNIT_TESTS
   quantize_test
   export_test
   report_test
+  engine_test
 )
 foreach(name ${HYPERSKIN_UNIT_TESTS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)

@@ -1,0 +1,285 @@
+// hyperskin tests: three.js plays what hyperskin evaluates (three_playback.mjs). API and license in src/hyperskin.h.
+// Each case runs the library pipeline as `hyperskin compress` does, has three.js play the written file, and
+// checks that three's vertex positions equal importGltf's evaluation of the same file, and that the error
+// three shows against the input is the error compareScenes reports.
+#include "helpers.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#ifdef _WIN32
+#define HYPERSKIN_NULL_DEVICE "NUL"
+#else
+#define HYPERSKIN_NULL_DEVICE "/dev/null"
+#endif
+
+namespace hyperskin::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+// HYPERSKIN_TEST_DATA_DIR is <root>/tests/data.
+fs::path repositoryRoot() { return fs::path(dataDir()).parent_path().parent_path(); }
+
+// What tests/three_playback.mjs wrote (format in its header).
+struct ThreeMesh {
+    int node = -1, mesh = -1, primitive = -1;
+    int vertices = 0;
+};
+struct ThreeClip {
+    std::vector<float> times;                           // key times, sorted
+    std::vector<std::vector<Eigen::Matrix3Xf>> frames;  // [key][mesh]: 3 x V world positions
+};
+struct ThreePlayback {
+    std::vector<ThreeMesh> meshes;  // scene traversal order
+    std::vector<ThreeClip> clips;   // glTF animation order
+};
+
+bool readPlayback(const std::string& path, ThreePlayback& playback, std::string& error) {
+    std::ifstream in(path, std::ios::binary);
+    auto read = [&](void* data, size_t bytes) {
+        return bool(in.read(static_cast<char*>(data), std::streamsize(bytes)));
+    };
+    uint32_t mesh_count = 0, clip_count = 0;
+    if (!read(&mesh_count, 4)) return error = path + ": no mesh count", false;
+    playback.meshes.resize(mesh_count);
+    for (ThreeMesh& mesh : playback.meshes) {
+        int32_t ids[3];
+        uint32_t V = 0;
+        if (!read(ids, sizeof ids) || !read(&V, 4)) return error = path + ": mesh table cut short", false;
+        mesh.node = ids[0], mesh.mesh = ids[1], mesh.primitive = ids[2], mesh.vertices = int(V);
+    }
+    if (!read(&clip_count, 4)) return error = path + ": no clip count", false;
+    playback.clips.resize(clip_count);
+    for (ThreeClip& clip : playback.clips) {
+        uint32_t keys = 0;
+        if (!read(&keys, 4)) return error = path + ": clip cut short", false;
+        clip.times.resize(keys);
+        if (!read(clip.times.data(), 4 * size_t(keys))) return error = path + ": key times cut short", false;
+        clip.frames.resize(keys);
+        for (auto& frame : clip.frames)
+            for (const ThreeMesh& mesh : playback.meshes) {
+                frame.emplace_back(3, mesh.vertices);
+                if (!read(frame.back().data(), 12 * size_t(mesh.vertices)))
+                    return error = path + ": positions cut short", false;
+            }
+    }
+    if (in.peek() != std::ifstream::traits_type::eof()) return error = path + ": bytes after the last clip", false;
+    return true;
+}
+
+// Has three.js play `glb` into `playback`; false (with the script's stderr in `error`) when it fails.
+bool playWithThree(const std::string& glb, const std::string& folder, ThreePlayback& playback, std::string& error) {
+    const fs::path script = repositoryRoot() / "tests" / "three_playback.mjs";
+    const std::string out = (fs::path(folder) / "three.bin").string(), log = (fs::path(folder) / "three.log").string();
+    const std::string command =
+        "node \"" + script.string() + "\" \"" + glb + "\" \"" + out + "\" > \"" + log + "\" 2>&1";
+    if (std::system(command.c_str()) != 0) {
+        std::ifstream in(log);
+        error = command + "\n" + std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        return false;
+    }
+    return readPlayback(out, playback, error);
+}
+
+// The instance of `scene` that shows primitive `primitive` at node `node`, or null.
+const AnimatedMesh* findInstance(const Scene& scene, int node, int primitive) {
+    for (const AnimatedMesh& mesh : scene.meshes)
+        if (mesh.node == node && mesh.primitive == primitive) return &mesh;
+    return nullptr;
+}
+
+// Vertex positions of `mesh` at frame f (3 x V); a static instance is its rest pose at every frame.
+Eigen::Matrix3Xf frameOf(const AnimatedMesh& mesh, Eigen::Index f) {
+    return mesh.frames.rows() == 0 ? mesh.rest : Eigen::Matrix3Xf(mesh.frames.middleRows(3 * f, 3));
+}
+
+struct EngineCase {
+    std::string name;
+    std::string input;
+    int bones = 16, influences = 4;
+};
+
+void checkAgreement(const EngineCase& c) {
+    const fs::path root = repositoryRoot();
+    if (std::system("node --version > " HYPERSKIN_NULL_DEVICE " 2>&1") != 0)
+        GTEST_SKIP() << "node not found: the three.js agreement check needs node 20+ on PATH";
+    if (!fs::exists(root / "node_modules" / "three" / "package.json"))
+        GTEST_SKIP() << "three.js not installed: run `npm ci` at " << root.string() << ", then re-run";
+
+    std::random_device random;
+    const fs::path folder =
+        fs::temp_directory_path() / ("hyperskin_engine_test_" + c.name + "_" + std::to_string(random()));
+    fs::create_directories(folder);
+    const std::string glb = (folder / "skinned.glb").string();
+
+    // The pipeline of `hyperskin compress` (8-bit weights).
+    Scene input;
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    Status status = importGltf(c.input, import_settings, input, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+    std::vector<Skinning> skinnings(input.meshes.size());
+    std::vector<QuantizedSkin> quantized(input.meshes.size());
+    for (size_t m = 0; m < input.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = input.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        SolveSettings settings;
+        settings.bones = std::min(c.bones, int(mesh.rest.cols()));
+        settings.influences = std::min(c.influences, settings.bones);
+        status = solveSkinning(mesh, settings, skinnings[m], nullptr, nullptr);
+        ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
+        quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
+    }
+    status = writeGltf(input, skinnings, quantized, glb, ExportSettings(), nullptr, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+
+    // Our report: the written file at the input's key times against the input.
+    SampleTimes at_input;
+    for (const AnimatedMesh& mesh : input.meshes) {
+        at_input.times_per_mesh.push_back(mesh.times);
+        at_input.clips_per_mesh.push_back(mesh.clips);
+    }
+    ImportSettings reimport;
+    reimport.include_static = true;
+    reimport.sample = &at_input;
+    Scene written;
+    status = importGltf(glb, reimport, written, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+    Report report;
+    status = compareScenes(input, written, report);
+    ASSERT_TRUE(status.ok) << status.message;
+    const double D = report.diagonal;
+    ASSERT_GT(D, 0);
+
+    ThreePlayback three;
+    std::string error;
+    ASSERT_TRUE(playWithThree(glb, folder.string(), three, error)) << error;
+    ASSERT_FALSE(three.meshes.empty());
+
+    // The written file at its own key times, and at three's (every clip's union of track times, for every
+    // instance, static ones included).
+    ImportSettings own_settings;
+    own_settings.include_static = true;
+    Scene own;
+    status = importGltf(glb, own_settings, own, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+    SampleTimes at_three;
+    for (size_t m = 0; m < own.meshes.size(); ++m) {
+        std::vector<float> times;
+        std::vector<ClipRange> clips;
+        for (size_t a = 0; a < three.clips.size(); ++a) {
+            const std::vector<float>& keys = three.clips[a].times;
+            if (keys.empty()) continue;
+            clips.push_back(ClipRange{int(a), "", int(times.size()), int(keys.size()), false});
+            times.insert(times.end(), keys.begin(), keys.end());
+        }
+        at_three.times_per_mesh.push_back(Eigen::Map<const Eigen::VectorXf>(times.data(), Eigen::Index(times.size())));
+        at_three.clips_per_mesh.push_back(clips);
+        // Every key time importGltf finds for an instance is one three plays.
+        for (const ClipRange& clip : own.meshes[m].clips) {
+            ASSERT_LT(size_t(clip.animation), three.clips.size()) << own.meshes[m].label;
+            const std::vector<float>& keys = three.clips[size_t(clip.animation)].times;
+            for (int f = clip.first_frame; f < clip.first_frame + clip.frame_count; ++f)
+                EXPECT_TRUE(std::binary_search(keys.begin(), keys.end(), own.meshes[m].times(f)))
+                    << own.meshes[m].label << ": key " << own.meshes[m].times(f) << " of animation " << clip.animation
+                    << " is not a key time of three's clip";
+        }
+    }
+    Scene ours;
+    ImportSettings at_three_settings;
+    at_three_settings.include_static = true;
+    at_three_settings.sample = &at_three;
+    status = importGltf(glb, at_three_settings, ours, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+
+    // 1. three.js vs hyperskin on the written file: every mesh three shows, every clip, key and vertex.
+    double worst = 0;
+    std::string worst_at = "nowhere";
+    int64_t compared = 0;
+    for (size_t t = 0; t < three.meshes.size(); ++t) {
+        const ThreeMesh& tm = three.meshes[t];
+        const AnimatedMesh* mesh = findInstance(ours, tm.node, tm.primitive);
+        ASSERT_NE(mesh, nullptr) << "three shows node " << tm.node << " primitive " << tm.primitive
+                                 << ", which importGltf does not";
+        ASSERT_EQ(mesh->rest.cols(), tm.vertices) << mesh->label;
+        for (const ClipRange& clip : mesh->clips) {
+            const ThreeClip& tc = three.clips[size_t(clip.animation)];
+            for (int k = 0; k < clip.frame_count; ++k) {
+                const Eigen::VectorXf distance = (frameOf(*mesh, clip.first_frame + k) - tc.frames[size_t(k)][t])
+                                                     .colwise()
+                                                     .norm()
+                                                     .transpose();
+                Eigen::Index i = 0;
+                const double d = distance.size() ? double(distance.maxCoeff(&i)) : 0.0;
+                compared += distance.size();
+                if (d > worst) {
+                    worst = d;
+                    worst_at = mesh->label + " animation " + std::to_string(clip.animation) + " t " +
+                               std::to_string(tc.times[size_t(k)]) + " vertex " + std::to_string(i);
+                }
+            }
+        }
+    }
+    EXPECT_GT(compared, 0);
+    EXPECT_LE(worst, 1e-5 * D) << "worst at " << worst_at;
+
+    // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
+    double squared = 0, max_squared = 0;
+    int64_t vertex_frames = 0;
+    for (const AnimatedMesh& ref : input.meshes) {
+        if (!ref.animated || ref.frames.rows() == 0 || ref.rest.cols() == 0) continue;
+        size_t t = 0;
+        while (t < three.meshes.size() &&
+               (three.meshes[t].node != ref.node || three.meshes[t].primitive != ref.primitive))
+            ++t;
+        ASSERT_LT(t, three.meshes.size()) << ref.label << " is not in three's scene";
+        for (const ClipRange& clip : ref.clips) {
+            ASSERT_LT(size_t(clip.animation), three.clips.size()) << ref.label;
+            const ThreeClip& tc = three.clips[size_t(clip.animation)];
+            for (int f = clip.first_frame; f < clip.first_frame + clip.frame_count; ++f) {
+                const auto key = std::lower_bound(tc.times.begin(), tc.times.end(), ref.times(f));
+                ASSERT_TRUE(key != tc.times.end() && *key == ref.times(f))
+                    << ref.label << ": three's clip " << clip.animation << " has no key at " << ref.times(f);
+                const Eigen::MatrixXd diff = ref.frames.middleRows(3 * f, 3).cast<double>() -
+                                             tc.frames[size_t(key - tc.times.begin())][t].cast<double>();
+                const Eigen::VectorXd distance2 = diff.colwise().squaredNorm().transpose();
+                squared += distance2.sum();
+                max_squared = std::max(max_squared, distance2.maxCoeff());
+                vertex_frames += distance2.size();
+            }
+        }
+    }
+    ASSERT_EQ(vertex_frames, report.vertex_frames);
+    const double three_rms = std::sqrt(squared / double(vertex_frames));
+    EXPECT_LE(std::abs(three_rms - report.rms), 1e-6 * D);
+
+    std::printf("[ engine   ] %s: three.js vs hyperskin max %.3g D (%lld vertex-frames, worst at %s); error vs input: "
+                "three.js rms %.6g D max %.6g D, report rms %.6g D max %.6g D (D = %.6g)\n",
+                c.name.c_str(), worst / D, static_cast<long long>(compared), worst_at.c_str(), three_rms / D,
+                std::sqrt(max_squared) / D, report.rms_relative, report.max_error_relative, D);
+    if (!::testing::Test::HasFailure()) fs::remove_all(folder);
+}
+
+TEST(EngineAgreement, CylinderFourBones) {
+    checkAgreement({"cylinder", dataDir() + "/groundtruth/cylinder-poses-1.glb", 4, 4});
+}
+
+TEST(EngineAgreement, TentacleSample) { checkAgreement({"tentacle", samplesDir() + "/tentacle.glb", 16, 4}); }
+
+TEST(EngineAgreement, AnimatedMorphCube) {
+    checkAgreement({"morphcube", dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", 4, 4});
+}
+
+// Affine bones with strong scale and shear (pivoted T R1 S R2 joints).
+TEST(EngineAgreement, CubeAffineBones) {
+    checkAgreement({"cube", dataDir() + "/groundtruth/cube-poses-1.glb", 4, 4});
+}
+
+}  // namespace
+}  // namespace hyperskin::test
