@@ -260,9 +260,10 @@ void checkAgreement(const EngineCase& c) {
     EXPECT_LE(std::abs(three_rms - report.rms), 1e-6 * D);
 
     std::printf("[ engine   ] %s: three.js vs hyperskin max %.3g D (%lld vertex-frames, worst at %s); error vs input: "
-                "three.js rms %.6g D max %.6g D, report rms %.6g D max %.6g D (D = %.6g)\n",
+                "three.js rms %.6g D max %.6g D, report rms %.6g D max %.6g D, |rms difference| %.2g D (D = %.6g)\n",
                 c.name.c_str(), worst / D, static_cast<long long>(compared), worst_at.c_str(), three_rms / D,
-                std::sqrt(max_squared) / D, report.rms_relative, report.max_error_relative, D);
+                std::sqrt(max_squared) / D, report.rms_relative, report.max_error_relative,
+                std::abs(three_rms - report.rms) / D, D);
     if (!::testing::Test::HasFailure()) fs::remove_all(folder);
 }
 
