@@ -123,18 +123,19 @@ void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>
 double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std::pair<int, double>>>& columns,
                     const Eigen::MatrixXd& transforms) {
     const int V = int(mesh.rest.cols());
+    const int nb = int(transforms.cols());
     const int chunks = (V + kChunk - 1) / kChunk;
     std::vector<double> parts(chunks, 0.0);
     parallelChunks(V, kChunk, [&](int c, int begin, int end) {
-        Eigen::VectorXd p(mesh.frames.rows());
-        double sum = 0;
+        // Reconstruction T Z of the chunk as one GEMM (Z = w_i (x) vt_i), then the residual.
+        Eigen::MatrixXd Z = Eigen::MatrixXd::Zero(nb, end - begin);
         for (int i = begin; i < end; ++i) {
             const Eigen::Vector4d u = homogeneous(mesh.rest, i);
-            p.setZero();
-            for (auto [j, w] : columns[i]) p.noalias() += w * (transforms.middleCols<4>(4 * j) * u);
-            sum += (p - mesh.frames.col(i).cast<double>()).squaredNorm();
+            for (auto [j, w] : columns[i]) Z.block<4, 1>(4 * j, i - begin) = w * u;
         }
-        parts[c] = sum;
+        Eigen::MatrixXd P = mesh.frames.middleCols(begin, end - begin).cast<double>();
+        P.noalias() -= transforms * Z;
+        parts[c] = P.squaredNorm();
     });
     return std::accumulate(parts.begin(), parts.end(), 0.0);
 }
@@ -312,25 +313,16 @@ void solveFlatWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transform
 
 }  // namespace
 
-void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms, const Eigen::VectorXd& fit_error,
-                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
-    const auto start = std::chrono::steady_clock::now();
-    const int V = int(mesh.rest.cols());
-    const int B = std::max(1, std::min(settings.bones, V));
-    // Keep the vertices whose one-ring fit is best (ties broken by index: deterministic).
-    std::vector<int> order(V);
-    std::iota(order.begin(), order.end(), 0);
-    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
-    const int kept = std::min(V, std::max(B + 1, int(std::ceil(settings.keep_fraction * V))));
-    Eigen::MatrixXd X(vertex_transforms.rows(), kept);
-    for (int c = 0; c < kept; ++c) X.col(c) = vertex_transforms.col(order[c]);
-    transforms = pointsToTransforms(pcaFlat(X, B));
+namespace {
 
-    // Alternate local (weights) and global (transforms) steps, Anderson-accelerated on the transforms.
+// The alternation from one start: local (weights) and global (transforms) steps, Anderson-accelerated
+// on the transforms; returns the best squared error and leaves the best transforms in `transforms`.
+double alternateFlat(const AnimatedMesh& mesh, int B, int iterations, double tolerance,
+                     const std::function<bool(int, double)>& progress, Eigen::MatrixXd& transforms) {
     Anderson anderson;
-    Eigen::MatrixXd best_transforms = transforms;
+    Eigen::MatrixXd best_transforms = transforms, flat_weights;
     double best = std::numeric_limits<double>::infinity(), previous_best = best;
-    for (int it = 0; it < settings.flat_iterations; ++it) {
+    for (int it = 0; it < iterations; ++it) {
         solveFlatWeights(mesh, transforms, flat_weights);
         const auto columns = weightColumns(flat_weights);
         Eigen::MatrixXd image = transforms;
@@ -345,18 +337,68 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_tra
         previous_best = best;
         best = error;
         best_transforms = image;
-        if (settings.progress) {
-            SolveProgress p;
-            p.stage = "flat";
-            p.iteration = it + 1;
-            p.rms = std::sqrt(error / std::max<double>(1, double(mesh.frames.size()) / 3));
-            p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-            if (!settings.progress(p)) break;
-        }
-        if (!(best < previous_best * (1 - settings.tolerance)) || best <= 1e-30) break;
+        if (progress && !progress(it, error)) break;
+        if (!(best < previous_best * (1 - tolerance)) || best <= 1e-30) break;
         transforms = anderson.next(transforms, image);
     }
     transforms = best_transforms;
+    return best;
+}
+
+}  // namespace
+
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms, const Eigen::VectorXd& fit_error,
+                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    const auto start = std::chrono::steady_clock::now();
+    const int V = int(mesh.rest.cols());
+    const int B = std::max(1, std::min(settings.bones, V));
+    // Vertices by one-ring fit error (ties broken by index: deterministic).
+    std::vector<int> order(V);
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
+    auto best_vertices = [&](int count) {
+        count = std::min(V, std::max(B + 1, count));
+        Eigen::MatrixXd X(vertex_transforms.rows(), count);
+        for (int c = 0; c < count; ++c) X.col(c) = vertex_transforms.col(order[c]);
+        return X;
+    };
+    // Vertices whose one-ring is fitted exactly (to 1e-5 of the unit diagonal) lie on the flat when the
+    // animation is exact LBS; the authors' code uses such a threshold (4-38% pass on their data).
+    int exact = 0;
+    while (exact < V && fit_error(order[exact]) <= 1e-5) ++exact;
+    const Eigen::MatrixXd kept = best_vertices(int(std::ceil(settings.keep_fraction * V)));
+
+    // The flat problem has local minima. Where many one-rings fit exactly (exact LBS data, where the
+    // answer is known to be reachable) try a few starts, a short run each, then the best to convergence;
+    // on captured animation no one-ring is exact and the PCA start of the paper is used alone.
+    std::vector<Eigen::MatrixXd> starts;
+    starts.push_back(pointsToTransforms(pcaFlat(kept, B)));
+    if (exact >= std::max(2 * B, V / 50)) {
+        starts.push_back(pointsToTransforms(pcaFlat(best_vertices(V), B)));
+        const Eigen::MatrixXd X = best_vertices(exact);
+        starts.push_back(pointsToTransforms(pcaFlat(X, B)));
+        starts.push_back(pointsToTransforms(extremeFlat(X, B)));
+    }
+    const int kTrialIterations = starts.size() > 1 ? 8 : 0;
+    double best = std::numeric_limits<double>::infinity();
+    transforms = starts.front();
+    for (Eigen::MatrixXd& candidate : starts) {
+        if (starts.size() == 1) break;
+        const double error = alternateFlat(mesh, B, kTrialIterations, settings.tolerance, nullptr, candidate);
+        if (error < best) best = error, transforms = candidate;
+    }
+    const double count = std::max<double>(1, double(mesh.frames.size()) / 3);
+    alternateFlat(mesh, B, std::max(0, settings.flat_iterations - kTrialIterations), settings.tolerance,
+                  [&](int it, double error) {
+                      if (!settings.progress) return true;
+                      SolveProgress p;
+                      p.stage = "flat";
+                      p.iteration = kTrialIterations + it + 1;
+                      p.rms = std::sqrt(error / count);
+                      p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+                      return settings.progress(p);
+                  },
+                  transforms);
     // The weights that go with the final transforms.
     solveFlatWeights(mesh, transforms, flat_weights);
 }
