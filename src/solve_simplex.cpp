@@ -12,7 +12,9 @@
 #include <Eigen/LU>
 #include <Eigen/QR>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace hyperskin {
 
@@ -34,38 +36,24 @@ struct Barrier {
 
 }  // namespace
 
-void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
-    const int B = int(flat_weights.rows());
-    const int V = int(flat_weights.cols());
-    if (B <= 1 || V == 0) {
-        flat_weights.setOnes();
-        return;
-    }
-    const Eigen::MatrixXd& W = flat_weights;
+namespace {
 
-    // Feasible start: shrink every point towards the barycentre, X0 = (1 - s) I + s/B 1 1^T, so that
-    // all coordinates are at least a tenth of the barycentre's.
-    const double m = W.minCoeff();
-    const double target = 0.1 / B;
-    const double s = m >= target ? 0.0 : (target - m) / (1.0 / B - m);
-    Eigen::MatrixXd X = (1 - s) * Eigen::MatrixXd::Identity(B, B) + Eigen::MatrixXd::Constant(B, B, s / B);
-
-    // Orthonormal basis P (B x B-1) of {d : 1^T d = 0}: each column of a step stays in it.
-    Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(B, B) - Eigen::MatrixXd::Constant(B, B, 1.0 / B);
-    Eigen::HouseholderQR<Eigen::MatrixXd> qr(basis);
-    const Eigen::MatrixXd P = (qr.householderQ() * Eigen::MatrixXd::Identity(B, B)).leftCols(B - 1);
-
+// Barrier path for the points W (B x n) from a strictly feasible X (all X w_i > 0); returns the final X.
+Eigen::MatrixXd barrierSimplex(const Eigen::MatrixXd& W, Eigen::MatrixXd X, const Eigen::MatrixXd& P, double mu_start) {
+    const int B = int(W.rows());
     const int n = B * (B - 1);
+    const double points = double(W.cols());
     Barrier barrier{W};
     // mu from "the barrier matters as much as the volume" down to "points touch the faces".
-    for (double mu = 1.0 / V; mu > 1e-9 / V; mu *= 0.1) {
+    // Path following: each mu a few damped Newton steps (the decrement falls quadratically near the path).
+    for (double mu = mu_start / points; mu > 1e-7 / points; mu *= 0.1) {
         barrier.mu = mu;
-        for (int newton = 0; newton < 30; ++newton) {
-            const Eigen::MatrixXd S = X * W;  // B x V, all > 0
+        for (int newton = 0; newton < 20; ++newton) {
+            const Eigen::MatrixXd S = X * W;  // B x n, all > 0
             const Eigen::MatrixXd Xinv = X.inverse();
             // Gradient in column-major vec(X) (index c * B + r for X(r, c)).
             Eigen::MatrixXd G = Xinv.transpose();               // d log|det X| / dX
-            const Eigen::MatrixXd Sinv = S.cwiseInverse();      // B x V
+            const Eigen::MatrixXd Sinv = S.cwiseInverse();
             G.noalias() += mu * Sinv * W.transpose();           // row r: sum_i w_i^T / s_ri
             // Hessian of the negated objective, H = -(d2 f), in the same vec order.
             Eigen::MatrixXd H(B * B, B * B);
@@ -99,11 +87,11 @@ void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_we
                     y = llt.solve(gred);
                     break;
                 }
-                damping = damping == 0 ? 1e-8 * scale : damping * 4;
+                damping = damping == 0 ? 1e-6 * scale : damping * 10;
             }
             if (y.size() == 0) y = gred / std::max(scale, 1e-300);
             const double decrement = gred.dot(y);
-            if (!(decrement > 1e-12)) break;
+            if (!(decrement > 1e-9)) break;
             Eigen::MatrixXd D(B, B);
             for (int c = 0; c < B; ++c) D.col(c) = P * y.segment(c * (B - 1), B - 1);
             // Backtracking line search inside the domain (Armijo).
@@ -119,8 +107,63 @@ void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_we
                     break;
                 }
             }
-            if (!moved || decrement < 1e-10) break;
+            if (!moved || decrement < 1e-8) break;
         }
+    }
+    return X;
+}
+
+// X0 = (1 - s) X + s/B 1 1^T: moves every point towards the barycentre so that all coordinates are at
+// least `target`; keeps 1^T X = 1^T.
+Eigen::MatrixXd shrinkToFeasible(const Eigen::MatrixXd& X, const Eigen::MatrixXd& W, double target) {
+    const int B = int(X.rows());
+    const double m = (X * W).minCoeff();
+    const double s = m >= target ? 0.0 : (target - m) / (1.0 / B - m);
+    return (1 - s) * X + Eigen::MatrixXd::Constant(B, B, s / B);
+}
+
+}  // namespace
+
+void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    const int B = int(flat_weights.rows());
+    const int V = int(flat_weights.cols());
+    if (B <= 1 || V == 0) {
+        flat_weights.setOnes();
+        return;
+    }
+    const Eigen::MatrixXd& W = flat_weights;
+    // Orthonormal basis P (B x B-1) of {d : 1^T d = 0}: each column of a step stays in it.
+    Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(B, B) - Eigen::MatrixXd::Constant(B, B, 1.0 / B);
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(basis);
+    const Eigen::MatrixXd P = (qr.householderQ() * Eigen::MatrixXd::Identity(B, B)).leftCols(B - 1);
+
+    // Only points near the simplex's faces shape it. Solve on the points closest to each face of the
+    // current simplex, then add every point left outside and solve again (a few rounds at most).
+    Eigen::MatrixXd X = shrinkToFeasible(Eigen::MatrixXd::Identity(B, B), W, 0.1 / B);
+    const int per_face = std::max(8, 4000 / B);
+    std::vector<char> active(V, 0);
+    for (int round = 0; round < 8; ++round) {
+        const Eigen::MatrixXd S = X * W;
+        int added = 0;
+        for (int r = 0; r < B; ++r) {
+            std::vector<std::pair<double, int>> nearest(V);
+            for (int i = 0; i < V; ++i) nearest[i] = {S(r, i), i};
+            const int m = std::min(V, per_face);
+            std::partial_sort(nearest.begin(), nearest.begin() + m, nearest.end());
+            for (int q = 0; q < m; ++q)
+                if (!active[nearest[q].second]) active[nearest[q].second] = 1, ++added;
+        }
+        for (int i = 0; i < V; ++i)
+            if (!active[i] && S.col(i).minCoeff() < 0) active[i] = 1, ++added;
+        if (added == 0 && round > 0) break;
+        std::vector<int> subset;
+        for (int i = 0; i < V; ++i)
+            if (active[i]) subset.push_back(i);
+        Eigen::MatrixXd Ws(B, int(subset.size()));
+        for (size_t c = 0; c < subset.size(); ++c) Ws.col(int(c)) = W.col(subset[c]);
+        // Later rounds start near the answer: begin the path at a small mu.
+        X = barrierSimplex(Ws, shrinkToFeasible(X, Ws, 1e-3 / B), P, round == 0 ? 1.0 : 1e-3);
+        if (!((X * W).minCoeff() < -1e-9)) break;  // every point inside (up to round-off)
     }
 
     // New weights X w_i (non-negative, tiny round-off clamped) and bones F X^-1 (transforms (X^-1 (x) I4)).
