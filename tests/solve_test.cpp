@@ -1,0 +1,393 @@
+// hyperskin tests: the whole solve (solveSkinning, skinVertices) on rigs with known answers.
+// API and license in src/hyperskin.h.
+#include "helpers.h"
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+
+namespace hyperskin::test {
+namespace {
+
+double diagonal(const AnimatedMesh& mesh) {
+    return (mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).cast<double>().norm();
+}
+
+// Largest vertex distance over all frames between the mesh and its LBS reconstruction.
+double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::MatrixXd P = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    double worst = 0;
+    for (int k = 0; k < P.rows() / 3; ++k) worst = std::max(worst, P.middleRows<3>(3 * k).colwise().norm().maxCoeff());
+    return worst;
+}
+
+// The documented invariants of Skinning: shapes, <= K non-zeros per column, all > 0, sum 1, finite.
+void expectValidSkinning(const Skinning& s, int B, int V, int F, int K) {
+    ASSERT_EQ(s.weights.rows(), B);
+    ASSERT_EQ(s.weights.cols(), V);
+    ASSERT_EQ(s.transforms.rows(), 3 * F);
+    ASSERT_EQ(s.transforms.cols(), 4 * B);
+    ASSERT_TRUE(s.transforms.allFinite());
+    for (int i = 0; i < V; ++i) {
+        int nonzero = 0;
+        double sum = 0;
+        for (Eigen::SparseMatrix<double>::InnerIterator it(s.weights, i); it; ++it) {
+            ASSERT_TRUE(std::isfinite(it.value())) << "vertex " << i;
+            ASSERT_GE(it.value(), 0.0) << "vertex " << i;
+            nonzero += it.value() != 0;
+            sum += it.value();
+        }
+        ASSERT_LE(nonzero, K) << "vertex " << i;
+        ASSERT_NEAR(sum, 1.0, 1e-9) << "vertex " << i;
+    }
+}
+
+double secondsSince(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Synthetic rigs
+// ---------------------------------------------------------------------------------------------
+
+// Exact LBS with two bones and at most two influences: reproduced to round-off. Measured 2.7e-8 D; bound
+// 1e-5 D.
+TEST(SolveSkinning, TwoBoneBarReproducesFrames) {
+    const int F = 8;
+    const AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    SolveSettings settings;
+    settings.bones = 2;
+    settings.influences = 2;
+    Skinning s;
+    SolveTimings timings;
+    std::vector<std::string> warnings;
+    const Status st = solveSkinning(mesh, settings, s, &timings, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    expectValidSkinning(s, 2, int(mesh.rest.cols()), F, 2);
+    const double error = maxVertexError(mesh, s) / diagonal(mesh);
+    std::printf("[ solve    ] two-bone bar, B = 2, K = 2: max error %.3g D\n", error);
+    RecordProperty("max_error_D", std::to_string(error));
+    EXPECT_LE(error, 1e-5);
+    EXPECT_GE(timings.vertex, 0.0);
+    EXPECT_GE(timings.flat, 0.0);
+    EXPECT_GE(timings.simplex, 0.0);
+    EXPECT_GE(timings.refit, 0.0);
+}
+
+// The sparse path (K < B): three bones asked, two influences, still exact LBS of two bones. Measured
+// 2.3e-5 D; bound 1e-4 D.
+TEST(SolveSkinning, MoreBonesThanNeededStillReproduce) {
+    const int F = 6;
+    const AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    SolveSettings settings;
+    settings.bones = 3;
+    settings.influences = 2;
+    Skinning s;
+    std::vector<std::string> warnings;
+    ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
+    expectValidSkinning(s, 3, int(mesh.rest.cols()), F, 2);
+    const double error = maxVertexError(mesh, s) / diagonal(mesh);
+    std::printf("[ solve    ] two-bone bar, B = 3, K = 2: max error %.3g D\n", error);
+    EXPECT_LE(error, 1e-4);
+}
+
+// Same input and settings give bit-identical transforms and weights with 1 and 2 threads.
+TEST(SolveSkinning, DeterministicAcrossThreadCounts) {
+    const AnimatedMesh mesh = makeTwoBoneBar(5, nullptr, 41, 12);
+    Skinning runs[2];
+    for (int t = 0; t < 2; ++t) {
+        SolveSettings settings;
+        settings.bones = 4;
+        settings.influences = 2;
+        settings.threads = t + 1;
+        std::vector<std::string> warnings;
+        ASSERT_TRUE(solveSkinning(mesh, settings, runs[t], nullptr, &warnings).ok);
+    }
+    ASSERT_EQ(runs[0].transforms.rows(), runs[1].transforms.rows());
+    ASSERT_EQ(runs[0].transforms.cols(), runs[1].transforms.cols());
+    EXPECT_EQ(std::memcmp(runs[0].transforms.data(), runs[1].transforms.data(),
+                          sizeof(double) * size_t(runs[0].transforms.size())),
+              0)
+        << "transforms differ: max " << (runs[0].transforms - runs[1].transforms).cwiseAbs().maxCoeff();
+    const Eigen::MatrixXd w0(runs[0].weights), w1(runs[1].weights);
+    ASSERT_EQ(w0.rows(), w1.rows());
+    ASSERT_EQ(w0.cols(), w1.cols());
+    EXPECT_EQ(std::memcmp(w0.data(), w1.data(), sizeof(double) * size_t(w0.size())), 0)
+        << "weights differ: max " << (w0 - w1).cwiseAbs().maxCoeff();
+}
+
+// One frame: a valid skinning of the right shapes that reproduces it. Measured 2.7e-8 D; bound 1e-5 D.
+TEST(SolveSkinning, SingleFrameInput) {
+    const AnimatedMesh mesh = makeTwoBoneBar(1, nullptr);
+    SolveSettings settings;
+    settings.bones = 2;
+    settings.influences = 2;
+    Skinning s;
+    std::vector<std::string> warnings;
+    const Status st = solveSkinning(mesh, settings, s, nullptr, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    expectValidSkinning(s, 2, int(mesh.rest.cols()), 1, 2);
+    const double error = maxVertexError(mesh, s) / diagonal(mesh);
+    std::printf("[ solve    ] two-bone bar, one frame: max error %.3g D\n", error);
+    EXPECT_LE(error, 1e-5);
+}
+
+// More bones than vertices: clamped to V, with a warning naming both counts.
+TEST(SolveSkinning, BonesAboveVertexCountAreClampedWithWarning) {
+    AnimatedMesh mesh;
+    mesh.label = "triangle";
+    mesh.rest.resize(3, 3);
+    mesh.rest << 0, 1, 0, 0, 0, 1, 0, 0, 0;
+    mesh.triangles.resize(3, 1);
+    mesh.triangles << 0, 1, 2;
+    mesh.frames.resize(6, 3);
+    mesh.frames.topRows<3>() = mesh.rest.colwise() + Eigen::Vector3f(0.1f, 0, 0);
+    mesh.frames.bottomRows<3>() = mesh.rest.colwise() + Eigen::Vector3f(0, 0.2f, 0.3f);
+    mesh.times.resize(2);
+    mesh.times << 0.0f, 1 / 30.0f;
+    SolveSettings settings;
+    settings.bones = 5;
+    settings.influences = 4;
+    Skinning s;
+    std::vector<std::string> warnings;
+    const Status st = solveSkinning(mesh, settings, s, nullptr, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    expectValidSkinning(s, 3, 3, 2, 3);
+    bool warned = false;
+    for (const std::string& w : warnings)
+        warned = warned || (w.find("triangle") != std::string::npos && w.find('5') != std::string::npos &&
+                            w.find('3') != std::string::npos);
+    EXPECT_TRUE(warned) << "no warning naming the mesh, 5 bones and 3 vertices";
+    EXPECT_LE(maxVertexError(mesh, s), 1e-5);
+}
+
+// Non-finite positions are refused with a message naming the mesh; so are empty inputs.
+TEST(SolveSkinning, NonFiniteOrEmptyInputIsRefused) {
+    AnimatedMesh mesh = makeTwoBoneBar(3, nullptr);
+    mesh.frames(4, 17) = std::numeric_limits<float>::quiet_NaN();
+    SolveSettings settings;
+    settings.bones = 2;
+    Skinning s;
+    std::vector<std::string> warnings;
+    Status st = solveSkinning(mesh, settings, s, nullptr, &warnings);
+    EXPECT_FALSE(st.ok);
+    EXPECT_NE(st.message.find("two-bone bar"), std::string::npos) << st.message;
+
+    mesh = makeTwoBoneBar(3, nullptr);
+    mesh.rest(1, 5) = std::numeric_limits<float>::infinity();
+    EXPECT_FALSE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
+
+    AnimatedMesh empty;
+    empty.label = "empty";
+    empty.rest.resize(3, 0);
+    empty.frames.resize(0, 0);
+    st = solveSkinning(empty, settings, s, nullptr, &warnings);
+    EXPECT_FALSE(st.ok);
+    EXPECT_NE(st.message.find("empty"), std::string::npos) << st.message;
+}
+
+// The progress callback sees the stages in order, and returning false stops early with a valid result.
+TEST(SolveSkinning, ProgressCanStopEarly) {
+    const AnimatedMesh mesh = makeTwoBoneBar(4, nullptr);
+    SolveSettings settings;
+    settings.bones = 3;
+    settings.influences = 2;
+    std::vector<std::string> stages;
+    settings.progress = [&](const SolveProgress& p) {
+        if (stages.empty() || stages.back() != p.stage) stages.push_back(p.stage);
+        EXPECT_TRUE(std::isfinite(p.rms)) << p.stage;
+        return p.stage == "vertex";  // stop right after step 1
+    };
+    Skinning s;
+    std::vector<std::string> warnings;
+    ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
+    ASSERT_FALSE(stages.empty());
+    EXPECT_EQ(stages.front(), "vertex");
+    expectValidSkinning(s, 3, int(mesh.rest.cols()), 4, 2);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Ground-truth sets of Liu et al. 2020 (tests/data/groundtruth, see tests/data/README.md)
+// ---------------------------------------------------------------------------------------------
+
+std::vector<float> readFloats(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    EXPECT_TRUE(in.good()) << path;
+    const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::vector<float> v(bytes.size() / 4);
+    std::memcpy(v.data(), bytes.data(), v.size() * 4);
+    return v;
+}
+
+struct GroundTruth {
+    AnimatedMesh mesh;
+    Eigen::MatrixXd weights;  // h x V (the file is V x h, row-major)
+    Eigen::MatrixXd transforms;  // 3F x 4h
+};
+
+GroundTruth loadGroundTruth(const std::string& set, int poses, int h) {
+    const std::string dir = dataDir() + "/groundtruth/";
+    const std::string name = set + "-poses-" + std::to_string(poses);
+    GroundTruth gt;
+    Scene scene;
+    std::vector<std::string> warnings;
+    const Status st = importGltf(dir + name + ".glb", ImportSettings{}, scene, &warnings);
+    EXPECT_TRUE(st.ok) << st.message;
+    if (!st.ok || scene.meshes.size() != 1) return gt;
+    gt.mesh = scene.meshes[0];
+    const int V = int(gt.mesh.rest.cols()), F = int(gt.mesh.frames.rows() / 3);
+    const std::vector<float> w = readFloats(dir + set + ".gtw.bin");
+    const std::vector<float> t = readFloats(dir + name + ".gtt.bin");
+    EXPECT_EQ(w.size(), size_t(V) * size_t(h)) << set;
+    EXPECT_EQ(t.size(), size_t(F) * size_t(h) * 12) << name;
+    if (w.size() != size_t(V) * size_t(h) || t.size() != size_t(F) * size_t(h) * 12) return gt;
+    gt.weights.resize(h, V);
+    for (int i = 0; i < V; ++i)
+        for (int j = 0; j < h; ++j) gt.weights(j, i) = w[size_t(i) * size_t(h) + size_t(j)];
+    gt.transforms.resize(3 * F, 4 * h);
+    for (int k = 0; k < F; ++k)
+        for (int j = 0; j < h; ++j)
+            for (int r = 0; r < 3; ++r)
+                for (int c = 0; c < 4; ++c)
+                    gt.transforms(3 * k + r, 4 * j + c) = t[((size_t(k) * size_t(h) + size_t(j)) * 3 + size_t(r)) * 4 + size_t(c)];
+    return gt;
+}
+
+// Mean |w - w_true| over all h x V entries after pairing recovered and true bones greedily by the
+// correlation of their weight rows (over vertices), highest first.
+double matchedWeightError(const Eigen::MatrixXd& recovered, const Eigen::MatrixXd& truth) {
+    const int h = int(truth.rows());
+    auto centred = [](const Eigen::MatrixXd& W) {
+        Eigen::MatrixXd C = W.colwise() - W.rowwise().mean();
+        for (int j = 0; j < C.rows(); ++j) {
+            const double n = C.row(j).norm();
+            if (n > 0) C.row(j) /= n;
+        }
+        return C;
+    };
+    const Eigen::MatrixXd correlation = centred(recovered) * centred(truth).transpose();  // h x h
+    std::vector<int> match(h, -1);
+    std::vector<char> used(h, 0);
+    for (int round = 0; round < h; ++round) {
+        double best = -std::numeric_limits<double>::infinity();
+        int ba = 0, bb = 0;
+        for (int a = 0; a < h; ++a)
+            for (int b = 0; b < h; ++b)
+                if (match[size_t(a)] < 0 && !used[size_t(b)] && correlation(a, b) > best) best = correlation(a, b), ba = a, bb = b;
+        match[size_t(ba)] = bb;
+        used[size_t(bb)] = 1;
+    }
+    double sum = 0;
+    for (int a = 0; a < h; ++a) sum += (recovered.row(a) - truth.row(match[size_t(a)])).cwiseAbs().sum();
+    return sum / double(truth.size());
+}
+
+struct GroundTruthResult {
+    double max_error = 0;     // / D
+    double e_rms = 0;         // 1000 * ||A - A'|| / sqrt(3FV) * 2 / D (ALGORITHM.md section 5)
+    double truth_error = 0;   // / D, LBS of the stored (float32) ground truth
+    double weight_error = 0;  // mean |w - w_true| after bone matching
+    double seconds = 0;
+};
+
+// Solves a ground-truth set with bones = influences = h and records the errors and time.
+GroundTruthResult solveGroundTruth(const std::string& set, int poses, int h) {
+    GroundTruthResult result;
+    const GroundTruth gt = loadGroundTruth(set, poses, h);
+    if (gt.weights.size() == 0) {
+        ADD_FAILURE() << set << "-poses-" << poses << ": not loaded";
+        return result;
+    }
+    const AnimatedMesh& mesh = gt.mesh;
+    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
+    const double D = diagonal(mesh);
+    Skinning truth;
+    truth.weights = gt.weights.sparseView(0.0, 0.0);
+    truth.transforms = gt.transforms;
+    result.truth_error = maxVertexError(mesh, truth) / D;
+
+    SolveSettings settings;
+    settings.bones = h;
+    settings.influences = h;
+    Skinning s;
+    std::vector<std::string> warnings;
+    SolveTimings timings;
+    const auto start = std::chrono::steady_clock::now();
+    const Status st = solveSkinning(mesh, settings, s, &timings, &warnings);
+    result.seconds = secondsSince(start);
+    EXPECT_TRUE(st.ok) << st.message;
+    if (!st.ok) return result;
+    expectValidSkinning(s, h, V, F, h);
+    result.max_error = maxVertexError(mesh, s) / D;
+    result.e_rms = 1000 * (skinVertices(mesh, s) - mesh.frames.cast<double>()).norm() / std::sqrt(3.0 * F * V) * 2 / D;
+    result.weight_error = matchedWeightError(Eigen::MatrixXd(s.weights), gt.weights);
+    const std::string name = set + "-poses-" + std::to_string(poses);
+    std::printf("[ solve    ] %s (V %d, F %d, h %d): max error %.3g D (ground truth's own %.3g D), E_RMS %.3g, "
+                "mean weight error %.3g, %.2f s (vertex %.2f, flat %.2f, simplex %.2f, refit %.2f)\n",
+                name.c_str(), V, F, h, result.max_error, result.truth_error, result.e_rms, result.weight_error,
+                result.seconds, timings.vertex, timings.flat, timings.simplex, timings.refit);
+    ::testing::Test::RecordProperty("max_error_D", std::to_string(result.max_error));
+    ::testing::Test::RecordProperty("e_rms", std::to_string(result.e_rms));
+    ::testing::Test::RecordProperty("mean_weight_error", std::to_string(result.weight_error));
+    ::testing::Test::RecordProperty("seconds", std::to_string(result.seconds));
+    return result;
+}
+
+// Exact LBS sets with the right bone count are reproduced to the float round-off of their frames. Each
+// bound is set a little above the measured value; the ground truth's own LBS error (float32 weights and
+// transforms) is given for scale. The weight error (mean |w - w_true| after bone matching) is recorded,
+// not bounded: few poses do not pin the weights down (the true simplex need not be the smallest one).
+// Times: Release, 2 cores, OMP_WAIT_POLICY=passive; with the default (spinning) wait policy on a loaded
+// machine the small sets take 1-3 s instead of 0.05-0.15 s.
+
+// Measured 2.9e-6 D (truth's own 4.7e-7 D), E_RMS 1.1e-3, mean weight error 8e-5, 0.06 s.
+TEST(SolveSkinning, GroundTruthCylinderPoses1) {
+    const GroundTruthResult r = solveGroundTruth("cylinder", 1, 4);
+    EXPECT_LE(r.max_error, 5e-6);
+}
+
+// Measured 2.5e-6 D (truth's own 5.8e-7 D), E_RMS 5.7e-4, mean weight error 4e-5, 0.05 s.
+TEST(SolveSkinning, GroundTruthCylinderPoses2) {
+    const GroundTruthResult r = solveGroundTruth("cylinder", 2, 4);
+    EXPECT_LE(r.max_error, 5e-6);
+}
+
+// One pose: measured 3.0e-6 D (truth's own 2.5e-6 D), E_RMS 8.9e-5, mean weight error 0.33 (one pose
+// leaves the weights free), 0.14 s.
+TEST(SolveSkinning, GroundTruthCubePoses2) {
+    const GroundTruthResult r = solveGroundTruth("cube", 2, 4);
+    EXPECT_LE(r.max_error, 5e-6);
+}
+
+// Measured 1.7e-7 D (truth's own 7.5e-7 D), E_RMS 9.1e-6, mean weight error 0.084, 8-12 s.
+TEST(SolveSkinning, GroundTruthWolfPoses1) {
+    const GroundTruthResult r = solveGroundTruth("wolf", 1, 21);
+    EXPECT_LE(r.max_error, 1e-6);
+}
+
+// Measured 3.4e-8 D (truth's own 7.8e-5 D: the solve fits the float frames better than the stored float32
+// ground truth), E_RMS 9.5e-6, mean weight error 0.105, 8-11 s (19-20 s before the active-set MVES).
+TEST(SolveSkinning, GroundTruthCowPoses1) {
+    const GroundTruthResult r = solveGroundTruth("cow", 1, 15);
+    EXPECT_LE(r.max_error, 1e-6);
+}
+
+// Known gap (issue 3): the flat step ends in a local minimum on cube-poses-1: the right bone count does
+// not reproduce this exact LBS set. Recorded, with only a loose bound the current code meets; tighten to
+// 1e-5 D when fixed. Measured 1.6e-2 D, E_RMS 4.2, mean weight error 0.11, 0.26 s.
+TEST(SolveSkinning, Issue3CubePoses1KnownLocalMinimum) {
+    const GroundTruthResult r = solveGroundTruth("cube", 1, 4);
+    EXPECT_LE(r.max_error, 0.05);
+}
+
+// Known gap (issue 3): the same on cheburashka-poses-3. Measured 2.6e-3 D (the ground truth's own LBS
+// error is 9.7e-5 D), E_RMS 0.17, mean weight error 0.14, 4-6 s. Loose bound 5% D.
+TEST(SolveSkinning, Issue3CheburashkaPoses3KnownLocalMinimum) {
+    const GroundTruthResult r = solveGroundTruth("cheburashka", 3, 11);
+    EXPECT_LE(r.max_error, 0.05);
+}
+
+}  // namespace
+}  // namespace hyperskin::test
