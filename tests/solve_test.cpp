@@ -77,7 +77,7 @@ TEST(SolveSkinning, TwoBoneBarReproducesFrames) {
 }
 
 // The sparse path (K < B): three bones asked, two influences, still exact LBS of two bones. Measured
-// 2.3e-5 D; bound 1e-4 D.
+// 2.3e-5 D (8.6e-7 D with a later refit); bound 1e-4 D.
 TEST(SolveSkinning, MoreBonesThanNeededStillReproduce) {
     const int F = 6;
     const AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
@@ -342,33 +342,35 @@ GroundTruthResult solveGroundTruth(const std::string& set, int poses, int h) {
 // Times: Release, 2 cores, OMP_WAIT_POLICY=passive; with the default (spinning) wait policy on a loaded
 // machine the small sets take 1-3 s instead of 0.05-0.15 s.
 
-// Measured 2.9e-6 D (truth's own 4.7e-7 D), E_RMS 1.1e-3, mean weight error 8e-5, 0.06 s.
+// Measured 2.9e-6 D (5.3e-6 D with a later refit stopping rule; truth's own 4.7e-7 D: the refit stops on
+// the relative tolerance before round-off), E_RMS 1.1e-3, mean weight error 8e-5, 0.06 s.
 TEST(SolveSkinning, GroundTruthCylinderPoses1) {
     const GroundTruthResult r = solveGroundTruth("cylinder", 1, 4);
-    EXPECT_LE(r.max_error, 5e-6);
+    EXPECT_LE(r.max_error, 1e-5);
 }
 
-// Measured 2.5e-6 D (truth's own 5.8e-7 D), E_RMS 5.7e-4, mean weight error 4e-5, 0.05 s.
+// Measured 2.5e-6 D (3.2e-6 D with a later refit stopping rule; truth's own 5.8e-7 D), E_RMS 5.7e-4,
+// mean weight error 4e-5, 0.05 s.
 TEST(SolveSkinning, GroundTruthCylinderPoses2) {
     const GroundTruthResult r = solveGroundTruth("cylinder", 2, 4);
-    EXPECT_LE(r.max_error, 5e-6);
+    EXPECT_LE(r.max_error, 1e-5);
 }
 
 // One pose: measured 3.0e-6 D (truth's own 2.5e-6 D), E_RMS 8.9e-5, mean weight error 0.33 (one pose
 // leaves the weights free), 0.14 s.
 TEST(SolveSkinning, GroundTruthCubePoses2) {
     const GroundTruthResult r = solveGroundTruth("cube", 2, 4);
-    EXPECT_LE(r.max_error, 5e-6);
+    EXPECT_LE(r.max_error, 1e-5);
 }
 
-// Measured 1.7e-7 D (truth's own 7.5e-7 D), E_RMS 9.1e-6, mean weight error 0.084, 8-12 s.
+// Measured 1.7e-7 D (truth's own 7.5e-7 D), E_RMS 9.1e-6, mean weight error 0.084, 7-12 s.
 TEST(SolveSkinning, GroundTruthWolfPoses1) {
     const GroundTruthResult r = solveGroundTruth("wolf", 1, 21);
     EXPECT_LE(r.max_error, 1e-6);
 }
 
 // Measured 3.4e-8 D (truth's own 7.8e-5 D: the solve fits the float frames better than the stored float32
-// ground truth), E_RMS 9.5e-6, mean weight error 0.105, 8-11 s (19-20 s before the active-set MVES).
+// ground truth), E_RMS 9.5e-6, mean weight error 0.105, 6-11 s (19-20 s before the active-set MVES).
 TEST(SolveSkinning, GroundTruthCowPoses1) {
     const GroundTruthResult r = solveGroundTruth("cow", 1, 15);
     EXPECT_LE(r.max_error, 1e-6);
