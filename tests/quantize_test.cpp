@@ -24,7 +24,8 @@ Skinning randomSkinning(const AnimatedMesh& mesh, const Skinning& truth, int B, 
         std::shuffle(bones.begin(), bones.end(), rng);
         std::vector<double> w(static_cast<size_t>(K));
         double sum = 0;
-        for (int p = 0; p < K; ++p) sum += w[size_t(p)] = K > 1 && p == K - 1 && i % 3 == 0 ? 1e-4 : uniform(rng) + 0.01;
+        for (int p = 0; p < K; ++p)
+            sum += w[size_t(p)] = K > 1 && p == K - 1 && i % 3 == 0 ? 1e-4 : uniform(rng) + 0.01;
         for (int p = 0; p < K; ++p) triplets.emplace_back(bones[size_t(p)], i, w[size_t(p)] / sum);
     }
     Skinning s;
@@ -69,7 +70,8 @@ double checkQuantized(const QuantizedSkin& q, const Skinning& before, const Skin
         EXPECT_EQ(sum, full) << what << ": vertex " << i;
     }
     const Eigen::MatrixXd stored(after.weights);
-    EXPECT_EQ((stored - dequantised).cwiseAbs().maxCoeff(), 0.0) << what << ": skinning.weights are not the stored values";
+    EXPECT_EQ((stored - dequantised).cwiseAbs().maxCoeff(), 0.0)
+        << what << ": skinning.weights are not the stored values";
     return (dequantised - Eigen::MatrixXd(before.weights)).cwiseAbs().maxCoeff();
 }
 

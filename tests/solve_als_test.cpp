@@ -139,7 +139,8 @@ TEST(SolveTransforms, OffsetAndScaledMeshStillFits) {
     const Eigen::Vector3f offset(1000.0f, -500.0f, 250.0f);
     const float scale = 1000.0f;
     mesh.rest = (mesh.rest * scale).colwise() + offset;
-    for (int k = 0; k < 4; ++k) mesh.frames.middleRows<3>(3 * k) = (mesh.frames.middleRows<3>(3 * k) * scale).colwise() + offset;
+    for (int k = 0; k < 4; ++k)
+        mesh.frames.middleRows<3>(3 * k) = (mesh.frames.middleRows<3>(3 * k) * scale).colwise() + offset;
     Skinning fit;
     fit.weights = truth.weights;
     solveTransforms(mesh, fit.weights, fit.transforms);

@@ -251,7 +251,8 @@ GroundTruth loadGroundTruth(const std::string& set, int poses, int h) {
         for (int j = 0; j < h; ++j)
             for (int r = 0; r < 3; ++r)
                 for (int c = 0; c < 4; ++c)
-                    gt.transforms(3 * k + r, 4 * j + c) = t[((size_t(k) * size_t(h) + size_t(j)) * 3 + size_t(r)) * 4 + size_t(c)];
+                    gt.transforms(3 * k + r, 4 * j + c) =
+                        t[((size_t(k) * size_t(h) + size_t(j)) * 3 + size_t(r)) * 4 + size_t(c)];
     return gt;
 }
 
@@ -275,7 +276,8 @@ double matchedWeightError(const Eigen::MatrixXd& recovered, const Eigen::MatrixX
         int ba = 0, bb = 0;
         for (int a = 0; a < h; ++a)
             for (int b = 0; b < h; ++b)
-                if (match[size_t(a)] < 0 && !used[size_t(b)] && correlation(a, b) > best) best = correlation(a, b), ba = a, bb = b;
+                if (match[size_t(a)] < 0 && !used[size_t(b)] && correlation(a, b) > best)
+                    best = correlation(a, b), ba = a, bb = b;
         match[size_t(ba)] = bb;
         used[size_t(bb)] = 1;
     }

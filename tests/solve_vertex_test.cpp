@@ -85,7 +85,8 @@ double ringMisfit(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transf
     const int F = int(mesh.frames.rows() / 3);
     for (int k = 0; k < F; ++k)
         for (int j : ring) {
-            const Eigen::Vector3d p = vertexTransform(vertex_transforms, i, k) * mesh.rest.col(j).cast<double>().homogeneous();
+            const Eigen::Vector3d p =
+                vertexTransform(vertex_transforms, i, k) * mesh.rest.col(j).cast<double>().homogeneous();
             worst = std::max(worst, (p - mesh.frames.block<3, 1>(3 * k, j).cast<double>()).norm());
         }
     return worst;
@@ -248,7 +249,8 @@ TEST(SolveVertexTransforms, PlanarOneRingReproducesRing) {
 // grid: the borrowed set spans 3D) and 9.3e-9 D (in the grid's plane: rank 3); bound 1e-6 D.
 TEST(SolveVertexTransforms, VertexInNoTriangleGetsFiniteTransform) {
     std::vector<Eigen::Matrix<double, 3, 4>> truth;
-    AnimatedMesh mesh = makeGrid(6, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), 3, &truth);
+    AnimatedMesh mesh =
+        makeGrid(6, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), 3, &truth);
     // Two loose vertices: one above the grid (borrowed set spans 3D), one in its plane (rank 3).
     const std::vector<Eigen::Vector3d> loose = {{0.23, 0.27, 0.05}, {0.61, 0.12, 0.0}};
     const int V0 = int(mesh.rest.cols());
@@ -291,7 +293,8 @@ TEST(SolveVertexTransforms, DegenerateNeighbourhoodsStayFinite) {
         solveVertexTransforms(mesh, vertex_transforms, fit_error);
         ASSERT_TRUE(vertex_transforms.allFinite()) << V << " vertices";
         ASSERT_TRUE(fit_error.allFinite()) << V << " vertices";
-        for (int i = 0; i < V; ++i) EXPECT_LE(ringMisfit(mesh, vertex_transforms, i, {i}), 1e-6) << V << " vertices, " << i;
+        for (int i = 0; i < V; ++i)
+            EXPECT_LE(ringMisfit(mesh, vertex_transforms, i, {i}), 1e-6) << V << " vertices, " << i;
     }
 }
 

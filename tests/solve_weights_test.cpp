@@ -55,8 +55,8 @@ Eigen::MatrixXd randomTransforms(int F, int B, std::mt19937& rng) {
     Eigen::MatrixXd T(3 * F, 4 * B);
     for (int k = 0; k < F; ++k)
         for (int j = 0; j < B; ++j)
-            T.block<3, 4>(3 * k, 4 * j) =
-                rigid({uniform(rng), uniform(rng), uniform(rng)}, uniform(rng), {0.2 * uniform(rng), 0.2 * uniform(rng), 0.2 * uniform(rng)});
+            T.block<3, 4>(3 * k, 4 * j) = rigid({uniform(rng), uniform(rng), uniform(rng)}, uniform(rng),
+                                                {0.2 * uniform(rng), 0.2 * uniform(rng), 0.2 * uniform(rng)});
     return T;
 }
 
@@ -74,7 +74,8 @@ TEST(SolveWeights, RecoversTwoBoneBlend) {
     std::printf("[ weights  ] two-bone bar, true transforms, K = 2: weight error %.3g\n", worst);
     RecordProperty("weight_error", std::to_string(worst));
     expectMatrixNear(recovered, expected, 1e-6, "weights");
-    EXPECT_LE(squaredError(mesh, weights, truth.transforms), squaredError(mesh, truth.weights, truth.transforms) * (1 + 1e-9) + 1e-18);
+    EXPECT_LE(squaredError(mesh, weights, truth.transforms),
+              squaredError(mesh, truth.weights, truth.transforms) * (1 + 1e-9) + 1e-18);
 }
 
 // K = 1: every vertex has exactly one weight, exactly 1, and the rigid vertices keep their bone.
