@@ -119,7 +119,7 @@ struct SolveSettings {
     int bones = 16;                 // B, 1 .. V
     int influences = 4;             // K, 1 .. B (clamped to B)
     int flat_iterations = 30;       // step 2 (bi-quadratic alternation) at most
-    int refit_iterations = 30;      // sparse weight / transform alternation at most
+    int refit_iterations = 100;     // sparse weight / transform alternation at most
     double tolerance = 1e-4;        // stop when the relative error drop of one iteration is below this
     double keep_fraction = 0.5;     // step 1: share of vertices (lowest one-ring fit error) for PCA
     int threads = 0;                // 0 = all cores

@@ -127,6 +127,16 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
                 }
                 return Eigen::VectorXd(w / w.sum());
             };
+            if (K == 1) {
+                // One influence: the bone that alone fits best (the NNLS-then-cut below keeps the
+                // largest weight, which is not always the best single bone).
+                Eigen::Index best = 0;
+                single.minCoeff(&best);
+                columns[i] = {{int(best), 1.0}};
+                if (!previous[i].empty() && previous[i].size() == 1 && single(previous[i][0].first) <= single(best))
+                    columns[i] = {{previous[i][0].first, 1.0}};
+                continue;
+            }
             Eigen::VectorXd w = simplexLeastSquares(shifted(chosen), start(chosen));
             // More than K non-zeros: drop the smallest weight and re-solve on the rest, until K remain.
             for (;;) {
@@ -148,6 +158,17 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
             const double sum = w.sum();
             for (int p = 0; p < w.size(); ++p)
                 if (w(p) > 0) columns[i].emplace_back(chosen[p], w(p) / sum);
+            // Never worse than the previous weights (candidate limits and the K cut are heuristics):
+            // this keeps the alternation monotone.
+            if (!previous[i].empty() && int(previous[i].size()) <= K) {
+                auto objective = [&](const std::vector<std::pair<int, double>>& column) {
+                    std::vector<int> bones;
+                    Eigen::VectorXd x(int(column.size()));
+                    for (auto [j, value] : column) x(int(bones.size())) = value, bones.push_back(j);
+                    return x.dot(shifted(bones) * x);
+                };
+                if (objective(previous[i]) < objective(columns[i])) columns[i] = previous[i];
+            }
         }
     });
     weights = weightMatrix(columns, B);

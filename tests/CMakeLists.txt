@@ -21,7 +21,7 @@ foreach(name ${HYPERSKIN_UNIT_TESTS})
       HYPERSKIN_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
       HYPERSKIN_SAMPLES_DIR="${PROJECT_SOURCE_DIR}/samples")
     hyperskin_warnings(${name})
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT OMP_WAIT_POLICY=passive)
   endif()
 endforeach()
 

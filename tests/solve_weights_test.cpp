@@ -193,12 +193,9 @@ TEST(SolveWeights, SparseFitIsNoWorseThanBestSingleBone) {
     }
 }
 
-// Known bug (disabled until solve_weights.cpp is fixed): with K = 1 the optimum is the best single bone,
-// but solveWeights solves the dense NNLS on the candidates and then drops the smallest weights one by one,
-// keeping the bone with the largest NNLS weight. On this input 67 of 400 (B = 6) and 85 of 400 (B = 16)
-// vertices get a bone up to 2.0x / 2.5x worse in squared error than their best one. solveSkinning's
-// hard-assignment rounds of the cluster start use K = 1. Run with --gtest_also_run_disabled_tests.
-TEST(SolveWeights, DISABLED_OneInfluenceIsBestSingleBone) {
+// Regression: with K = 1 the optimum is the best single bone; the NNLS-then-cut path used to keep the
+// bone with the largest NNLS weight instead (67 of 400 vertices worse for B = 6, 85 of 400 for B = 16).
+TEST(SolveWeights, OneInfluenceIsBestSingleBone) {
     std::mt19937 rng(5);
     const int V = 400, F = 4;
     for (int B : {6, 16}) {

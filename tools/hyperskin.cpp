@@ -5,6 +5,7 @@
 //   hyperskin report REFERENCE CANDIDATE [--json FILE]
 #include "hyperskin.h"
 
+#include <cstdlib>
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
@@ -352,6 +353,9 @@ int runReport(const ReportOptions& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    // Idle OpenMP workers sleep instead of spinning: the solver's parallel loops are short and many,
+    // and spinning workers slow everything else on a busy build machine (measured 30x on 2 cores).
+    setenv("OMP_WAIT_POLICY", "passive", 0);
     if (argc <= 1) {
         std::cerr << kUsage;
         return kExitUsage;
