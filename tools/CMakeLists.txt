@@ -8,10 +8,11 @@ target_link_libraries(hyperskin_cli PRIVATE hyperskin CLI11::CLI11 nlohmann_json
 hyperskin_warnings(hyperskin_cli)
 install(TARGETS hyperskin_cli RUNTIME DESTINATION bin)
 
-# Per-stage timing over samples/ (built, not run by ctest); added once it exists.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench.cpp)
-  add_executable(hyperskin_bench bench.cpp)
-  set_target_properties(hyperskin_bench PROPERTIES OUTPUT_NAME bench RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
-  target_link_libraries(hyperskin_bench PRIVATE hyperskin nlohmann_json::nlohmann_json)
-  hyperskin_warnings(hyperskin_bench)
-endif()
+# hyperskin-bench: the whole pipeline over every .glb/.gltf of a folder, one TSV row per file (built by
+# default, not run by ctest except for a smoke test). Written next to build/hyperskin as build/hyperskin-bench.
+add_executable(hyperskin_bench bench.cpp)
+set_target_properties(hyperskin_bench PROPERTIES
+  OUTPUT_NAME hyperskin-bench
+  RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(hyperskin_bench PRIVATE hyperskin CLI11::CLI11)
+hyperskin_warnings(hyperskin_bench)

@@ -1,0 +1,222 @@
+// hyperskin-bench: the whole pipeline over every .glb/.gltf file of a folder, one tab-separated row per file.
+//   hyperskin-bench FOLDER [--bones N] [--influences K] [--threads N] [--bones-for NAME=N ...]
+// Per file (sorted by name; subfolders are skipped): import -> solve -> quantize (8 bit) -> write a temporary
+// .glb -> re-import it at the input's key times -> compareScenes, as `hyperskin compress` does. A file that
+// fails prints its error in its row and the run goes on. Exit: 0 every file ran, 1 usage error, 2 a file failed.
+// API and license in src/hyperskin.h.
+#include "hyperskin.h"
+
+#include <CLI/CLI.hpp>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <string>
+#include <system_error>
+#include <vector>
+
+namespace fs = std::filesystem;
+using namespace hyperskin;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+std::string lower(std::string s) {
+    std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    return s;
+}
+
+// Peak resident set of the process so far (cumulative over the files), MiB.
+double peakMiB() {
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    return double(usage.ru_maxrss) / 1024.0;  // Linux: KiB
+}
+
+std::string oneLine(std::string s) {
+    for (char& c : s)
+        if (c == '\t' || c == '\n' || c == '\r') c = ' ';
+    return s;
+}
+
+struct Row {
+    int64_t vertices = 0, frames = 0;
+    int bones = 0, influences = 0;
+    Report report;
+    SolveTimings timings;
+    double total = 0;
+};
+
+// The pipeline of `hyperskin compress` (tools/hyperskin.cpp) for one file. Returns "" or the error.
+std::string runFile(const fs::path& input, int bones, int influences, int threads, const fs::path& temp, Row& row) {
+    const Clock::time_point start = Clock::now();
+    std::vector<std::string> warnings;
+    Scene scene;
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    Status status = importAnimation(input.string(), "", import_settings, scene, &warnings);
+    if (!status.ok) return "import: " + status.message;
+
+    std::vector<Skinning> skinnings(scene.meshes.size());
+    std::vector<QuantizedSkin> quantized(scene.meshes.size());
+    int solved = 0;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        const int V = int(mesh.rest.cols());
+        if (V < 1) continue;
+        ++solved;
+        SolveSettings settings;
+        settings.bones = std::min(bones, V);
+        settings.influences = std::min(influences, settings.bones);
+        settings.threads = threads;
+        row.bones = std::max(row.bones, settings.bones);
+        row.influences = std::max(row.influences, settings.influences);
+        SolveTimings t;
+        status = solveSkinning(mesh, settings, skinnings[m], &t, &warnings);
+        if (!status.ok) return "solve: " + mesh.label + ": " + status.message;
+        row.timings.vertex += t.vertex;
+        row.timings.flat += t.flat;
+        row.timings.simplex += t.simplex;
+        row.timings.refit += t.refit;
+        quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
+    }
+    if (solved == 0) return "no animated mesh with vertices: nothing to skin";
+
+    ExportSettings export_settings;
+    export_settings.binary = true;
+    ExportStats stats;
+    status = writeGltf(scene, skinnings, quantized, temp.string(), export_settings, &stats, &warnings);
+    if (!status.ok) return "export: " + status.message;
+
+    SampleTimes sample;
+    for (const AnimatedMesh& mesh : scene.meshes) {
+        sample.times_per_mesh.push_back(mesh.times);
+        sample.clips_per_mesh.push_back(mesh.clips);
+    }
+    Scene written;
+    ImportSettings reimport;
+    reimport.include_static = true;
+    reimport.sample = &sample;
+    status = importGltf(temp.string(), reimport, written, &warnings);
+    if (!status.ok) return "re-import: " + status.message;
+    row.report.bones = row.bones;
+    row.report.influences = row.influences;
+    row.report.output_bytes = stats.file_bytes;
+    row.report.animation_bytes = stats.animation_bytes;
+    row.report.skin_bytes = stats.skin_bytes;
+    row.report.inverse_bind_bytes = stats.inverse_bind_bytes;
+    status = compareScenes(scene, written, row.report);
+    if (!status.ok) return "compare: " + status.message;
+    row.vertices = row.report.vertices;
+    row.frames = row.report.frames;
+    row.total = secondsSince(start);
+    return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    // As in tools/hyperskin.cpp: idle OpenMP workers sleep instead of spinning.
+    setenv("OMP_WAIT_POLICY", "passive", 0);
+
+    std::string folder;
+    int bones = 16, influences = 4, threads = 0;
+    std::vector<std::string> bones_for;
+    CLI::App app{"hyperskin-bench " HYPERSKIN_VERSION
+                 ": import -> solve -> quantize (8 bit) -> write -> re-import -> compare for every .glb/.gltf of a "
+                 "folder; one tab-separated row per file",
+                 "hyperskin-bench"};
+    app.add_option("FOLDER", folder, "Folder of .glb/.gltf files (subfolders are skipped)")->required();
+    app.add_option("-b,--bones", bones, "Bones B (per mesh at most its vertex count)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 65535));
+    app.add_option("-k,--influences", influences, "Bones per vertex K (at most B)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 65535));
+    app.add_option("-t,--threads", threads, "Worker threads (0 = all cores)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 1024));
+    app.add_option("--bones-for", bones_for, "NAME=N: N bones for the file with stem NAME (repeatable)")
+        ->type_name("NAME=N");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        return app.exit(e);
+    }
+
+    std::map<std::string, int> bones_by_stem;
+    for (const std::string& entry : bones_for) {
+        const size_t eq = entry.rfind('=');
+        int n = 0;
+        size_t used = 0;
+        if (eq != std::string::npos && eq > 0) {
+            try {
+                n = std::stoi(entry.substr(eq + 1), &used);
+            } catch (const std::exception&) {
+                used = 0;
+            }
+        }
+        if (eq == std::string::npos || eq == 0 || used == 0 || used != entry.size() - eq - 1 || n < 1) {
+            std::cerr << "Error: --bones-for '" << entry << "': expected NAME=N with N >= 1\n";
+            return 1;
+        }
+        bones_by_stem[entry.substr(0, eq)] = n;
+    }
+
+    std::error_code ec;
+    if (!fs::is_directory(folder, ec)) {
+        std::cerr << "Error: " << folder << ": not a folder\n";
+        return 1;
+    }
+    std::vector<fs::path> files;
+    for (const fs::directory_entry& entry : fs::directory_iterator(folder, ec)) {
+        if (!entry.is_regular_file(ec)) continue;
+        const std::string ext = lower(entry.path().extension().string());
+        if (ext == ".glb" || ext == ".gltf") files.push_back(entry.path());
+    }
+    std::sort(files.begin(), files.end(),
+              [](const fs::path& a, const fs::path& b) { return a.filename().string() < b.filename().string(); });
+
+    const fs::path temp = fs::temp_directory_path(ec) / ("hyperskin-bench-" + std::to_string(getpid()) + ".glb");
+    std::printf(
+        "file\tvertices\tframes\tbones\tinfluences\te_rms\tmax_error_relative\tkg_error\tbpvf_file\t"
+        "vertex_s\tflat_s\tsimplex_s\trefit_s\ttotal_s\tpeak_MiB\n");
+    std::fflush(stdout);
+    int failed = 0;
+    for (const fs::path& file : files) {
+        const std::string stem = file.stem().string();
+        const auto it = bones_by_stem.find(stem);
+        const int b = it != bones_by_stem.end() ? it->second : bones;
+        Row row;
+        std::string error;
+        try {
+            error = runFile(file, b, influences, threads, temp, row);
+        } catch (const std::exception& e) {
+            error = std::string("unexpected failure: ") + e.what();
+        }
+        fs::remove(temp, ec);
+        const std::string name = file.filename().string();
+        if (!error.empty()) {
+            ++failed;
+            std::printf("%s\tERROR: %s\t\t\t\t\t\t\t\t\t\t\t\t\t%.1f\n", name.c_str(), oneLine(error).c_str(), peakMiB());
+        } else {
+            const Report& r = row.report;
+            std::printf("%s\t%lld\t%lld\t%d\t%d\t%.4f\t%.6f\t%.4f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.1f\n",
+                        name.c_str(), (long long)row.vertices, (long long)row.frames, row.bones, row.influences,
+                        r.e_rms, r.max_error_relative, r.kg_error, r.bpvf_file, row.timings.vertex, row.timings.flat,
+                        row.timings.simplex, row.timings.refit, row.total, peakMiB());
+        }
+        std::fflush(stdout);
+    }
+    return failed == 0 ? 0 : 2;
+}
