@@ -196,3 +196,14 @@ if(HYPERSKIN_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/node_modules/gltf-validator
 else()
   message(STATUS "hyperskin: glTF validator checks off (run `npm ci` in ${PROJECT_SOURCE_DIR}, then re-run cmake)")
 endif()
+
+# --- hyperskin-bench smoke test: a folder with one small ground-truth file, one row --------------
+if(TARGET hyperskin_bench)
+  file(MAKE_DIRECTORY ${OUT}/bench)
+  hyperskin_cli_test(bench_copy
+    COMMAND ${CMAKE_COMMAND} -E copy ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/bench/cylinder-poses-1.glb
+    EXIT 0 SETUP bench_folder)
+  hyperskin_cli_test(bench_smoke
+    COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench --bones 4
+    EXIT 0 STDOUT "^file\tvertices\t" "\ncylinder-poses-1\\.glb\t420\t4\t4\t4\t[0-9]" REQUIRES bench_folder TIMEOUT 20)
+endif()
