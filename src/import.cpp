@@ -1274,8 +1274,21 @@ Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primi
         if (!allFinite(weights, &where))
             return val.error(
                 pname, "WEIGHTS_" + std::to_string(set) + " of vertex " + std::to_string(where / 4) + " is not finite");
-        out.joints.insert(out.joints.end(), joints.begin(), joints.end());
-        out.weights.insert(out.weights.end(), weights.begin(), weights.end());
+        // Vertex-major (4 * sets values per vertex), as the skinning loop reads them.
+        const size_t sets = size_t(set + 1);
+        std::vector<uint32_t> all_joints(4 * sets * V);
+        std::vector<float> all_weights(4 * sets * V);
+        for (size_t i = 0; i < V; ++i)
+            for (size_t c = 0; c < 4; ++c) {
+                for (size_t q = 0; q + 1 < sets; ++q) {
+                    all_joints[i * 4 * sets + 4 * q + c] = out.joints[i * 4 * (sets - 1) + 4 * q + c];
+                    all_weights[i * 4 * sets + 4 * q + c] = out.weights[i * 4 * (sets - 1) + 4 * q + c];
+                }
+                all_joints[i * 4 * sets + 4 * (sets - 1) + c] = joints[4 * i + c];
+                all_weights[i * 4 * sets + 4 * (sets - 1) + c] = weights[4 * i + c];
+            }
+        out.joints = std::move(all_joints);
+        out.weights = std::move(all_weights);
         out.sets = set + 1;
     }
     return {};
@@ -1496,6 +1509,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             am.rest =
                 ((am.bind.topLeftCorner<3, 3>() * d.base.cast<double>()).colwise() + am.bind.topRightCorner<3, 1>())
                     .cast<float>();
+        if (!am.rest.allFinite())
+            return Status::error(file + ": " + inst.label + ": rest positions are not finite in single precision");
         int F = 0;
         for (const ClipPlan& plan : plans[k]) F += int(plan.times.size());
         am.frames.resize(3 * Eigen::Index(F), V);
@@ -1509,10 +1524,12 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                 ev.pose(clip.animation, double(t), inst.pose_nodes);
                 ev.morphWeights(clip.animation, double(t), inst.node, w);
                 evaluatePositions(inst, ev, w, P);
-                if (!P.allFinite())
-                    return Status::error(file + ": " + inst.label + ": positions at time " + std::to_string(t) +
-                                         " of " + animationName(m, clip.animation) + " are not finite");
+                // Checked after the cast: a finite double beyond the float range becomes infinite.
                 am.frames.middleRows(3 * Eigen::Index(f), 3) = P.cast<float>();
+                if (!am.frames.middleRows(3 * Eigen::Index(f), 3).allFinite())
+                    return Status::error(file + ": " + inst.label + ": positions at time " + std::to_string(t) +
+                                         " of " + animationName(m, clip.animation) +
+                                         " are not finite in single precision");
                 am.times(f) = t;
                 ++f;
             }
