@@ -122,6 +122,8 @@ struct SolveSettings {
     int refit_iterations = 100;     // sparse weight / transform alternation at most
     double tolerance = 1e-4;        // stop when the relative error drop of one iteration is below this
     double keep_fraction = 0.5;     // step 1: share of vertices (lowest one-ring fit error) for PCA
+    int weight_bits = 8;            // weights will be stored with this many bits (0 = float): with K = B
+                                    // the start that loses least to that rounding is kept
     int threads = 0;                // 0 = all cores
     std::function<bool(const SolveProgress&)> progress;  // false = stop early (result still valid)
 };

@@ -144,44 +144,17 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     t.vertex = since(stage_start);
     bool keep_going = report("vertex", 0, fit_error.squaredNorm() * F);
 
-    // Steps 2 and 3 give the dense answer (K = B). With fewer influences their simplex bones lie far
-    // outside the data and every vertex blends many of them, which K weights cannot express: started
-    // from them the sparse refit ends worse than from clusters of similar vertex transforms
-    // (horse-gallop, 30 bones, K = 4: E_RMS 3.9 against 2.1), so that start skips them.
-    Eigen::MatrixXd transforms;
-    std::vector<std::vector<std::pair<int, double>>> columns;
-    double error = std::numeric_limits<double>::infinity();
-    if (K == B) {
-        stage_start = Clock::now();
-        SolveSettings flat_settings = settings;
-        flat_settings.bones = B;
-        flat_settings.progress = [&](const SolveProgress& p) {
-            return report("flat", p.iteration, p.rms * p.rms * count) && keep_going;
-        };
-        Eigen::MatrixXd dense;
-        solveHandleFlat(mesh, vertex_transforms, fit_error, flat_settings, transforms, dense);
-        t.flat = since(stage_start);
-
-        stage_start = Clock::now();
-        solveEnclosingSimplex(transforms, dense);
-        t.simplex = since(stage_start);
-        columns = weightColumns(dense);
-        error = squaredError(mesh, columns, transforms);
-        keep_going = report("simplex", 0, error) && keep_going;
-    } else {
-        columns = clusterStart(vertex_transforms, fit_error, B);
-        solveTransformsFromColumns(mesh, columns, B, transforms);
-        // A few hard-assignment rounds (K = 1) settle the clusters before blending.
-        Eigen::SparseMatrix<double> hard = weightMatrix(columns, B);
-        for (int it = 0; it < 5; ++it) {
-            solveWeights(mesh, transforms, 1, hard);
-            solveTransformsFromColumns(mesh, weightColumns(hard), B, transforms);
-        }
-        columns = weightColumns(hard);
-    }
-
+    // Two starts. The paper's steps 2 and 3 give the dense answer (K = B): the flat, then non-negative
+    // weights in its minimum-volume simplex. Its bones lie far outside the data and every vertex blends
+    // many of them; K < B weights cannot express that, and even dense weights then lose much to 8-bit
+    // rounding (tentacle sample, 16 bones dense: E_RMS 0.04 with 16-bit weights, 4.9 with 8-bit). The
+    // other start is clusters of similar vertex transforms (horse-gallop, 30 bones, K = 4: E_RMS 2.1
+    // from clusters against 3.9 from the simplex). K < B uses the clusters; K = B tries both and keeps
+    // the one with the lower error after weight rounding to settings.weight_bits.
     // Sparse refit: alternate <= K non-negative weights and the transform solve until the error stalls.
-    stage_start = Clock::now();
+    // In: a start (weight columns, transforms, their error or infinity); out: the best iterate.
+    auto refit = [&](std::vector<std::vector<std::pair<int, double>>> columns, Eigen::MatrixXd transforms,
+                     double error, Eigen::SparseMatrix<double>& weights_out, Eigen::MatrixXd& transforms_out) {
     Eigen::SparseMatrix<double> weights = weightMatrix(columns, B);
     // Alternate weights and transforms; keep the best iterate.
     Eigen::MatrixXd best_transforms = transforms;
@@ -250,6 +223,63 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     }
     weights = best_weights;
     transforms = best_transforms;
+    weights_out = weights;
+    transforms_out = transforms;
+    return best;
+    };
+
+    auto clusters = [&](Eigen::MatrixXd& transforms) {
+        auto columns = clusterStart(vertex_transforms, fit_error, B);
+        solveTransformsFromColumns(mesh, columns, B, transforms);
+        // A few hard-assignment rounds (K = 1) settle the clusters before blending.
+        Eigen::SparseMatrix<double> hard = weightMatrix(columns, B);
+        for (int it = 0; it < 5; ++it) {
+            solveWeights(mesh, transforms, 1, hard);
+            solveTransformsFromColumns(mesh, weightColumns(hard), B, transforms);
+        }
+        return weightColumns(hard);
+    };
+    auto rounded_error = [&](const Eigen::SparseMatrix<double>& w, const Eigen::MatrixXd& tr) {
+        if (settings.weight_bits <= 0) return squaredError(mesh, weightColumns(w), tr);
+        Skinning copy{w, tr};
+        quantizeSkin(mesh, settings.weight_bits, copy);
+        return squaredError(mesh, weightColumns(copy.weights), copy.transforms);
+    };
+
+    Eigen::SparseMatrix<double> weights;
+    Eigen::MatrixXd transforms;
+    if (K == B) {
+        stage_start = Clock::now();
+        SolveSettings flat_settings = settings;
+        flat_settings.bones = B;
+        flat_settings.progress = [&](const SolveProgress& p) {
+            return report("flat", p.iteration, p.rms * p.rms * count) && keep_going;
+        };
+        Eigen::MatrixXd dense, flat_transforms;
+        solveHandleFlat(mesh, vertex_transforms, fit_error, flat_settings, flat_transforms, dense);
+        t.flat = since(stage_start);
+
+        stage_start = Clock::now();
+        solveEnclosingSimplex(flat_transforms, dense);
+        t.simplex = since(stage_start);
+        const auto columns = weightColumns(dense);
+        const double error = squaredError(mesh, columns, flat_transforms);
+        keep_going = report("simplex", 0, error) && keep_going;
+        stage_start = Clock::now();
+        refit(columns, flat_transforms, error, weights, transforms);
+    }
+    if (K < B || (settings.weight_bits > 0 && keep_going)) {
+        if (K < B) stage_start = Clock::now();
+        Eigen::MatrixXd cluster_transforms;
+        const auto columns = clusters(cluster_transforms);
+        Eigen::SparseMatrix<double> cluster_weights;
+        Eigen::MatrixXd refitted;
+        refit(columns, cluster_transforms, std::numeric_limits<double>::infinity(), cluster_weights, refitted);
+        if (K < B || rounded_error(cluster_weights, refitted) < rounded_error(weights, transforms)) {
+            weights = cluster_weights;
+            transforms = refitted;
+        }
+    }
     t.refit = since(stage_start);
 
     skinning.weights = weights;

@@ -150,6 +150,10 @@ hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj
 hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb 0.6 --bones 4)
 hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
   ${OUT}/morph-cube.glb 0.01 --bones 4 --quiet)
+# More than 4 influences: a second JOINTS/WEIGHTS set (regression: the importer read set 1 as if the
+# sets were interleaved per vertex, e_rms 900). Reached when written: 0.84.
+hyperskin_compress_test(two_weight_sets ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/two-sets.glb 2.5
+  --bones 6 --influences 6 --quiet)
 
 # Same input and settings give the same bytes with 1 or 2 threads.
 foreach(threads 1 2)

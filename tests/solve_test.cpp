@@ -313,6 +313,7 @@ GroundTruthResult solveGroundTruth(const std::string& set, int poses, int h) {
     SolveSettings settings;
     settings.bones = h;
     settings.influences = h;
+    settings.weight_bits = 0;  // float weights: the reconstruction is measured before storage rounding
     Skinning s;
     std::vector<std::string> warnings;
     SolveTimings timings;

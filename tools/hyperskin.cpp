@@ -222,6 +222,7 @@ int runCompress(const CompressOptions& o) {
         settings.bones = o.bones;
         settings.influences = o.influences;
         settings.threads = o.threads;
+        settings.weight_bits = o.weight_bits;
         if (o.bones > V) {
             settings.bones = V;
             settings.influences = std::min(o.influences, V);
