@@ -7,18 +7,6 @@
 namespace hyperskin::test {
 namespace {
 
-double diagonal(const AnimatedMesh& mesh) {
-    return (mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).cast<double>().norm();
-}
-
-// Largest vertex distance over all frames between the mesh and LBS of (weights, transforms).
-double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const Eigen::MatrixXd P = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
-    double worst = 0;
-    for (int k = 0; k < P.rows() / 3; ++k) worst = std::max(worst, P.middleRows<3>(3 * k).colwise().norm().maxCoeff());
-    return worst;
-}
-
 Skinning denseSkinning(const Eigen::MatrixXd& weights, const Eigen::MatrixXd& transforms) {
     Skinning s;
     s.weights = weights.sparseView(0.0, 0.0);

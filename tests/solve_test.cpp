@@ -11,18 +11,6 @@
 namespace hyperskin::test {
 namespace {
 
-double diagonal(const AnimatedMesh& mesh) {
-    return (mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).cast<double>().norm();
-}
-
-// Largest vertex distance over all frames between the mesh and its LBS reconstruction.
-double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const Eigen::MatrixXd P = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
-    double worst = 0;
-    for (int k = 0; k < P.rows() / 3; ++k) worst = std::max(worst, P.middleRows<3>(3 * k).colwise().norm().maxCoeff());
-    return worst;
-}
-
 // The documented invariants of Skinning: shapes, <= K non-zeros per column, all > 0, sum 1, finite.
 void expectValidSkinning(const Skinning& s, int B, int V, int F, int K) {
     ASSERT_EQ(s.weights.rows(), B);
