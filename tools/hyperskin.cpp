@@ -60,6 +60,9 @@ std::string seconds(double s) {
 // Library messages already start with the file they are about; others get it in front.
 std::string aboutFile(const std::string& path, const std::string& message) {
     if (message.rfind(path, 0) == 0) return message;
+    // The importer names the file by its base name; the path as typed replaces it rather than repeating it.
+    const std::string base = std::filesystem::path(path).filename().string() + ": ";
+    if (!base.empty() && message.rfind(base, 0) == 0) return path + ": " + message.substr(base.size());
     return path + ": " + message;
 }
 
