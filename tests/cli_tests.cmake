@@ -141,7 +141,7 @@ macro(hyperskin_compress_test name input output e_rms_below)
   list(APPEND validated ${name} ${output})
 endmacro()
 
-# Reached when written (e_rms): 0.16, 2.2, 1.3, 0.21 (ground truth: 4 bones), 2e-5.
+# Reached when written (e_rms): 0.16, 2.2, 1.3, 0.21 (ground truth: 4 bones), 2e-5; at 0b0ae3d: 0.25, 1.15, 0.93, 0.21.
 hyperskin_compress_test(tentacle ${SAMPLES}/tentacle.glb ${OUT}/tentacle.glb 0.5)
 hyperskin_compress_test(tentacle_gltf_16bit ${SAMPLES}/tentacle.glb ${OUT}/tentacle.gltf 6
   --bones 8 --influences 2 --weight-bits 16 --threads 1)
