@@ -12,19 +12,11 @@
 #include <fstream>
 #include <random>
 
-#ifdef _WIN32
-#define HYPERSKIN_NULL_DEVICE "NUL"
-#else
-#define HYPERSKIN_NULL_DEVICE "/dev/null"
-#endif
-
 namespace hyperskin::test {
 namespace {
 
 namespace fs = std::filesystem;
 
-// HYPERSKIN_TEST_DATA_DIR is <root>/tests/data.
-fs::path repositoryRoot() { return fs::path(dataDir()).parent_path().parent_path(); }
 
 // What tests/three_playback.mjs wrote (format in its header).
 struct ThreeMesh {
@@ -107,7 +99,7 @@ struct EngineCase {
 
 void checkAgreement(const EngineCase& c) {
     const fs::path root = repositoryRoot();
-    if (std::system("node --version > " HYPERSKIN_NULL_DEVICE " 2>&1") != 0)
+    if (!haveNode())
         GTEST_SKIP() << "node not found: the three.js agreement check needs node 20+ on PATH";
     if (!fs::exists(root / "node_modules" / "three" / "package.json"))
         GTEST_SKIP() << "three.js not installed: run `npm ci` at " << root.string() << ", then re-run";

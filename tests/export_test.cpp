@@ -12,12 +12,6 @@
 #include <map>
 #include <set>
 
-#ifdef _WIN32
-#define HYPERSKIN_NULL_DEVICE "NUL"
-#else
-#define HYPERSKIN_NULL_DEVICE "/dev/null"
-#endif
-
 namespace hyperskin::test {
 namespace {
 
@@ -272,9 +266,9 @@ void expectAnimationMatches(const tinygltf::Model& model, int animation, int nod
 
 // Runs tests/validate.mjs on the files; skips when node or the validator package is missing.
 void expectValid(const std::vector<std::string>& files) {
-    const fs::path root = fs::path(dataDir()) / ".." / "..";
+    const fs::path root = repositoryRoot();
     const fs::path script = root / "tests" / "validate.mjs";
-    if (!fs::exists(root / "node_modules" / "gltf-validator") || std::system("node --version > " HYPERSKIN_NULL_DEVICE " 2>&1") != 0)
+    if (!fs::exists(root / "node_modules" / "gltf-validator") || !haveNode())
         GTEST_SKIP() << "glTF validator not installed (run `npm install` at " << root.string() << ")";
     const std::string log = tempPath("validate.log");
     std::string command = "node \"" + script.string() + "\"";

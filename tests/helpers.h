@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <string>
 
 namespace hyperskin::test {
@@ -14,6 +16,20 @@ namespace hyperskin::test {
 // Folder with the test data (tests/data) and samples, set by CMake.
 inline std::string dataDir() { return HYPERSKIN_TEST_DATA_DIR; }
 inline std::string samplesDir() { return HYPERSKIN_SAMPLES_DIR; }
+
+// The repository root (HYPERSKIN_TEST_DATA_DIR is <root>/tests/data), for the node scripts in tests/.
+inline std::filesystem::path repositoryRoot() {
+    return std::filesystem::path(dataDir()).parent_path().parent_path();
+}
+
+// Whether `node` runs here (the validator and three.js checks skip without it).
+inline bool haveNode() {
+#ifdef _WIN32
+    return std::system("node --version > NUL 2>&1") == 0;
+#else
+    return std::system("node --version > /dev/null 2>&1") == 0;
+#endif
+}
 
 // Rigid transform [R|t] as 3x4 from axis-angle and translation.
 inline Eigen::Matrix<double, 3, 4> rigid(const Eigen::Vector3d& axis, double angle, const Eigen::Vector3d& t) {
