@@ -124,6 +124,10 @@ struct SolveSettings {
     double keep_fraction = 0.5;     // step 1: share of vertices (lowest one-ring fit error) for PCA
     int weight_bits = 8;            // weights will be stored with this many bits (0 = float): with K = B
                                     // the start that loses least to that rounding is kept
+    bool rigid = false;             // bones are rotation + translation (no scale or shear)
+    double max_error = 0;           // > 0: choose the bone count (at most `bones`): the fewest whose
+                                    // result, weights rounded to weight_bits, has RMS vertex distance
+                                    // <= max_error * rest-pose bounding-box diagonal
     int threads = 0;                // 0 = all cores
     std::function<bool(const SolveProgress&)> progress;  // false = stop early (result still valid)
 };
@@ -189,13 +193,20 @@ QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& 
 // Export
 // ---------------------------------------------------------------------------------------------
 
+enum class Compression { none, meshopt, draco };
+
 struct ExportSettings {
-    bool binary = true;   // .glb (true) or .gltf with embedded data: URIs (false)
+    bool binary = true;                          // .glb (true) or .gltf with embedded data: URIs (false)
+    Compression compression = Compression::none; // meshopt: EXT_meshopt_compression; draco: KHR_draco_mesh_compression
+    bool quantize_mesh = false;                  // KHR_mesh_quantization for the skinned primitives' rest geometry
+    bool rigid = false;                          // every bone is rotation + translation: one node per bone
 };
 
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
 struct ExportStats {
     int64_t file_bytes = 0;          // the whole output file
+    int64_t geometry_bytes = 0;      // rest geometry of the skinned primitives (attributes other than
+                                     // JOINTS/WEIGHTS, and indices), as stored (compressed or not)
     int64_t animation_bytes = 0;     // sampler inputs and outputs of the joint channels
     int64_t skin_bytes = 0;          // JOINTS_n and WEIGHTS_n accessors
     int64_t inverse_bind_bytes = 0;  // inverse bind matrices
@@ -232,6 +243,8 @@ struct Report {
     double bpvf_input_morph = 0;          // 8 * input morph-target bytes / (V F)
     int64_t input_bytes = 0, output_bytes = 0, animation_bytes = 0;
     int64_t skin_bytes = 0, inverse_bind_bytes = 0, morph_target_bytes = 0;
+    int64_t geometry_bytes = 0;           // rest geometry of the skinned primitives, as stored
+    double bpvf_geometry = 0;             // 8 * geometry_bytes / (V F)
     std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
 };
 

@@ -32,6 +32,9 @@ enum Exit : int {
     kExitOutput = 4,
 };
 
+// With --max-error and no --bones: the largest bone count tried.
+constexpr int kMaxErrorBones = 128;
+
 const char* const kUsage =
     "Usage: hyperskin compress INPUT -o OUTPUT [--bones N] [--influences K] [--report FILE.json] [options]\n"
     "       hyperskin report REFERENCE CANDIDATE [--json FILE]        (hyperskin --help: every option)\n";
@@ -163,6 +166,9 @@ int printReports(const Report& report, const std::string& json_path, bool quiet)
 struct CompressOptions {
     std::string input, output, rest, report;
     int bones = 16, influences = 4, weight_bits = 8, threads = 0;
+    double max_error = 0;
+    std::string transforms = "affine", compress = "none";
+    bool quantize_mesh = false, bones_given = false;
     bool quiet = false;
 };
 
@@ -226,6 +232,9 @@ int runCompress(const CompressOptions& o) {
         settings.influences = o.influences;
         settings.threads = o.threads;
         settings.weight_bits = o.weight_bits;
+        settings.rigid = o.transforms == "rigid";
+        settings.max_error = o.max_error;
+        if (o.max_error > 0 && !o.bones_given) settings.bones = kMaxErrorBones;
         if (o.bones > V) {
             settings.bones = V;
             settings.influences = std::min(o.influences, V);
@@ -268,6 +277,11 @@ int runCompress(const CompressOptions& o) {
     t = Clock::now();
     ExportSettings export_settings;
     export_settings.binary = extension == ".glb";
+    export_settings.rigid = o.transforms == "rigid";
+    export_settings.quantize_mesh = o.quantize_mesh;
+    export_settings.compression = o.compress == "meshopt" ? Compression::meshopt
+                                  : o.compress == "draco" ? Compression::draco
+                                                          : Compression::none;
     ExportStats stats;
     status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
     warn.print(o.output, warnings);
@@ -292,6 +306,7 @@ int runCompress(const CompressOptions& o) {
         report.animation_bytes = stats.animation_bytes;
         report.skin_bytes = stats.skin_bytes;
         report.inverse_bind_bytes = stats.inverse_bind_bytes;
+        report.geometry_bytes = stats.geometry_bytes;
         status = compareScenes(scene, written, report);
     }
     if (!status.ok) {
@@ -403,6 +418,26 @@ int main(int argc, char** argv) {
                 return text == "8" || text == "16" ? "" : "'" + text + "' is not 8 or 16";
             },
             ""));
+    compress->add_option("-e,--max-error", c.max_error,
+                         "Instead of a fixed bone count: the fewest bones (at most --bones, default " +
+                             std::to_string(kMaxErrorBones) +
+                             ") whose RMS vertex error is <= E x the rest pose's bounding-box diagonal")
+        ->type_name("E")
+        ->check(CLI::Range(1e-9, 1.0));
+    compress->add_option("--transforms", c.transforms,
+                         "Bone transforms: affine (scale and shear too; two nodes per bone) or rigid "
+                         "(rotation + translation; one node per bone)")
+        ->type_name("affine|rigid")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"affine", "rigid"}));
+    compress->add_option("--compress", c.compress,
+                         "Output compression: none, meshopt (EXT_meshopt_compression) or draco "
+                         "(KHR_draco_mesh_compression)")
+        ->type_name("none|meshopt|draco")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"none", "meshopt", "draco"}));
+    compress->add_flag("--quantize-mesh", c.quantize_mesh,
+                       "Store the rest geometry quantized (KHR_mesh_quantization)");
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
@@ -437,6 +472,7 @@ int main(int argc, char** argv) {
     }
 
     try {
+        c.bones_given = compress->count("--bones") > 0;
         if (compress->parsed()) return runCompress(c);
         return runReport(r);
     } catch (const std::exception& e) {
