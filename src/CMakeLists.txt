@@ -4,6 +4,7 @@ add_library(hyperskin STATIC
   solve_als.cpp
   solve_simplex.cpp
   solve_weights.cpp
+  solve_rigid.cpp
   solve.cpp
   quantize.cpp
   export.cpp

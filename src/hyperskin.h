@@ -106,6 +106,7 @@ Status importAnimation(const std::string& path, const std::string& rest_obj,
 struct Skinning {
     Eigen::SparseMatrix<double> weights;  // B x V; column i has <= K non-zeros, all >= 0, sum 1
     Eigen::MatrixXd transforms;           // 3F x 4B; block<3, 4>(3 * k, 4 * j) = [A|t] of bone j
+    bool rigid = false;                   // every A is a rotation (later transform refits keep it so)
 };
 
 struct SolveProgress {
@@ -157,9 +158,10 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_tra
 void solveEnclosingSimplex(Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);
 
 // Transform solve (global step): least-squares bone transforms for fixed weights (B x V, dense or
-// sparse given as dense). Bones without influence keep `transforms` (ridge towards it).
+// sparse given as dense). Bones without influence keep `transforms` (ridge towards it). rigid: every A
+// a rotation, by bone-wise weighted Procrustes sweeps from `transforms` (Le & Deng 2012).
 void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>& weights,
-                     Eigen::MatrixXd& transforms);
+                     Eigen::MatrixXd& transforms, bool rigid = false);
 
 // Sparse weight fit: per vertex at most K non-negative weights summing to one, least squares on the
 // vertex positions for fixed transforms. `weights` gives the previous support (may be empty).

@@ -54,6 +54,16 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
                                 const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
                                 Eigen::MatrixXd& transforms);
 
+// The same for rigid bones: `sweeps` rounds of per-bone weighted Procrustes (the other bones fixed),
+// per frame, starting from `transforms` (made rigid first; identity when its shape does not fit).
+void solveRigidTransformsFromColumns(const AnimatedMesh& mesh,
+                                     const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
+                                     Eigen::MatrixXd& transforms, int sweeps = 4);
+
+// The rotation nearest M (polar factor with det +1), and every 3x3 block of transforms replaced by it.
+Eigen::Matrix3d projectToRotation(const Eigen::Matrix3d& M);
+void makeRigid(Eigen::MatrixXd& transforms);
+
 // Sum of squared distances between the frames and LBS of `columns` with `transforms`.
 double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std::pair<int, double>>>& columns,
                     const Eigen::MatrixXd& transforms);

@@ -54,7 +54,7 @@ QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& 
     }
     // The transform solve for the stored weights absorbs most of the rounding error.
     skinning.weights = weightMatrix(rounded, B);
-    solveTransforms(mesh, skinning.weights, skinning.transforms);
+    solveTransforms(mesh, skinning.weights, skinning.transforms, skinning.rigid);
     return q;
 }
 

@@ -103,6 +103,188 @@ Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning)
     return out;
 }
 
+namespace {
+
+// A weights + transforms pair of the normalised mesh with its squared error (infinity: not measured).
+struct Fit {
+    Eigen::SparseMatrix<double> weights;
+    Eigen::MatrixXd transforms;
+    double error = std::numeric_limits<double>::infinity();
+    int bones() const { return int(transforms.cols() / 4); }
+};
+
+using Columns = std::vector<std::vector<std::pair<int, double>>>;
+
+// What every solve stage of one mesh shares: the normalised mesh, step 1's vertex transforms, the
+// settings, progress and warnings.
+struct Solver {
+    const AnimatedMesh& mesh;  // normalised (unit bounding-box diagonal)
+    const SolveSettings& settings;
+    const std::string& label;
+    std::vector<std::string>* warnings;
+    std::function<bool(const char*, int, double)> report;  // false: stop
+    Eigen::MatrixXd vertex_transforms;
+    Eigen::VectorXd fit_error;
+    bool keep_going = true;
+
+    int V() const { return int(mesh.rest.cols()); }
+    int F() const { return int(mesh.frames.rows() / 3); }
+
+    void solveTransforms(const Columns& columns, int B, Eigen::MatrixXd& transforms) const {
+        if (settings.rigid)
+            solveRigidTransformsFromColumns(mesh, columns, B, transforms);
+        else
+            solveTransformsFromColumns(mesh, columns, B, transforms);
+    }
+
+    // Squared error of vertex i alone.
+    Eigen::VectorXd vertexErrors(const Columns& columns, const Eigen::MatrixXd& transforms) const {
+        Eigen::VectorXd e(V());
+        parallelChunks(V(), 256, [&](int, int begin, int end) {
+            for (int i = begin; i < end; ++i) {
+                Eigen::VectorXd p = -mesh.frames.col(i).cast<double>();
+                const Eigen::Vector4d u = homogeneous(mesh.rest, i);
+                for (auto [j, w] : columns[i]) p.noalias() += w * (transforms.middleCols<4>(4 * j) * u);
+                e(i) = p.squaredNorm();
+            }
+        });
+        return e;
+    }
+
+    // Puts `bones` where the error is largest: each takes the step-1 transform of the worst vertex
+    // still unexplained, and the vertices that new bone alone would fit better count as explained,
+    // so the next bone goes elsewhere. The worst vertex is assigned to its bone (a support for the
+    // transform solve); the next weight solve hands the bone its neighbours.
+    void seedBones(const std::vector<int>& bones, Columns& columns, Eigen::MatrixXd& transforms) const {
+        Eigen::VectorXd e = vertexErrors(columns, transforms);
+        for (int j : bones) {
+            Eigen::Index worst = 0;
+            e.maxCoeff(&worst);
+            Eigen::MatrixXd seed = pointsToTransforms(vertex_transforms.col(worst));
+            if (settings.rigid) {
+                makeRigid(seed);
+                const Eigen::Vector3d x = mesh.rest.col(worst).cast<double>();
+                for (int k = 0; k < F(); ++k)
+                    seed.block<3, 1>(3 * k, 3) =
+                        mesh.frames.block<3, 1>(3 * k, worst).cast<double>() - seed.block<3, 3>(3 * k, 0) * x;
+            }
+            transforms.middleCols<4>(4 * j) = seed;
+            columns[worst] = {{j, 1.0}};
+            parallelChunks(V(), 256, [&](int, int begin, int end) {
+                for (int i = begin; i < end; ++i) {
+                    const Eigen::VectorXd r = seed * homogeneous(mesh.rest, i) - mesh.frames.col(i).cast<double>();
+                    e(i) = std::min(e(i), r.squaredNorm());
+                }
+            });
+            e(worst) = 0;
+        }
+    }
+
+    // Sparse refit: alternate <= K non-negative weights and the transform solve until the relative
+    // improvement falls below the tolerance; returns the best iterate. Bones that lose every vertex
+    // are re-seeded where the error is largest (first half of the iterations).
+    Fit refine(Columns columns, Eigen::MatrixXd transforms, double error, int K) const;
+
+    // Start from clusters of similar step-1 vertex transforms (see clusterStart), then refine.
+    Fit clusterFit(int B, int K) const;
+
+    // Adds bones to a fit (seeded by seedBones) and refines: the warm start of the bone-count search.
+    // Also solves B from scratch (clusterFit) and keeps the fit with the lower rounded error (returned
+    // in Fit::error): growing alone leaves the old bones where fewer bones needed them (tentacle sample,
+    // budget 0.001: 7 bones grown against 6 from scratch).
+    Fit grow(const Fit& from, int B, int K) const {
+        Fit grown = growOnly(from, B, K);
+        Fit scratch = clusterFit(B, std::min(K, B));
+        grown.error = roundedError(grown);
+        scratch.error = roundedError(scratch);
+        return scratch.error < grown.error ? scratch : grown;
+    }
+    Fit growOnly(const Fit& from, int B, int K) const {
+        Columns columns = weightColumns(from.weights);
+        Eigen::MatrixXd transforms = from.transforms;
+        transforms.conservativeResize(Eigen::NoChange, 4 * B);
+        std::vector<int> added;
+        for (int j = from.bones(); j < B; ++j) added.push_back(j);
+        seedBones(added, columns, transforms);
+        return refine(columns, transforms, std::numeric_limits<double>::infinity(), std::min(K, B));
+    }
+
+    // Squared error once the weights are rounded to settings.weight_bits and the transforms refitted
+    // (what the written file will show).
+    double roundedError(const Fit& fit) const {
+        if (settings.weight_bits <= 0) return squaredError(mesh, weightColumns(fit.weights), fit.transforms);
+        Skinning copy{fit.weights, fit.transforms, settings.rigid};
+        quantizeSkin(mesh, settings.weight_bits, copy);
+        return squaredError(mesh, weightColumns(copy.weights), copy.transforms);
+    }
+};
+
+Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, int K) const {
+    const int B = int(transforms.cols() / 4);
+    Fit best{weightMatrix(columns, B), transforms, error};  // infinite error: the first iterate is taken
+    Eigen::SparseMatrix<double> weights = best.weights;
+    // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
+    // the refit only polishes (horse-gallop 30 bones: E_RMS 0.151 -> 0.139 over 100 iterations, 38 s):
+    // a fifth of the iterations keeps most of that gain.
+    const int iterations = K == B && B > 1 ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
+    const int reseed_until = iterations / 2;
+    int rejected = 0;
+    bool keep = keep_going;
+    for (int it = 0; it < iterations && keep; ++it) {
+        solveWeights(mesh, transforms, K, weights);
+        columns = weightColumns(weights);
+        std::vector<int> dead;
+        if (it < reseed_until) {
+            std::vector<char> used(B, 0);
+            for (const auto& column : columns)
+                for (auto [j, w] : column) used[j] |= w > 0;
+            for (int j = 0; j < B; ++j)
+                if (!used[j]) dead.push_back(j);
+            if (!dead.empty()) {
+                seedBones(dead, columns, transforms);
+                if (warnings)
+                    warnings->push_back(label + ": re-seeded " + std::to_string(dead.size()) +
+                                        " bone(s) that lost all their vertices");
+            }
+        }
+        const bool reseeded = !dead.empty();
+        Eigen::MatrixXd image = transforms;
+        solveTransforms(columns, B, image);
+        const double next = squaredError(mesh, columns, image);
+        keep = report("refit", it + 1, next);
+        if (!(next < best.error) && !reseeded) {
+            transforms = best.transforms;
+            weights = best.weights;
+            if (++rejected >= 3) break;
+            continue;
+        }
+        const double previous = best.error;
+        best = Fit{weightMatrix(columns, B), image, next};
+        weights = best.weights;
+        const bool stalled = std::isfinite(previous) && !(next < previous * (1 - settings.tolerance));
+        if ((stalled && !reseeded) || next <= 1e-30 * double(V()) * F()) break;
+        // No Anderson mixing here: the supports change between iterations, and mixed transforms were
+        // rejected more often than they helped (horse-gallop 30 bones K=4: E_RMS 2.47 with, 2.07 without).
+        transforms = image;
+    }
+    return best;
+}
+
+Fit Solver::clusterFit(int B, int K) const {
+    const Columns start = clusterStart(vertex_transforms, fit_error, B);
+    Eigen::MatrixXd transforms;
+    solveTransforms(start, B, transforms);
+    // A few hard-assignment rounds (K = 1) settle the clusters before blending.
+    Eigen::SparseMatrix<double> hard = weightMatrix(start, B);
+    for (int it = 0; it < 5; ++it) {
+        solveWeights(mesh, transforms, 1, hard);
+        solveTransforms(weightColumns(hard), B, transforms);
+    }
+    return refine(weightColumns(hard), transforms, std::numeric_limits<double>::infinity(), K);
+}
+
+}  // namespace
+
 Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, Skinning& skinning,
                      SolveTimings* timings, std::vector<std::string>* warnings) {
     const int V = int(input.rest.cols());
@@ -113,8 +295,9 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     if (!input.rest.allFinite() || !input.frames.allFinite())
         return Status::error(input.label + ": positions are not finite");
     if (settings.bones < 1) return Status::error(input.label + ": bone count must be at least 1");
+    if (!(settings.max_error >= 0)) return Status::error(input.label + ": the error budget must be >= 0");
     const int B = std::min(settings.bones, V);
-    if (B < settings.bones && warnings)
+    if (B < settings.bones && warnings && settings.max_error <= 0)
         warnings->push_back(input.label + ": " + std::to_string(settings.bones) + " bones requested but it has only " +
                             std::to_string(V) + " vertices; using " + std::to_string(B));
     const int K = std::max(1, std::min(settings.influences, B));
@@ -126,7 +309,8 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     Normalisation norm;
     const AnimatedMesh mesh = normalised(input, norm);
     const double count = double(V) * F;
-    auto report = [&](const char* stage, int iteration, double squared_error) {
+    Solver solver{mesh, settings, input.label, warnings, nullptr, {}, {}};
+    solver.report = [&](const char* stage, int iteration, double squared_error) {
         if (!settings.progress) return true;
         SolveProgress p;
         p.stage = stage;
@@ -138,152 +322,92 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
 
     // Step 1.
     auto stage_start = Clock::now();
-    Eigen::MatrixXd vertex_transforms;
-    Eigen::VectorXd fit_error;
-    solveVertexTransforms(mesh, vertex_transforms, fit_error);
+    solveVertexTransforms(mesh, solver.vertex_transforms, solver.fit_error);
     t.vertex = since(stage_start);
-    bool keep_going = report("vertex", 0, fit_error.squaredNorm() * F);
+    solver.keep_going = solver.report("vertex", 0, solver.fit_error.squaredNorm() * F);
 
-    // Two starts. The paper's steps 2 and 3 give the dense answer (K = B): the flat, then non-negative
-    // weights in its minimum-volume simplex. Its bones lie far outside the data and every vertex blends
-    // many of them; K < B weights cannot express that, and even dense weights then lose much to 8-bit
-    // rounding (tentacle sample, 16 bones dense: E_RMS 0.04 with 16-bit weights, 4.9 with 8-bit). The
-    // other start is clusters of similar vertex transforms (horse-gallop, 30 bones, K = 4: E_RMS 2.1
-    // from clusters against 3.9 from the simplex). K < B uses the clusters; K = B tries both and keeps
-    // the one with the lower error after weight rounding to settings.weight_bits.
-    // Sparse refit: alternate <= K non-negative weights and the transform solve until the error stalls.
-    // In: a start (weight columns, transforms, their error or infinity); out: the best iterate.
-    auto refit = [&](std::vector<std::vector<std::pair<int, double>>> columns, Eigen::MatrixXd transforms,
-                     double error, Eigen::SparseMatrix<double>& weights_out, Eigen::MatrixXd& transforms_out) {
-    Eigen::SparseMatrix<double> weights = weightMatrix(columns, B);
-    // Alternate weights and transforms; keep the best iterate.
-    Eigen::MatrixXd best_transforms = transforms;
-    Eigen::SparseMatrix<double> best_weights = weights;
-    double best = error;  // infinity after the cluster start: its first sparse iterate is always taken
-    // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
-    // the refit only polishes (horse-gallop 30 bones: E_RMS 0.151 -> 0.139 over 100 iterations, 38 s):
-    // a fifth of the iterations keeps most of that gain.
-    const int refit_iterations = K == B ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
-    const int reseed_until = refit_iterations / 2;
-    int rejected = 0;
-    for (int it = 0; it < refit_iterations && keep_going; ++it) {
-        solveWeights(mesh, transforms, K, weights);
-        columns = weightColumns(weights);
-        // Bones that lost every vertex move to where the error is largest (that vertex's own transform).
-        bool reseeded = false;
-        if (it < reseed_until) {
-            Eigen::VectorXd bone_weight = Eigen::VectorXd::Zero(B);
-            for (const auto& column : columns)
-                for (auto [j, w] : column) bone_weight(j) += w;
-            std::vector<int> dead;
-            for (int j = 0; j < B; ++j)
-                if (bone_weight(j) == 0) dead.push_back(j);
-            if (!dead.empty()) {
-                Eigen::VectorXd vertex_error(V);
-                for (int i = 0; i < V; ++i) {
-                    Eigen::VectorXd p = Eigen::VectorXd::Zero(3 * F);
-                    const Eigen::Vector4d u = homogeneous(mesh.rest, i);
-                    for (auto [j, w] : columns[i]) p += w * (transforms.middleCols<4>(4 * j) * u);
-                    vertex_error(i) = (p - mesh.frames.col(i).cast<double>()).squaredNorm();
+    Fit fit;
+    if (settings.max_error > 0) {
+        // Bone count from the error budget (RMS <= max_error in the normalised mesh, whose diagonal is 1),
+        // on the error after weight rounding. Counts double from 1, each warm-started from the last fit
+        // by adding bones where the error is largest; then bisection between the last count that missed
+        // and the first that met the budget, again warm-started from the one that missed. About
+        // 2 log2(B) refits instead of B solves; assumes the error falls with the bone count.
+        stage_start = Clock::now();
+        const double budget = settings.max_error * settings.max_error * count;
+        int hi = 1;
+        fit = solver.clusterFit(1, 1);
+        Fit miss;
+        int lo = 0;
+        double hi_error = solver.roundedError(fit);
+        while (hi_error > budget && hi < B && solver.keep_going) {
+            lo = hi;
+            miss = fit;
+            hi = std::min(B, 2 * hi);
+            fit = solver.grow(miss, hi, std::min(settings.influences, hi));
+            hi_error = fit.error;
+        }
+        if (hi_error > budget) {
+            if (warnings) {
+                char text[200];
+                std::snprintf(text, sizeof text, ": %d bones give RMS %.3g of the diagonal, above the budget %.3g",
+                              hi, std::sqrt(hi_error / count), settings.max_error);
+                warnings->push_back(input.label + text);
+            }
+        } else {
+            while (hi - lo > 1 && lo > 0 && solver.keep_going) {
+                const int mid = (lo + hi) / 2;
+                Fit candidate = solver.grow(miss, mid, std::min(settings.influences, mid));
+                if (candidate.error <= budget) {
+                    hi = mid;
+                    fit = std::move(candidate);
+                } else {
+                    lo = mid;
+                    miss = std::move(candidate);
                 }
-                for (int j : dead) {
-                    Eigen::Index worst = 0;
-                    vertex_error.maxCoeff(&worst);
-                    transforms.middleCols<4>(4 * j) = pointsToTransforms(vertex_transforms.col(worst));
-                    // Its neighbours are now explained: look elsewhere for the next dead bone.
-                    vertex_error(worst) = 0;
-                    columns[worst] = {{j, 1.0}};
-                    reseeded = true;
-                }
-                if (warnings)
-                    warnings->push_back(input.label + ": re-seeded " + std::to_string(dead.size()) +
-                                        " bone(s) that lost all their vertices");
             }
         }
-        Eigen::MatrixXd image = transforms;
-        solveTransformsFromColumns(mesh, columns, B, image);
-        const double next = squaredError(mesh, columns, image);
-        keep_going = report("refit", it + 1, next);
-        if (!(next < best) && !reseeded) {
-            transforms = best_transforms;
-            weights = best_weights;
-            if (++rejected >= 3) break;
-            continue;
-        }
-        const double previous = best;
-        best = next;
-        best_transforms = image;
-        best_weights = weightMatrix(columns, B);
-        weights = best_weights;
-        const bool stalled = std::isfinite(previous) && !(best < previous * (1 - settings.tolerance));
-        if ((stalled && !reseeded) || best <= 1e-30 * count) break;
-        // No Anderson mixing here: the supports change between iterations, and mixed transforms were
-        // rejected more often than they helped (horse-gallop 30 bones K=4: E_RMS 2.47 with, 2.07 without).
-        transforms = image;
-    }
-    weights = best_weights;
-    transforms = best_transforms;
-    weights_out = weights;
-    transforms_out = transforms;
-    return best;
-    };
-
-    auto clusters = [&](Eigen::MatrixXd& transforms) {
-        auto columns = clusterStart(vertex_transforms, fit_error, B);
-        solveTransformsFromColumns(mesh, columns, B, transforms);
-        // A few hard-assignment rounds (K = 1) settle the clusters before blending.
-        Eigen::SparseMatrix<double> hard = weightMatrix(columns, B);
-        for (int it = 0; it < 5; ++it) {
-            solveWeights(mesh, transforms, 1, hard);
-            solveTransformsFromColumns(mesh, weightColumns(hard), B, transforms);
-        }
-        return weightColumns(hard);
-    };
-    auto rounded_error = [&](const Eigen::SparseMatrix<double>& w, const Eigen::MatrixXd& tr) {
-        if (settings.weight_bits <= 0) return squaredError(mesh, weightColumns(w), tr);
-        Skinning copy{w, tr};
-        quantizeSkin(mesh, settings.weight_bits, copy);
-        return squaredError(mesh, weightColumns(copy.weights), copy.transforms);
-    };
-
-    Eigen::SparseMatrix<double> weights;
-    Eigen::MatrixXd transforms;
-    if (K == B) {
+        t.refit = since(stage_start);
+    } else if (K == B && !settings.rigid && B > 1) {
+        // Two starts. The paper's steps 2 and 3 give the dense answer (K = B): the flat, then non-negative
+        // weights in its minimum-volume simplex. Its bones lie far outside the data and every vertex blends
+        // many of them; K < B weights cannot express that, and even dense weights then lose much to 8-bit
+        // rounding (tentacle sample, 16 bones dense: E_RMS 0.04 with 16-bit weights, 4.9 with 8-bit). The
+        // other start is clusters of similar vertex transforms (horse-gallop, 30 bones, K = 4: E_RMS 2.1
+        // from clusters against 3.9 from the simplex). K < B uses the clusters; K = B tries both and keeps
+        // the one with the lower error after weight rounding to settings.weight_bits.
         stage_start = Clock::now();
         SolveSettings flat_settings = settings;
         flat_settings.bones = B;
         flat_settings.progress = [&](const SolveProgress& p) {
-            return report("flat", p.iteration, p.rms * p.rms * count) && keep_going;
+            return solver.report("flat", p.iteration, p.rms * p.rms * count) && solver.keep_going;
         };
         Eigen::MatrixXd dense, flat_transforms;
-        solveHandleFlat(mesh, vertex_transforms, fit_error, flat_settings, flat_transforms, dense);
+        solveHandleFlat(mesh, solver.vertex_transforms, solver.fit_error, flat_settings, flat_transforms, dense);
         t.flat = since(stage_start);
 
         stage_start = Clock::now();
         solveEnclosingSimplex(flat_transforms, dense);
         t.simplex = since(stage_start);
-        const auto columns = weightColumns(dense);
+        const Columns columns = weightColumns(dense);
         const double error = squaredError(mesh, columns, flat_transforms);
-        keep_going = report("simplex", 0, error) && keep_going;
+        solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
         stage_start = Clock::now();
-        refit(columns, flat_transforms, error, weights, transforms);
-    }
-    if (K < B || (settings.weight_bits > 0 && keep_going)) {
-        if (K < B) stage_start = Clock::now();
-        Eigen::MatrixXd cluster_transforms;
-        const auto columns = clusters(cluster_transforms);
-        Eigen::SparseMatrix<double> cluster_weights;
-        Eigen::MatrixXd refitted;
-        refit(columns, cluster_transforms, std::numeric_limits<double>::infinity(), cluster_weights, refitted);
-        if (K < B || rounded_error(cluster_weights, refitted) < rounded_error(weights, transforms)) {
-            weights = cluster_weights;
-            transforms = refitted;
+        fit = solver.refine(columns, flat_transforms, error, K);
+        if (settings.weight_bits > 0 && solver.keep_going) {
+            Fit clustered = solver.clusterFit(B, K);
+            if (solver.roundedError(clustered) < solver.roundedError(fit)) fit = std::move(clustered);
         }
+        t.refit = since(stage_start);
+    } else {
+        stage_start = Clock::now();
+        fit = solver.clusterFit(B, K);
+        t.refit = since(stage_start);
     }
-    t.refit = since(stage_start);
 
-    skinning.weights = weights;
-    skinning.transforms = denormalised(transforms, norm);
+    skinning.weights = fit.weights;
+    skinning.transforms = denormalised(fit.transforms, norm);
+    skinning.rigid = settings.rigid;
     if (!skinning.transforms.allFinite())
         return Status::error(input.label + ": the solve produced non-finite transforms");
     return Status{};

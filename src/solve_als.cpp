@@ -116,8 +116,12 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
             transforms.block<3, 4>(3 * k, 4 * j) = X.block<4, 3>(4 * j, 3 * k).transpose() * from_normalised;
 }
 
-void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms) {
-    solveTransformsFromColumns(mesh, weightColumns(weights), int(weights.rows()), transforms);
+void solveTransforms(const AnimatedMesh& mesh, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms,
+                     bool rigid) {
+    if (rigid)
+        solveRigidTransformsFromColumns(mesh, weightColumns(weights), int(weights.rows()), transforms);
+    else
+        solveTransformsFromColumns(mesh, weightColumns(weights), int(weights.rows()), transforms);
 }
 
 double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std::pair<int, double>>>& columns,

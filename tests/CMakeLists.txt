@@ -7,6 +7,7 @@ set(HYPERSKIN_UNIT_TESTS
   solve_als_test
   solve_simplex_test
   solve_weights_test
+  solve_rigid_test
   solve_test
   quantize_test
   export_test

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 #include <string>
 #include <system_error>
 #include <vector>
@@ -87,6 +88,13 @@ struct Warnings {
         warnings.clear();
     }
 };
+
+// A number as typed (0.001, not 0.001000).
+std::string shortNumber(double x) {
+    std::ostringstream out;
+    out << x;
+    return out.str();
+}
 
 std::string lower(std::string s) {
     std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
@@ -242,12 +250,14 @@ int runCompress(const CompressOptions& o) {
                                std::to_string(V) + " vertices; using " + std::to_string(V) + " bones");
             warn.print(o.input, warnings);
         }
-        bones_used = std::max(bones_used, settings.bones);
-        influences_used = std::max(influences_used, settings.influences);
         const std::string which = animated > 1 ? " " + std::to_string(solved) + "/" + std::to_string(animated) : "";
         if (!o.quiet)
             std::cerr << "solve" << which << ": " << mesh.label << ", " << V << " vertices, " << mesh.frames.rows() / 3
-                      << " frames, " << settings.bones << " bones, " << settings.influences << " influences\n";
+                      << " frames, "
+                      << (o.max_error > 0 ? "bones for --max-error " + shortNumber(o.max_error) + " (at most " +
+                                                std::to_string(settings.bones) + ")"
+                                          : std::to_string(settings.bones) + " bones")
+                      << ", " << settings.influences << " influences\n";
         if (!o.quiet)
             settings.progress = [which](const SolveProgress& p) {
                 char line[256];
@@ -261,6 +271,10 @@ int runCompress(const CompressOptions& o) {
         status = solveSkinning(mesh, settings, skinnings[m], &mesh_timings, &warnings);
         warn.print(o.input, warnings);
         if (!status.ok) return fail(kExitSolve, o.input, aboutFile(mesh.label, status.message));
+        const int bones = int(skinnings[m].transforms.cols() / 4);
+        bones_used = std::max(bones_used, bones);
+        influences_used = std::max(influences_used, std::min(settings.influences, bones));
+        if (!o.quiet && o.max_error > 0) std::cerr << "solve" << which << ": " << bones << " bones\n";
         timings.vertex += mesh_timings.vertex;
         timings.flat += mesh_timings.flat;
         timings.simplex += mesh_timings.simplex;
