@@ -54,11 +54,12 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
                                 const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
                                 Eigen::MatrixXd& transforms);
 
-// The same for rigid bones: `sweeps` rounds of per-bone weighted Procrustes (the other bones fixed),
-// per frame, starting from `transforms` (made rigid first; identity when its shape does not fit).
+// The same for rigid bones: up to `sweeps` rounds of per-bone weighted Procrustes (the other bones
+// fixed), per frame, until a round improves that frame by less than 1e-6 relative; starts from
+// `transforms` (made rigid first; identity when its shape does not fit).
 void solveRigidTransformsFromColumns(const AnimatedMesh& mesh,
                                      const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
-                                     Eigen::MatrixXd& transforms, int sweeps = 4);
+                                     Eigen::MatrixXd& transforms, int sweeps = 20);
 
 // The rotation nearest M (polar factor with det +1), and every 3x3 block of transforms replaced by it.
 Eigen::Matrix3d projectToRotation(const Eigen::Matrix3d& M);
@@ -93,5 +94,55 @@ Eigen::MatrixXd pointsToTransforms(const Eigen::MatrixXd& points);
 std::vector<std::vector<std::pair<int, double>>> weightColumns(const Eigen::SparseMatrix<double>& weights);
 std::vector<std::vector<std::pair<int, double>>> weightColumns(const Eigen::MatrixXd& weights);
 Eigen::SparseMatrix<double> weightMatrix(const std::vector<std::vector<std::pair<int, double>>>& columns, int bones);
+
+// ---------------------------------------------------------------------------------------------
+// Compression streams (compress_meshopt.cpp, compress_draco.cpp): plain bytes in and out; export.cpp
+// places them in the file. Without HYPERSKIN_WITH_MESHOPT / HYPERSKIN_WITH_DRACO the *Available()
+// functions return false and encoding/decoding fails.
+// ---------------------------------------------------------------------------------------------
+
+// EXT_meshopt_compression modes and filters (bufferView extension "mode" / "filter").
+enum class MeshoptMode { attributes, triangles, indices };
+enum class MeshoptFilter { none, octahedral, quaternion, exponential };
+const char* meshoptModeName(MeshoptMode mode);        // "ATTRIBUTES", ...
+const char* meshoptFilterName(MeshoptFilter filter);  // "NONE", ...
+bool meshoptAvailable();
+// The extension's layout rules: ATTRIBUTES stride a multiple of 4 up to 256 (OCTAHEDRAL 4 or 8,
+// QUATERNION 8); TRIANGLES/INDICES stride 2 or 4, no filter, TRIANGLES count a multiple of 3.
+bool meshoptLayoutAllowed(size_t count, size_t stride, MeshoptMode mode, MeshoptFilter filter);
+// Encodes `count` elements of `stride` bytes (indices of 2 or 4 bytes for TRIANGLES/INDICES). False when
+// the layout is not allowed or meshoptimizer is not built in.
+bool meshoptEncode(const unsigned char* data, size_t count, size_t stride, MeshoptMode mode,
+                   std::vector<unsigned char>& out);
+// Filter encoders: the bytes to pass to meshoptEncode (ATTRIBUTES). QUATERNION: unit quaternions (x y z w)
+// -> 8 bytes each, decoding to normalized SHORT x y z w; `bits` 4..16. EXPONENTIAL: vectors of
+// `components` floats -> 4 bytes per float (one exponent per vector), `bits` mantissa bits 1..24.
+std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyzw, int bits);
+std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& values, size_t components, int bits);
+// Decodes a compressed view into count * stride bytes and applies the filter. False on corrupt data.
+bool meshoptDecode(const unsigned char* data, size_t size, size_t count, size_t stride, MeshoptMode mode,
+                   MeshoptFilter filter, std::vector<unsigned char>& out);
+// Reorders a triangle list for vertex-cache locality (vertex indices unchanged), which the TRIANGLES
+// codec compresses best. No-op without meshoptimizer.
+void meshoptOptimizeTriangles(std::vector<uint32_t>& indices, size_t vertex_count);
+
+// One attribute of a KHR_draco_mesh_compression block, vertex i at data[i * element size].
+struct DracoAttribute {
+    std::string name;               // glTF attribute name: POSITION, NORMAL, TEXCOORD_0, JOINTS_0, ...
+    int component_type = TINYGLTF_COMPONENT_TYPE_FLOAT;  // glTF component type (no UNSIGNED_INT for floats)
+    int components = 3;             // 1 .. 4
+    bool normalized = false;
+    std::vector<unsigned char> data;  // vertex_count x components values of component_type
+    int quantization_bits = 0;      // FLOAT only: Draco quantization bits (0 = stored losslessly)
+    int unique_id = -1;             // dracoEncode sets it; dracoDecode reads it
+};
+bool dracoAvailable();
+// Encodes a triangle list and its attributes (vertex order and face order kept: sequential encoding).
+Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<uint32_t>& indices, size_t vertex_count,
+                   std::vector<unsigned char>& out);
+// Decodes a block: the indices, the vertex count, and for each attribute (by unique_id, converted to its
+// component_type and components) the data.
+Status dracoDecode(const unsigned char* data, size_t size, std::vector<DracoAttribute>& attributes,
+                   std::vector<uint32_t>& indices, size_t& vertex_count);
 
 }  // namespace hyperskin

@@ -183,7 +183,8 @@ struct Solver {
     // Sparse refit: alternate <= K non-negative weights and the transform solve until the relative
     // improvement falls below the tolerance; returns the best iterate. Bones that lose every vertex
     // are re-seeded where the error is largest (first half of the iterations).
-    Fit refine(Columns columns, Eigen::MatrixXd transforms, double error, int K) const;
+    // `polish`: the start is already converged dense weights (the simplex), so a fifth of the iterations.
+    Fit refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, bool polish = false) const;
 
     // Start from clusters of similar step-1 vertex transforms (see clusterStart), then refine.
     Fit clusterFit(int B, int K) const;
@@ -219,14 +220,14 @@ struct Solver {
     }
 };
 
-Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, int K) const {
+Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, bool polish) const {
     const int B = int(transforms.cols() / 4);
     Fit best{weightMatrix(columns, B), transforms, error};  // infinite error: the first iterate is taken
     Eigen::SparseMatrix<double> weights = best.weights;
     // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
     // the refit only polishes (horse-gallop 30 bones: E_RMS 0.151 -> 0.139 over 100 iterations, 38 s):
     // a fifth of the iterations keeps most of that gain.
-    const int iterations = K == B && B > 1 ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
+    const int iterations = polish ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
     const int reseed_until = iterations / 2;
     int rejected = 0;
     bool keep = keep_going;
@@ -393,7 +394,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         const double error = squaredError(mesh, columns, flat_transforms);
         solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
         stage_start = Clock::now();
-        fit = solver.refine(columns, flat_transforms, error, K);
+        fit = solver.refine(columns, flat_transforms, error, K, true);
         if (settings.weight_bits > 0 && solver.keep_going) {
             Fit clustered = solver.clusterFit(B, K);
             if (solver.roundedError(clustered) < solver.roundedError(fit)) fit = std::move(clustered);

@@ -52,7 +52,8 @@ void solveRigidTransformsFromColumns(const AnimatedMesh& mesh,
                 for (auto [j, w] : columns[i])
                     residual.col(i) -= w * (transforms.block<3, 3>(3 * k, 4 * j) * rest.col(i) +
                                             transforms.block<3, 1>(3 * k, 4 * j + 3));
-            for (int sweep = 0; sweep < sweeps; ++sweep)
+            double before = residual.squaredNorm();
+            for (int sweep = 0; sweep < sweeps; ++sweep) {
                 for (int j = 0; j < bones; ++j) {
                     if (support[j].empty()) continue;
                     const Eigen::Matrix3d R0 = transforms.block<3, 3>(3 * k, 4 * j);
@@ -83,6 +84,11 @@ void solveRigidTransformsFromColumns(const AnimatedMesh& mesh,
                     transforms.block<3, 3>(3 * k, 4 * j) = R;
                     transforms.block<3, 1>(3 * k, 4 * j + 3) = t;
                 }
+                // Block coordinate descent converges linearly: stop once a sweep gains little.
+                const double after = residual.squaredNorm();
+                if (!(after < before * (1 - 1e-6))) break;
+                before = after;
+            }
         }
     });
 }

@@ -26,7 +26,7 @@ double rotationDefect(const Eigen::MatrixXd& transforms) {
 
 // Given the true blended weights, the Procrustes sweeps recover the true rigid transforms from the
 // identity start. The bar's two bones overlap over a third of its length, so this needs the
-// alternation between bones, not one Kabsch per bone. Measured 1.4e-9; bound 1e-6.
+// alternation between bones, not one Kabsch per bone. Measured 6.1e-9; bound 1e-6.
 TEST(SolveRigidTransforms, RecoversTrueTransformsFromBlendedWeights) {
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(6, &truth);
@@ -70,8 +70,9 @@ TEST(SolveRigidTransforms, ProjectToRotation) {
 }
 
 // The whole solve with rigid bones: the bar is exact LBS of two rigid bones, so it is reproduced, every
-// bone is a rotation at every frame, and the weights are the true ones. Measured 2.4e-7 D and weight
-// error 1.2e-5; bounds 1e-4 D and 1e-3.
+// bone is a rotation at every frame, and the weights are the true ones. The weight / Procrustes
+// alternation converges linearly (as in Le & Deng 2012): after its 100 iterations measured 9.5e-6 D and
+// weight error 1.7e-4; bounds 1e-4 D and 1e-3.
 TEST(SolveSkinning, RigidBonesReproduceRigidRig) {
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);

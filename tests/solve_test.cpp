@@ -152,6 +152,74 @@ TEST(SolveSkinning, BonesAboveVertexCountAreClampedWithWarning) {
 }
 
 // Non-finite positions are refused with a message naming the mesh; so are empty inputs.
+// --max-error: the fewest bones whose rounded result meets the budget. The bar is exact LBS of two
+// bones, so a tight budget needs two (one bone cannot bend it) and no more.
+TEST(SolveSkinning, MaxErrorFindsTheBoneCountOfAnExactRig) {
+    const AnimatedMesh mesh = makeTwoBoneBar(6, nullptr);
+    SolveSettings settings;
+    settings.bones = 32;  // the most the search may use
+    settings.influences = 2;
+    settings.max_error = 2e-3;
+    Skinning s;
+    std::vector<std::string> warnings;
+    ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
+    const int bones = int(s.transforms.cols() / 4);
+    Skinning rounded = s;
+    quantizeSkin(mesh, settings.weight_bits, rounded);
+    const double rms = std::sqrt((skinVertices(mesh, rounded) - mesh.frames.cast<double>()).squaredNorm() /
+                                 double(mesh.rest.cols() * (mesh.frames.rows() / 3))) / diagonal(mesh);
+    std::printf("[ solve    ] two-bone bar, --max-error 2e-3: %d bones, RMS %.3g D\n", bones, rms);
+    EXPECT_EQ(bones, 2);
+    EXPECT_LE(rms, settings.max_error);
+    EXPECT_TRUE(warnings.empty());
+}
+
+// The budget is met, and one bone fewer (solved from scratch) would not meet it: the search stops at the
+// first count that does. On the tentacle sample (a smooth bend, no exact bone count).
+TEST(SolveSkinning, MaxErrorIsTheSmallestCountThatMeetsTheBudget) {
+    Scene scene;
+    ImportSettings import_settings;
+    ASSERT_TRUE(importGltf(samplesDir() + "/tentacle.glb", import_settings, scene, nullptr).ok);
+    const AnimatedMesh& mesh = scene.meshes.at(0);
+    auto rms = [&](Skinning s) {
+        quantizeSkin(mesh, 8, s);
+        return std::sqrt((skinVertices(mesh, s) - mesh.frames.cast<double>()).squaredNorm() /
+                         double(mesh.rest.cols() * (mesh.frames.rows() / 3))) / diagonal(mesh);
+    };
+    SolveSettings settings;
+    settings.bones = 64;
+    settings.max_error = 1e-3;
+    Skinning s;
+    ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, nullptr).ok);
+    const int bones = int(s.transforms.cols() / 4);
+    SolveSettings fewer;
+    fewer.bones = bones - 1;
+    Skinning t;
+    ASSERT_TRUE(solveSkinning(mesh, fewer, t, nullptr, nullptr).ok);
+    std::printf("[ solve    ] tentacle, --max-error 1e-3: %d bones, RMS %.3g D; %d bones: RMS %.3g D\n", bones,
+                rms(s), bones - 1, rms(t));
+    EXPECT_GT(bones, 1);
+    EXPECT_LT(bones, 64);
+    EXPECT_LE(rms(s), settings.max_error);
+    EXPECT_GT(rms(t), settings.max_error);
+}
+
+// A budget no bone count reaches: the largest count allowed, with a warning that says so.
+TEST(SolveSkinning, MaxErrorOutOfReachWarnsAndUsesTheLimit) {
+    const AnimatedMesh mesh = makeTwoBoneBar(4, nullptr, 11, 6);
+    SolveSettings settings;
+    settings.bones = 3;
+    settings.influences = 1;  // one rigid-ish bone per vertex cannot follow the smooth blend exactly
+    settings.max_error = 1e-9;
+    Skinning s;
+    std::vector<std::string> warnings;
+    ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
+    EXPECT_EQ(s.transforms.cols(), 12);
+    bool said = false;
+    for (const auto& w : warnings) said |= w.find("above the budget") != std::string::npos;
+    EXPECT_TRUE(said);
+}
+
 TEST(SolveSkinning, NonFiniteOrEmptyInputIsRefused) {
     AnimatedMesh mesh = makeTwoBoneBar(3, nullptr);
     mesh.frames(4, 17) = std::numeric_limits<float>::quiet_NaN();
