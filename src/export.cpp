@@ -1,6 +1,8 @@
 // hyperskin: skin, joints, inverse bind matrices, animation -> glTF/GLB (tinygltf). API and license in hyperskin.h.
 #include "internal.h"
 
+#include <nlohmann/json.hpp>
+
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
@@ -32,6 +34,8 @@ constexpr int kFloat = TINYGLTF_COMPONENT_TYPE_FLOAT;
 constexpr int kUByte = TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE;
 constexpr int kUShort = TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT;
 constexpr int kUInt = TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+constexpr int kByte = TINYGLTF_COMPONENT_TYPE_BYTE;
+constexpr int kShort = TINYGLTF_COMPONENT_TYPE_SHORT;
 
 // Singular values closer than this (relative to the largest) are treated as equal, so that the free
 // rotation inside their subspace follows the previous frame instead of the SVD's arbitrary choice.
@@ -41,6 +45,37 @@ constexpr double kEqualSingularValues = 1e-6;
 // Scale / joint-rotation channels whose keys all lie this close to the default (1 / identity) are
 // left out: the node default gives the same pose.
 constexpr double kDefaultTolerance = 1e-7;
+
+// Rigid bones (ExportSettings::rigid): a transform whose 3x3 part differs from its nearest rotation by
+// more than this (max entry) is written as that rotation, with a warning.
+constexpr double kRigidTolerance = 1e-4;
+
+// EXT_meshopt_compression filters of the joint channels: QUATERNION rotations with 16-bit components
+// (the filter's maximum: about 2e-5 rad), EXPONENTIAL scales with a 16-bit mantissa shared by x y z
+// (relative error 2^-16). Key times, translations and everything else are stored exactly.
+constexpr int kQuaternionBits = 16;
+constexpr int kScaleMantissaBits = 16;
+
+// KHR_draco_mesh_compression quantization of float attributes (integer attributes, JOINTS/WEIGHTS
+// among them, are stored exactly): positions 16 bits over the largest bounding-box side, normals 12,
+// texture coordinates 14, colours 10; other float attributes exactly.
+constexpr int kDracoPositionBits = 16;
+constexpr int kDracoNormalBits = 12;
+constexpr int kDracoTexcoordBits = 14;
+constexpr int kDracoColorBits = 10;
+
+// KHR_mesh_quantization (ExportSettings::quantize_mesh): positions on a 16-bit grid over the largest
+// bounding-box side (one scale for x y z, so normals stay unaffected by the dequantization folded into
+// the inverse bind matrices).
+constexpr double kPositionSteps = 65535.0;
+
+// One compressed buffer view: the EXT_meshopt_compression object of the view with the same index.
+struct MeshoptView {
+    size_t byte_offset = 0, byte_length = 0;  // compressed bytes in buffer 0
+    size_t byte_stride = 0, count = 0;
+    MeshoptMode mode = MeshoptMode::attributes;
+    MeshoptFilter filter = MeshoptFilter::none;
+};
 
 // ---------------------------------------------------------------------------------------------
 // Buffer data
@@ -185,6 +220,61 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
                 out[e * size_t(components) + size_t(c)] =
                     readComponent(values + (s * size_t(components) + size_t(c)) * component_size,
                                   accessor.componentType, accessor.normalized);
+        }
+    }
+    return true;
+}
+
+// Reads an accessor's elements as stored (count x element size bytes, tightly packed; sparse values
+// substituted).
+bool readRawElements(const tinygltf::Model& model, int index, std::vector<unsigned char>& out, std::string& error) {
+    if (index < 0 || size_t(index) >= model.accessors.size()) {
+        error = "accessor " + std::to_string(index) + " does not exist";
+        return false;
+    }
+    const tinygltf::Accessor& accessor = model.accessors[size_t(index)];
+    const size_t element = elementSize(accessor);
+    out.assign(accessor.count * element, 0);
+    auto viewBytes = [&](int view_index, size_t offset, size_t size, const unsigned char*& p) {
+        if (view_index < 0 || size_t(view_index) >= model.bufferViews.size()) return false;
+        const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
+        if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size()) return false;
+        const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
+        if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size()) return false;
+        p = data.data() + view.byteOffset + offset;
+        return true;
+    };
+    const std::string name = "accessor " + std::to_string(index);
+    if (accessor.bufferView >= 0 && accessor.count > 0) {
+        const tinygltf::BufferView& view = model.bufferViews.at(size_t(accessor.bufferView));
+        const size_t stride = view.byteStride ? view.byteStride : element;
+        const unsigned char* p = nullptr;
+        if (!viewBytes(accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
+            error = name + ": data lies outside its buffer view";
+            return false;
+        }
+        for (size_t e = 0; e < accessor.count; ++e) std::memcpy(&out[e * element], p + e * stride, element);
+    }
+    if (accessor.sparse.isSparse && accessor.sparse.count > 0) {
+        const size_t count = size_t(accessor.sparse.count);
+        const int index_type = accessor.sparse.indices.componentType;
+        const size_t index_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(index_type)));
+        const unsigned char* indices = nullptr;
+        const unsigned char* values = nullptr;
+        if (!viewBytes(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
+                       count * index_size, indices) ||
+            !viewBytes(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset), count * element,
+                       values)) {
+            error = name + ": sparse data lies outside its buffer view";
+            return false;
+        }
+        for (size_t s = 0; s < count; ++s) {
+            const size_t e = size_t(readComponent(indices + s * index_size, index_type, false));
+            if (e >= accessor.count) {
+                error = name + ": sparse index " + std::to_string(e) + " out of range";
+                return false;
+            }
+            std::memcpy(&out[e * element], values + s * element, element);
         }
     }
     return true;
@@ -507,6 +597,17 @@ struct Exporter {
     int pending_buffer = -1;          // buffer that collects the new data until the rebuild
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
+    std::set<int> geometry_accessors;             // rest geometry of the solved primitives (not JOINTS/WEIGHTS)
+    std::set<int> rotation_accessors, scale_accessors;  // joint channel outputs (meshopt filters)
+    std::set<int> draco_accessors;                // data inside a Draco block (no buffer view)
+    int64_t draco_geometry_bytes = 0, draco_skin_bytes = 0;
+    std::map<int, MeshoptView> meshopt_views;     // compressed buffer views (final indices)
+    size_t meshopt_fallback_bytes = 0;            // byteLength of the fallback buffer (index 1)
+    struct SolvedPrimitive {
+        int mesh = -1, primitive = -1;
+        std::string label;
+    };
+    std::vector<SolvedPrimitive> solved_primitives;
     std::string base_dir;
     int bone_counter = 0;             // running bone number over all skins, for unique node names
 
@@ -527,7 +628,12 @@ struct Exporter {
                             const std::string& what);
     Status addAnimation(size_t m, const std::vector<BoneKeys>& bones, const std::vector<int>& bone_nodes,
                         const std::vector<int>& joint_nodes);
+    Status quantizeGeometry(tinygltf::Primitive& primitive, const std::string& what, Matrix4d& dequantize);
+    Status optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what);
+    Status compressDraco();
     Status rebuildBuffers();
+    Status compressMeshopt();
+    int64_t storedBytes(const std::set<int>& accessors) const;
     void cleanExtensions(const std::set<std::string>& source_used);
 };
 
@@ -732,6 +838,17 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         auto position = primitive.attributes.find("POSITION");
         if (position == primitive.attributes.end() || model.accessors[size_t(position->second)].count != size_t(V))
             return Status::error(am.label + ": POSITION does not have " + std::to_string(V) + " vertices");
+        // Quantized positions: POSITION = dequantize^-1 * original; the inverse bind matrices undo it (a
+        // skinned mesh ignores its node's transform, so the joints are the only place for it).
+        Matrix4d dequantize = Matrix4d::Identity();
+        if (settings.quantize_mesh) {
+            Status status = quantizeGeometry(primitive, am.label, dequantize);
+            if (!status.ok) return status;
+        }
+        if (settings.compression == Compression::meshopt) {
+            Status status = optimizeTriangles(primitive, am.label);
+            if (!status.ok) return status;
+        }
 
         // Pivots: weighted centroid of the driven rest vertices.
         Vector3d centroid = am.rest.cast<double>().rowwise().mean();
@@ -744,6 +861,8 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             }
         std::vector<BoneKeys> bones(static_cast<size_t>(B));
         std::vector<int> bone_nodes(static_cast<size_t>(B)), joint_nodes(static_cast<size_t>(B));
+        double rigid_deviation = 0;  // rigid: largest |A - nearest rotation| over bones and frames
+        std::string rigid_worst;
         for (int j = 0; j < B; ++j) {
             BoneKeys& bone = bones[size_t(j)];
             bone.pivot = total[size_t(j)] > 1e-12 ? Vector3d(sum[size_t(j)] / total[size_t(j)]) : centroid;
@@ -752,7 +871,17 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             for (int k = 0; k < F; ++k) {
                 const Eigen::Matrix<double, 3, 4> T = skinning.transforms.block<3, 4>(3 * k, 4 * j);
                 const Matrix3d A = T.leftCols<3>();
-                const Decomposition d = decomposeAffine(A, k > 0 ? &previous : nullptr);
+                Decomposition d;
+                if (settings.rigid) {
+                    d.R1 = nearestRotation(A);
+                    const double deviation = (A - d.R1).cwiseAbs().maxCoeff();
+                    if (!(deviation <= rigid_deviation)) {
+                        rigid_deviation = deviation;
+                        rigid_worst = "bone " + std::to_string(j) + " frame " + std::to_string(k);
+                    }
+                } else {
+                    d = decomposeAffine(A, k > 0 ? &previous : nullptr);
+                }
                 previous = d;
                 bone.translation.push_back(A * bone.pivot + T.col(3));
                 bone.scale.push_back(d.s);
@@ -765,22 +894,34 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                     return Status::error(am.label + ": bone " + std::to_string(j) + " frame " + std::to_string(k) +
                                          ": transform is not finite");
             }
-            // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2).
+            // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2); a rigid bone
+            // is hs_bone_j alone (T R), which is also its joint.
             tinygltf::Node bone_node, joint_node;
             bone_node.name = "hs_bone_" + std::to_string(bone_counter);
             joint_node.name = "hs_joint_" + std::to_string(bone_counter);
             ++bone_counter;
             bone_node.translation = {bone.pivot.x(), bone.pivot.y(), bone.pivot.z()};
-            model.nodes.push_back(joint_node);
-            joint_nodes[size_t(j)] = int(model.nodes.size()) - 1;
-            bone_node.children.push_back(joint_nodes[size_t(j)]);
-            model.nodes.push_back(bone_node);
-            bone_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+            if (settings.rigid) {
+                model.nodes.push_back(bone_node);
+                bone_nodes[size_t(j)] = joint_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+            } else {
+                model.nodes.push_back(joint_node);
+                joint_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+                bone_node.children.push_back(joint_nodes[size_t(j)]);
+                model.nodes.push_back(bone_node);
+                bone_nodes[size_t(j)] = int(model.nodes.size()) - 1;
+            }
             model.nodes[size_t(skeleton_index)].children.push_back(bone_nodes[size_t(j)]);
             skin.joints.push_back(joint_nodes[size_t(j)]);
             Eigen::Affine3d untranslate = Eigen::Affine3d::Identity();
             untranslate.translate(-bone.pivot);
-            pushMatrix(untranslate.matrix() * am.bind);
+            pushMatrix(untranslate.matrix() * am.bind * dequantize);
+        }
+        if (settings.rigid && rigid_deviation > kRigidTolerance) {
+            char text[64];
+            std::snprintf(text, sizeof text, "%.3g", rigid_deviation);
+            warn(am.label + ": --transforms rigid, but " + rigid_worst + " is not a rotation (largest difference " +
+                 text + "); the nearest rotation is written");
         }
 
         // Mesh attributes.
@@ -817,6 +958,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             skin_accessors.insert(weights_accessor);
         }
         primitive.targets.clear();
+        solved_primitives.push_back(SolvedPrimitive{mesh_index, inst_prim[m], am.label});
 
         status = addAnimation(m, bones, bone_nodes, joint_nodes);
         if (!status.ok) return status;
@@ -963,6 +1105,8 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
         auto addChannel = [&](int node, const char* path_name, const std::vector<float>& values, int type) {
             const int output = appendAccessor(model, pending_buffer, values, kFloat, type, false, -1, false);
             animation_accessors.insert(output);
+            if (std::string(path_name) == "rotation") rotation_accessors.insert(output);
+            if (std::string(path_name) == "scale") scale_accessors.insert(output);
             tinygltf::AnimationSampler sampler;
             sampler.input = input;
             sampler.output = output;
@@ -988,8 +1132,8 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
             }
             addChannel(bone_nodes[j], "translation", translation, TINYGLTF_TYPE_VEC3);
             addChannel(bone_nodes[j], "rotation", rotation, TINYGLTF_TYPE_VEC4);
-            if (scaled) addChannel(bone_nodes[j], "scale", scale, TINYGLTF_TYPE_VEC3);
-            if (twisted) addChannel(joint_nodes[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4);
+            if (scaled && !settings.rigid) addChannel(bone_nodes[j], "scale", scale, TINYGLTF_TYPE_VEC3);
+            if (twisted && !settings.rigid) addChannel(joint_nodes[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4);
         }
     }
     return Status{};
@@ -1177,12 +1321,13 @@ Status Exporter::rebuildBuffers() {
         }
     auto remapSet = [&](std::set<int>& set) {
         std::set<int> mapped;
-        for (int a : set) mapped.insert(remap(a));
+        for (int a : set)
+            if (accessor_map.count(a)) mapped.insert(accessor_map.at(a));
         set = mapped;
     };
-    remapSet(skin_accessors);
-    remapSet(animation_accessors);
-    remapSet(ibm_accessors);
+    for (std::set<int>* set : {&skin_accessors, &animation_accessors, &ibm_accessors, &geometry_accessors,
+                               &rotation_accessors, &scale_accessors, &draco_accessors})
+        remapSet(*set);
 
     model.accessors = std::move(accessors);
     model.bufferViews = std::move(out_data.bufferViews);
@@ -1191,6 +1336,408 @@ Status Exporter::rebuildBuffers() {
         while (out_data.buffers[0].data.size() % 4) out_data.buffers[0].data.push_back(0);
         model.buffers.push_back(std::move(out_data.buffers[0]));
     }
+    return Status{};
+}
+
+// ---------------------------------------------------------------------------------------------
+// KHR_mesh_quantization, triangle order, Draco
+// ---------------------------------------------------------------------------------------------
+
+Status Exporter::quantizeGeometry(tinygltf::Primitive& primitive, const std::string& what, Matrix4d& dequantize) {
+    std::string error;
+    std::vector<double> values;
+    int components = 0;
+    {
+        const int index = primitive.attributes.at("POSITION");
+        if (!readAccessor(model, index, values, components, error)) return Status::error(what + ": POSITION " + error);
+        if (components != 3) return Status::error(what + ": POSITION is not VEC3");
+        Vector3d lo = Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+        for (size_t e = 0; e + 2 < values.size(); e += 3) {
+            const Vector3d p(values[e], values[e + 1], values[e + 2]);
+            if (!p.allFinite()) return Status::error(what + ": POSITION " + std::to_string(e / 3) + " is not finite");
+            lo = lo.cwiseMin(p);
+            hi = hi.cwiseMax(p);
+        }
+        if (values.empty()) lo = hi = Vector3d::Zero();
+        const double extent = (hi - lo).maxCoeff();
+        const double step = extent > 0 ? extent / kPositionSteps : 1.0;
+        std::vector<uint16_t> q(values.size());
+        for (size_t e = 0; e < values.size(); ++e)
+            q[e] = uint16_t(std::clamp(std::round((values[e] - lo(int(e % 3))) / step), 0.0, kPositionSteps));
+        primitive.attributes["POSITION"] =
+            appendAccessor(model, pending_buffer, q, kUShort, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+        Eigen::Affine3d d = Eigen::Affine3d::Identity();
+        d.translate(lo);
+        d.scale(step);
+        dequantize = d.matrix();
+    }
+    // Unit vectors as normalized bytes (1/254 steps, below what shading shows).
+    for (const char* name : {"NORMAL", "TANGENT"}) {
+        auto it = primitive.attributes.find(name);
+        if (it == primitive.attributes.end() || model.accessors[size_t(it->second)].componentType != kFloat) continue;
+        const int type = model.accessors[size_t(it->second)].type;
+        if (!readAccessor(model, it->second, values, components, error)) return Status::error(what + ": " + name + " " + error);
+        std::vector<int8_t> q(values.size());
+        for (size_t e = 0; e < values.size(); ++e)
+            q[e] = int8_t(std::clamp(std::round((std::isfinite(values[e]) ? values[e] : 0.0) * 127.0), -127.0, 127.0));
+        it->second = appendAccessor(model, pending_buffer, q, kByte, type, true, kArrayBuffer, false);
+    }
+    // Texture coordinates in [0, 1] as normalized unsigned shorts; others stay float (no offset/scale
+    // without KHR_texture_transform).
+    for (auto& attribute : primitive.attributes) {
+        if (attribute.first.rfind("TEXCOORD_", 0) != 0 || model.accessors[size_t(attribute.second)].componentType != kFloat)
+            continue;
+        if (!readAccessor(model, attribute.second, values, components, error))
+            return Status::error(what + ": " + attribute.first + " " + error);
+        if (!std::all_of(values.begin(), values.end(), [](double v) { return v >= 0.0 && v <= 1.0; })) continue;
+        std::vector<uint16_t> q(values.size());
+        for (size_t e = 0; e < values.size(); ++e) q[e] = uint16_t(std::round(values[e] * 65535.0));
+        attribute.second = appendAccessor(model, pending_buffer, q, kUShort, TINYGLTF_TYPE_VEC2, true, kArrayBuffer, false);
+    }
+    return Status{};
+}
+
+Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what) {
+    if (primitive.indices < 0 || (primitive.mode != TINYGLTF_MODE_TRIANGLES && primitive.mode != -1)) return Status{};
+    std::vector<double> values;
+    int components = 0;
+    std::string error;
+    if (!readAccessor(model, primitive.indices, values, components, error)) return Status::error(what + ": indices " + error);
+    if (values.empty() || values.size() % 3 != 0) return Status{};
+    const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
+    std::vector<uint32_t> indices(values.size());
+    for (size_t e = 0; e < values.size(); ++e) {
+        if (!(values[e] >= 0 && values[e] < double(V))) return Status{};  // left for the importer to reject
+        indices[e] = uint32_t(values[e]);
+    }
+    meshoptOptimizeTriangles(indices, V);
+    if (model.accessors[size_t(primitive.indices)].componentType == kUInt || V > 65535) {
+        primitive.indices = appendAccessor(model, pending_buffer, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
+                                           kElementArrayBuffer, true);
+    } else {
+        const std::vector<uint16_t> narrow(indices.begin(), indices.end());
+        primitive.indices = appendAccessor(model, pending_buffer, narrow, kUShort, TINYGLTF_TYPE_SCALAR, false,
+                                           kElementArrayBuffer, true);
+    }
+    return Status{};
+}
+
+// Draco quantization bits of a float attribute (0 = exact).
+int dracoBits(const std::string& name) {
+    if (name == "POSITION") return kDracoPositionBits;
+    if (name == "NORMAL") return kDracoNormalBits;
+    if (name.rfind("TEXCOORD_", 0) == 0) return kDracoTexcoordBits;
+    if (name.rfind("COLOR_", 0) == 0) return kDracoColorBits;
+    return 0;
+}
+
+Status Exporter::compressDraco() {
+    if (!dracoAvailable())
+        return Status::error(path + ": could not write: --compress draco needs Draco (built with HYPERSKIN_WITH_DRACO=OFF)");
+    for (const SolvedPrimitive& solved : solved_primitives) {
+        tinygltf::Primitive& primitive = model.meshes[size_t(solved.mesh)].primitives[size_t(solved.primitive)];
+        const std::string& what = solved.label;
+        if (primitive.mode != TINYGLTF_MODE_TRIANGLES && primitive.mode != -1) {
+            warn(what + ": not a triangle list; written without Draco compression (KHR_draco_mesh_compression "
+                        "compresses triangles only)");
+            continue;
+        }
+        const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
+        std::vector<uint32_t> indices;
+        if (primitive.indices >= 0) {
+            std::vector<double> values;
+            int components = 0;
+            std::string error;
+            if (!readAccessor(model, primitive.indices, values, components, error))
+                return Status::error(what + ": indices " + error);
+            indices.assign(values.begin(), values.end());
+        } else if (V % 3 == 0) {
+            indices.resize(V);
+            for (size_t i = 0; i < V; ++i) indices[i] = uint32_t(i);
+        }
+        if (indices.empty() || indices.size() % 3 != 0) {
+            warn(what + ": no triangles; written without Draco compression");
+            continue;
+        }
+        std::vector<DracoAttribute> attributes;
+        bool encodable = true;
+        for (const auto& [name, index] : primitive.attributes) {  // by name: deterministic ids
+            const tinygltf::Accessor& accessor = model.accessors[size_t(index)];
+            DracoAttribute a;
+            a.name = name;
+            a.component_type = accessor.componentType;
+            a.components = tinygltf::GetNumComponentsInType(uint32_t(accessor.type));
+            a.normalized = accessor.normalized;
+            if (a.components < 1 || a.components > 4 || accessor.count != V) {
+                warn(what + ": attribute " + name + " cannot be stored in Draco; the primitive is written uncompressed");
+                encodable = false;
+                break;
+            }
+            std::string error;
+            if (!readRawElements(model, index, a.data, error)) return Status::error(what + ": " + name + " " + error);
+            if (a.component_type == kFloat) a.quantization_bits = dracoBits(name);
+            attributes.push_back(std::move(a));
+        }
+        if (!encodable) continue;
+        std::vector<unsigned char> block, geometry_block;
+        Status status = dracoEncode(attributes, indices, V, block);
+        if (!status.ok) return Status::error(what + ": " + status.message);
+        // The skin's share of the block: what JOINTS/WEIGHTS add to the same encoding without them.
+        std::vector<DracoAttribute> geometry_only;
+        for (const DracoAttribute& a : attributes)
+            if (!isJointsOrWeights(a.name)) geometry_only.push_back(a);
+        status = dracoEncode(geometry_only, indices, V, geometry_block);
+        if (!status.ok) return Status::error(what + ": " + status.message);
+
+        // Decode what is written: the accessors must describe the decoded data (count, min/max), and
+        // vertex i must still be vertex i (the report compares vertex by vertex).
+        std::vector<DracoAttribute> decoded = attributes;
+        for (DracoAttribute& a : decoded) a.data.clear();
+        std::vector<uint32_t> decoded_indices;
+        size_t decoded_count = 0;
+        status = dracoDecode(block.data(), block.size(), decoded, decoded_indices, decoded_count);
+        if (!status.ok) return Status::error(what + ": the Draco block does not decode: " + status.message);
+        if (decoded_count != V || decoded_indices != indices)
+            return Status::error(what + ": Draco changed the vertex or triangle order (" + std::to_string(decoded_count) +
+                                 " vertices, expected " + std::to_string(V) + ")");
+        for (size_t a = 0; a < attributes.size(); ++a)
+            if (attributes[a].quantization_bits == 0 && decoded[a].data != attributes[a].data)
+                return Status::error(what + ": Draco did not keep " + attributes[a].name + " exactly");
+
+        const int view = appendView(model, pending_buffer, block.data(), block.size(), 0);
+        tinygltf::Value::Object ids;
+        for (size_t a = 0; a < attributes.size(); ++a) {
+            const DracoAttribute& d = decoded[a];
+            const int old_index = primitive.attributes.at(d.name);
+            tinygltf::Accessor accessor = model.accessors[size_t(old_index)];
+            accessor.bufferView = -1;
+            accessor.byteOffset = 0;
+            accessor.sparse = tinygltf::Accessor().sparse;
+            if (!accessor.minValues.empty() || d.name == "POSITION") {
+                const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(d.component_type)));
+                accessor.minValues.assign(size_t(d.components), std::numeric_limits<double>::infinity());
+                accessor.maxValues.assign(size_t(d.components), -std::numeric_limits<double>::infinity());
+                for (size_t e = 0; e < V * size_t(d.components); ++e) {
+                    const double v = readComponent(&d.data[e * component], d.component_type, false);
+                    const size_t c = e % size_t(d.components);
+                    accessor.minValues[c] = std::min(accessor.minValues[c], v);
+                    accessor.maxValues[c] = std::max(accessor.maxValues[c], v);
+                }
+            }
+            model.accessors.push_back(accessor);
+            const int new_index = int(model.accessors.size()) - 1;
+            skin_accessors.erase(old_index);
+            primitive.attributes[d.name] = new_index;
+            draco_accessors.insert(new_index);
+            ids[d.name] = tinygltf::Value(d.unique_id);
+        }
+        tinygltf::Accessor index_accessor;
+        const int old_type = primitive.indices >= 0 ? model.accessors[size_t(primitive.indices)].componentType : -1;
+        index_accessor.componentType = old_type == kUByte || old_type == kUShort || old_type == kUInt ? old_type
+                                       : V <= 65535                                                    ? kUShort
+                                                                                                       : kUInt;
+        index_accessor.type = TINYGLTF_TYPE_SCALAR;
+        index_accessor.count = indices.size();
+        model.accessors.push_back(index_accessor);
+        primitive.indices = int(model.accessors.size()) - 1;
+        draco_accessors.insert(primitive.indices);
+        primitive.mode = TINYGLTF_MODE_TRIANGLES;
+
+        tinygltf::Value::Object extension;
+        extension["bufferView"] = tinygltf::Value(view);
+        extension["attributes"] = tinygltf::Value(std::move(ids));
+        primitive.extensions["KHR_draco_mesh_compression"] = tinygltf::Value(std::move(extension));
+        draco_geometry_bytes += int64_t(geometry_block.size());
+        draco_skin_bytes += std::max<int64_t>(0, int64_t(block.size()) - int64_t(geometry_block.size()));
+    }
+    return Status{};
+}
+
+// ---------------------------------------------------------------------------------------------
+// EXT_meshopt_compression: every compressible buffer view, after the rebuild
+// ---------------------------------------------------------------------------------------------
+
+Status Exporter::compressMeshopt() {
+    if (!meshoptAvailable())
+        return Status::error(path + ": could not write: --compress meshopt needs meshoptimizer (built with "
+                                    "HYPERSKIN_WITH_MESHOPT=OFF)");
+    if (model.buffers.empty()) return Status{};
+    // How each accessor is used: the mode follows from it (vertex data and animation: ATTRIBUTES;
+    // indices: TRIANGLES for triangle lists, else INDICES).
+    std::set<int> attributes, others;
+    std::map<int, bool> index_triangles;  // index accessor -> every primitive using it is a triangle list
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            for (const auto& attribute : primitive.attributes) attributes.insert(attribute.second);
+            for (const auto& target : primitive.targets)
+                for (const auto& attribute : target) attributes.insert(attribute.second);
+            if (primitive.indices >= 0) {
+                const bool triangles = primitive.mode == TINYGLTF_MODE_TRIANGLES || primitive.mode == -1;
+                auto it = index_triangles.find(primitive.indices);
+                index_triangles[primitive.indices] = triangles && (it == index_triangles.end() || it->second);
+            }
+        }
+    for (const tinygltf::Node& node : model.nodes) {
+        auto it = node.extensions.find("EXT_mesh_gpu_instancing");
+        if (it != node.extensions.end() && it->second.Has("attributes"))
+            for (const std::string& key : it->second.Get("attributes").Keys())
+                attributes.insert(it->second.Get("attributes").Get(key).GetNumberAsInt());
+    }
+    for (const tinygltf::Skin& skin : model.skins)
+        if (skin.inverseBindMatrices >= 0) others.insert(skin.inverseBindMatrices);
+    for (const tinygltf::Animation& animation : model.animations)
+        for (const tinygltf::AnimationSampler& sampler : animation.samplers) {
+            others.insert(sampler.input);
+            others.insert(sampler.output);
+        }
+    std::map<int, std::vector<int>> users;  // view -> accessors reading it
+    for (size_t a = 0; a < model.accessors.size(); ++a)
+        if (model.accessors[a].bufferView >= 0) users[model.accessors[a].bufferView].push_back(int(a));
+
+    const std::vector<unsigned char> old = std::move(model.buffers[0].data);
+    std::vector<unsigned char> packed;
+    size_t fallback = 0;
+    auto align = [](size_t n) { return (n + 3) / 4 * 4; };
+    for (size_t v = 0; v < model.bufferViews.size(); ++v) {
+        tinygltf::BufferView& view = model.bufferViews[v];
+        const unsigned char* p = old.data() + view.byteOffset;
+        auto it = users.find(int(v));
+        bool compressed = false;
+        if (it != users.end() && it->second.size() == 1 && view.buffer == 0) {
+            const int a = it->second.front();
+            tinygltf::Accessor& accessor = model.accessors[size_t(a)];
+            const size_t count = accessor.count;
+            const size_t element = elementSize(accessor);
+            MeshoptView mv;
+            mv.count = count;
+            std::vector<unsigned char> data;
+            int new_component_type = accessor.componentType;
+            bool candidate = accessor.byteOffset == 0 && count > 0 && !accessor.sparse.isSparse;
+            if (!candidate) {
+            } else if (index_triangles.count(a)) {
+                mv.byte_stride = element;
+                data.assign(p, p + count * element);
+                if (element == 1) {  // byte indices widen to the codec's smallest index size
+                    std::vector<uint16_t> wide(p, p + count);
+                    data.assign(reinterpret_cast<const unsigned char*>(wide.data()),
+                                reinterpret_cast<const unsigned char*>(wide.data()) + 2 * count);
+                    mv.byte_stride = 2;
+                    new_component_type = kUShort;
+                }
+                mv.mode = index_triangles[a] && count % 3 == 0 ? MeshoptMode::triangles : MeshoptMode::indices;
+            } else if (rotation_accessors.count(a) && accessor.componentType == kFloat &&
+                       accessor.type == TINYGLTF_TYPE_VEC4) {
+                std::vector<float> xyzw(count * 4);
+                std::memcpy(xyzw.data(), p, xyzw.size() * 4);
+                data = meshoptQuaternionFilter(xyzw, kQuaternionBits);
+                mv.byte_stride = 8;
+                mv.filter = MeshoptFilter::quaternion;
+                new_component_type = kShort;  // the filter decodes to normalized SHORT x y z w
+            } else if (scale_accessors.count(a) && accessor.componentType == kFloat &&
+                       accessor.type == TINYGLTF_TYPE_VEC3) {
+                std::vector<float> xyz(count * 3);
+                std::memcpy(xyz.data(), p, xyz.size() * 4);
+                data = meshoptExponentialFilter(xyz, 3, kScaleMantissaBits);
+                mv.byte_stride = 12;
+                mv.filter = MeshoptFilter::exponential;
+            } else if (attributes.count(a) || others.count(a)) {
+                mv.byte_stride = view.byteStride ? view.byteStride : element;
+                if (view.byteLength >= count * mv.byte_stride) data.assign(p, p + count * mv.byte_stride);
+            }
+            std::vector<unsigned char> encoded;
+            if (candidate && !data.empty() && meshoptLayoutAllowed(count, mv.byte_stride, mv.mode, mv.filter) &&
+                meshoptEncode(data.data(), count, mv.byte_stride, mv.mode, encoded) &&
+                encoded.size() < view.byteLength) {  // smaller than the view as it was
+                packed.resize(align(packed.size()), 0);
+                mv.byte_offset = packed.size();
+                mv.byte_length = encoded.size();
+                packed.insert(packed.end(), encoded.begin(), encoded.end());
+                fallback = align(fallback);
+                view.buffer = 1;
+                view.byteOffset = fallback;
+                view.byteLength = count * mv.byte_stride;
+                fallback += view.byteLength;
+                if (new_component_type != accessor.componentType) {
+                    accessor.componentType = new_component_type;
+                    accessor.normalized = new_component_type == kShort;
+                    if (new_component_type == kShort) accessor.minValues.clear(), accessor.maxValues.clear();
+                }
+                meshopt_views[int(v)] = mv;
+                compressed = true;
+            }
+        }
+        if (!compressed) {
+            packed.resize(align(packed.size()), 0);
+            const size_t offset = packed.size();
+            packed.insert(packed.end(), p, p + view.byteLength);
+            view.byteOffset = offset;
+        }
+    }
+    packed.resize(align(packed.size()), 0);
+    model.buffers[0].data = std::move(packed);
+    if (!meshopt_views.empty()) {
+        model.buffers.resize(1);
+        model.buffers.emplace_back();  // the fallback: no data, byteLength and flag added to the JSON
+        meshopt_fallback_bytes = fallback;
+    }
+    return Status{};
+}
+
+int64_t Exporter::storedBytes(const std::set<int>& accessors) const {
+    int64_t bytes = 0;
+    for (int a : accessors) {
+        if (a < 0 || size_t(a) >= model.accessors.size() || draco_accessors.count(a)) continue;
+        const tinygltf::Accessor& accessor = model.accessors[size_t(a)];
+        auto it = meshopt_views.find(accessor.bufferView);
+        bytes += it != meshopt_views.end() ? int64_t(it->second.byte_length)
+                                           : int64_t(accessor.count * elementSize(accessor));
+    }
+    return bytes;
+}
+
+// tinygltf writes neither buffer nor buffer view extensions: the EXT_meshopt_compression objects and the
+// fallback buffer go into the JSON it wrote (GLB: the JSON chunk, re-padded; the BIN chunk unchanged).
+Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, MeshoptView>& views,
+                        size_t fallback_bytes) {
+    std::string json_text, rest;
+    if (binary) {
+        uint32_t json_length = 0;
+        if (file.size() < 20) return Status::error("GLB too short");
+        std::memcpy(&json_length, file.data() + 12, 4);
+        if (20 + size_t(json_length) > file.size()) return Status::error("GLB JSON chunk too long");
+        json_text = file.substr(20, json_length);
+        rest = file.substr(20 + size_t(json_length));
+    } else {
+        json_text = file;
+    }
+    nlohmann::json root = nlohmann::json::parse(json_text);
+    for (const auto& [index, mv] : views) {
+        nlohmann::json object = {{"buffer", 0},
+                                 {"byteLength", mv.byte_length},
+                                 {"byteStride", mv.byte_stride},
+                                 {"count", mv.count},
+                                 {"mode", meshoptModeName(mv.mode)}};
+        if (mv.byte_offset) object["byteOffset"] = mv.byte_offset;
+        if (mv.filter != MeshoptFilter::none) object["filter"] = meshoptFilterName(mv.filter);
+        root["bufferViews"][size_t(index)]["extensions"]["EXT_meshopt_compression"] = object;
+    }
+    root["buffers"][1] = {{"byteLength", fallback_bytes},
+                          {"extensions", {{"EXT_meshopt_compression", {{"fallback", true}}}}}};
+    json_text = binary ? root.dump() : root.dump(2);
+    if (!binary) {
+        file = json_text;
+        return Status{};
+    }
+    while (json_text.size() % 4) json_text += ' ';
+    const uint32_t json_length = uint32_t(json_text.size());
+    const uint32_t total = uint32_t(20 + json_text.size() + rest.size());
+    std::string out = file.substr(0, 12);
+    std::memcpy(&out[8], &total, 4);
+    out.append(reinterpret_cast<const char*>(&json_length), 4);
+    out.append("JSON", 4);
+    out += json_text;
+    out += rest;
+    file = std::move(out);
     return Status{};
 }
 
@@ -1226,18 +1773,18 @@ void Exporter::cleanExtensions(const std::set<std::string>& source_used) {
     };
     clean(model.extensionsUsed);
     clean(model.extensionsRequired);
+    // What the writer used is required: no uncompressed or unquantized fallback is written.
+    auto require = [&](const std::string& name) {
+        for (std::vector<std::string>* list : {&model.extensionsUsed, &model.extensionsRequired})
+            if (std::find(list->begin(), list->end(), name) == list->end()) list->push_back(name);
+    };
+    if (quantization) require("KHR_mesh_quantization");
+    if (draco) require("KHR_draco_mesh_compression");
+    if (!meshopt_views.empty()) require("EXT_meshopt_compression");
     for (const std::string& name : source_used)
         if (!knownExtension(name))
             warn("extension " + name + " is carried over unchanged; accessor and buffer view indices "
                  "inside it were not updated");
-}
-
-int64_t accessorBytes(const tinygltf::Model& model, const std::set<int>& accessors) {
-    int64_t bytes = 0;
-    for (int a : accessors)
-        if (a >= 0 && size_t(a) < model.accessors.size())
-            bytes += int64_t(model.accessors[size_t(a)].count * elementSize(model.accessors[size_t(a)]));
-    return bytes;
 }
 
 // Writes `content` to path.tmp-XXXXXX next to `path`, then renames it over `path`.
@@ -1354,12 +1901,29 @@ Status Exporter::run(std::string& file) {
         }
     }
 
-    stats.skin_bytes = accessorBytes(model, skin_accessors);
-    stats.animation_bytes = accessorBytes(model, animation_accessors);
-    stats.inverse_bind_bytes = accessorBytes(model, ibm_accessors);
+    if (settings.compression == Compression::draco) {
+        status = compressDraco();
+        if (!status.ok) return status;
+    }
+    // Rest geometry of the solved primitives (a Draco block counts as a whole, below).
+    for (const SolvedPrimitive& solved : solved_primitives) {
+        const tinygltf::Primitive& primitive = model.meshes[size_t(solved.mesh)].primitives[size_t(solved.primitive)];
+        if (primitive.extensions.count("KHR_draco_mesh_compression")) continue;
+        for (const auto& attribute : primitive.attributes)
+            if (!isJointsOrWeights(attribute.first)) geometry_accessors.insert(attribute.second);
+        if (primitive.indices >= 0) geometry_accessors.insert(primitive.indices);
+    }
 
     status = rebuildBuffers();
     if (!status.ok) return status;
+    if (settings.compression == Compression::meshopt) {
+        status = compressMeshopt();
+        if (!status.ok) return status;
+    }
+    stats.skin_bytes = storedBytes(skin_accessors) + draco_skin_bytes;
+    stats.animation_bytes = storedBytes(animation_accessors);
+    stats.inverse_bind_bytes = storedBytes(ibm_accessors);
+    stats.geometry_bytes = storedBytes(geometry_accessors) + draco_geometry_bytes;
     cleanExtensions(source_used);
     model.asset.version = "2.0";
     model.asset.generator = "hyperskin " HYPERSKIN_VERSION;
@@ -1370,6 +1934,10 @@ Status Exporter::run(std::string& file) {
     if (!writer.WriteGltfSceneToStream(&model, stream, !settings.binary, settings.binary))
         return Status::error(path + ": could not write: serialisation failed");
     file = stream.str();
+    if (!meshopt_views.empty()) {
+        status = patchMeshoptJson(file, settings.binary, meshopt_views, meshopt_fallback_bytes);
+        if (!status.ok) return Status::error(path + ": could not write: " + status.message);
+    }
     stats.file_bytes = int64_t(file.size());
     return Status{};
 }

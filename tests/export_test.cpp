@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
 #include <cstdlib>
 #include <cstring>
@@ -127,6 +128,18 @@ std::vector<double> readAccessor(const tinygltf::Model& model, int index, bool r
                     break;
                 }
                 case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: v = normalized ? p[0] / 255.0 : p[0]; break;
+                case TINYGLTF_COMPONENT_TYPE_BYTE: {
+                    int8_t b;
+                    std::memcpy(&b, p, 1);
+                    v = normalized ? std::max(b / 127.0, -1.0) : b;
+                    break;
+                }
+                case TINYGLTF_COMPONENT_TYPE_SHORT: {
+                    int16_t h;
+                    std::memcpy(&h, p, 2);
+                    v = normalized ? std::max(h / 32767.0, -1.0) : h;
+                    break;
+                }
                 case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
                     uint16_t u;
                     std::memcpy(&u, p, 2);
@@ -262,6 +275,216 @@ void expectAnimationMatches(const tinygltf::Model& model, int animation, int nod
         const Eigen::MatrixXd want = expected.middleRows(3 * k, 3);
         expectMatrixNear(got, want, tolerance, "frame " + std::to_string(k));
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Compressed output, decoded on the test side: EXT_meshopt_compression views and KHR_draco_mesh_compression
+// primitives become plain buffer data (with the library's decoders, compress_*.cpp), so that tinygltf,
+// which decodes neither, loads the result and the checks above apply to what a decoder sees.
+// ---------------------------------------------------------------------------------------------
+
+std::vector<unsigned char> base64Decode(const std::string& text) {
+    std::vector<unsigned char> out;
+    uint32_t bits = 0;
+    int count = 0;
+    for (char ch : text) {
+        int v;
+        if (ch >= 'A' && ch <= 'Z') v = ch - 'A';
+        else if (ch >= 'a' && ch <= 'z') v = ch - 'a' + 26;
+        else if (ch >= '0' && ch <= '9') v = ch - '0' + 52;
+        else if (ch == '+') v = 62;
+        else if (ch == '/') v = 63;
+        else continue;
+        bits = bits << 6 | uint32_t(v);
+        if (++count == 4) {
+            out.push_back(uint8_t(bits >> 16));
+            out.push_back(uint8_t(bits >> 8));
+            out.push_back(uint8_t(bits));
+            bits = 0;
+            count = 0;
+        }
+    }
+    if (count == 3) {
+        out.push_back(uint8_t(bits >> 10));
+        out.push_back(uint8_t(bits >> 2));
+    } else if (count == 2) {
+        out.push_back(uint8_t(bits >> 4));
+    }
+    return out;
+}
+
+std::string readBytes(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// The JSON of a .glb or .gltf file and its buffers (fallback buffers: zeros of their byteLength).
+struct GltfFile {
+    nlohmann::json json;
+    std::vector<std::vector<unsigned char>> buffers;
+};
+
+GltfFile readGltfFile(const std::string& path) {
+    const std::string bytes = readBytes(path);
+    GltfFile file;
+    std::vector<unsigned char> bin;
+    if (bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0) {
+        uint32_t json_length = 0, bin_length = 0;
+        std::memcpy(&json_length, bytes.data() + 12, 4);
+        file.json = nlohmann::json::parse(bytes.substr(20, json_length));
+        const size_t at = 20 + size_t(json_length);
+        if (bytes.size() >= at + 8) {
+            std::memcpy(&bin_length, bytes.data() + at, 4);
+            bin.assign(bytes.begin() + std::ptrdiff_t(at + 8), bytes.begin() + std::ptrdiff_t(at + 8 + bin_length));
+        }
+    } else {
+        file.json = nlohmann::json::parse(bytes);
+    }
+    for (size_t b = 0; b < file.json["buffers"].size(); ++b) {
+        const nlohmann::json& buffer = file.json["buffers"][b];
+        const size_t length = buffer["byteLength"].get<size_t>();
+        if (buffer.contains("uri")) {
+            const std::string uri = buffer["uri"].get<std::string>();
+            file.buffers.push_back(base64Decode(uri.substr(uri.find(',') + 1)));
+        } else if (b == 0 && !bin.empty()) {
+            file.buffers.push_back(bin);
+        } else {
+            file.buffers.emplace_back(length, 0);
+        }
+        file.buffers.back().resize(std::max(file.buffers.back().size(), length));
+    }
+    return file;
+}
+
+void eraseExtension(nlohmann::json& object, const char* name) {
+    if (!object.contains("extensions")) return;
+    object["extensions"].erase(name);
+    if (object["extensions"].empty()) object.erase("extensions");
+}
+
+MeshoptMode meshoptMode(const std::string& name) {
+    return name == "TRIANGLES" ? MeshoptMode::triangles : name == "INDICES" ? MeshoptMode::indices : MeshoptMode::attributes;
+}
+
+MeshoptFilter meshoptFilter(const std::string& name) {
+    return name == "OCTAHEDRAL"    ? MeshoptFilter::octahedral
+           : name == "QUATERNION"  ? MeshoptFilter::quaternion
+           : name == "EXPONENTIAL" ? MeshoptFilter::exponential
+                                   : MeshoptFilter::none;
+}
+
+int componentCount(const std::string& type) {
+    static const std::map<std::string, int> kCounts = {{"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4},
+                                                       {"MAT2", 4},   {"MAT3", 9}, {"MAT4", 16}};
+    return kCounts.at(type);
+}
+
+// Writes a plain GLB with the content of `path` next to it and returns its path.
+std::string decompressed(const std::string& path) {
+    GltfFile file = readGltfFile(path);
+    nlohmann::json& j = file.json;
+    std::vector<unsigned char> extra;  // decoded Draco data, appended as one more buffer
+    for (nlohmann::json& view : j["bufferViews"]) {
+        if (!view.contains("extensions") || !view["extensions"].contains("EXT_meshopt_compression")) continue;
+        const nlohmann::json& e = view["extensions"]["EXT_meshopt_compression"];
+        const std::vector<unsigned char>& source = file.buffers.at(e["buffer"].get<size_t>());
+        const size_t offset = e.value("byteOffset", size_t(0));
+        std::vector<unsigned char> out;
+        EXPECT_TRUE(meshoptDecode(source.data() + offset, e["byteLength"].get<size_t>(), e["count"].get<size_t>(),
+                                  e["byteStride"].get<size_t>(), meshoptMode(e["mode"].get<std::string>()),
+                                  meshoptFilter(e.value("filter", std::string("NONE"))), out))
+            << path << ": " << view.dump();
+        EXPECT_EQ(out.size(), view["byteLength"].get<size_t>());
+        std::vector<unsigned char>& target = file.buffers.at(view["buffer"].get<size_t>());
+        const size_t at = view.value("byteOffset", size_t(0));
+        target.resize(std::max(target.size(), at + out.size()));
+        std::copy(out.begin(), out.end(), target.begin() + std::ptrdiff_t(at));
+        eraseExtension(view, "EXT_meshopt_compression");
+    }
+    for (nlohmann::json& mesh : j["meshes"])
+        for (nlohmann::json& primitive : mesh["primitives"]) {
+            if (!primitive.contains("extensions") || !primitive["extensions"].contains("KHR_draco_mesh_compression"))
+                continue;
+            const nlohmann::json& e = primitive["extensions"]["KHR_draco_mesh_compression"];
+            const nlohmann::json& view = j["bufferViews"][e["bufferView"].get<size_t>()];
+            const std::vector<unsigned char>& source = file.buffers.at(view["buffer"].get<size_t>());
+            std::vector<DracoAttribute> attributes;
+            for (const auto& [name, id] : e["attributes"].items()) {
+                const nlohmann::json& accessor = j["accessors"][primitive["attributes"][name].get<size_t>()];
+                DracoAttribute a;
+                a.name = name;
+                a.unique_id = id.get<int>();
+                a.component_type = accessor["componentType"].get<int>();
+                a.components = componentCount(accessor["type"].get<std::string>());
+                attributes.push_back(a);
+            }
+            std::vector<uint32_t> indices;
+            size_t vertex_count = 0;
+            const Status status = dracoDecode(source.data() + view.value("byteOffset", size_t(0)),
+                                              view["byteLength"].get<size_t>(), attributes, indices, vertex_count);
+            EXPECT_TRUE(status.ok) << path << ": " << status.message;
+            auto place = [&](const unsigned char* data, size_t size, nlohmann::json& accessor) {
+                while (extra.size() % 4) extra.push_back(0);
+                j["bufferViews"].push_back({{"buffer", j["buffers"].size()}, {"byteOffset", extra.size()}, {"byteLength", size}});
+                extra.insert(extra.end(), data, data + size);
+                accessor["bufferView"] = j["bufferViews"].size() - 1;
+            };
+            for (const DracoAttribute& a : attributes) {
+                nlohmann::json& accessor = j["accessors"][primitive["attributes"][a.name].get<size_t>()];
+                EXPECT_EQ(accessor["count"].get<size_t>(), vertex_count) << a.name;
+                place(a.data.data(), a.data.size(), accessor);
+            }
+            nlohmann::json& index_accessor = j["accessors"][primitive["indices"].get<size_t>()];
+            EXPECT_EQ(index_accessor["count"].get<size_t>(), indices.size());
+            std::vector<unsigned char> index_bytes;
+            const int index_type = index_accessor["componentType"].get<int>();
+            for (uint32_t index : indices) {
+                const size_t size = index_type == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT ? 4
+                                    : index_type == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT ? 2 : 1;
+                for (size_t b = 0; b < size; ++b) index_bytes.push_back(uint8_t(index >> (8 * b)));
+            }
+            place(index_bytes.data(), index_bytes.size(), index_accessor);
+            eraseExtension(primitive, "KHR_draco_mesh_compression");
+        }
+    file.buffers.push_back(extra);
+    // One buffer: every view moves by its buffer's offset in the concatenation.
+    std::vector<size_t> base;
+    std::vector<unsigned char> all;
+    for (const std::vector<unsigned char>& buffer : file.buffers) {
+        while (all.size() % 16) all.push_back(0);
+        base.push_back(all.size());
+        all.insert(all.end(), buffer.begin(), buffer.end());
+    }
+    while (all.size() % 4) all.push_back(0);
+    for (nlohmann::json& view : j["bufferViews"]) {
+        view["byteOffset"] = view.value("byteOffset", size_t(0)) + base.at(view["buffer"].get<size_t>());
+        view["buffer"] = 0;
+    }
+    j["buffers"] = nlohmann::json::array({{{"byteLength", all.size()}}});
+    for (const char* list : {"extensionsUsed", "extensionsRequired"}) {
+        if (!j.contains(list)) continue;
+        nlohmann::json kept = nlohmann::json::array();
+        for (const auto& name : j[list])
+            if (name != "EXT_meshopt_compression" && name != "KHR_draco_mesh_compression") kept.push_back(name);
+        if (kept.empty()) j.erase(list);
+        else j[list] = kept;
+    }
+    std::string json_text = j.dump();
+    while (json_text.size() % 4) json_text += ' ';
+    const uint32_t json_length = uint32_t(json_text.size()), bin_length = uint32_t(all.size());
+    const uint32_t total = 12 + 8 + json_length + 8 + bin_length, version = 2;
+    const std::string out_path = path + ".plain.glb";
+    std::ofstream out(out_path, std::ios::binary);
+    out.write("glTF", 4);
+    out.write(reinterpret_cast<const char*>(&version), 4);
+    out.write(reinterpret_cast<const char*>(&total), 4);
+    out.write(reinterpret_cast<const char*>(&json_length), 4);
+    out.write("JSON", 4);
+    out << json_text;
+    out.write(reinterpret_cast<const char*>(&bin_length), 4);
+    out.write("BIN\0", 4);
+    out.write(reinterpret_cast<const char*>(all.data()), std::streamsize(all.size()));
+    return out_path;
 }
 
 // Runs tests/validate.mjs on the files; skips when node or the validator package is missing.
@@ -898,6 +1121,323 @@ TEST(Export, NonFiniteTransformIsAnError) {
     EXPECT_FALSE(status.ok);
     EXPECT_NE(status.message.find("not finite"), std::string::npos) << status.message;
     EXPECT_FALSE(fs::exists(path));
+}
+
+
+// ---------------------------------------------------------------------------------------------
+// Output options: compression, KHR_mesh_quantization, rigid bones
+// ---------------------------------------------------------------------------------------------
+
+struct OptionCase {
+    Compression compression = Compression::none;
+    bool quantize = false, rigid = false, binary = true;
+    std::string name() const {
+        const char* c = compression == Compression::meshopt ? "meshopt" : compression == Compression::draco ? "draco" : "none";
+        return std::string(c) + (quantize ? "_q" : "") + (rigid ? "_rigid" : "_affine") + (binary ? ".glb" : ".gltf");
+    }
+    ExportSettings settings() const {
+        ExportSettings s;
+        s.compression = compression;
+        s.quantize_mesh = quantize;
+        s.rigid = rigid;
+        s.binary = binary;
+        return s;
+    }
+};
+
+std::vector<OptionCase> everyOptionCase() {
+    std::vector<OptionCase> cases;
+    for (Compression compression : {Compression::none, Compression::meshopt, Compression::draco})
+        for (bool quantize : {false, true})
+            for (bool rigid : {false, true})
+                for (bool binary : {true, false}) cases.push_back(OptionCase{compression, quantize, rigid, binary});
+    return cases;
+}
+
+bool compressionBuiltIn(Compression compression) {
+    return (compression != Compression::meshopt || meshoptAvailable()) &&
+           (compression != Compression::draco || dracoAvailable());
+}
+
+// The morph document with unit NORMALs on the bar (quantized to bytes with --quantize-mesh).
+MorphDocument makeMorphDocumentWithNormals(const BarCase& c) {
+    MorphDocument d = makeMorphDocument(c);
+    tinygltf::Model& model = d.document->model;
+    const int V = int(c.mesh.rest.cols());
+    std::vector<float> normals;
+    for (int i = 0; i < V; ++i) {
+        const Vector3d n = Vector3d(0.0, std::cos(2 * M_PI * (i % 12) / 12), std::sin(2 * M_PI * (i % 12) / 12));
+        for (int r = 0; r < 3; ++r) normals.push_back(float(n(r)));
+    }
+    model.meshes[0].primitives[0].attributes["NORMAL"] =
+        addData(model, normals, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, false, 34962);
+    return d;
+}
+
+std::set<std::string> requiredExtensions(const std::string& path) {
+    const nlohmann::json j = readGltfFile(path).json;
+    std::set<std::string> names;
+    if (j.contains("extensionsRequired"))
+        for (const auto& name : j["extensionsRequired"]) names.insert(name.get<std::string>());
+    std::set<std::string> used;
+    if (j.contains("extensionsUsed"))
+        for (const auto& name : j["extensionsUsed"]) used.insert(name.get<std::string>());
+    EXPECT_EQ(names, used) << path << ": every extension the writer uses is required";
+    return names;
+}
+
+// Every combination of --compress, --quantize-mesh, --transforms and .glb/.gltf on the hand-built morph
+// document (bind transform, texture coordinates, normals, a static primitive, a kept morph mesh with
+// sparse targets, an image): the decoded file plays the skin, JOINTS/WEIGHTS are exactly the quantized
+// streams, the extensions are listed as required, and the validator reports no error.
+TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
+    BarCase c = makeBarCase(8);
+    MorphDocument d = makeMorphDocumentWithNormals(c);
+    Scene scene;
+    scene.path = d.document->path;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    const double D = diagonal(c.mesh);
+    std::vector<std::string> written;
+    std::vector<double> reference_joints, reference_weights;
+    for (const OptionCase& option : everyOptionCase()) {
+        SCOPED_TRACE(option.name());
+        if (!compressionBuiltIn(option.compression)) continue;
+        const std::string path = tempPath("options_" + option.name());
+        fs::remove(path);
+        ExportStats stats;
+        std::vector<std::string> warnings;
+        const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, option.settings(), &stats, &warnings);
+        ASSERT_TRUE(status.ok) << status.message;
+        EXPECT_TRUE(warnings.empty()) << warnings.front();
+        EXPECT_EQ(stats.file_bytes, int64_t(fs::file_size(path)));
+        EXPECT_GT(stats.geometry_bytes, 0);
+        EXPECT_GT(stats.skin_bytes, 0);
+        EXPECT_GT(stats.animation_bytes, 0);
+
+        std::set<std::string> expected;
+        if (option.compression == Compression::meshopt) expected.insert("EXT_meshopt_compression");
+        if (option.compression == Compression::draco) expected.insert("KHR_draco_mesh_compression");
+        if (option.quantize) expected.insert("KHR_mesh_quantization");
+        EXPECT_EQ(requiredExtensions(path), expected);
+
+        tinygltf::Model model = loadModel(decompressed(path));
+        // Exact float output plays within float rounding; quantized positions (16 bits over the box),
+        // Draco positions (16 bits) and meshopt rotations (16-bit quaternion filter) within 1e-4 D.
+        const bool exact = option.compression == Compression::none && !option.quantize;
+        expectAnimationMatches(model, 0, 0, 0, d.mesh, c.expected, exact ? 1e-5 : 1e-4 * D);
+
+        const tinygltf::Primitive& primitive = model.meshes[size_t(model.nodes[0].mesh)].primitives[0];
+        const std::vector<double> joints = readAccessor(model, primitive.attributes.at("JOINTS_0"), true);
+        const std::vector<double> weights = readAccessor(model, primitive.attributes.at("WEIGHTS_0"), true);
+        if (reference_joints.empty()) {
+            reference_joints = joints;
+            reference_weights = weights;
+        }
+        EXPECT_EQ(joints, reference_joints) << "JOINTS_0 changed";
+        EXPECT_EQ(weights, reference_weights) << "WEIGHTS_0 changed";
+        const tinygltf::Accessor& position = model.accessors[size_t(primitive.attributes.at("POSITION"))];
+        if (option.quantize) {
+            EXPECT_EQ(position.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+            const tinygltf::Accessor& normal = model.accessors[size_t(primitive.attributes.at("NORMAL"))];
+            EXPECT_EQ(normal.componentType, TINYGLTF_COMPONENT_TYPE_BYTE);
+            EXPECT_TRUE(normal.normalized);
+            const tinygltf::Accessor& uv = model.accessors[size_t(primitive.attributes.at("TEXCOORD_0"))];
+            EXPECT_EQ(uv.componentType, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+            EXPECT_TRUE(uv.normalized);
+        } else {
+            EXPECT_EQ(position.componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
+        }
+        for (const tinygltf::Node& node : model.nodes)
+            if (option.rigid) { EXPECT_NE(node.name.rfind("hs_joint_", 0), 0u) << "rigid bones have one node"; }
+        for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) {
+            const tinygltf::Accessor& output =
+                model.accessors[size_t(model.animations[0].samplers[size_t(channel.sampler)].output)];
+            const bool joint_channel = model.nodes[size_t(channel.target_node)].name.rfind("hs_", 0) == 0;
+            if (option.rigid && joint_channel) {
+                EXPECT_TRUE(channel.target_path == "translation" || channel.target_path == "rotation");
+            }
+            if (channel.target_path == "rotation") {
+                EXPECT_EQ(output.componentType, option.compression == Compression::meshopt
+                                                    ? TINYGLTF_COMPONENT_TYPE_SHORT
+                                                    : TINYGLTF_COMPONENT_TYPE_FLOAT);
+            }
+        }
+        written.push_back(path);
+    }
+    expectValid(written);
+}
+
+TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    BarCase c = makeBarCase(8);
+    MorphDocument d = makeMorphDocumentWithNormals(c);
+    Scene scene;
+    scene.path = d.document->path;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    for (bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string path = tempPath(binary ? "meshopt_rules.glb" : "meshopt_rules.gltf");
+        ExportSettings settings;
+        settings.binary = binary;
+        settings.compression = Compression::meshopt;
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr).ok);
+        const GltfFile file = readGltfFile(path);
+        const nlohmann::json& j = file.json;
+        ASSERT_EQ(j["buffers"].size(), 2u);
+        const nlohmann::json& fallback = j["buffers"][1];
+        EXPECT_FALSE(fallback.contains("uri"));
+        EXPECT_EQ(fallback["extensions"]["EXT_meshopt_compression"]["fallback"], true);
+        EXPECT_EQ(j["buffers"][0].contains("uri"), !binary);
+        std::map<std::string, int> modes;
+        for (size_t v = 0; v < j["bufferViews"].size(); ++v) {
+            const nlohmann::json& view = j["bufferViews"][v];
+            const bool compressed = view.contains("extensions") && view["extensions"].contains("EXT_meshopt_compression");
+            // Only compressed views refer to the fallback buffer, and compressed data is never in it.
+            EXPECT_EQ(view["buffer"].get<int>() == 1, compressed) << "view " << v;
+            if (!compressed) continue;
+            const nlohmann::json& e = view["extensions"]["EXT_meshopt_compression"];
+            const size_t stride = e["byteStride"], count = e["count"];
+            const std::string mode = e["mode"], filter = e.value("filter", std::string("NONE"));
+            ++modes[mode + "/" + filter];
+            EXPECT_EQ(e["buffer"], 0);
+            EXPECT_EQ(view["byteLength"].get<size_t>(), stride * count) << "view " << v;
+            if (view.contains("byteStride")) { EXPECT_EQ(view["byteStride"].get<size_t>(), stride); }
+            EXPECT_LE(e.value("byteOffset", size_t(0)) + e["byteLength"].get<size_t>(), file.buffers[0].size());
+            EXPECT_LE(view.value("byteOffset", size_t(0)) + view["byteLength"].get<size_t>(),
+                      fallback["byteLength"].get<size_t>());
+            if (mode == "ATTRIBUTES") { EXPECT_TRUE(stride % 4 == 0 && stride <= 256) << "view " << v; }
+            if (mode == "TRIANGLES") { EXPECT_EQ(count % 3, 0u); }
+            if (mode != "ATTRIBUTES") { EXPECT_TRUE((stride == 2 || stride == 4) && filter == "NONE"); }
+            if (filter == "QUATERNION") { EXPECT_EQ(stride, 8u); }
+            if (filter == "EXPONENTIAL") { EXPECT_EQ(stride % 4, 0u); }
+        }
+        // Vertex streams, skin, key times, translations, inverse binds; the bar's indices; R1 and R2
+        // rotations quaternion-filtered (the bar is rigid: no scale channel).
+        EXPECT_GT(modes["ATTRIBUTES/NONE"], 0);
+        EXPECT_GT(modes["TRIANGLES/NONE"], 0);
+        EXPECT_GT(modes["ATTRIBUTES/QUATERNION"], 0);
+    }
+}
+
+TEST(ExportOptions, DracoKeepsVertexOrderAndTheSkinExactly) {
+    if (!dracoAvailable()) GTEST_SKIP() << "built without Draco";
+    BarCase c = makeBarCase(6);
+    for (bool quantize : {false, true}) {
+        SCOPED_TRACE(quantize ? "quantized" : "float");
+        Scene scene;
+        scene.path = "bar_frames";
+        scene.meshes.push_back(c.mesh);
+        const std::string path = tempPath(quantize ? "draco_q.glb" : "draco.glb");
+        ExportSettings settings;
+        settings.compression = Compression::draco;
+        settings.quantize_mesh = quantize;
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr).ok);
+        const GltfFile file = readGltfFile(path);
+        const nlohmann::json& primitive = file.json["meshes"][0]["primitives"][0];
+        ASSERT_TRUE(primitive["extensions"].contains("KHR_draco_mesh_compression"));
+        EXPECT_EQ(primitive.value("mode", 4), 4);
+        for (const auto& [name, index] : primitive["attributes"].items())
+            EXPECT_FALSE(file.json["accessors"][index.get<size_t>()].contains("bufferView")) << name;
+        EXPECT_FALSE(file.json["accessors"][primitive["indices"].get<size_t>()].contains("bufferView"));
+        tinygltf::Model model = loadModel(decompressed(path));
+        const tinygltf::Primitive& p = model.meshes[0].primitives[0];
+        const std::vector<double> joints = readAccessor(model, p.attributes.at("JOINTS_0"), true);
+        const std::vector<double> weights = readAccessor(model, p.attributes.at("WEIGHTS_0"), true);
+        const int V = int(c.mesh.rest.cols());
+        for (int i = 0; i < V; ++i)
+            for (int r = 0; r < 4; ++r) {
+                ASSERT_EQ(weights[size_t(4 * i + r)], double(c.quantized.weights(r, i))) << "vertex " << i;
+                if (c.quantized.weights(r, i) > 0) {
+                    ASSERT_EQ(joints[size_t(4 * i + r)], double(c.quantized.joints(r, i))) << "vertex " << i;
+                }
+            }
+        // Vertex i is vertex i: the rest pose through the skin is the input's rest pose.
+        const Eigen::Matrix3Xd rest = skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, -1, 0)));
+        expectMatrixNear(rest, c.mesh.rest.cast<double>(), 1e-4 * diagonal(c.mesh), "rest pose");
+        const std::vector<double> indices = readAccessor(model, p.indices);
+        for (Eigen::Index e = 0; e < c.mesh.triangles.size(); ++e)
+            ASSERT_EQ(indices[size_t(e)], double(c.mesh.triangles(e))) << "index " << e;
+    }
+}
+
+TEST(ExportOptions, GeometryBytesAreTheStoredRestGeometry) {
+    BarCase c = makeBarCase(30);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    const int64_t V = c.mesh.rest.cols(), T = c.mesh.triangles.cols();
+    std::map<std::string, ExportStats> stats;
+    for (const OptionCase& option : everyOptionCase()) {
+        if (!option.binary || option.rigid || !compressionBuiltIn(option.compression)) continue;
+        const std::string path = tempPath("bytes_" + option.name());
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, option.settings(), &stats[option.name()], nullptr).ok);
+    }
+    // Float positions and 16-bit indices; quantized: 3 unsigned shorts per position (padding not counted).
+    EXPECT_EQ(stats["none_affine.glb"].geometry_bytes, 12 * V + 2 * 3 * T);
+    EXPECT_EQ(stats["none_q_affine.glb"].geometry_bytes, 6 * V + 2 * 3 * T);
+    EXPECT_EQ(stats["none_affine.glb"].skin_bytes, 8 * V);
+    for (const char* name : {"meshopt_affine.glb", "meshopt_q_affine.glb", "draco_affine.glb", "draco_q_affine.glb"}) {
+        if (!stats.count(name)) continue;
+        SCOPED_TRACE(name);
+        EXPECT_GT(stats[name].geometry_bytes, 0);
+        EXPECT_LT(stats[name].geometry_bytes, stats["none_affine.glb"].geometry_bytes);
+        EXPECT_LT(stats[name].file_bytes, stats["none_affine.glb"].file_bytes);
+        EXPECT_LE(stats[name].skin_bytes, stats["none_affine.glb"].skin_bytes);
+    }
+    if (stats.count("meshopt_affine.glb")) {
+        EXPECT_LT(stats["meshopt_affine.glb"].animation_bytes, stats["none_affine.glb"].animation_bytes);
+        EXPECT_LT(stats["meshopt_affine.glb"].inverse_bind_bytes, stats["none_affine.glb"].inverse_bind_bytes + 1);
+    }
+    if (stats.count("draco_affine.glb")) {  // Draco leaves the animation as it is
+        EXPECT_EQ(stats["draco_affine.glb"].animation_bytes, stats["none_affine.glb"].animation_bytes);
+    }
+}
+
+TEST(ExportOptions, CompressedOutputIsDeterministic) {
+    BarCase c = makeBarCase(5);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    for (const OptionCase& option : everyOptionCase()) {
+        if (option.compression == Compression::none || !option.quantize || !compressionBuiltIn(option.compression))
+            continue;
+        SCOPED_TRACE(option.name());
+        const std::string a = tempPath("same_a_" + option.name()), b = tempPath("same_b_" + option.name());
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, a, option.settings(), nullptr, nullptr).ok);
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, b, option.settings(), nullptr, nullptr).ok);
+        EXPECT_TRUE(readBytes(a) == readBytes(b));
+    }
+}
+
+TEST(ExportOptions, RigidBonesAreOneNodeEach) {
+    BarCase c = makeBarCase(5);
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    const std::string path = tempPath("rigid_one_node.glb");
+    ExportSettings settings;
+    settings.rigid = true;
+    std::vector<std::string> warnings;
+    ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, &warnings).ok);
+    EXPECT_TRUE(warnings.empty()) << warnings.front();
+    tinygltf::Model model = loadModel(path);
+    ASSERT_EQ(model.skins.size(), 1u);
+    for (int joint : model.skins[0].joints) {
+        EXPECT_EQ(model.nodes[size_t(joint)].name.rfind("hs_bone_", 0), 0u);
+        EXPECT_TRUE(model.nodes[size_t(joint)].children.empty());
+    }
+    EXPECT_EQ(model.animations[0].channels.size(), 4u);  // translation + rotation of two bones
+    expectAnimationMatches(model, 0, 0, 0, c.mesh, c.expected, 1e-5);
+
+    // A transform that is not a rotation is written as its nearest rotation, with a warning naming it.
+    Skinning scaled = c.skinning;
+    scaled.transforms.block<3, 3>(3 * 2, 4) *= 1.01;
+    warnings.clear();
+    ASSERT_TRUE(writeGltf(scene, {scaled}, {c.quantized}, path, settings, nullptr, &warnings).ok);
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_NE(warnings[0].find("bone 1 frame 2 is not a rotation"), std::string::npos) << warnings[0];
+    expectValid({path});
 }
 
 }  // namespace
