@@ -275,13 +275,20 @@ Fit Solver::clusterFit(int B, int K) const {
     const Columns start = clusterStart(vertex_transforms, fit_error, B);
     Eigen::MatrixXd transforms;
     solveTransforms(start, B, transforms);
-    // A few hard-assignment rounds (K = 1) settle the clusters before blending.
+    // Hard-assignment rounds (K = 1, k-means in the LBS error) settle the clusters before blending, up
+    // to 30 or until no vertex changes bone. Converged clusters are a better start than 5 rounds:
+    // horse-gallop 30 bones K = 4 E_RMS 1.93 -> 1.57, pdance 24 bones 0.46 -> 0.42, tentacle 0.25 -> 0.24.
     Eigen::SparseMatrix<double> hard = weightMatrix(start, B);
-    for (int it = 0; it < 5; ++it) {
+    Columns assignment = start;
+    for (int it = 0; it < 30; ++it) {
         solveWeights(mesh, transforms, 1, hard);
-        solveTransforms(weightColumns(hard), B, transforms);
+        Columns next = weightColumns(hard);
+        const bool settled = next == assignment;
+        assignment = std::move(next);
+        solveTransforms(assignment, B, transforms);
+        if (settled) break;
     }
-    return refine(weightColumns(hard), transforms, std::numeric_limits<double>::infinity(), K);
+    return refine(assignment, transforms, std::numeric_limits<double>::infinity(), K);
 }
 
 }  // namespace
