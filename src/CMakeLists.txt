@@ -1,5 +1,6 @@
 add_library(hyperskin STATIC
   import.cpp
+  import_compressed.cpp
   solve_vertex.cpp
   solve_als.cpp
   solve_simplex.cpp

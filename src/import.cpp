@@ -1,5 +1,6 @@
 // hyperskin: glTF / OBJ -> AnimatedMesh: load (tinygltf), validate, evaluate morph, skin and node animation
 // per frame. API and license in hyperskin.h.
+#include "import_compressed.h"
 #include "internal.h"
 
 #include <Eigen/Geometry>
@@ -466,10 +467,11 @@ std::string joinLines(std::string text) {
 }
 
 Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
-                 int64_t& input_bytes, std::vector<std::string>* warnings) {
+                 int64_t& input_bytes, CompressedInput& compressed, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
     Status st = readBytes(path, file, max_bytes, bytes);
     if (!st.ok) return st;
+    std::vector<unsigned char> glb_bytes;  // the GLB tinygltf reads, when it differs from `bytes`
     if (bytes.empty()) return Status::error(file + ": empty file, expected glTF or GLB");
 
     const bool glb = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
@@ -502,14 +504,43 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         return Status::error(file + ": invalid JSON: " + e.what());
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
-    // Compressed geometry is not decoded here (its buffers may hold no plain data at all).
+    // Compressed data is decoded after loading (import_compressed.cpp) where this build can.
     auto required = root.find("extensionsRequired");
     if (required != root.end() && required->is_array())
-        for (const auto& ext : *required)
-            if (ext == "KHR_draco_mesh_compression" || ext == "EXT_meshopt_compression" ||
-                ext == "KHR_meshopt_compression")
+        for (const auto& ext : *required) {
+            std::string why;
+            if (ext.is_string() && isCompressionExtension(ext.get<std::string>()) &&
+                !canDecodeExtension(ext.get<std::string>(), why))
                 return Status::error(file + ": requires " + ext.get<std::string>() +
-                                     ", which the importer cannot decode");
+                                     ", which this build cannot decode (" + why + ")");
+        }
+    st = prepareCompressed(file, root, glb, compressed);
+    if (!st.ok) return st;
+    if (compressed.json_changed) {
+        // tinygltf reads the changed JSON (and, for a GLB, the original chunks after it).
+        json_text = root.dump();
+        if (glb) {
+            while (json_text.size() % 4) json_text += ' ';
+            const uint64_t rest_begin = 20 + uint64_t(readU32(&bytes[12]));
+            const uint64_t rest = glb_length > rest_begin ? glb_length - rest_begin : 0;
+            const uint64_t length = 20 + json_text.size() + rest;
+            if (length > std::numeric_limits<uint32_t>::max())
+                return Status::error(file + ": GLB too large after preparing its compressed data");
+            std::vector<unsigned char> rebuilt(static_cast<size_t>(length));
+            auto put32 = [&](size_t at, uint32_t v) {
+                for (int b = 0; b < 4; ++b) rebuilt[at + size_t(b)] = static_cast<unsigned char>(v >> (8 * b));
+            };
+            std::memcpy(rebuilt.data(), bytes.data(), 8);  // magic and version
+            put32(8, uint32_t(length));
+            put32(12, uint32_t(json_text.size()));
+            put32(16, 0x4E4F534Au);
+            std::memcpy(rebuilt.data() + 20, json_text.data(), json_text.size());
+            if (rest > 0)
+                std::memcpy(rebuilt.data() + 20 + json_text.size(), bytes.data() + rest_begin, size_t(rest));
+            glb_bytes = std::move(rebuilt);
+            glb_length = length;
+        }
+    }
     doc.path = path;
     doc.base_dir = fs::path(path).parent_path().string();
     st = checkUris(file, root, fs::path(doc.base_dir), warnings);
@@ -526,7 +557,9 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     std::string err, warn;
     bool loaded = false;
     if (glb)
-        loaded = loader.LoadBinaryFromMemory(&doc.model, &err, &warn, bytes.data(), unsigned(glb_length), doc.base_dir);
+        loaded = loader.LoadBinaryFromMemory(&doc.model, &err, &warn,
+                                             glb_bytes.empty() ? bytes.data() : glb_bytes.data(), unsigned(glb_length),
+                                             doc.base_dir);
     else
         loaded = loader.LoadASCIIFromString(&doc.model, &err, &warn, json_text.data(), unsigned(json_text.size()),
                                             doc.base_dir);
@@ -1216,16 +1249,24 @@ Eigen::Matrix3Xi triangulate(const std::vector<uint32_t>& indices, int mode) {
     return out;
 }
 
-int64_t accessorBytes(const Accessor& a) {
+// Bytes the input stores for an accessor: for a meshopt-compressed buffer view, its share of the
+// compressed bytes (the view's compressed / decoded ratio).
+int64_t accessorBytes(const Accessor& a, const ViewStorageRatio& ratio) {
+    auto stored = [&](int view, int64_t bytes) {
+        const double r = view >= 0 && size_t(view) < ratio.size() ? ratio[size_t(view)] : 1.0;
+        return r == 1.0 ? bytes : int64_t(std::llround(double(bytes) * r));
+    };
     const int64_t element = int64_t(elementSize(a.type, a.componentType));
-    if (!a.sparse.isSparse) return int64_t(a.count) * element;
-    int64_t bytes = int64_t(a.sparse.count) * (componentSize(a.sparse.indices.componentType) + element);
-    if (a.bufferView >= 0) bytes += int64_t(a.count) * element;
+    if (!a.sparse.isSparse) return stored(a.bufferView, int64_t(a.count) * element);
+    int64_t bytes = stored(a.sparse.indices.bufferView,
+                           int64_t(a.sparse.count) * componentSize(a.sparse.indices.componentType)) +
+                    stored(a.sparse.values.bufferView, int64_t(a.sparse.count) * element);
+    if (a.bufferView >= 0) bytes += stored(a.bufferView, int64_t(a.count) * element);
     return bytes;
 }
 
 Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primitive, int64_t max_bytes,
-                       PrimitiveData& out) {
+                       const ViewStorageRatio& storage_ratio, PrimitiveData& out) {
     const auto& prim = m.meshes[size_t(mesh)].primitives[size_t(primitive)];
     const std::string pname = primitiveName(m, mesh, primitive);
     const int position = attribute(prim.attributes, "POSITION");
@@ -1249,7 +1290,7 @@ Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primi
             return val.error(pname, "morph target " + std::to_string(t) + " POSITION of vertex " +
                                         std::to_string(where / 3) + " is not finite");
         out.targets[t] = Eigen::Map<const Eigen::Matrix3Xf>(values.data(), 3, Eigen::Index(V));
-        out.morph_target_bytes += accessorBytes(m.accessors[size_t(tp)]);
+        out.morph_target_bytes += accessorBytes(m.accessors[size_t(tp)], storage_ratio);
     }
     std::vector<uint32_t> indices;
     if (prim.indices >= 0) {
@@ -1350,9 +1391,14 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     const std::string file = baseName(path);
     auto doc = std::make_shared<Document>();
     int64_t input_bytes = 0;
-    Status st = loadModel(path, file, settings.max_bytes, *doc, input_bytes, warnings);
+    CompressedInput compressed;
+    Status st = loadModel(path, file, settings.max_bytes, *doc, input_bytes, compressed, warnings);
     if (!st.ok) return st;
     Model& m = doc->model;
+    // Compressed views and primitives become plain data first, so everything below reads as usual.
+    ViewStorageRatio storage_ratio;
+    st = decodeCompressed(file, settings.max_bytes, compressed, m, storage_ratio, warnings);
+    if (!st.ok) return st;
 
     Validator val(file, m, settings.max_bytes);
     st = val.validateData();
@@ -1401,7 +1447,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             auto& data = decoded[{inst.mesh, inst.primitive}];
             if (!data) {
                 data = std::make_shared<PrimitiveData>();
-                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, *data);
+                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, storage_ratio, *data);
                 if (!st.ok) return st;
             }
             inst.data = data;

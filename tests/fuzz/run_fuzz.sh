@@ -3,7 +3,8 @@
 # Builds tests/fuzz/fuzz_import with clang in build-fuzz, runs it on build-fuzz/corpus (seeded from
 # tests/fuzz/seeds, grows across runs). Exits non-zero on a finding; the reproducer is left in
 # build-fuzz/crashes/ (replay: build-fuzz/tests/fuzz/fuzz_import FILE).
-# Needs: clang libclang-rt-14-dev libomp-dev (Debian 12), besides the library's own packages.
+# Needs: clang libclang-rt-14-dev libomp-dev (Debian 12), besides the library's own packages (Draco and
+# meshoptimizer included: the compressed-input decoders are fuzzed as well).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 
@@ -16,7 +17,7 @@ start=$(date +%s)
 mkdir -p "$build"
 cmake -S . -B "$build" -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DHYPERSKIN_FUZZ=ON -DHYPERSKIN_BUILD_TESTS=OFF -DHYPERSKIN_BUILD_TOOLS=OFF \
-  -DHYPERSKIN_WITH_DRACO=OFF -DHYPERSKIN_WITH_MESHOPT=OFF > "$build/configure.log" 2>&1 \
+  -DHYPERSKIN_WITH_DRACO=ON -DHYPERSKIN_WITH_MESHOPT=ON > "$build/configure.log" 2>&1 \
   || { cat "$build/configure.log" >&2; exit 2; }
 cmake --build "$build" --target fuzz_import -j"$(nproc)"
 echo "== run_fuzz.sh: build took $(( $(date +%s) - start )) s"

@@ -83,6 +83,19 @@ def glb_bytes(gltf, blob, json_length_delta=0, bin_length_delta=0, version=2, ma
     return magic + struct.pack("<II", version, 12 + len(body)) + body
 
 
+def read_glb(path):
+    """A GLB's JSON and binary chunk (as a bytearray)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    json_length = struct.unpack_from("<I", data, 12)[0]
+    gltf = json.loads(data[20:20 + json_length])
+    at = 20 + json_length
+    blob = bytearray()
+    if at + 8 <= len(data):
+        blob = bytearray(data[at + 8:at + 8 + struct.unpack_from("<I", data, at)[0]])
+    return gltf, blob
+
+
 def write(name, data):
     with open(os.path.join(HERE, name), "wb") as f:
         f.write(data)
@@ -170,10 +183,28 @@ def main():
         g["animations"][0]["channels"][0]["target"]["node"] = 1
     glb("weights_without_targets.glb", *variant(weights_on_empty_node))
 
-    def required(g, p):
-        g["extensionsUsed"] = ["KHR_draco_mesh_compression"]
-        g["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    glb("draco_required.glb", *variant(required))
+    # Compressed data: variants of two files of ../compressed (see its README.md)
+    def compressed(name, source, edit):
+        g, blob = read_glb(os.path.join(HERE, "..", "compressed", source))
+        edit(g, blob)
+        write(name, glb_bytes(g, bytes(blob)))
+
+    def meshopt(view):
+        return lambda g: g["bufferViews"][view]["extensions"]["EXT_meshopt_compression"]
+    compressed("meshopt_truncated.glb", "SimpleSkin.gltfpack-cc.glb",
+               lambda g, b: meshopt(0)(g).update(byteLength=20))
+    compressed("meshopt_bad_mode.glb", "SimpleSkin.gltfpack-cc.glb",
+               lambda g, b: meshopt(0)(g).update(mode="VERTICES"))
+    compressed("meshopt_count_mismatch.glb", "SimpleSkin.gltfpack-cc.glb",
+               lambda g, b: meshopt(0)(g).update(count=9))
+
+    def draco_garbage(g, b):
+        view = g["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["bufferView"]
+        start = g["bufferViews"][view].get("byteOffset", 0)
+        b[start:start + g["bufferViews"][view]["byteLength"]] = b"\x5a" * g["bufferViews"][view]["byteLength"]
+    compressed("draco_bad_bytes.glb", "SimpleSkin.gltf-transform-draco.glb", draco_garbage)
+    compressed("draco_count_mismatch.glb", "SimpleSkin.gltf-transform-draco.glb",
+               lambda g, b: g["accessors"][g["meshes"][0]["primitives"][0]["attributes"]["POSITION"]].update(count=9))
 
     # URIs outside the input's folder, and a missing external buffer
     gltf_file("uri_parent.gltf", g, p, uri="../x.bin")
