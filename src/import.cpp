@@ -179,10 +179,11 @@ double readComponent(const unsigned char* p, int component_type, bool normalized
 }
 
 // Reads the element values of a validated accessor into out (count * components), applying the
-// normalized-integer rule and sparse substitution.
+// normalized-integer rule (unless raw) and sparse substitution.
 template <typename T>
-void decodeAccessor(const Model& model, int index, std::vector<T>& out) {
+void decodeAccessor(const Model& model, int index, std::vector<T>& out, bool raw = false) {
     const Accessor& a = model.accessors[size_t(index)];
+    const bool normalized = a.normalized && !raw;
     const int comps = componentCount(a.type);
     out.assign(a.count * size_t(comps), T(0));
     if (a.bufferView >= 0) {
@@ -192,7 +193,7 @@ void decodeAccessor(const Model& model, int index, std::vector<T>& out) {
         for (size_t i = 0; i < a.count; ++i)
             for (int c = 0; c < comps; ++c)
                 out[i * size_t(comps) + size_t(c)] = T(readComponent(
-                    base + i * stride + componentOffset(a.type, a.componentType, c), a.componentType, a.normalized));
+                    base + i * stride + componentOffset(a.type, a.componentType, c), a.componentType, normalized));
     }
     if (a.sparse.isSparse) {
         const auto& si = a.sparse.indices;
@@ -210,7 +211,7 @@ void decodeAccessor(const Model& model, int index, std::vector<T>& out) {
             for (int c = 0; c < comps; ++c)
                 out[i * size_t(comps) + size_t(c)] =
                     T(readComponent(vp + uint64_t(k) * esize + componentOffset(a.type, a.componentType, c),
-                                    a.componentType, a.normalized));
+                                    a.componentType, normalized));
         }
     }
 }
@@ -1251,7 +1252,7 @@ Eigen::Matrix3Xi triangulate(const std::vector<uint32_t>& indices, int mode) {
 
 // Bytes the input stores for an accessor: for a meshopt-compressed buffer view, its share of the
 // compressed bytes (the view's compressed / decoded ratio).
-int64_t accessorBytes(const Accessor& a, const ViewStorageRatio& ratio) {
+int64_t accessorBytes(const Accessor& a, const std::vector<double>& ratio) {
     auto stored = [&](int view, int64_t bytes) {
         const double r = view >= 0 && size_t(view) < ratio.size() ? ratio[size_t(view)] : 1.0;
         return r == 1.0 ? bytes : int64_t(std::llround(double(bytes) * r));
@@ -1266,7 +1267,7 @@ int64_t accessorBytes(const Accessor& a, const ViewStorageRatio& ratio) {
 }
 
 Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primitive, int64_t max_bytes,
-                       const ViewStorageRatio& storage_ratio, PrimitiveData& out) {
+                       const std::vector<double>& storage_ratio, PrimitiveData& out) {
     const auto& prim = m.meshes[size_t(mesh)].primitives[size_t(primitive)];
     const std::string pname = primitiveName(m, mesh, primitive);
     const int position = attribute(prim.attributes, "POSITION");
@@ -1386,6 +1387,31 @@ void evaluatePositions(const Instance& inst, const Evaluator& ev, const std::vec
     }
 }
 
+// min/max of the accessors that read decoded data (after validation): the file's bounds describe the
+// uncompressed original, the decoded (quantized) values may lie outside them, and export carries the
+// accessors over. Raw component values (normalized integers unconverted), as glTF states them; only
+// bounds the file gives are rewritten.
+void refreshDecodedBounds(Model& m, const std::vector<char>& decoded) {
+    auto isDecoded = [&](int view) { return view >= 0 && size_t(view) < decoded.size() && decoded[size_t(view)]; };
+    std::vector<double> values;
+    for (size_t index = 0; index < m.accessors.size(); ++index) {
+        Accessor& a = m.accessors[index];
+        const size_t comps = size_t(componentCount(a.type));
+        if ((a.minValues.size() != comps && a.maxValues.size() != comps) || a.count == 0) continue;
+        if (!isDecoded(a.bufferView) &&
+            !(a.sparse.isSparse && (isDecoded(a.sparse.indices.bufferView) || isDecoded(a.sparse.values.bufferView))))
+            continue;
+        decodeAccessor(m, int(index), values, true);
+        std::vector<double> lo(values.begin(), values.begin() + std::ptrdiff_t(comps)), hi = lo;
+        for (size_t i = comps; i < values.size(); ++i) {
+            lo[i % comps] = std::min(lo[i % comps], values[i]);
+            hi[i % comps] = std::max(hi[i % comps], values[i]);
+        }
+        if (a.minValues.size() == comps) a.minValues = lo;
+        if (a.maxValues.size() == comps) a.maxValues = hi;
+    }
+}
+
 Status importGltfImpl(const std::string& path, const ImportSettings& settings, Scene& result,
                       std::vector<std::string>* warnings) {
     const std::string file = baseName(path);
@@ -1396,13 +1422,15 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     if (!st.ok) return st;
     Model& m = doc->model;
     // Compressed views and primitives become plain data first, so everything below reads as usual.
-    ViewStorageRatio storage_ratio;
-    st = decodeCompressed(file, settings.max_bytes, compressed, m, storage_ratio, warnings);
+    DecodedViews decoded_views;
+    st = decodeCompressed(file, settings.max_bytes, compressed, m, decoded_views, warnings);
     if (!st.ok) return st;
+    const std::vector<double>& storage_ratio = decoded_views.storage_ratio;
 
     Validator val(file, m, settings.max_bytes);
     st = val.validateData();
     if (!st.ok) return st;
+    refreshDecodedBounds(m, decoded_views.decoded);
     // Images in buffer views: keep their encoded bytes (ranges are valid now).
     for (auto& image : m.images)
         if (image.bufferView >= 0 && image.image.empty()) {

@@ -382,7 +382,7 @@ Status prepareCompressed(const std::string& file, nlohmann::json& root, bool glb
 }
 
 Status decodeCompressed(const std::string& file, int64_t max_bytes, const CompressedInput& in, tinygltf::Model& model,
-                        ViewStorageRatio& ratio, std::vector<std::string>* warnings) {
+                        DecodedViews& decoded_views, std::vector<std::string>* warnings) {
     (void)warnings;
     auto error = [&](const std::string& object, const std::string& text) {
         return Status::error(file + ": " + object + ": " + text);
@@ -401,7 +401,10 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
     };
     const std::vector<MeshoptView>& views = in.views;
     const std::vector<DracoPrimitive>& primitives = in.primitives;
+    std::vector<double>& ratio = decoded_views.storage_ratio;
+    std::vector<char>& decoded_flag = decoded_views.decoded;
     ratio.assign(model.bufferViews.size(), 1.0);
+    decoded_flag.assign(model.bufferViews.size(), 0);
     if (views.empty() && primitives.empty()) return {};
 
     const int decoded_buffer = int(model.buffers.size());
@@ -512,6 +515,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
         view.byteOffset = offsets[k];
         view.extensions.erase(mv.extension);
         ratio[size_t(mv.view)] = view.byteLength > 0 ? double(mv.byte_length) / double(view.byteLength) : 1.0;
+        decoded_flag[size_t(mv.view)] = 1;
     }
 #else
     if (!views.empty()) return error("buffer view " + std::to_string(views[0].view), "meshopt is not built in");
@@ -764,6 +768,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
         model.buffers.push_back(std::move(plain));
     }
     ratio.resize(model.bufferViews.size(), 1.0);
+    decoded_flag.resize(model.bufferViews.size(), 1);  // the views added for Draco data
     // The model now holds plain data: no part of it uses an extension this build decodes.
     std::set<std::string> gone;
     std::string why;

@@ -62,9 +62,13 @@ struct CompressedInput {
 // Errors: "FILE: buffer view 3: EXT_meshopt_compression has no count".
 Status prepareCompressed(const std::string& file, nlohmann::json& root, bool glb, CompressedInput& out);
 
-// Per buffer view of the decoded model: stored (compressed) bytes / decoded bytes, 1 where the view was
-// not compressed; for the morph-target byte count, which should be what the input stores.
-using ViewStorageRatio = std::vector<double>;
+// Per buffer view of the decoded model: what decodeCompressed did to it.
+struct DecodedViews {
+    std::vector<double> storage_ratio;  // stored (compressed) bytes / decoded bytes; 1 where not compressed.
+                                        // For the morph-target byte count, which should be what the input stores.
+    std::vector<char> decoded;          // 1: holds decoded data (meshopt or Draco), whose values may differ from
+                                        // the uncompressed original that accessor min/max describe
+};
 
 // After tinygltf parsed the model, before any validation: decodes every meshopt-compressed buffer view
 // and every Draco-compressed primitive into one new buffer appended to model.buffers, points the views
@@ -75,6 +79,6 @@ using ViewStorageRatio = std::vector<double>;
 // Errors: "FILE: buffer view 3: EXT_meshopt_compression ..." / "FILE: mesh 'M' primitive 0:
 // KHR_draco_mesh_compression ...".
 Status decodeCompressed(const std::string& file, int64_t max_bytes, const CompressedInput& in, tinygltf::Model& model,
-                        ViewStorageRatio& ratio, std::vector<std::string>* warnings);
+                        DecodedViews& views, std::vector<std::string>* warnings);
 
 }  // namespace hyperskin

@@ -1130,7 +1130,8 @@ TEST(ImportCompressed, DracoSkinsDecodeJointsAndWeights) {
 
 TEST(ImportCompressed, DecodedDocumentReadsAsPlainGltf) {
     // What export carries over: no compression extension left, every accessor of the decoded primitives
-    // in a plain buffer view; KHR_mesh_quantization stays (the data is still quantized).
+    // in a plain buffer view with min/max of the decoded values (the file's describe the original);
+    // KHR_mesh_quantization stays (the data is still quantized).
     std::vector<std::string> files;
     if (kWithMeshopt) files.push_back("cylinder-poses-1.gltfpack-cc.glb");
     if (kWithDraco) files.push_back("Fox.gltf-transform-draco.glb");
@@ -1161,6 +1162,16 @@ TEST(ImportCompressed, DecodedDocumentReadsAsPlainGltf) {
                     EXPECT_GE(m.accessors[size_t(attribute.second)].bufferView, 0) << attribute.first;
                 ASSERT_GE(prim.indices, 0);
                 EXPECT_GE(m.accessors[size_t(prim.indices)].bufferView, 0);
+                const auto& position = m.accessors[size_t(prim.attributes.at("POSITION"))];
+                if (position.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT) {
+                    const Eigen::Matrix3Xf p = readPositions(m, prim.attributes.at("POSITION"));
+                    ASSERT_EQ(position.minValues.size(), 3u);
+                    ASSERT_EQ(position.maxValues.size(), 3u);
+                    for (int c = 0; c < 3; ++c) {
+                        EXPECT_EQ(position.minValues[size_t(c)], double(p.row(c).minCoeff()));
+                        EXPECT_EQ(position.maxValues[size_t(c)], double(p.row(c).maxCoeff()));
+                    }
+                }
             }
         if (name.find("gltfpack") != std::string::npos) {
             EXPECT_NE(std::find(m.extensionsRequired.begin(), m.extensionsRequired.end(), "KHR_mesh_quantization"),
