@@ -1021,6 +1021,20 @@ TEST(ImportCompressed, GltfpackSkinWithQuaternionFilter) {
     expectFollows(r, cand.meshes[0], bound, false);
 }
 
+TEST(ImportCompressed, GltfpackGltfWithExternalBinReadsLikeTheGlb) {
+    if (!kWithMeshopt) GTEST_SKIP() << "built without HYPERSKIN_WITH_MESHOPT";
+    // gltfpack writes the same data to .gltf + .bin (the fallback buffer has no uri there either).
+    Scene glb, gltf;
+    ASSERT_TRUE(importGltf(compressedPath("SimpleSkin.gltfpack-cc.glb"), ImportSettings{}, glb, nullptr).ok);
+    const Status st = importGltf(compressedPath("SimpleSkin.gltfpack-cc.gltf"), ImportSettings{}, gltf, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(gltf.meshes.size(), 1u);
+    EXPECT_EQ(gltf.meshes[0].rest, glb.meshes[0].rest);
+    EXPECT_EQ(gltf.meshes[0].frames, glb.meshes[0].frames);
+    EXPECT_EQ(gltf.input_bytes, int64_t(fs::file_size(compressedPath("SimpleSkin.gltfpack-cc.gltf")) +
+                                        fs::file_size(compressedPath("SimpleSkin.gltfpack-cc.bin"))));
+}
+
 TEST(ImportCompressed, GltfTransformMeshoptMatchesOriginal) {
     if (!kWithMeshopt) GTEST_SKIP() << "built without HYPERSKIN_WITH_MESHOPT";
     // gltf-transform meshopt: reorder, quantize (14-bit positions), EXT_meshopt_compression. A frame is
