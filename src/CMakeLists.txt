@@ -12,6 +12,7 @@ add_library(hyperskin STATIC
   compress_draco.cpp
   compress_meshopt.cpp
   report.cpp
+  match.cpp
   threads.cpp
 )
 target_compile_features(hyperskin PUBLIC cxx_std_17)

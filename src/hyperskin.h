@@ -263,6 +263,13 @@ struct Report {
 // vertices, expected 12".
 Status compareScenes(const Scene& reference, const Scene& candidate, Report& report);
 
+// For a candidate whose vertex order or count differs from the reference's (gltfpack and other optimisers
+// reorder and weld vertices): reorders each candidate instance m to reference instance m's vertices, taking
+// for reference vertex i the candidate vertex nearest to it in the rest pose. max_distance (optional) gets
+// the largest such rest-pose distance, which bounds how far the correspondence can be off.
+// Errors: fewer candidate instances than reference instances, or an instance without vertices -> !ok.
+Status matchVertices(const Scene& reference, Scene& candidate, double* max_distance);
+
 // Aligned "name  value  unit" lines for people, one metric per line.
 std::string reportText(const Report& report);
 // The report as a JSON object (numbers, not strings; "seconds" is an object stage -> seconds).

@@ -29,4 +29,5 @@ endforeach()
 # Command-line, validator and engine checks (tests/cli_test.cmake and friends) are added here.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli_solve_tests.cmake)
 endif()

@@ -339,8 +339,21 @@ int runCompress(const CompressOptions& o) {
     return printReports(report, o.report, o.quiet);
 }
 
+// Whether some vertex's rest position differs between instance m of both scenes by more than 1% of the
+// diagonal: the sign of a reordered candidate compared by index.
+bool restPosesDiffer(const Scene& reference, const Scene& candidate, double diagonal) {
+    for (size_t m = 0; m < reference.meshes.size() && m < candidate.meshes.size(); ++m) {
+        const auto& a = reference.meshes[m].rest;
+        const auto& b = candidate.meshes[m].rest;
+        if (a.cols() != b.cols() || a.cols() == 0) continue;
+        if ((a - b).colwise().norm().maxCoeff() > 0.01 * diagonal) return true;
+    }
+    return false;
+}
+
 struct ReportOptions {
     std::string reference, candidate, json;
+    bool match_vertices = false;
 };
 
 int runReport(const ReportOptions& o) {
@@ -373,9 +386,18 @@ int runReport(const ReportOptions& o) {
     const double candidate_seconds = secondsSince(t);
 
     t = Clock::now();
+    if (o.match_vertices) {
+        double distance = 0;
+        status = matchVertices(reference, candidate, &distance);
+        if (!status.ok) return fail(kExitInput, o.candidate, status.message);
+        std::cerr << "report: vertices matched by rest position, farthest match " << distance << " mesh units\n";
+    }
     Report report;
     status = compareScenes(reference, candidate, report);
     if (!status.ok) return fail(kExitInput, o.candidate, status.message);
+    if (!o.match_vertices && restPosesDiffer(reference, candidate, report.diagonal))
+        std::cerr << "report: warning: the rest poses differ by more than 1% of the diagonal at some vertex; if the "
+                     "candidate's vertices were reordered (e.g. by gltfpack), use --match-vertices\n";
     report.seconds = {{"reference", reference_seconds},
                       {"candidate", candidate_seconds},
                       {"compare", secondsSince(t)},
@@ -471,6 +493,9 @@ int main(int argc, char** argv) {
     compare->add_option("CANDIDATE", r.candidate, "The animation to measure, evaluated at the reference's key times")
         ->required()
         ->type_name("PATH");
+    compare->add_flag("--match-vertices", r.match_vertices,
+                      "Pair vertices by nearest rest position instead of by index (for files whose vertices were "
+                      "reordered or welded, e.g. by gltfpack)");
     compare->add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)")->type_name("FILE");
 
     try {

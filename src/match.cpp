@@ -1,0 +1,97 @@
+// hyperskin: vertex correspondence between two files of the same mesh whose vertex order differs (tools such
+// as gltfpack reorder and weld vertices). API and license in hyperskin.h.
+#include "internal.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <unordered_map>
+
+namespace hyperskin {
+
+namespace {
+
+// Uniform grid over points for nearest-neighbour queries: cells of `cell` size, searched in growing shells.
+struct Grid {
+    Eigen::Vector3d origin;
+    double cell = 1;
+    std::unordered_map<int64_t, std::vector<int>> cells;
+
+    static int64_t key(int64_t x, int64_t y, int64_t z) { return (x * 73856093) ^ (y * 19349663) ^ (z * 83492791); }
+    Eigen::Vector3i index(const Eigen::Vector3d& p) const {
+        return ((p - origin) / cell).array().floor().cast<int>();
+    }
+
+    Grid(const Eigen::Matrix3Xf& points) {
+        const Eigen::Vector3d lo = points.rowwise().minCoeff().cast<double>();
+        const Eigen::Vector3d hi = points.rowwise().maxCoeff().cast<double>();
+        origin = lo;
+        // About two points per cell for a surface: cells of size diagonal / sqrt(count).
+        cell = std::max((hi - lo).norm() / std::max(1.0, std::sqrt(double(points.cols()))), 1e-30);
+        for (int i = 0; i < points.cols(); ++i) {
+            const Eigen::Vector3i c = index(points.col(i).cast<double>());
+            cells[key(c.x(), c.y(), c.z())].push_back(i);
+        }
+    }
+
+    // Nearest point to p (ties: lowest index), searching shells of cells until no closer point can exist.
+    int nearest(const Eigen::Matrix3Xf& points, const Eigen::Vector3d& p, double& distance) const {
+        const Eigen::Vector3i c = index(p);
+        int best = -1;
+        double best_d2 = std::numeric_limits<double>::infinity();
+        for (int shell = 0; shell <= 4096; ++shell) {
+            for (int x = -shell; x <= shell; ++x)
+                for (int y = -shell; y <= shell; ++y)
+                    for (int z = -shell; z <= shell; ++z) {
+                        if (std::max({std::abs(x), std::abs(y), std::abs(z)}) != shell) continue;
+                        auto it = cells.find(key(c.x() + x, c.y() + y, c.z() + z));
+                        if (it == cells.end()) continue;
+                        for (int i : it->second) {
+                            const double d2 = (points.col(i).cast<double>() - p).squaredNorm();
+                            if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
+                        }
+                    }
+            // Every point outside the searched shells is at least shell * cell away.
+            if (best >= 0 && std::sqrt(best_d2) <= shell * cell) break;
+        }
+        distance = std::sqrt(best_d2);
+        return best;
+    }
+};
+
+}  // namespace
+
+Status matchVertices(const Scene& reference, Scene& candidate, double* max_distance) {
+    double worst = 0;
+    if (candidate.meshes.size() < reference.meshes.size())
+        return Status::error("candidate has " + std::to_string(candidate.meshes.size()) +
+                             " mesh instance(s), expected at least " + std::to_string(reference.meshes.size()));
+    for (size_t m = 0; m < reference.meshes.size(); ++m) {
+        const AnimatedMesh& ref = reference.meshes[m];
+        AnimatedMesh& cand = candidate.meshes[m];
+        if (ref.rest.cols() == 0) continue;
+        if (cand.rest.cols() == 0) return Status::error(cand.label + ": candidate has no vertices");
+        const Grid grid(cand.rest);
+        std::vector<int> source(ref.rest.cols());
+        for (int i = 0; i < ref.rest.cols(); ++i) {
+            double d = 0;
+            source[i] = grid.nearest(cand.rest, ref.rest.col(i).cast<double>(), d);
+            if (source[i] < 0) return Status::error(cand.label + ": no candidate vertex near reference vertex " +
+                                                    std::to_string(i));
+            worst = std::max(worst, d);
+        }
+        AnimatedMesh matched = cand;
+        matched.rest.resize(3, ref.rest.cols());
+        matched.frames.resize(cand.frames.rows(), ref.rest.cols());
+        for (int i = 0; i < ref.rest.cols(); ++i) {
+            matched.rest.col(i) = cand.rest.col(source[i]);
+            if (cand.frames.rows() > 0) matched.frames.col(i) = cand.frames.col(source[i]);
+        }
+        matched.triangles = ref.triangles;
+        cand = std::move(matched);
+    }
+    if (max_distance) *max_distance = worst;
+    return Status{};
+}
+
+}  // namespace hyperskin

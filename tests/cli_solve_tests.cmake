@@ -1,0 +1,40 @@
+# hyperskin tests: command-line checks of the solve options (--max-error, --transforms) and of
+# `report --match-vertices` (included by tests/CMakeLists.txt after cli_tests.cmake, whose
+# hyperskin_cli_test() and variables it uses).
+if(NOT COMMAND hyperskin_cli_test)
+  return()
+endif()
+
+# --max-error: the chosen count is printed and reported, and the written file meets the budget
+# (rms_relative is measured on the file the command wrote).
+hyperskin_cli_test(max_error_meets_budget
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/max-error.glb --max-error 0.002 --report ${OUT}/max-error.json
+  EXIT 0 STDERR "bones for --max-error 0.002 \\(at most 128\\)" "solve: [0-9]+ bones"
+  REMOVE ${OUT}/max-error.glb ${OUT}/max-error.json PRESENT ${OUT}/max-error.glb
+  JSON ${OUT}/max-error.json rms_relative LESS 0.002 bones LESS 16 bones GREATER 1)
+hyperskin_cli_test(max_error_bad_value
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/max-error-bad.glb --max-error -1
+  EXIT 1 STDERR "--max-error" REMOVE ${OUT}/max-error-bad.glb ABSENT ${OUT}/max-error-bad.glb)
+
+# --transforms rigid: the file plays rigid bones and still reproduces the sample closely.
+hyperskin_cli_test(rigid_bones
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rigid.glb --transforms rigid --report ${OUT}/rigid.json
+  EXIT 0 REMOVE ${OUT}/rigid.glb ${OUT}/rigid.json PRESENT ${OUT}/rigid.glb
+  JSON ${OUT}/rigid.json e_rms LESS 3 max_error_relative LESS 0.01)
+hyperskin_cli_test(transforms_bad_value
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rigid-bad.glb --transforms wobbly
+  EXIT 1 STDERR "--transforms" REMOVE ${OUT}/rigid-bad.glb ABSENT ${OUT}/rigid-bad.glb)
+
+# report --match-vertices: gltfpack reorders the vertices, so only the matched comparison measures its
+# quantization error (14-bit positions: far below 0.1 % of the diagonal); by index the same file looks
+# like a different mesh.
+set(GLTFPACK_TENTACLE ${DATA}/compressed/tentacle.gltfpack-cc.glb)
+if(EXISTS ${GLTFPACK_TENTACLE})
+  hyperskin_cli_test(report_match_vertices
+    ARGS report ${SAMPLES}/tentacle.glb ${GLTFPACK_TENTACLE} --match-vertices --json ${OUT}/match.json
+    EXIT 0 STDERR "vertices matched by rest position"
+    REMOVE ${OUT}/match.json JSON ${OUT}/match.json rms_relative LESS 0.001 vertices EQUAL 290)
+  hyperskin_cli_test(report_by_index_warns_of_reordering
+    ARGS report ${SAMPLES}/tentacle.glb ${GLTFPACK_TENTACLE}
+    EXIT 0 STDERR "rest poses differ.*--match-vertices")
+endif()
