@@ -58,7 +58,7 @@ bool convertInto(const draco::PointAttribute& attribute, size_t vertex_count, in
 }  // namespace
 
 Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<uint32_t>& indices, size_t vertex_count,
-                   std::vector<unsigned char>& out) {
+                   bool compress_connectivity, std::vector<unsigned char>& out) {
     out.clear();
     if (indices.size() % 3 != 0) return Status::error("Draco: " + std::to_string(indices.size()) + " indices is not a triangle list");
     draco::Mesh mesh;
@@ -89,6 +89,8 @@ Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<ui
     draco::ExpertEncoder encoder(mesh);
     encoder.SetEncodingMethod(draco::MESH_SEQUENTIAL_ENCODING);
     encoder.SetSpeedOptions(0, 5);  // smallest output; decoding speed as Draco's default
+    // Delta and entropy coded point ids (sequential encoding stores them raw by default).
+    if (compress_connectivity) encoder.options().SetGlobalBool("compress_connectivity", true);
     for (size_t a = 0; a < attributes.size(); ++a)
         if (attributes[a].component_type == TINYGLTF_COMPONENT_TYPE_FLOAT && attributes[a].quantization_bits > 0)
             encoder.SetAttributeQuantization(ids[a], attributes[a].quantization_bits);
@@ -139,7 +141,7 @@ Status dracoDecode(const unsigned char* data, size_t size, std::vector<DracoAttr
 #else  // !HYPERSKIN_WITH_DRACO
 
 bool dracoAvailable() { return false; }
-Status dracoEncode(std::vector<DracoAttribute>&, const std::vector<uint32_t>&, size_t, std::vector<unsigned char>& out) {
+Status dracoEncode(std::vector<DracoAttribute>&, const std::vector<uint32_t>&, size_t, bool, std::vector<unsigned char>& out) {
     out.clear();
     return Status::error("built without Draco (HYPERSKIN_WITH_DRACO=OFF)");
 }

@@ -1479,30 +1479,37 @@ Status Exporter::compressDraco() {
             attributes.push_back(std::move(a));
         }
         if (!encodable) continue;
+        // Compressed connectivity first; where Draco cannot decode what it wrote (a Draco 1.5.5 defect with
+        // compressed connectivity and quantized attributes on some meshes), raw indices.
         std::vector<unsigned char> block, geometry_block;
-        Status status = dracoEncode(attributes, indices, V, block);
-        if (!status.ok) return Status::error(what + ": " + status.message);
-        // The skin's share of the block: what JOINTS/WEIGHTS add to the same encoding without them.
-        std::vector<DracoAttribute> geometry_only;
-        for (const DracoAttribute& a : attributes)
-            if (!isJointsOrWeights(a.name)) geometry_only.push_back(a);
-        status = dracoEncode(geometry_only, indices, V, geometry_block);
-        if (!status.ok) return Status::error(what + ": " + status.message);
-
-        // Decode what is written: the accessors must describe the decoded data (count, min/max), and
-        // vertex i must still be vertex i (the report compares vertex by vertex).
-        std::vector<DracoAttribute> decoded = attributes;
-        for (DracoAttribute& a : decoded) a.data.clear();
-        std::vector<uint32_t> decoded_indices;
-        size_t decoded_count = 0;
-        status = dracoDecode(block.data(), block.size(), decoded, decoded_indices, decoded_count);
-        if (!status.ok) return Status::error(what + ": the Draco block does not decode: " + status.message);
-        if (decoded_count != V || decoded_indices != indices)
-            return Status::error(what + ": Draco changed the vertex or triangle order (" + std::to_string(decoded_count) +
-                                 " vertices, expected " + std::to_string(V) + ")");
-        for (size_t a = 0; a < attributes.size(); ++a)
-            if (attributes[a].quantization_bits == 0 && decoded[a].data != attributes[a].data)
-                return Status::error(what + ": Draco did not keep " + attributes[a].name + " exactly");
+        std::vector<DracoAttribute> decoded;
+        Status status;
+        for (bool compress_connectivity : {true, false}) {
+            status = dracoEncode(attributes, indices, V, compress_connectivity, block);
+            if (!status.ok) return Status::error(what + ": " + status.message);
+            // Decode what is written: the accessors must describe the decoded data (count, min/max), and
+            // vertex i must still be vertex i (the report compares vertex by vertex).
+            decoded = attributes;
+            for (DracoAttribute& a : decoded) a.data.clear();
+            std::vector<uint32_t> decoded_indices;
+            size_t decoded_count = 0;
+            status = dracoDecode(block.data(), block.size(), decoded, decoded_indices, decoded_count);
+            if (status.ok && (decoded_count != V || decoded_indices != indices))
+                status = Status::error("Draco changed the vertex or triangle order (" + std::to_string(decoded_count) +
+                                       " vertices, expected " + std::to_string(V) + ")");
+            for (size_t a = 0; a < attributes.size() && status.ok; ++a)
+                if (attributes[a].quantization_bits == 0 && decoded[a].data != attributes[a].data)
+                    status = Status::error("Draco did not keep " + attributes[a].name + " exactly");
+            if (!status.ok) continue;
+            // The skin's share of the block: what JOINTS/WEIGHTS add to the same encoding without them.
+            std::vector<DracoAttribute> geometry_only;
+            for (const DracoAttribute& a : attributes)
+                if (!isJointsOrWeights(a.name)) geometry_only.push_back(a);
+            status = dracoEncode(geometry_only, indices, V, compress_connectivity, geometry_block);
+            if (!status.ok) return Status::error(what + ": " + status.message);
+            break;
+        }
+        if (!status.ok) return Status::error(what + ": the Draco block does not decode as written: " + status.message);
 
         const int view = appendView(model, pending_buffer, block.data(), block.size(), 0);
         tinygltf::Value::Object ids;

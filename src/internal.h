@@ -138,8 +138,10 @@ struct DracoAttribute {
 };
 bool dracoAvailable();
 // Encodes a triangle list and its attributes (vertex order and face order kept: sequential encoding).
+// compress_connectivity: delta + entropy coded indices instead of raw ones. Draco 1.5.5 writes blocks it
+// cannot decode for some meshes with it and quantized attributes: callers decode the result to check.
 Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<uint32_t>& indices, size_t vertex_count,
-                   std::vector<unsigned char>& out);
+                   bool compress_connectivity, std::vector<unsigned char>& out);
 // Decodes a block: the indices, the vertex count, and for each attribute (by unique_id, converted to its
 // component_type and components) the data.
 Status dracoDecode(const unsigned char* data, size_t size, std::vector<DracoAttribute>& attributes,
