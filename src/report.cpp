@@ -110,6 +110,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     report.bpvf_model = bpvf(model_bits, vertex_frames);
     report.bpvf_animation =
         bpvf(8.0 * double(report.animation_bytes + report.skin_bytes + report.inverse_bind_bytes), vertex_frames);
+    report.bpvf_geometry = bpvf(8.0 * double(report.geometry_bytes), vertex_frames);
     report.bpvf_file = bpvf(8.0 * double(report.output_bytes), vertex_frames);
     report.bpvf_input_morph = bpvf(8.0 * double(morph_bytes), vertex_frames);
     return {};
@@ -162,6 +163,8 @@ std::string reportText(const Report& r) {
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
             "bits/vertex/frame (joint animation + skin + inverse binds)");
+    out.add("bpvf geometry", r.geometry_bytes > 0 ? number(r.bpvf_geometry) : "-",
+            "bits/vertex/frame (rest geometry of the skinned meshes, as stored)");
     out.add("bpvf file", number(r.bpvf_file), "bits/vertex/frame (whole output file)");
     out.add("bpvf input morph", number(r.bpvf_input_morph), "bits/vertex/frame (input morph targets)");
     out.add("input size", std::to_string(r.input_bytes), "bytes");
@@ -176,6 +179,7 @@ std::string reportText(const Report& r) {
         out.add("skin attributes", std::to_string(r.skin_bytes), "bytes");
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");
     }
+    if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     for (const auto& [stage, seconds] : r.seconds) out.add("time " + stage, number(seconds), "s");
     return out.text;
 }
@@ -198,6 +202,7 @@ std::string reportJson(const Report& r) {
     j["diagonal"] = r.diagonal;
     j["bpvf_model"] = r.bpvf_model;
     j["bpvf_animation"] = r.bpvf_animation;
+    j["bpvf_geometry"] = r.bpvf_geometry;
     j["bpvf_file"] = r.bpvf_file;
     j["bpvf_input_morph"] = r.bpvf_input_morph;
     j["input_bytes"] = r.input_bytes;
@@ -205,6 +210,7 @@ std::string reportJson(const Report& r) {
     j["animation_bytes"] = r.animation_bytes;
     j["skin_bytes"] = r.skin_bytes;
     j["inverse_bind_bytes"] = r.inverse_bind_bytes;
+    j["geometry_bytes"] = r.geometry_bytes;
     j["morph_target_bytes"] = r.morph_target_bytes;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();
     for (const auto& [stage, value] : r.seconds) seconds[stage] = value;
