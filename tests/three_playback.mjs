@@ -10,6 +10,15 @@
 //   - buffers: a .gltf's buffer URIs are read from disk next to the file, data: URIs decoded by node's
 //     fetch (three's FileLoader needs file: URLs in fetch and ProgressEvent, which node lacks); the GLB
 //     binary chunk goes through three as usual.
+// Compressed files are decoded as a browser decodes them:
+//   - EXT_meshopt_compression: GLTFLoader.setMeshoptDecoder(MeshoptDecoder), three's
+//     examples/jsm/libs/meshopt_decoder.module.js (WebAssembly, runs in node as it is);
+//   - KHR_draco_mesh_compression: GLTFLoader.setDRACOLoader(DRACOLoader) with three's glTF build of the
+//     Draco decoder (examples/jsm/libs/draco/gltf/). DRACOLoader runs its own worker source (decoder and
+//     DRACOWorker, from a Blob URL) in a Web Worker; node has Blob URLs but no Web Worker, so a small
+//     Worker class (NodeBlobWorker) runs that same source in a node worker_threads Worker, forwarding
+//     postMessage / onmessage. DRACOLoader's FileLoader fetch of the decoder files is replaced by reading
+//     them from disk. The decoding code is DRACOLoader's, unchanged.
 //
 // What is evaluated, per clip (file order) and per key time (the sorted union of the clip's track times):
 //   one AnimationMixer on gltf.scene; only this clip's action plays (LoopOnce, clampWhenFinished, weight 1,
@@ -33,9 +42,57 @@
 //                                then per key, per mesh: float32 xyz[vertex_count][3] (world space)
 import fs from 'node:fs';
 import path from 'node:path';
+import { resolveObjectURL } from 'node:buffer';
+import { createRequire } from 'node:module';
+import { Worker as ThreadWorker } from 'node:worker_threads';
 
 import * as THREE from 'three';
+import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { MeshoptDecoder } from 'three/addons/libs/meshopt_decoder.module.js';
+
+const require = createRequire(import.meta.url);
+const dracoFolder = path.join(path.dirname(require.resolve('three')), '..', 'examples', 'jsm', 'libs', 'draco', 'gltf');
+
+// The Web Worker API on node's worker_threads, for DRACOLoader: `new Worker(blobUrl)` runs the Blob's
+// script with `self`, `self.postMessage` and `onmessage` as a Web Worker has them.
+class NodeBlobWorker {
+    constructor(url) {
+        this.onmessage = null;
+        this.queue = [];
+        this.thread = null;
+        this.ready = resolveObjectURL(url).text().then((source) => {
+            const prelude = "const { parentPort } = require('node:worker_threads');\n" +
+                'globalThis.self = globalThis;\n' +
+                'self.postMessage = (message, transfer) => parentPort.postMessage(message, transfer);\n' +
+                "parentPort.on('message', (data) => onmessage({ data }));\n";
+            this.thread = new ThreadWorker(prelude + source, { eval: true });
+            this.thread.on('message', (data) => this.onmessage?.({ data }));
+            this.thread.on('error', (error) => console.error(`Draco worker: ${error?.message ?? error}`));
+            for (const [message, transfer] of this.queue) this.thread.postMessage(message, transfer);
+            this.queue = [];
+        });
+    }
+    postMessage(message, transfer) {
+        if (this.thread) this.thread.postMessage(message, transfer);
+        else this.queue.push([message, transfer]);
+    }
+    terminate() {
+        this.ready.then(() => this.thread?.terminate());
+    }
+}
+globalThis.Worker ??= NodeBlobWorker;
+
+function nodeDracoLoader() {
+    const dracoLoader = new DRACOLoader();
+    dracoLoader.setDecoderPath(dracoFolder + path.sep);
+    dracoLoader._loadLibrary = (url, responseType) => {
+        const bytes = fs.readFileSync(url);
+        return Promise.resolve(responseType === 'text' ? bytes.toString('utf8')
+            : bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength));
+    };
+    return dracoLoader;
+}
 
 function usage() {
     console.error('usage: node tests/three_playback.mjs FILE.glb|FILE.gltf OUT.bin');
@@ -59,11 +116,13 @@ function nodeIoPlugin(folder) {
     };
 }
 
-function load(file) {
+function load(file, dracoLoader) {
     const bytes = fs.readFileSync(file);
     const data = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
     const loader = new GLTFLoader();
     loader.register(nodeIoPlugin(path.dirname(path.resolve(file))));
+    loader.setMeshoptDecoder(MeshoptDecoder);
+    loader.setDRACOLoader(dracoLoader);
     return new Promise((resolve, reject) => loader.parse(data, '', resolve, reject));
 }
 
@@ -80,11 +139,14 @@ const [file, out] = process.argv.slice(2);
 if (!file || !out || process.argv.length > 4) usage();
 
 let gltf;
+const dracoLoader = nodeDracoLoader();
 try {
-    gltf = await load(file);
+    gltf = await load(file, dracoLoader);
 } catch (error) {
     console.error(`${file}: three.js could not load it: ${error?.message ?? error}`);
     process.exit(1);
+} finally {
+    dracoLoader.dispose();  // ends the worker threads, so that node exits
 }
 const scene = gltf.scene;
 const meshes = [];
