@@ -187,6 +187,66 @@ hyperskin_cli_test(report_json_unwritable
   ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${OUT}/no/such/folder/r.json
   EXIT 4 STDERR "^Error: [^\n]*r\\.json: ")
 
+# --- output options: --compress, --quantize-mesh, --transforms, each combination as .glb and .gltf ---
+# Each output reads back (compress re-imports it for the report), carries its geometry byte count, and is
+# validated below. Reached when written (e_rms, 16 bones): affine 0.25, rigid 1.35, with or without
+# compression and quantization (quantized positions and meshopt rotations add below 0.001).
+foreach(transforms affine rigid)
+  foreach(compress none meshopt draco)
+    foreach(quantize OFF ON)
+      foreach(extension glb gltf)
+        set(name options_${transforms}_${compress})
+        set(flags --compress ${compress} --transforms ${transforms} --quiet)
+        if(quantize)
+          string(APPEND name _quantized)
+          list(APPEND flags --quantize-mesh)
+        endif()
+        string(APPEND name _${extension})
+        if(transforms STREQUAL "rigid")
+          set(bound 4)
+        else()
+          set(bound 0.8)
+        endif()
+        set(output ${OUT}/${name}.${extension})
+        hyperskin_cli_test(compress.${name} ARGS compress ${SAMPLES}/tentacle.glb -o ${output} --report ${output}.json ${flags}
+          EXIT 0 STDOUT "\ne_rms +[0-9]" "\nbpvf geometry +[0-9]" "\ngeometry data +[0-9]+ +bytes"
+          REMOVE ${output} ${output}.json PRESENT ${output} ${output}.json
+          JSON ${output}.json e_rms LESS ${bound} geometry_bytes GREATER 0 bpvf_geometry GREATER 0
+               animation_bytes GREATER 0 skin_bytes GREATER 0 inverse_bind_bytes GREATER 0 output_bytes GREATER 0
+          SETUP compressed.${name} LABELS slow TIMEOUT 300)
+        list(APPEND validated ${name} ${output})
+      endforeach()
+    endforeach()
+  endforeach()
+endforeach()
+
+# Compressed and quantized output is byte-identical with 1 or 2 threads.
+foreach(compress meshopt draco)
+  foreach(threads 1 2)
+    hyperskin_cli_test(compress.${compress}_threads_${threads}
+      ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/${compress}-threads-${threads}.glb --bones 6 --threads ${threads}
+           --compress ${compress} --quantize-mesh --quiet
+      EXIT 0 REMOVE ${OUT}/${compress}-threads-${threads}.glb PRESENT ${OUT}/${compress}-threads-${threads}.glb
+      SETUP ${compress}_threads_${threads} LABELS slow)
+  endforeach()
+  hyperskin_cli_test(deterministic_across_threads_${compress}
+    COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/${compress}-threads-1.glb ${OUT}/${compress}-threads-2.glb
+    EXIT 0 REQUIRES "${compress}_threads_1;${compress}_threads_2" LABELS slow)
+endforeach()
+
+# `report` of a compressed output against its input reproduces what compress printed.
+foreach(name options_affine_meshopt_quantized_glb options_rigid_draco_quantized_gltf)
+  string(REGEX REPLACE "^.*_(glb|gltf)$" "${name}.\\1" file ${name})
+  hyperskin_cli_test(report_reproduces_compress.${name}
+    ARGS report ${SAMPLES}/tentacle.glb ${OUT}/${file} --json ${OUT}/${name}-report.json
+    EXIT 0 STDOUT "\ne_rms +[0-9]" REMOVE ${OUT}/${name}-report.json
+    JSON_SAME ${OUT}/${file}.json ${OUT}/${name}-report.json e_rms rms max_error kg_error vertices frames
+    REQUIRES compressed.${name} LABELS slow)
+endforeach()
+hyperskin_cli_test(compressed_output_folder_missing
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/c.glb --compress draco --quantize-mesh
+  EXIT 4 STDERR "^Error: [^\n]*c\\.glb: folder" ABSENT ${OUT}/no/such/folder/c.glb)
+
 # --- Khronos glTF validator on every output (needs `npm ci`) ------------------------------------
 find_program(HYPERSKIN_NODE node)
 if(HYPERSKIN_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/node_modules/gltf-validator
