@@ -184,11 +184,14 @@ struct QuantizedSkin {
     Eigen::Matrix<uint16_t, Eigen::Dynamic, Eigen::Dynamic> joints;   // 4S x V, S = ceil(K / 4) sets
     Eigen::Matrix<uint16_t, Eigen::Dynamic, Eigen::Dynamic> weights;  // 4S x V; column sum = 2^bits - 1
     int weight_bits = 8;                                              // 8 or 16
+    double rms_before_refit = 0;  // RMS vertex distance with the rounded weights and the solve's transforms
+    double rms_after_refit = 0;   // the same after the transform refit and unit moves (what is stored)
 };
 
-// Rounds the weights to weight_bits with exact column sums (largest remainder), then re-solves the
-// transforms for the rounded weights so the transform fit absorbs the rounding. Updates skinning
-// (weights become the exact dequantised values) and returns the integer streams.
+// Rounds the weights to weight_bits with exact column sums (largest remainder), then alternates the
+// transform solve for the rounded weights with per-vertex moves of single units between its bones that
+// lower its error, so the stored weights and transforms absorb the rounding. Updates skinning (weights
+// become the exact dequantised values) and returns the integer streams.
 QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------

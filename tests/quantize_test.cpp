@@ -107,9 +107,11 @@ TEST(QuantizeSkin, FiveInfluencesUseTwoSets) {
         const std::string what = std::to_string(bits) + " bits";
         Skinning s = input;
         const QuantizedSkin q = quantizeSkin(mesh, bits, s);
+        // A random skinning is far from a fit, so the unit moves after rounding go far (no one-unit bound
+        // here, unlike the true skinning above); what must hold is the exact sums and a lower error.
         const double rounding = checkQuantized(q, input, s, bits, 8, what);
-        EXPECT_LE(rounding, 1.0 / ((1 << bits) - 1)) << what;
         ASSERT_TRUE(s.transforms.allFinite()) << what;
+        EXPECT_LE(q.rms_after_refit, q.rms_before_refit) << what;
         Skinning rounded_only = input;
         rounded_only.weights = s.weights;
         const double before = squaredError(mesh, rounded_only), after = squaredError(mesh, s);
