@@ -268,8 +268,9 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
 
 // For a candidate whose vertex order or count differs from the reference's (gltfpack and other optimisers
 // reorder and weld vertices): reorders each candidate instance m to reference instance m's vertices, taking
-// for reference vertex i the candidate vertex nearest to it in the rest pose. max_distance (optional) gets
-// the largest such rest-pose distance, which bounds how far the correspondence can be off.
+// for reference vertex i the candidate vertex nearest to it at the first frame (both scenes sampled at the
+// same times; the rest pose when either has no frames). max_distance (optional) gets the largest such
+// distance, which bounds how far the correspondence can be off.
 // Errors: fewer candidate instances than reference instances, or an instance without vertices -> !ok.
 Status matchVertices(const Scene& reference, Scene& candidate, double* max_distance);
 

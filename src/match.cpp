@@ -71,17 +71,24 @@ Status matchVertices(const Scene& reference, Scene& candidate, double* max_dista
         AnimatedMesh& cand = candidate.meshes[m];
         if (ref.rest.cols() == 0) continue;
         if (cand.rest.cols() == 0) return Status::error(cand.label + ": candidate has no vertices");
-        const Grid grid(cand.rest);
+        // Positions at the first frame when both have one (both scenes are sampled at the same times):
+        // a skinned candidate's rest may be in other units (gltfpack puts its dequantisation into the
+        // inverse binds), its posed positions are not.
+        const bool posed = ref.frames.rows() >= 3 && cand.frames.rows() >= 3;
+        const Eigen::Matrix3Xf ref_points = posed ? Eigen::Matrix3Xf(ref.frames.topRows<3>()) : ref.rest;
+        const Eigen::Matrix3Xf cand_points = posed ? Eigen::Matrix3Xf(cand.frames.topRows<3>()) : cand.rest;
+        const Grid grid(cand_points);
         std::vector<int> source(ref.rest.cols());
         for (int i = 0; i < ref.rest.cols(); ++i) {
             double d = 0;
-            source[i] = grid.nearest(cand.rest, ref.rest.col(i).cast<double>(), d);
+            source[i] = grid.nearest(cand_points, ref_points.col(i).cast<double>(), d);
             if (source[i] < 0) return Status::error(cand.label + ": no candidate vertex near reference vertex " +
                                                     std::to_string(i));
             worst = std::max(worst, d);
         }
         AnimatedMesh matched = cand;
         matched.rest.resize(3, ref.rest.cols());
+        if (cand.rest.cols() != cand_points.cols()) return Status::error(cand.label + ": inconsistent vertex counts");
         matched.frames.resize(cand.frames.rows(), ref.rest.cols());
         for (int i = 0; i < ref.rest.cols(); ++i) {
             matched.rest.col(i) = cand.rest.col(source[i]);

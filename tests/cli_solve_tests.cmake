@@ -32,9 +32,9 @@ set(GLTFPACK_TENTACLE ${DATA}/compressed/tentacle.gltfpack-cc.glb)
 if(EXISTS ${GLTFPACK_TENTACLE})
   hyperskin_cli_test(report_match_vertices
     ARGS report ${SAMPLES}/tentacle.glb ${GLTFPACK_TENTACLE} --match-vertices --json ${OUT}/match.json
-    EXIT 0 STDERR "vertices matched by rest position"
+    EXIT 0 STDERR "vertices matched by position"
     REMOVE ${OUT}/match.json JSON ${OUT}/match.json rms_relative LESS 0.001 vertices EQUAL 290)
   hyperskin_cli_test(report_by_index_warns_of_reordering
     ARGS report ${SAMPLES}/tentacle.glb ${GLTFPACK_TENTACLE}
-    EXIT 0 STDERR "rest poses differ.*--match-vertices")
+    EXIT 0 STDERR "first frame.*--match-vertices")
 endif()

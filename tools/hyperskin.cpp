@@ -339,14 +339,14 @@ int runCompress(const CompressOptions& o) {
     return printReports(report, o.report, o.quiet);
 }
 
-// Whether some vertex's rest position differs between instance m of both scenes by more than 1% of the
-// diagonal: the sign of a reordered candidate compared by index.
-bool restPosesDiffer(const Scene& reference, const Scene& candidate, double diagonal) {
+// Whether some vertex of instance m is more than a tenth of the diagonal away from the same-index vertex of the
+// candidate at the first frame: the sign of a reordered candidate compared by index.
+bool rearranged(const Scene& reference, const Scene& candidate, double diagonal) {
     for (size_t m = 0; m < reference.meshes.size() && m < candidate.meshes.size(); ++m) {
-        const auto& a = reference.meshes[m].rest;
-        const auto& b = candidate.meshes[m].rest;
-        if (a.cols() != b.cols() || a.cols() == 0) continue;
-        if ((a - b).colwise().norm().maxCoeff() > 0.01 * diagonal) return true;
+        const auto& a = reference.meshes[m].frames;
+        const auto& b = candidate.meshes[m].frames;
+        if (a.cols() != b.cols() || a.cols() == 0 || a.rows() < 3 || b.rows() < 3) continue;
+        if ((a.topRows<3>() - b.topRows<3>()).colwise().norm().maxCoeff() > 0.1 * diagonal) return true;
     }
     return false;
 }
@@ -390,14 +390,14 @@ int runReport(const ReportOptions& o) {
         double distance = 0;
         status = matchVertices(reference, candidate, &distance);
         if (!status.ok) return fail(kExitInput, o.candidate, status.message);
-        std::cerr << "report: vertices matched by rest position, farthest match " << distance << " mesh units\n";
+        std::cerr << "report: vertices matched by position at the first frame, farthest match " << distance << " mesh units\n";
     }
     Report report;
     status = compareScenes(reference, candidate, report);
     if (!status.ok) return fail(kExitInput, o.candidate, status.message);
-    if (!o.match_vertices && restPosesDiffer(reference, candidate, report.diagonal))
-        std::cerr << "report: warning: the rest poses differ by more than 1% of the diagonal at some vertex; if the "
-                     "candidate's vertices were reordered (e.g. by gltfpack), use --match-vertices\n";
+    if (!o.match_vertices && rearranged(reference, candidate, report.diagonal))
+        std::cerr << "report: warning: at the first frame some vertex is more than a tenth of the diagonal from the "
+                     "reference's; if the candidate's vertices were reordered (e.g. by gltfpack), use --match-vertices\n";
     report.seconds = {{"reference", reference_seconds},
                       {"candidate", candidate_seconds},
                       {"compare", secondsSince(t)},
@@ -494,7 +494,7 @@ int main(int argc, char** argv) {
         ->required()
         ->type_name("PATH");
     compare->add_flag("--match-vertices", r.match_vertices,
-                      "Pair vertices by nearest rest position instead of by index (for files whose vertices were "
+                      "Pair vertices by nearest position at the first frame instead of by index (for files whose vertices were "
                       "reordered or welded, e.g. by gltfpack)");
     compare->add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)")->type_name("FILE");
 
