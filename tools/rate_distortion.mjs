@@ -1,0 +1,88 @@
+// hyperskin benchmark: rate-distortion of hyperskin against gltfpack on every animation of a folder.
+//
+//   node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--vp 14,11,8] [--out DIR] [--tool build/hyperskin]
+//
+// For each .glb directly in FOLDER (sorted by name):
+//   - hyperskin: `compress --bones B --compress meshopt --quantize-mesh` for every B (4 influences, 8-bit weights);
+//     bits and errors from its JSON report (the error of the written file, re-imported).
+//   - gltfpack (npm, the tool a user would pick instead): `-cc -vp N` on the same morph-target input for every N
+//     (position and morph-displacement bits); measured with `hyperskin report INPUT OUTPUT --match-vertices`
+//     (gltfpack reorders vertices), at the input's key times.
+// Prints one markdown row per run: bits per vertex per frame of the whole file, RMS and max vertex error in % of
+// the rest pose's bounding-box diagonal, seconds; then, per file, whether every gltfpack point is dominated (some
+// hyperskin point with no more bits and no more RMS error).
+import { execFileSync } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..');
+const args = process.argv.slice(2);
+function option(name, fallback) {
+  const i = args.indexOf(name);
+  if (i < 0) return fallback;
+  const value = args[i + 1];
+  args.splice(i, 2);
+  return value;
+}
+const bones = option('--bones', '8,16,32').split(',').map(Number);
+const positionBits = option('--vp', '14,11,8').split(',').map(Number);
+const out = option('--out', fs.mkdtempSync(path.join(os.tmpdir(), 'hyperskin-rd-')));
+const tool = path.resolve(option('--tool', path.join(root, 'build', 'hyperskin')));
+const folder = args[0];
+if (!folder || args.length !== 1 || bones.some(isNaN) || positionBits.some(isNaN)) {
+  console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--vp 14,11,8] [--out DIR] [--tool PATH]');
+  process.exit(1);
+}
+const gltfpack = path.join(root, 'node_modules', '.bin', 'gltfpack');
+for (const [what, file] of [['hyperskin', tool], ['gltfpack (npm ci)', gltfpack]])
+  if (!fs.existsSync(file)) {
+    console.error(`error: ${what} not found at ${file}`);
+    process.exit(1);
+  }
+fs.mkdirSync(out, { recursive: true });
+
+const env = { ...process.env, OMP_WAIT_POLICY: 'passive' };
+function run(command, argv) {
+  const start = process.hrtime.bigint();
+  execFileSync(command, argv, { stdio: ['ignore', 'ignore', 'pipe'], env, maxBuffer: 1 << 26 });
+  return Number(process.hrtime.bigint() - start) / 1e9;
+}
+const percent = (x) => (100 * x).toPrecision(3);
+
+const files = fs.readdirSync(folder).filter((f) => f.endsWith('.glb')).sort();
+console.log(`rate-distortion: ${files.length} files of ${folder}, outputs in ${out}`);
+console.log('');
+console.log('| file | method | setting | bpvf file | RMS % D | max % D | e_rms | seconds |');
+console.log('|---|---|---|---:|---:|---:|---:|---:|');
+const summary = [];
+for (const file of files) {
+  const input = path.join(folder, file);
+  const name = path.basename(file, '.glb');
+  const ours = [], theirs = [];
+  for (const b of bones) {
+    const output = path.join(out, `${name}-b${b}.glb`), json = path.join(out, `${name}-b${b}.json`);
+    const seconds = run(tool, ['compress', input, '-o', output, '--bones', String(b), '--compress', 'meshopt',
+      '--quantize-mesh', '--report', json, '--quiet']);
+    const r = JSON.parse(fs.readFileSync(json, 'utf8'));
+    ours.push(r);
+    console.log(`| ${name} | hyperskin | ${r.bones} bones, K 4, meshopt + quantized mesh | ${r.bpvf_file.toFixed(2)} | ` +
+      `${percent(r.rms_relative)} | ${percent(r.max_error_relative)} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
+  }
+  for (const vp of positionBits) {
+    const output = path.join(out, `${name}-gltfpack-vp${vp}.glb`), json = path.join(out, `${name}-gltfpack-vp${vp}.json`);
+    const seconds = run(gltfpack, ['-i', input, '-o', output, '-cc', '-vp', String(vp)]);
+    run(tool, ['report', input, output, '--match-vertices', '--json', json]);
+    const r = JSON.parse(fs.readFileSync(json, 'utf8'));
+    theirs.push(r);
+    console.log(`| ${name} | gltfpack | -cc -vp ${vp} | ${r.bpvf_file.toFixed(2)} | ${percent(r.rms_relative)} | ` +
+      `${percent(r.max_error_relative)} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
+  }
+  const undominated = theirs.filter((g) => !ours.some((h) => h.bpvf_file <= g.bpvf_file && h.rms_relative <= g.rms_relative));
+  summary.push(`${name}: ${undominated.length === 0 ? 'every gltfpack point dominated' :
+    `${undominated.length} of ${theirs.length} gltfpack points not dominated (bpvf ` +
+    undominated.map((g) => g.bpvf_file.toFixed(2)).join(', ') + ')'}`);
+}
+console.log('');
+for (const line of summary) console.log(line);
