@@ -60,7 +60,8 @@ bool convertInto(const draco::PointAttribute& attribute, size_t vertex_count, in
 Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<uint32_t>& indices, size_t vertex_count,
                    bool compress_connectivity, std::vector<unsigned char>& out) {
     out.clear();
-    if (indices.size() % 3 != 0) return Status::error("Draco: " + std::to_string(indices.size()) + " indices is not a triangle list");
+    if (indices.size() % 3 != 0)
+        return Status::error("Draco: " + std::to_string(indices.size()) + " indices do not form a triangle list");
     draco::Mesh mesh;
     mesh.set_num_points(uint32_t(vertex_count));
     for (size_t f = 0; f + 2 < indices.size(); f += 3) {
@@ -68,15 +69,16 @@ Status dracoEncode(std::vector<DracoAttribute>& attributes, const std::vector<ui
             if (indices[f + size_t(c)] >= vertex_count)
                 return Status::error("Draco: index " + std::to_string(indices[f + size_t(c)]) + " is not below the " +
                                      std::to_string(vertex_count) + " vertices");
-        mesh.AddFace({draco::PointIndex(indices[f]), draco::PointIndex(indices[f + 1]), draco::PointIndex(indices[f + 2])});
+        mesh.AddFace(
+            {draco::PointIndex(indices[f]), draco::PointIndex(indices[f + 1]), draco::PointIndex(indices[f + 2])});
     }
     std::vector<int> ids;
     for (DracoAttribute& a : attributes) {
         const draco::DataType type = dracoType(a.component_type);
         const size_t size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(a.component_type))) * size_t(a.components);
         if (type == draco::DT_INVALID || a.components < 1 || a.components > 4 || a.data.size() != size * vertex_count)
-            return Status::error("Draco: attribute " + a.name + " has " + std::to_string(a.data.size()) + " bytes, expected " +
-                                 std::to_string(size * vertex_count));
+            return Status::error("Draco: attribute " + a.name + " has " + std::to_string(a.data.size()) +
+                                 " bytes, expected " + std::to_string(size * vertex_count));
         auto attribute = std::make_unique<draco::PointAttribute>();
         attribute->Init(dracoSemantic(a.name), int8_t(a.components), type, a.normalized, vertex_count);
         for (size_t i = 0; i < vertex_count; ++i)
@@ -116,20 +118,28 @@ Status dracoDecode(const unsigned char* data, size_t size, std::vector<DracoAttr
     for (DracoAttribute& a : attributes) {
         const draco::PointAttribute* attribute =
             a.unique_id >= 0 ? mesh->GetAttributeByUniqueId(uint32_t(a.unique_id)) : nullptr;
-        if (!attribute) return Status::error("Draco: no attribute with id " + std::to_string(a.unique_id) + " (" + a.name + ")");
+        if (!attribute)
+            return Status::error("Draco: no attribute with id " + std::to_string(a.unique_id) + " (" + a.name + ")");
         if (a.components < 1 || a.components > 4 || attribute->num_components() < a.components)
             return Status::error("Draco: attribute " + a.name + " has " + std::to_string(attribute->num_components()) +
                                  " components, expected " + std::to_string(a.components));
         const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(a.component_type)));
         a.data.assign(vertex_count * component * size_t(a.components), 0);
+        unsigned char* out = a.data.data();
         bool ok = false;
         switch (a.component_type) {
-            case TINYGLTF_COMPONENT_TYPE_BYTE: ok = convertInto<int8_t>(*attribute, vertex_count, a.components, a.data.data()); break;
-            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: ok = convertInto<uint8_t>(*attribute, vertex_count, a.components, a.data.data()); break;
-            case TINYGLTF_COMPONENT_TYPE_SHORT: ok = convertInto<int16_t>(*attribute, vertex_count, a.components, a.data.data()); break;
-            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: ok = convertInto<uint16_t>(*attribute, vertex_count, a.components, a.data.data()); break;
-            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: ok = convertInto<uint32_t>(*attribute, vertex_count, a.components, a.data.data()); break;
-            case TINYGLTF_COMPONENT_TYPE_FLOAT: ok = convertInto<float>(*attribute, vertex_count, a.components, a.data.data()); break;
+            case TINYGLTF_COMPONENT_TYPE_BYTE: ok = convertInto<int8_t>(*attribute, vertex_count, a.components, out); break;
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+                ok = convertInto<uint8_t>(*attribute, vertex_count, a.components, out);
+                break;
+            case TINYGLTF_COMPONENT_TYPE_SHORT: ok = convertInto<int16_t>(*attribute, vertex_count, a.components, out); break;
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+                ok = convertInto<uint16_t>(*attribute, vertex_count, a.components, out);
+                break;
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+                ok = convertInto<uint32_t>(*attribute, vertex_count, a.components, out);
+                break;
+            case TINYGLTF_COMPONENT_TYPE_FLOAT: ok = convertInto<float>(*attribute, vertex_count, a.components, out); break;
             default: break;
         }
         if (!ok) return Status::error("Draco: attribute " + a.name + " could not be converted to component type " +

@@ -70,7 +70,7 @@ constexpr int kDracoColorBits = 10;
 constexpr double kPositionSteps = 65535.0;
 
 // One compressed buffer view: the EXT_meshopt_compression object of the view with the same index.
-struct MeshoptView {
+struct CompressedView {
     size_t byte_offset = 0, byte_length = 0;  // compressed bytes in buffer 0
     size_t byte_stride = 0, count = 0;
     MeshoptMode mode = MeshoptMode::attributes;
@@ -601,7 +601,7 @@ struct Exporter {
     std::set<int> rotation_accessors, scale_accessors;  // joint channel outputs (meshopt filters)
     std::set<int> draco_accessors;                // data inside a Draco block (no buffer view)
     int64_t draco_geometry_bytes = 0, draco_skin_bytes = 0;
-    std::map<int, MeshoptView> meshopt_views;     // compressed buffer views (final indices)
+    std::map<int, CompressedView> meshopt_views;  // compressed buffer views (final indices)
     size_t meshopt_fallback_bytes = 0;            // byteLength of the fallback buffer (index 1)
     struct SolvedPrimitive {
         int mesh = -1, primitive = -1;
@@ -1615,13 +1615,12 @@ Status Exporter::compressMeshopt() {
             tinygltf::Accessor& accessor = model.accessors[size_t(a)];
             const size_t count = accessor.count;
             const size_t element = elementSize(accessor);
-            MeshoptView mv;
+            CompressedView mv;
             mv.count = count;
             std::vector<unsigned char> data;
             int new_component_type = accessor.componentType;
-            bool candidate = accessor.byteOffset == 0 && count > 0 && !accessor.sparse.isSparse;
-            if (!candidate) {
-            } else if (index_triangles.count(a)) {
+            const bool candidate = accessor.byteOffset == 0 && count > 0 && !accessor.sparse.isSparse;
+            if (candidate && index_triangles.count(a)) {
                 mv.byte_stride = element;
                 data.assign(p, p + count * element);
                 if (element == 1) {  // byte indices widen to the codec's smallest index size
@@ -1632,7 +1631,7 @@ Status Exporter::compressMeshopt() {
                     new_component_type = kUShort;
                 }
                 mv.mode = index_triangles[a] && count % 3 == 0 ? MeshoptMode::triangles : MeshoptMode::indices;
-            } else if (rotation_accessors.count(a) && accessor.componentType == kFloat &&
+            } else if (candidate && rotation_accessors.count(a) && accessor.componentType == kFloat &&
                        accessor.type == TINYGLTF_TYPE_VEC4) {
                 std::vector<float> xyzw(count * 4);
                 std::memcpy(xyzw.data(), p, xyzw.size() * 4);
@@ -1640,19 +1639,19 @@ Status Exporter::compressMeshopt() {
                 mv.byte_stride = 8;
                 mv.filter = MeshoptFilter::quaternion;
                 new_component_type = kShort;  // the filter decodes to normalized SHORT x y z w
-            } else if (scale_accessors.count(a) && accessor.componentType == kFloat &&
+            } else if (candidate && scale_accessors.count(a) && accessor.componentType == kFloat &&
                        accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
                 data = meshoptExponentialFilter(xyz, 3, kScaleMantissaBits);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
-            } else if (attributes.count(a) || others.count(a)) {
+            } else if (candidate && (attributes.count(a) || others.count(a))) {
                 mv.byte_stride = view.byteStride ? view.byteStride : element;
                 if (view.byteLength >= count * mv.byte_stride) data.assign(p, p + count * mv.byte_stride);
             }
             std::vector<unsigned char> encoded;
-            if (candidate && !data.empty() && meshoptLayoutAllowed(count, mv.byte_stride, mv.mode, mv.filter) &&
+            if (!data.empty() && meshoptLayoutAllowed(count, mv.byte_stride, mv.mode, mv.filter) &&
                 meshoptEncode(data.data(), count, mv.byte_stride, mv.mode, encoded) &&
                 encoded.size() < view.byteLength) {  // smaller than the view as it was
                 packed.resize(align(packed.size()), 0);
@@ -1704,7 +1703,7 @@ int64_t Exporter::storedBytes(const std::set<int>& accessors) const {
 
 // tinygltf writes neither buffer nor buffer view extensions: the EXT_meshopt_compression objects and the
 // fallback buffer go into the JSON it wrote (GLB: the JSON chunk, re-padded; the BIN chunk unchanged).
-Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, MeshoptView>& views,
+Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, CompressedView>& views,
                         size_t fallback_bytes) {
     std::string json_text, rest;
     if (binary) {

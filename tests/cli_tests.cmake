@@ -193,6 +193,9 @@ hyperskin_cli_test(report_json_unwritable
 # compression and quantization (quantized positions and meshopt rotations add below 0.001).
 foreach(transforms affine rigid)
   foreach(compress none meshopt draco)
+    if((compress STREQUAL "meshopt" AND NOT HYPERSKIN_WITH_MESHOPT) OR (compress STREQUAL "draco" AND NOT HYPERSKIN_WITH_DRACO))
+      continue()
+    endif()
     foreach(quantize OFF ON)
       foreach(extension glb gltf)
         set(name options_${transforms}_${compress})
@@ -221,7 +224,14 @@ foreach(transforms affine rigid)
 endforeach()
 
 # Compressed and quantized output is byte-identical with 1 or 2 threads.
-foreach(compress meshopt draco)
+set(compressions "")
+if(HYPERSKIN_WITH_MESHOPT)
+  list(APPEND compressions meshopt)
+endif()
+if(HYPERSKIN_WITH_DRACO)
+  list(APPEND compressions draco)
+endif()
+foreach(compress ${compressions})
   foreach(threads 1 2)
     hyperskin_cli_test(compress.${compress}_threads_${threads}
       ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/${compress}-threads-${threads}.glb --bones 6 --threads ${threads}
@@ -235,7 +245,14 @@ foreach(compress meshopt draco)
 endforeach()
 
 # `report` of a compressed output against its input reproduces what compress printed.
-foreach(name options_affine_meshopt_quantized_glb options_rigid_draco_quantized_gltf)
+set(reproduced "")
+if(HYPERSKIN_WITH_MESHOPT)
+  list(APPEND reproduced options_affine_meshopt_quantized_glb)
+endif()
+if(HYPERSKIN_WITH_DRACO)
+  list(APPEND reproduced options_rigid_draco_quantized_gltf)
+endif()
+foreach(name ${reproduced})
   string(REGEX REPLACE "^.*_(glb|gltf)$" "${name}.\\1" file ${name})
   hyperskin_cli_test(report_reproduces_compress.${name}
     ARGS report ${SAMPLES}/tentacle.glb ${OUT}/${file} --json ${OUT}/${name}-report.json
@@ -244,7 +261,7 @@ foreach(name options_affine_meshopt_quantized_glb options_rigid_draco_quantized_
     REQUIRES compressed.${name} LABELS slow)
 endforeach()
 hyperskin_cli_test(compressed_output_folder_missing
-  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/c.glb --compress draco --quantize-mesh
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/c.glb --compress meshopt --quantize-mesh
   EXIT 4 STDERR "^Error: [^\n]*c\\.glb: folder" ABSENT ${OUT}/no/such/folder/c.glb)
 
 # --- Khronos glTF validator on every output (needs `npm ci`) ------------------------------------
