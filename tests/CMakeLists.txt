@@ -13,6 +13,7 @@ set(HYPERSKIN_UNIT_TESTS
   export_test
   report_test
   engine_test
+  input_kinds_test
 )
 foreach(name ${HYPERSKIN_UNIT_TESTS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
@@ -30,4 +31,5 @@ endforeach()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli_solve_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli_input_tests.cmake)
 endif()
