@@ -250,6 +250,8 @@ struct Report {
     int64_t skin_bytes = 0, inverse_bind_bytes = 0, morph_target_bytes = 0;
     int64_t geometry_bytes = 0;           // rest geometry of the skinned primitives, as stored
     double bpvf_geometry = 0;             // 8 * geometry_bytes / (V F)
+    double rounding_rms_before = 0;       // compress only (0: not known): RMS vertex distance, mesh units, of
+    double rounding_rms_after = 0;        // the solve with rounded weights, before / after the quantize refit
     std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
 };
 
@@ -258,7 +260,7 @@ struct Report {
 // candidate instance (no frames) counts as its rest pose at every frame. D comes from the bounding
 // box of the compared reference rest poses together; the errors pool all compared instances.
 // Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
-// animation_bytes, skin_bytes, inverse_bind_bytes, seconds, and output_bytes (0: taken from the
+// animation_bytes, skin_bytes, inverse_bind_bytes, geometry_bytes, rounding_rms_*, seconds, and output_bytes (0: taken from the
 // candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
 // min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.
 // Errors: no animated reference instance, a missing candidate instance or shapes that differ -> !ok

@@ -157,6 +157,9 @@ std::string reportText(const Report& r) {
     out.add("max error", number(r.max_error), "mesh units (" + percent(r.max_error_relative) + " of diagonal)");
     out.add("kg error", number(r.kg_error), "% (Karni-Gotsman)");
     out.add("diagonal", number(r.diagonal), "mesh units (rest-pose bounding box)");
+    if (r.rounding_rms_before > 0 || r.rounding_rms_after > 0)
+        out.add("weight rounding", number(r.rounding_rms_before) + " -> " + number(r.rounding_rms_after),
+                "mesh units RMS (rounded weights: before -> after the quantize refit)");
     const bool skinned = r.bones > 0;
     const bool measured = r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0;
     out.add("bpvf model", skinned ? number(r.bpvf_model) : "-",
@@ -198,6 +201,8 @@ std::string reportJson(const Report& r) {
     j["rms_relative"] = r.rms_relative;
     j["max_error"] = r.max_error;
     j["max_error_relative"] = r.max_error_relative;
+    j["rounding_rms_before"] = r.rounding_rms_before;
+    j["rounding_rms_after"] = r.rounding_rms_after;
     j["kg_error"] = r.kg_error;  // non-finite values are written as null
     j["diagonal"] = r.diagonal;
     j["bpvf_model"] = r.bpvf_model;

@@ -11,7 +11,16 @@ hyperskin_cli_test(max_error_meets_budget
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/max-error.glb --max-error 0.002 --report ${OUT}/max-error.json
   EXIT 0 STDERR "bones for --max-error 0.002 \\(at most 128\\)" "solve: [0-9]+ bones"
   REMOVE ${OUT}/max-error.glb ${OUT}/max-error.json PRESENT ${OUT}/max-error.glb
-  JSON ${OUT}/max-error.json rms_relative LESS 0.002 bones LESS 16 bones GREATER 1)
+  JSON ${OUT}/max-error.json rms_relative LESS 0.002 bones LESS 16 bones GREATER 1
+       rounding_rms_before GREATER 0 rounding_rms_after GREATER 0)
+
+# The weight-rounding error before and after the quantize refit is reported; on the sample the refit
+# removes most of it (measured 8.4e-4 -> 2.5e-4 mesh units at 16 bones).
+hyperskin_cli_test(rounding_error_reported
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rounding.glb --report ${OUT}/rounding.json
+  EXIT 0 STDOUT "weight rounding +[0-9.e-]+ -> [0-9.e-]+ +mesh units"
+  REMOVE ${OUT}/rounding.glb ${OUT}/rounding.json
+  JSON ${OUT}/rounding.json rounding_rms_before GREATER 0.0005 rounding_rms_after LESS 0.0004)
 hyperskin_cli_test(max_error_bad_value
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/max-error-bad.glb --max-error -1
   EXIT 1 STDERR "--max-error" REMOVE ${OUT}/max-error-bad.glb ABSENT ${OUT}/max-error-bad.glb)

@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <system_error>
@@ -224,6 +225,7 @@ int runCompress(const CompressOptions& o) {
     SolveTimings timings;
     double quantize_seconds = 0;
     int bones_used = 0, influences_used = 0, solved = 0;
+    double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
     const int animated = animatedCount(scene);
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
@@ -282,6 +284,10 @@ int runCompress(const CompressOptions& o) {
 
         t = Clock::now();
         quantized[m] = quantizeSkin(mesh, o.weight_bits, skinnings[m]);
+        const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);
+        rounding_before += vertex_frames * quantized[m].rms_before_refit * quantized[m].rms_before_refit;
+        rounding_after += vertex_frames * quantized[m].rms_after_refit * quantized[m].rms_after_refit;
+        rounding_count += vertex_frames;
         quantize_seconds += secondsSince(t);
     }
     if (solved == 0) return fail(kExitInput, o.input, "no animated mesh with vertices: nothing to skin");
@@ -321,6 +327,10 @@ int runCompress(const CompressOptions& o) {
         report.skin_bytes = stats.skin_bytes;
         report.inverse_bind_bytes = stats.inverse_bind_bytes;
         report.geometry_bytes = stats.geometry_bytes;
+        if (rounding_count > 0) {
+            report.rounding_rms_before = std::sqrt(rounding_before / rounding_count);
+            report.rounding_rms_after = std::sqrt(rounding_after / rounding_count);
+        }
         status = compareScenes(scene, written, report);
     }
     if (!status.ok) {
