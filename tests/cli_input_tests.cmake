@@ -1,0 +1,131 @@
+# hyperskin tests: the command-line tool on every input kind of issue 5 (included by tests/CMakeLists.txt after
+# cli_tests.cmake, whose hyperskin_cli_test(), ${OUT}, ${DATA} and ${HYPERSKIN_NODE} it uses). The inputs are in
+# tests/data/inputs (made by make_inputs.py; README.md there) and tests/data/gltf-samples; each compress test
+# checks the exit code, the report and its error bound (about 3x what was reached when written), and the
+# Khronos validator checks every input and output (label `validator`, when `npm ci` was run).
+if(NOT COMMAND hyperskin_cli_test)
+  return()
+endif()
+
+set(INPUTS ${DATA}/inputs)
+set(input_validated "")  # pairs: test name, file
+
+# hyperskin_input_test(NAME INPUT RMS_BELOW [flags...]): compress INPUT to ${OUT}/input-NAME.glb (or the
+# OUTPUT_EXTENSION set before the call) with a JSON report; exit 0, rms_relative below the bound.
+macro(hyperskin_input_test name input rms_below)
+  if(NOT DEFINED OUTPUT_EXTENSION)
+    set(OUTPUT_EXTENSION glb)
+  endif()
+  set(output ${OUT}/input-${name}.${OUTPUT_EXTENSION})
+  hyperskin_cli_test(input.${name} ARGS compress ${input} -o ${output} --report ${output}.json ${ARGN}
+    EXIT 0 STDOUT "\ne_rms +[0-9]" "\nmax error +[0-9]" STDERR_NOT "Error"
+    REMOVE ${output} ${output}.json PRESENT ${output} ${output}.json
+    JSON ${output}.json rms_relative LESS ${rms_below} rms GREATER 0 frames GREATER 0
+    SETUP input.${name} ${HYPERSKIN_INPUT_TEST_EXTRA})
+  list(APPEND input_validated ${name} ${output})
+  unset(OUTPUT_EXTENSION)
+  unset(HYPERSKIN_INPUT_TEST_EXTRA)
+endmacro()
+
+# --- skinned input re-solved to fewer bones (level of detail) ------------------------------------
+# skinned_chain.glb: 8 joints, two clips (9 and 5 keys). Reached when written: RMS 0.29 %, max 1.1 % of D.
+hyperskin_input_test(skinned_8_to_3_bones ${INPUTS}/skinned_chain.glb 0.01 --bones 3 --influences 3 --quiet)
+hyperskin_cli_test(input.skinned_8_to_3_bones_report
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-skinned_8_to_3_bones.glb.json bones EQUAL 3 influences EQUAL 3 meshes EQUAL 1 frames EQUAL 14
+       vertices EQUAL 120 max_error_relative LESS 0.03
+  REQUIRES input.skinned_8_to_3_bones)
+# `report` of the written file against the input reproduces what compress printed.
+hyperskin_cli_test(input.skinned_8_to_3_bones_reproduced
+  ARGS report ${INPUTS}/skinned_chain.glb ${OUT}/input-skinned_8_to_3_bones.glb
+       --json ${OUT}/input-skinned_8_to_3_bones-report.json
+  EXIT 0 STDOUT "\ne_rms +[0-9]" REMOVE ${OUT}/input-skinned_8_to_3_bones-report.json
+  JSON_SAME ${OUT}/input-skinned_8_to_3_bones.glb.json ${OUT}/input-skinned_8_to_3_bones-report.json
+            e_rms rms max_error vertices frames
+  REQUIRES input.skinned_8_to_3_bones)
+# The Khronos Fox (1728 vertices, 24 joints, clips Survey, Walk, Run) at 8 bones. Reached when written:
+# RMS 0.69 %, max 5.7 % of D, 10 s on a loaded 2-core machine.
+if(EXISTS ${DATA}/gltf-samples/Fox/Fox.glb)
+  set(HYPERSKIN_INPUT_TEST_EXTRA LABELS slow TIMEOUT 300)
+  hyperskin_input_test(fox_24_to_8_bones ${DATA}/gltf-samples/Fox/Fox.glb 0.02 --bones 8 --quiet)
+endif()
+
+# --- skinned and morphed on the same mesh; several clips; several primitives on one skeleton --------
+# Reached when written: RMS 0.031 %, 0.014 % (.glb and .gltf), 0.011 % of D.
+hyperskin_input_test(skinned_morph ${INPUTS}/skinned_morph.gltf 0.001 --bones 3 --influences 3 --quiet)
+hyperskin_input_test(multi_clip ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
+set(OUTPUT_EXTENSION gltf)
+hyperskin_input_test(multi_clip_gltf ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
+hyperskin_input_test(shared_skeleton ${INPUTS}/shared_skeleton.glb 0.0005 --bones 3 --influences 3 --quiet)
+hyperskin_cli_test(input.shared_skeleton_report
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-shared_skeleton.glb.json meshes EQUAL 3 vertices EQUAL 136
+  REQUIRES input.shared_skeleton)
+
+# --- the same animation as GLB, .gltf with external .bin files, .gltf with data: URIs --------------
+# All three give the same report (reached when written: RMS 2.4e-8 of D).
+foreach(container wave.glb wave.gltf wave-embedded.gltf)
+  string(REPLACE "." "_" name "container_${container}")
+  hyperskin_input_test(${name} ${INPUTS}/containers/${container} 1e-6 --bones 3 --influences 3 --threads 1 --quiet)
+endforeach()
+foreach(other container_wave_gltf container_wave-embedded_gltf)
+  hyperskin_cli_test(input.${other}_same_as_glb
+    COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+    JSON_SAME ${OUT}/input-container_wave_glb.glb.json ${OUT}/input-${other}.glb.json
+              e_rms rms max_error kg_error vertices frames morph_target_bytes
+    REQUIRES "input.container_wave_glb;input.${other}")
+endforeach()
+
+# --- an animation that moves no mesh ------------------------------------------------------------
+# passthrough.gltf: of four mesh instances only 'moving' is solved; the rest pass through.
+hyperskin_input_test(passthrough ${INPUTS}/passthrough.gltf 1e-6 --bones 2 --influences 2)
+hyperskin_cli_test(input.passthrough_counts
+  ARGS compress ${INPUTS}/passthrough.gltf -o ${OUT}/input-passthrough-counts.glb --bones 2 --influences 2
+       --report ${OUT}/input-passthrough-counts.json
+  EXIT 0 STDERR "import: 4 instance\\(s\\), 1 animated" "solve: node 'moving' mesh 'pushed' primitive 0"
+  STDERR_NOT "solve[^\n]*(still_morph|still_node|'static')"
+  REMOVE ${OUT}/input-passthrough-counts.glb ${OUT}/input-passthrough-counts.json
+  JSON ${OUT}/input-passthrough-counts.json meshes EQUAL 1 vertices EQUAL 30)
+# static_only.gltf: the animation moves only an empty node, so there is nothing to skin: exit 2 with the
+# reason, and no output. (Issue 5 asks for "reported and passed through, not solved"; today the tool refuses
+# the whole file instead of copying it.)
+hyperskin_cli_test(input.static_only
+  ARGS compress ${INPUTS}/static_only.gltf -o ${OUT}/input-static-only.glb
+  EXIT 2 STDERR "^Error: [^\n]*static_only\\.gltf: no animated mesh"
+  REMOVE ${OUT}/input-static-only.glb ABSENT ${OUT}/input-static-only.glb)
+
+# --- compressed and quantized input (tests/data/compressed) -------------------------------------
+# Reached when written (RMS, % of D): mesh quantization 0.021, meshopt 0.019, meshopt skin 2e-6, Draco 0.017,
+# Draco skin (the Fox, 4 bones) 1.0. (SimpleSkin.gltf-transform-draco.glb is left out: its joint node `{}`
+# is written back as `null`, so the output does not read back; reported with issue 5.)
+hyperskin_input_test(mesh_quantization ${DATA}/compressed/cylinder-poses-1.gltf-transform-quantize.glb 0.001
+  --bones 4 --quiet)
+if(HYPERSKIN_WITH_MESHOPT)
+  hyperskin_input_test(meshopt ${DATA}/compressed/cylinder-poses-1.gltfpack-cc.glb 0.001 --bones 4 --quiet)
+  hyperskin_input_test(meshopt_skin ${DATA}/compressed/SimpleSkin.gltfpack-cc.glb 0.001
+    --bones 2 --influences 2 --quiet)
+endif()
+if(HYPERSKIN_WITH_DRACO)
+  hyperskin_input_test(draco ${DATA}/compressed/cylinder-poses-1.gltf-transform-draco.glb 0.001 --bones 4 --quiet)
+  set(HYPERSKIN_INPUT_TEST_EXTRA LABELS slow TIMEOUT 300)
+  hyperskin_input_test(draco_skin ${DATA}/compressed/Fox.gltf-transform-draco.glb 0.03 --bones 4 --quiet)
+endif()
+
+# --- Khronos glTF validator on every generated input and every output ------------------------------
+if(HYPERSKIN_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/node_modules/gltf-validator
+   AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs)
+  file(GLOB_RECURSE generated_inputs LIST_DIRECTORIES false ${INPUTS}/*.glb ${INPUTS}/*.gltf)
+  foreach(input ${generated_inputs})
+    file(RELATIVE_PATH rel ${INPUTS} ${input})
+    string(REGEX REPLACE "[^A-Za-z0-9_.-]" "_" rel "${rel}")
+    hyperskin_cli_test(input.validate_input.${rel}
+      COMMAND ${HYPERSKIN_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs ${input}
+      EXIT 0 STDOUT ": 0 errors" LABELS validator)
+  endforeach()
+  while(input_validated)
+    list(POP_FRONT input_validated name output)
+    hyperskin_cli_test(input.validate.${name}
+      COMMAND ${HYPERSKIN_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs ${output}
+      EXIT 0 STDOUT ": 0 errors" REQUIRES input.${name} LABELS validator)
+  endwhile()
+endif()

@@ -1,0 +1,426 @@
+#!/usr/bin/env python3
+# hyperskin test data: writes the small valid inputs of this folder (run: python3 make_inputs.py).
+# Python 3 standard library only (json, struct, math, base64); the output is deterministic, so running it
+# again must leave `git status` clean. README.md says what each file holds and which test reads it.
+#
+# Every mesh is a tube along +y: `rings` rings of `segments` vertices (vertex i = ring * segments + segment),
+# radius 0.2, triangulated between rings, indices UNSIGNED_SHORT.
+import base64
+import json
+import math
+import os
+import struct
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+FLOAT, USHORT, UBYTE = 5126, 5123, 5121
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+def pad4(data, fill=b"\0"):
+    return data + fill * ((4 - len(data) % 4) % 4)
+
+
+def quat_axis_angle(axis, angle):
+    """Unit quaternion (x, y, z, w) for a rotation by `angle` radians about a unit axis."""
+    s = math.sin(angle / 2)
+    return [axis[0] * s, axis[1] * s, axis[2] * s, math.cos(angle / 2)]
+
+
+def f32(value):
+    """The value as float32 would store it, so min/max match the stored data exactly."""
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+class Gltf:
+    """A glTF document whose binary data lives in one or more buffers of 4-byte aligned views."""
+
+    def __init__(self, generator_note):
+        self.doc = {"asset": {"version": "2.0", "generator": "hyperskin tests/data/inputs/make_inputs.py"},
+                    "extras": {"made_by": generator_note}}
+        self.blobs = [b""]
+
+    def add(self, key, value):
+        self.doc.setdefault(key, []).append(value)
+        return len(self.doc[key]) - 1
+
+    def view(self, data, buffer=0, target=None):
+        while len(self.blobs) <= buffer:
+            self.blobs.append(b"")
+        self.blobs[buffer] = pad4(self.blobs[buffer])
+        v = {"buffer": buffer, "byteOffset": len(self.blobs[buffer]), "byteLength": len(data)}
+        if target:
+            v["target"] = target
+        self.blobs[buffer] += data
+        return self.add("bufferViews", v)
+
+    def floats(self, values, type_, comps, buffer=0, target=None, bounds=False):
+        data = struct.pack("<%df" % len(values), *values)
+        a = {"bufferView": self.view(data, buffer, target), "componentType": FLOAT,
+             "count": len(values) // comps, "type": type_}
+        if bounds:
+            a["min"] = [min(f32(v) for v in values[c::comps]) for c in range(comps)]
+            a["max"] = [max(f32(v) for v in values[c::comps]) for c in range(comps)]
+        return self.add("accessors", a)
+
+    def ints(self, values, component_type, type_, comps, buffer=0, target=None, normalized=False):
+        fmt = {USHORT: "H", UBYTE: "B"}[component_type]
+        data = struct.pack("<%d%s" % (len(values), fmt), *values)
+        a = {"bufferView": self.view(data, buffer, target), "componentType": component_type,
+             "count": len(values) // comps, "type": type_}
+        if normalized:
+            a["normalized"] = True
+        return self.add("accessors", a)
+
+    def _finish(self, uris):
+        doc = json.loads(json.dumps(self.doc))
+        doc["buffers"] = []
+        for b, blob in enumerate(self.blobs):
+            entry = {"byteLength": len(blob)}
+            if uris[b] is not None:
+                entry["uri"] = uris[b]
+            doc["buffers"].append(entry)
+        return doc
+
+    def write_glb(self, name):
+        assert len(self.blobs) == 1, "a GLB holds one binary chunk"
+        doc = self._finish([None])
+        text = pad4(json.dumps(doc, separators=(",", ":"), sort_keys=True).encode(), b" ")
+        blob = pad4(self.blobs[0])
+        body = struct.pack("<I4s", len(text), b"JSON") + text + struct.pack("<I4s", len(blob), b"BIN\0") + blob
+        write(name, struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+
+    def write_gltf(self, name, files=None):
+        """files[b]: (uri, path relative to this folder) of an external buffer; None: a data: URI."""
+        files = files or [None] * len(self.blobs)
+        uris = []
+        for b, f in enumerate(files):
+            if f is None:
+                uris.append("data:application/octet-stream;base64," + base64.b64encode(self.blobs[b]).decode())
+            else:
+                uris.append(f[0])
+                write(f[1], self.blobs[b])
+        doc = self._finish(uris)
+        write(name, (json.dumps(doc, indent=1, sort_keys=True) + "\n").encode())
+
+
+def write(name, data):
+    path = os.path.join(HERE, name)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "wb") as out:
+        out.write(data)
+
+
+def tube(rings, segments, y0, y1, radius=0.2):
+    """Positions (flat list) and triangle indices of a tube from y0 to y1."""
+    positions = []
+    for r in range(rings):
+        y = y0 + (y1 - y0) * r / (rings - 1)
+        for s in range(segments):
+            a = 2 * math.pi * s / segments
+            positions += [radius * math.cos(a), y, radius * math.sin(a)]
+    indices = []
+    for r in range(rings - 1):
+        for s in range(segments):
+            a, b = r * segments + s, r * segments + (s + 1) % segments
+            indices += [a, a + segments, b, b, a + segments, b + segments]
+    return positions, indices
+
+
+def chain_weights(positions, joint_spacing, joints):
+    """JOINTS_0 / WEIGHTS_0 (4 per vertex) of a chain with joint j at y = j * spacing: each vertex blends
+    the two joints around it linearly (weights as 8-bit normalized values summing to exactly 255)."""
+    joint_values, weight_values = [], []
+    for i in range(0, len(positions), 3):
+        t = min(max(positions[i + 1] / joint_spacing, 0.0), joints - 1.0)
+        j0 = min(int(math.floor(t)), joints - 2)
+        w1 = int(round(255 * (t - j0)))
+        # A joint with weight 0 is stored as 0 (the validator warns about unused non-zero joints).
+        joint_values += [j0 if w1 < 255 else 0, j0 + 1 if w1 > 0 else 0, 0, 0]
+        weight_values += [255 - w1, w1, 0, 0]
+    return joint_values, weight_values
+
+
+def inverse_translation(y):
+    """Column-major 4x4 inverse bind matrix of a joint bound at (0, y, 0)."""
+    return [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -y, 0, 1]
+
+
+def add_chain(g, joints, spacing, name):
+    """Joint nodes j = 0 .. joints-1, each the child of the previous one, (0, spacing, 0) apart; returns them."""
+    first = len(g.doc.get("nodes", []))
+    nodes = []
+    for j in range(joints):
+        node = {"name": "%s%d" % (name, j)}
+        if j > 0:
+            node["translation"] = [0, spacing, 0]
+        if j + 1 < joints:
+            node["children"] = [first + j + 1]
+        nodes.append(g.add("nodes", node))
+    return nodes
+
+
+def rotation_channel(g, animation, node, times_accessor, quats):
+    sampler = {"input": times_accessor, "output": g.floats([c for q in quats for c in q], "VEC4", 4)}
+    animation["samplers"].append(sampler)
+    animation["channels"].append({"sampler": len(animation["samplers"]) - 1,
+                                  "target": {"node": node, "path": "rotation"}})
+
+
+def time_accessor(g, times):
+    return g.floats(times, "SCALAR", 1, bounds=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# skinned_chain.glb: a skinned tube with 8 joints and two clips with different key times
+# ---------------------------------------------------------------------------------------------
+
+def skinned_chain():
+    g = Gltf("an 8-joint skinned tube, clips 'bend' (9 uniform keys) and 'wave' (5 uneven keys)")
+    joints, spacing = 8, 0.5
+    positions, indices = tube(15, 8, 0.0, spacing * (joints - 1))
+    joint_values, weight_values = chain_weights(positions, spacing, joints)
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    g.add("meshes", {"name": "tube", "primitives": [
+        {"attributes": attributes, "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    chain = add_chain(g, joints, spacing, "joint")
+    body = g.add("nodes", {"name": "tube", "mesh": 0, "skin": 0})
+    ibm = g.floats([v for j in range(joints) for v in inverse_translation(spacing * j)], "MAT4", 16)
+    g.add("skins", {"name": "chain", "joints": chain, "skeleton": chain[0], "inverseBindMatrices": ibm})
+    g.add("scenes", {"nodes": [chain[0], body]})
+    g.doc["scene"] = 0
+
+    # 'bend': every joint above the root bends about z, a wave along the chain.
+    bend_times = [0.25 * k for k in range(9)]
+    bend = {"name": "bend", "samplers": [], "channels": []}
+    t_bend = time_accessor(g, bend_times)
+    for j in range(1, joints):
+        quats = [quat_axis_angle([0, 0, 1], 0.25 * math.sin(2 * math.pi * t / 2.0 - 0.6 * j)) for t in bend_times]
+        rotation_channel(g, bend, chain[j], t_bend, quats)
+    # 'wave': uneven keys; the upper half swings about x, the root turns about y.
+    wave_times = [0.0, 0.2, 0.5, 0.9, 1.4]
+    wave = {"name": "wave", "samplers": [], "channels": []}
+    t_wave = time_accessor(g, wave_times)
+    rotation_channel(g, wave, chain[0], t_wave, [quat_axis_angle([0, 1, 0], 0.8 * t) for t in wave_times])
+    for j in range(4, joints):
+        quats = [quat_axis_angle([1, 0, 0], 0.3 * math.sin(3.0 * t + j)) for t in wave_times]
+        rotation_channel(g, wave, chain[j], t_wave, quats)
+    g.doc["animations"] = [bend, wave]
+    g.write_glb("skinned_chain.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# skinned_morph.gltf: one mesh both skinned (2 joints) and morphed (2 targets), in one clip whose
+# rotation and weight samplers have different key times
+# ---------------------------------------------------------------------------------------------
+
+def skinned_morph():
+    g = Gltf("a tube skinned to 2 joints with 2 morph targets (bulge, lean); rotation keys 0 0.5 1 1.5, "
+             "weight keys 0 0.75 1.5")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    joint_values, weight_values = chain_weights(positions, 2.0, 2)
+    bulge, lean = [], []
+    for i in range(0, len(positions), 3):
+        x, y, z = positions[i:i + 3]
+        s = 0.5 * math.sin(math.pi * y / 2.0)  # most in the middle, none at the ends
+        bulge += [x * s, 0.0, z * s]
+        lean += [0.0, 0.0, 0.05 * y * y]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    targets = [{"POSITION": g.floats(bulge, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+               {"POSITION": g.floats(lean, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "flexer", "weights": [0, 0], "extras": {"targetNames": ["bulge", "lean"]},
+                     "primitives": [{"attributes": attributes, "targets": targets,
+                                     "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    chain = add_chain(g, 2, 2.0, "bone")
+    body = g.add("nodes", {"name": "flexer", "mesh": 0, "skin": 0})
+    ibm = g.floats(inverse_translation(0.0) + inverse_translation(2.0), "MAT4", 16)
+    g.add("skins", {"name": "flex", "joints": chain, "inverseBindMatrices": ibm})
+    g.add("scenes", {"nodes": [chain[0], body]})
+    g.doc["scene"] = 0
+    flex = {"name": "flex", "samplers": [], "channels": []}
+    rotation_times = [0.0, 0.5, 1.0, 1.5]
+    rotation_channel(g, flex, chain[1], time_accessor(g, rotation_times),
+                     [quat_axis_angle([0, 0, 1], a) for a in (0.0, 0.5, 0.0, -0.5)])
+    weight_times = [0.0, 0.75, 1.5]
+    flex["samplers"].append({"input": time_accessor(g, weight_times),
+                             "output": g.floats([0, 0, 1, 0, 0.5, 1], "SCALAR", 1)})
+    flex["channels"].append({"sampler": 1, "target": {"node": body, "path": "weights"}})
+    g.doc["animations"] = [flex]
+    g.write_gltf("skinned_morph.gltf", [("skinned_morph.bin", "skinned_morph.bin")])
+
+
+# ---------------------------------------------------------------------------------------------
+# multi_clip.glb: a morph-target tube with three clips: uniform keys, keys that start late, and STEP keys
+# ---------------------------------------------------------------------------------------------
+
+def multi_clip():
+    g = Gltf("a morph-target tube (2 targets) with clips 'swing' (11 keys 0..1), 'late' (keys 1 1.25 2) "
+             "and 'snap' (STEP, keys 0 0.4)")
+    positions, indices = tube(11, 8, 0.0, 2.0)
+    sway, curl = [], []
+    for i in range(0, len(positions), 3):
+        y = positions[i + 1]
+        sway += [0.1 * y * y, 0.0, 0.0]             # bends towards +x, more at the top
+        curl += [0.0, -0.02 * y * y, 0.08 * y * y * y / 4]  # bends towards +z
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+               {"POSITION": g.floats(curl, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": [0, 0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    clips = [("swing", [0.1 * k for k in range(11)], "LINEAR",
+              lambda t: [math.sin(math.pi * t), 0.5 * (1 - math.cos(2 * math.pi * t))]),
+             ("late", [1.0, 1.25, 2.0], "LINEAR", lambda t: [0.0, t - 1.0]),
+             ("snap", [0.0, 0.4], "STEP", lambda t: [1.0 - 2.5 * t, 2.5 * t])]
+    g.doc["animations"] = []
+    for name, times, interpolation, weights in clips:
+        output = g.floats([w for t in times for w in weights(t)], "SCALAR", 1)
+        g.doc["animations"].append({
+            "name": name,
+            "samplers": [{"input": time_accessor(g, times), "output": output, "interpolation": interpolation}],
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]})
+    g.write_glb("multi_clip.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# shared_skeleton.glb: one skin of 4 joints drives a mesh of two primitives and a second mesh
+# ---------------------------------------------------------------------------------------------
+
+def shared_skeleton():
+    g = Gltf("one 4-joint skin shared by mesh 'body' (primitives 'lower' and 'upper') and mesh 'cap'")
+    joints, spacing = 4, 1.0
+    g.doc["materials"] = [{"name": "red", "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.1, 0.1, 1]}},
+                          {"name": "blue", "pbrMetallicRoughness": {"baseColorFactor": [0.1, 0.1, 0.8, 1]}}]
+
+    def skinned_primitive(rings, y0, y1, radius, material):
+        positions, indices = tube(rings, 8, y0, y1, radius)
+        joint_values, weight_values = chain_weights(positions, spacing, joints)
+        return {"attributes": {
+                    "POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                    "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+                    "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)},
+                "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER),
+                "material": material}
+
+    g.add("meshes", {"name": "body", "primitives": [skinned_primitive(7, 0.0, 1.5, 0.2, 0),
+                                                    skinned_primitive(7, 1.5, 2.9, 0.18, 1)]})
+    g.add("meshes", {"name": "cap", "primitives": [skinned_primitive(3, 2.9, 3.0, 0.25, 1)]})
+    chain = add_chain(g, joints, spacing, "spine")
+    body = g.add("nodes", {"name": "body", "mesh": 0, "skin": 0})
+    cap = g.add("nodes", {"name": "cap", "mesh": 1, "skin": 0})
+    ibm = g.floats([v for j in range(joints) for v in inverse_translation(spacing * j)], "MAT4", 16)
+    g.add("skins", {"name": "spine", "joints": chain, "inverseBindMatrices": ibm})
+    g.add("scenes", {"nodes": [chain[0], body, cap]})
+    g.doc["scene"] = 0
+    sway = {"name": "sway", "samplers": [], "channels": []}
+    times = [0.2 * k for k in range(6)]
+    t = time_accessor(g, times)
+    for j in range(1, joints):
+        rotation_channel(g, sway, chain[j], t,
+                         [quat_axis_angle([1, 0, 0], 0.3 * math.sin(math.pi * s + j)) for s in times])
+    g.doc["animations"] = [sway]
+    g.write_glb("shared_skeleton.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# containers/: one animation (morph weights and node rotation) as GLB, as .gltf with two external .bin
+# files (one in a subfolder, one with a percent-encoded name) and as .gltf with data: URIs
+# ---------------------------------------------------------------------------------------------
+
+def wave(split_buffers):
+    g = Gltf("the same morph-target and node-rotation animation in three containers")
+    geometry, keys = 0, (1 if split_buffers else 0)
+    positions, indices = tube(9, 8, 0.0, 1.6)
+    lift = []
+    for i in range(0, len(positions), 3):
+        x, y, z = positions[i:i + 3]
+        lift += [0.0, 0.3 * x, 0.1 * y]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, geometry, ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(lift, "VEC3", 3, geometry, ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "wave", "weights": [0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, geometry, ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "wave", "mesh": 0, "translation": [0.5, 0, 0]})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    times = [0.0, 0.3, 0.6, 0.9, 1.2]
+    t = g.floats(times, "SCALAR", 1, keys, bounds=True)
+    rotations = g.floats([c for s in times for c in quat_axis_angle([0, 0, 1], 0.4 * math.sin(4 * s))],
+                         "VEC4", 4, keys)
+    weights = g.floats([0.5 - 0.5 * math.cos(4 * s) for s in times], "SCALAR", 1, keys)
+    g.doc["animations"] = [{"name": "wave",
+                            "samplers": [{"input": t, "output": rotations}, {"input": t, "output": weights}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "rotation"}},
+                                         {"sampler": 1, "target": {"node": 0, "path": "weights"}}]}]
+    return g
+
+
+def containers():
+    wave(False).write_glb("containers/wave.glb")
+    wave(True).write_gltf("containers/wave.gltf", [("wave-geometry.bin", "containers/wave-geometry.bin"),
+                                                   ("buffers/wave%5Fkeys.bin", "containers/buffers/wave_keys.bin")])
+    wave(True).write_gltf("containers/wave-embedded.gltf")
+
+
+# ---------------------------------------------------------------------------------------------
+# passthrough.gltf: one moving mesh and three that an animation targets or could target without moving
+# them; static_only.gltf: the animation moves only an empty node
+# ---------------------------------------------------------------------------------------------
+
+def passthrough(static_only):
+    g = Gltf("static_only: one mesh, an animation of an empty node" if static_only else
+             "'moving' is morphed; 'still_morph' (weights stay 0), 'still_node' (translation key = its "
+             "translation) and 'static' (no channel) are not moved; 'empty' (no mesh) is animated")
+    positions, indices = tube(5, 6, 0.0, 1.0)
+    position = g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)
+    index = g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)
+    g.add("meshes", {"name": "box", "primitives": [{"attributes": {"POSITION": position}, "indices": index}]})
+    times = [0.0, 0.5, 1.0]
+    t = time_accessor(g, times)
+    animation = {"name": "go", "samplers": [], "channels": []}
+
+    def channel(node, path, values, type_, comps):
+        animation["samplers"].append({"input": t, "output": g.floats(values, type_, comps)})
+        animation["channels"].append({"sampler": len(animation["samplers"]) - 1,
+                                      "target": {"node": node, "path": path}})
+
+    if static_only:
+        g.add("nodes", {"name": "static", "mesh": 0})
+        g.add("nodes", {"name": "empty"})
+        channel(1, "translation", [0, 0, 0, 0, 1, 0, 0, 2, 0], "VEC3", 3)
+        g.add("scenes", {"nodes": [0, 1]})
+    else:
+        push = g.floats([v for i in range(0, len(positions), 3) for v in (0.2 * positions[i + 1], 0.0, 0.0)], "VEC3",
+                        3, target=ARRAY_BUFFER, bounds=True)
+        g.add("meshes", {"name": "pushed", "weights": [0], "primitives": [
+            {"attributes": {"POSITION": position}, "indices": index, "targets": [{"POSITION": push}]}]})
+        g.add("nodes", {"name": "moving", "mesh": 1})
+        g.add("nodes", {"name": "still_morph", "mesh": 1, "translation": [1, 0, 0]})
+        g.add("nodes", {"name": "still_node", "mesh": 0, "translation": [2, 0, 0]})
+        g.add("nodes", {"name": "static", "mesh": 0, "translation": [3, 0, 0]})
+        g.add("nodes", {"name": "empty", "translation": [0, 2, 0]})
+        channel(0, "weights", [0.0, 1.0, 0.5], "SCALAR", 1)
+        channel(1, "weights", [0.0, 0.0, 0.0], "SCALAR", 1)
+        channel(2, "translation", [2, 0, 0] * 3, "VEC3", 3)
+        channel(4, "translation", [0, 2, 0, 0, 3, 0, 0, 2, 0], "VEC3", 3)
+        g.add("scenes", {"nodes": [0, 1, 2, 3, 4]})
+    g.doc["scene"] = 0
+    g.doc["animations"] = [animation]
+    g.write_gltf("static_only.gltf" if static_only else "passthrough.gltf")
+
+
+if __name__ == "__main__":
+    skinned_chain()
+    skinned_morph()
+    multi_clip()
+    shared_skeleton()
+    containers()
+    passthrough(False)
+    passthrough(True)

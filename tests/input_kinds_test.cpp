@@ -1,0 +1,468 @@
+// hyperskin tests: the input kinds of issue 5 through the whole pipeline (import, solve, quantize, export, report).
+// API and license in src/hyperskin.h. Inputs: tests/data/inputs (made by make_inputs.py there; its README says
+// what each holds). Each test imports, solves and quantizes every animated instance, writes the result, imports
+// it again at the input's key times and compares, as `hyperskin compress` does.
+#include "helpers.h"
+
+#include <tiny_gltf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace hyperskin::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string inputPath(const std::string& name) { return dataDir() + "/inputs/" + name; }
+
+std::string outputPath(const std::string& name) {
+    const fs::path folder = fs::temp_directory_path() / "hyperskin_input_kinds_test";
+    fs::create_directories(folder);
+    return (folder / name).string();
+}
+
+// Everything one conversion produced.
+struct Conversion {
+    Scene input;                          // include_static: instance m of the input is instance m of the output
+    std::vector<Skinning> skinnings;      // empty for instances that are not animated
+    std::vector<QuantizedSkin> quantized;
+    Scene written;                        // the output at the input's key times
+    Report report;                        // input against output
+    std::vector<std::string> warnings;    // import, solve and export warnings
+};
+
+// What `hyperskin compress INPUT -o OUTPUT` does, through the library API.
+void convert(const std::string& input, const std::string& output, const SolveSettings& solve, Conversion& c,
+             bool binary = true) {
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    Status st = importGltf(input, import_settings, c.input, &c.warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    c.skinnings.assign(c.input.meshes.size(), Skinning());
+    c.quantized.assign(c.input.meshes.size(), QuantizedSkin());
+    for (size_t m = 0; m < c.input.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = c.input.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        st = solveSkinning(mesh, solve, c.skinnings[m], nullptr, &c.warnings);
+        ASSERT_TRUE(st.ok) << mesh.label << ": " << st.message;
+        c.quantized[m] = quantizeSkin(mesh, solve.weight_bits, c.skinnings[m]);
+    }
+    ExportSettings export_settings;
+    export_settings.binary = binary;
+    st = writeGltf(c.input, c.skinnings, c.quantized, output, export_settings, nullptr, &c.warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+
+    SampleTimes sample;
+    for (const AnimatedMesh& mesh : c.input.meshes) {
+        sample.times_per_mesh.push_back(mesh.times);
+        sample.clips_per_mesh.push_back(mesh.clips);
+    }
+    ImportSettings reimport;
+    reimport.include_static = true;
+    reimport.sample = &sample;
+    st = importGltf(output, reimport, c.written, nullptr);
+    ASSERT_TRUE(st.ok) << output << ": " << st.message;
+    st = compareScenes(c.input, c.written, c.report);
+    ASSERT_TRUE(st.ok) << st.message;
+}
+
+SolveSettings bones(int count, int influences) {
+    SolveSettings s;
+    s.bones = count;
+    s.influences = influences;
+    return s;
+}
+
+tinygltf::Model loadModel(const std::string& path) {
+    tinygltf::TinyGLTF loader;
+    loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*,
+                             int, void*) { return true; },
+                          nullptr);
+    tinygltf::Model model;
+    std::string error, warning;
+    const bool binary = path.size() > 4 && path.substr(path.size() - 4) == ".glb";
+    const bool ok = binary ? loader.LoadBinaryFromFile(&model, &error, &warning, path)
+                           : loader.LoadASCIIFromFile(&model, &error, &warning, path);
+    EXPECT_TRUE(ok) << path << ": " << error << warning;
+    return model;
+}
+
+int nodeNamed(const tinygltf::Model& model, const std::string& name) {
+    for (size_t n = 0; n < model.nodes.size(); ++n)
+        if (model.nodes[n].name == name) return int(n);
+    ADD_FAILURE() << "no node '" << name << "'";
+    return -1;
+}
+
+// The Khronos validator (tests/validate.mjs) finds no error in the files. Without node or `npm ci` it
+// cannot run; that is printed, and the other checks of the test still count.
+void expectValid(const std::vector<std::string>& files) {
+    const fs::path root = repositoryRoot();
+    if (!fs::exists(root / "node_modules" / "gltf-validator") || !haveNode()) {
+        std::cout << "[ NOTE     ] glTF validator not installed (`npm ci` in " << root.string() << "): not run\n";
+        return;
+    }
+    const std::string log = outputPath("validate.log");
+    std::string command = "node \"" + (root / "tests" / "validate.mjs").string() + "\"";
+    for (const std::string& file : files) command += " \"" + file + "\"";
+    command += " > \"" + log + "\" 2>&1";
+    const int rc = std::system(command.c_str());
+    std::ifstream in(log);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(rc, 0) << text;
+}
+
+Eigen::Matrix3Xf frameAt(const AnimatedMesh& mesh, double time, int clip = 0) {
+    const ClipRange& c = mesh.clips.at(size_t(clip));
+    for (int k = c.first_frame; k < c.first_frame + c.frame_count; ++k)
+        if (std::abs(double(mesh.times(k)) - time) < 1e-6) return mesh.frames.middleRows(3 * k, 3);
+    ADD_FAILURE() << mesh.label << ": no frame at time " << time << " in clip " << clip;
+    return Eigen::Matrix3Xf::Zero(3, mesh.rest.cols());
+}
+
+std::vector<float> clipTimes(const AnimatedMesh& mesh, int clip) {
+    const ClipRange& c = mesh.clips.at(size_t(clip));
+    return std::vector<float>(mesh.times.data() + c.first_frame, mesh.times.data() + c.first_frame + c.frame_count);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Skinned input, re-solved to fewer bones (level of detail)
+// ---------------------------------------------------------------------------------------------
+
+TEST(InputKinds, SkinnedInputResolvedToFewerBones) {
+    // skinned_chain.glb: 8 joints 0.5 apart up a tube of 15 rings x 8; clip 'bend' (keys 0, 0.25 .. 2) bends
+    // joints 1-7 about z, clip 'wave' (keys 0 0.2 0.5 0.9 1.4) turns joint 0 about y by 0.8 t and swings 4-7.
+    const std::string output = outputPath("skinned_chain_3_bones.glb");
+    Conversion c;
+    convert(inputPath("skinned_chain.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& mesh = c.input.meshes[0];
+    EXPECT_EQ(mesh.label, "node 'tube' mesh 'tube' primitive 0");
+    ASSERT_EQ(mesh.rest.cols(), 120);
+    ASSERT_EQ(mesh.clips.size(), 2u);
+    EXPECT_EQ(mesh.clips[0].name, "bend");
+    EXPECT_EQ(clipTimes(mesh, 0), (std::vector<float>{0, 0.25f, 0.5f, 0.75f, 1, 1.25f, 1.5f, 1.75f, 2}));
+    EXPECT_EQ(mesh.clips[1].name, "wave");
+    EXPECT_EQ(clipTimes(mesh, 1), (std::vector<float>{0, 0.2f, 0.5f, 0.9f, 1.4f}));
+    // Ring 0 (y = 0) follows joint 0 alone: still in 'bend', turned about y by 0.8 t in 'wave'.
+    for (int i = 0; i < 8; ++i) {
+        EXPECT_LT((frameAt(mesh, 1.25, 0).col(i) - mesh.rest.col(i)).norm(), 1e-6) << "vertex " << i;
+        const Eigen::Vector3f turned =
+            (Eigen::AngleAxisd(0.8 * 0.9, Eigen::Vector3d::UnitY()) * mesh.rest.col(i).cast<double>()).cast<float>();
+        EXPECT_LT((frameAt(mesh, 0.9, 1).col(i) - turned).norm(), 1e-5) << "vertex " << i;
+    }
+
+    // 3 bones reproduce the 8-joint chain closely (reached when written: RMS 0.29 %, max 1.1 % of D).
+    EXPECT_EQ(c.report.meshes, 1);
+    EXPECT_EQ(c.report.frames, 14);
+    EXPECT_LT(c.report.rms_relative, 0.01);
+    EXPECT_LT(c.report.max_error_relative, 0.03);
+    EXPECT_GT(c.report.rms, 0.0);  // a zero would mean the comparison saw the input again
+    EXPECT_EQ(c.skinnings[0].weights.rows(), 3);
+
+    // The mesh is now driven by a 3-joint skin; the input's 8-joint skin is gone.
+    const tinygltf::Model model = loadModel(output);
+    const int tube = nodeNamed(model, "tube");
+    ASSERT_GE(tube, 0);
+    ASSERT_GE(model.nodes[size_t(tube)].skin, 0);
+    const tinygltf::Skin& skin = model.skins[size_t(model.nodes[size_t(tube)].skin)];
+    EXPECT_EQ(skin.joints.size(), 3u);
+    for (const tinygltf::Skin& s : model.skins) EXPECT_NE(s.name, "chain");
+    ASSERT_EQ(model.animations.size(), 2u);
+    EXPECT_EQ(model.animations[0].name, "bend");
+    EXPECT_EQ(model.animations[1].name, "wave");
+    expectValid({inputPath("skinned_chain.glb"), output});
+}
+
+// ---------------------------------------------------------------------------------------------
+// Skinned and morphed: one mesh with a skin and morph targets
+// ---------------------------------------------------------------------------------------------
+
+// skinned_morph.gltf by hand: vertex (x, y, z) of the tube (9 rings from y = 0 to 2, 8 segments, radius 0.2)
+// gets bulge (x s, 0, z s), s = 0.5 sin(pi y / 2), and lean (0, 0, 0.05 y^2), morphed first; then joint 0
+// (fixed, at the origin) and joint 1 (at (0, 2, 0), turned about z by `angle`) blend it with weights
+// 1 - w, w, w = round(255 y / 2) / 255.
+Eigen::Matrix3Xf flexerAt(double angle, double bulge, double lean) {
+    Eigen::Matrix3Xf out(3, 72);
+    const Eigen::Vector3d pivot(0, 2, 0);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    for (int r = 0; r < 9; ++r)
+        for (int s = 0; s < 8; ++s) {
+            const double a = 2 * M_PI * s / 8, y = 2.0 * r / 8;
+            Eigen::Vector3d p(0.2 * std::cos(a), y, 0.2 * std::sin(a));
+            const double b = 0.5 * std::sin(M_PI * y / 2);
+            p += bulge * Eigen::Vector3d(p.x() * b, 0, p.z() * b) + lean * Eigen::Vector3d(0, 0, 0.05 * y * y);
+            const double w = std::round(255 * y / 2) / 255;
+            out.col(r * 8 + s) = ((1 - w) * p + w * (R * (p - pivot) + pivot)).cast<float>();
+        }
+    return out;
+}
+
+TEST(InputKinds, SkinnedAndMorphedMesh) {
+    const std::string output = outputPath("skinned_morph.glb");
+    Conversion c;
+    convert(inputPath("skinned_morph.gltf"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& mesh = c.input.meshes[0];
+    // Rotation keys 0 0.5 1 1.5 and weight keys 0 0.75 1.5: the frames are at their union.
+    ASSERT_EQ(mesh.clips.size(), 1u);
+    EXPECT_EQ(clipTimes(mesh, 0), (std::vector<float>{0, 0.5f, 0.75f, 1, 1.5f}));
+    expectMatrixNear(frameAt(mesh, 0), flexerAt(0, 0, 0), 1e-6, "t = 0");
+    // t = 0.5: joint 1 at 0.5 rad, weights 2/3 of the way to (1, 0); t = 0.75: slerp halfway back to 0,
+    // weights (1, 0); t = 1.5: -0.5 rad, weights (0.5, 1).
+    expectMatrixNear(frameAt(mesh, 0.5), flexerAt(0.5, 2.0 / 3, 0), 1e-5, "t = 0.5");
+    expectMatrixNear(frameAt(mesh, 0.75), flexerAt(0.25, 1, 0), 1e-5, "t = 0.75");
+    expectMatrixNear(frameAt(mesh, 1.5), flexerAt(-0.5, 0.5, 1), 1e-5, "t = 1.5");
+
+    // Reached when written: RMS 0.03 %, max 0.11 % of D.
+    EXPECT_LT(c.report.rms_relative, 0.001);
+    EXPECT_LT(c.report.max_error_relative, 0.004);
+
+    // The converted mesh keeps no targets and no weights channel: the skin alone plays both.
+    const tinygltf::Model model = loadModel(output);
+    const int flexer = nodeNamed(model, "flexer");
+    ASSERT_GE(flexer, 0);
+    const tinygltf::Node& node = model.nodes[size_t(flexer)];
+    ASSERT_GE(node.skin, 0);
+    EXPECT_EQ(model.skins[size_t(node.skin)].joints.size(), 3u);
+    for (const tinygltf::Primitive& p : model.meshes[size_t(node.mesh)].primitives) EXPECT_TRUE(p.targets.empty());
+    for (const tinygltf::Animation& a : model.animations)
+        for (const tinygltf::AnimationChannel& ch : a.channels) EXPECT_NE(ch.target_path, "weights");
+    expectValid({inputPath("skinned_morph.gltf"), output});
+}
+
+// ---------------------------------------------------------------------------------------------
+// Several clips with different key times
+// ---------------------------------------------------------------------------------------------
+
+TEST(InputKinds, ClipsWithDifferentKeyTimesKeepTheirKeys) {
+    for (const bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string output = outputPath(binary ? "multi_clip.glb" : "multi_clip.gltf");
+        Conversion c;
+        convert(inputPath("multi_clip.glb"), output, bones(3, 3), c, binary);
+        ASSERT_FALSE(HasFatalFailure());
+        ASSERT_EQ(c.input.meshes.size(), 1u);
+        const AnimatedMesh& mesh = c.input.meshes[0];
+        ASSERT_EQ(mesh.clips.size(), 3u);
+        EXPECT_EQ(mesh.clips[0].name, "swing");
+        EXPECT_EQ(mesh.clips[0].frame_count, 11);
+        EXPECT_EQ(mesh.clips[1].name, "late");
+        EXPECT_EQ(clipTimes(mesh, 1), (std::vector<float>{1, 1.25f, 2}));
+        EXPECT_EQ(mesh.clips[1].first_frame, 11);
+        EXPECT_EQ(mesh.clips[2].name, "snap");
+        EXPECT_EQ(clipTimes(mesh, 2), (std::vector<float>{0, 0.4f}));
+        EXPECT_TRUE(mesh.clips[2].step);
+        EXPECT_FALSE(mesh.clips[0].step);
+        // Reached when written: RMS 0.014 %, max 0.04 % of D.
+        EXPECT_LT(c.report.rms_relative, 0.0005);
+        EXPECT_LT(c.report.max_error_relative, 0.002);
+
+        // At its own key times the output has the same clips: one animation per clip, the input's keys.
+        Scene own;
+        Status st = importGltf(output, ImportSettings{}, own, nullptr);
+        ASSERT_TRUE(st.ok) << st.message;
+        ASSERT_EQ(own.meshes.size(), 1u);
+        ASSERT_EQ(own.meshes[0].clips.size(), 3u);
+        for (int k = 0; k < 3; ++k) {
+            const ClipRange& a = mesh.clips[size_t(k)];
+            const ClipRange& b = own.meshes[0].clips[size_t(k)];
+            EXPECT_EQ(b.name, a.name);
+            EXPECT_EQ(b.animation, a.animation);
+            EXPECT_EQ(b.step, a.step) << a.name;
+            EXPECT_EQ(clipTimes(own.meshes[0], k), clipTimes(mesh, k)) << a.name;
+        }
+        expectValid({output});
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Several primitives sharing one skeleton
+// ---------------------------------------------------------------------------------------------
+
+TEST(InputKinds, PrimitivesSharingOneSkeleton) {
+    // shared_skeleton.glb: skin 'spine' (4 joints) drives mesh 'body' (primitives 'lower' and 'upper', two
+    // materials) and mesh 'cap'.
+    const std::string output = outputPath("shared_skeleton.glb");
+    Conversion c;
+    convert(inputPath("shared_skeleton.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 3u);
+    EXPECT_EQ(c.input.meshes[0].label, "node 'body' mesh 'body' primitive 0");
+    EXPECT_EQ(c.input.meshes[1].label, "node 'body' mesh 'body' primitive 1");
+    EXPECT_EQ(c.input.meshes[2].label, "node 'cap' mesh 'cap' primitive 0");
+    for (const AnimatedMesh& mesh : c.input.meshes) {
+        EXPECT_TRUE(mesh.animated) << mesh.label;
+        EXPECT_EQ(mesh.times.size(), 6) << mesh.label;
+    }
+    // Each instance is solved on its own; all three are compared (reached when written: RMS 0.011 %).
+    EXPECT_EQ(c.report.meshes, 3);
+    EXPECT_EQ(c.report.vertices, 56 + 56 + 24);
+    EXPECT_LT(c.report.rms_relative, 0.0005);
+    EXPECT_LT(c.report.max_error_relative, 0.002);
+
+    const tinygltf::Model model = loadModel(output);
+    for (const char* name : {"body", "cap"}) {
+        const int n = nodeNamed(model, name);
+        ASSERT_GE(n, 0);
+        const tinygltf::Node& node = model.nodes[size_t(n)];
+        ASSERT_GE(node.skin, 0) << name;
+        EXPECT_NE(model.skins[size_t(node.skin)].name, "spine") << name;
+        const tinygltf::Mesh& mesh = model.meshes[size_t(node.mesh)];
+        for (const tinygltf::Primitive& p : mesh.primitives) {
+            EXPECT_EQ(p.attributes.count("JOINTS_0"), 1u) << name;
+            EXPECT_EQ(p.attributes.count("WEIGHTS_0"), 1u) << name;
+        }
+    }
+    const tinygltf::Mesh& body = model.meshes[size_t(model.nodes[size_t(nodeNamed(model, "body"))].mesh)];
+    ASSERT_EQ(body.primitives.size(), 2u);
+    EXPECT_EQ(body.primitives[0].material, 0);
+    EXPECT_EQ(body.primitives[1].material, 1);
+    for (const tinygltf::Skin& s : model.skins) EXPECT_NE(s.name, "spine");
+    expectValid({inputPath("shared_skeleton.glb"), output});
+}
+
+// ---------------------------------------------------------------------------------------------
+// Containers: GLB, .gltf with external .bin files, .gltf with data: URIs
+// ---------------------------------------------------------------------------------------------
+
+TEST(InputKinds, SameAnimationInEveryContainer) {
+    // containers/: one document as GLB (one BIN chunk), as .gltf with two external buffers
+    // ("wave-geometry.bin" and "buffers/wave%5Fkeys.bin", i.e. buffers/wave_keys.bin), and with data: URIs.
+    const std::string folder = inputPath("containers");
+    const std::vector<std::string> inputs = {folder + "/wave.glb", folder + "/wave.gltf",
+                                             folder + "/wave-embedded.gltf"};
+    const int64_t sizes[] = {int64_t(fs::file_size(inputs[0])),
+                             int64_t(fs::file_size(inputs[1]) + fs::file_size(folder + "/wave-geometry.bin") +
+                                     fs::file_size(folder + "/buffers/wave_keys.bin")),
+                             int64_t(fs::file_size(inputs[2]))};
+    std::vector<Conversion> conversions(inputs.size());
+    for (size_t f = 0; f < inputs.size(); ++f) {
+        SCOPED_TRACE(inputs[f]);
+        for (const bool binary : {true, false}) {
+            const std::string output = outputPath("wave-" + std::to_string(f) + (binary ? ".glb" : ".gltf"));
+            Conversion c;
+            convert(inputs[f], output, bones(3, 3), c, binary);
+            ASSERT_FALSE(HasFatalFailure());
+            EXPECT_EQ(c.input.input_bytes, sizes[f]);
+            ASSERT_EQ(c.input.meshes.size(), 1u);
+            // Reached when written: RMS 2.4e-8 of D (one rotating, linearly morphed tube).
+            EXPECT_LT(c.report.rms_relative, 1e-6);
+            // A .gltf output embeds its buffers: it does not lean on the input's .bin files.
+            if (!binary) {
+                const tinygltf::Model model = loadModel(output);
+                for (const tinygltf::Buffer& buffer : model.buffers)
+                    EXPECT_TRUE(buffer.uri.empty() || buffer.uri.rfind("data:", 0) == 0) << buffer.uri;
+            }
+            expectValid({inputs[f], output});
+            if (binary) conversions[f] = std::move(c);
+        }
+    }
+    // The three read identically and give the same result.
+    const AnimatedMesh& a = conversions[0].input.meshes.at(0);
+    for (size_t f = 1; f < inputs.size(); ++f) {
+        SCOPED_TRACE(inputs[f]);
+        const AnimatedMesh& b = conversions[f].input.meshes.at(0);
+        EXPECT_EQ(b.label, a.label);
+        EXPECT_TRUE(b.rest == a.rest);
+        EXPECT_TRUE(b.frames == a.frames);
+        EXPECT_TRUE(b.times == a.times);
+        EXPECT_TRUE(b.triangles == a.triangles);
+        EXPECT_EQ(b.morph_target_bytes, a.morph_target_bytes);
+        EXPECT_EQ(conversions[f].report.rms, conversions[0].report.rms);
+        EXPECT_EQ(conversions[f].report.max_error, conversions[0].report.max_error);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// An animation that moves no mesh: reported and passed through, not solved
+// ---------------------------------------------------------------------------------------------
+
+TEST(InputKinds, MeshesThatNoAnimationMovesPassThroughUnchanged) {
+    // passthrough.gltf: 'moving' is morphed by 'go'; 'still_morph' shares its mesh, but its weights channel
+    // stays 0; 'still_node' has a translation channel that holds its translation; 'static' has no channel;
+    // 'empty' (no mesh) is moved.
+    const std::string input = inputPath("passthrough.gltf");
+    Scene plain;
+    std::vector<std::string> warnings;
+    Status st = importGltf(input, ImportSettings{}, plain, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(plain.meshes.size(), 1u);
+    EXPECT_EQ(plain.meshes[0].label, "node 'moving' mesh 'pushed' primitive 0");
+    const std::vector<std::string> expected_warnings = {
+        "node 'still_morph' mesh 'pushed' primitive 0: no animation moves it; passed through",
+        "node 'still_node' mesh 'box' primitive 0: no animation moves it; passed through",
+        "node 'static' mesh 'box' primitive 0: no animation moves it; passed through"};
+    EXPECT_EQ(warnings, expected_warnings);
+
+    const std::string output = outputPath("passthrough.glb");
+    Conversion c;
+    convert(input, output, bones(2, 2), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 4u);
+    EXPECT_TRUE(c.input.meshes[0].animated);
+    for (size_t m = 1; m < 4; ++m) {
+        EXPECT_FALSE(c.input.meshes[m].animated) << c.input.meshes[m].label;
+        EXPECT_EQ(c.skinnings[m].weights.cols(), 0) << c.input.meshes[m].label << " was solved";
+    }
+    EXPECT_EQ(c.report.meshes, 1);
+    EXPECT_LT(c.report.rms_relative, 1e-6);
+
+    // In the output the three are where they were, with their meshes, targets and channels, and no skin.
+    ASSERT_EQ(c.written.meshes.size(), 4u);
+    for (size_t m = 1; m < 4; ++m) {
+        const AnimatedMesh& before = c.input.meshes[m];
+        const AnimatedMesh& after = c.written.meshes[m];
+        EXPECT_EQ(after.label, before.label);
+        EXPECT_FALSE(after.animated) << after.label;
+        EXPECT_TRUE(after.rest == before.rest) << after.label;
+        EXPECT_TRUE(after.triangles == before.triangles) << after.label;
+    }
+    const tinygltf::Model in = loadModel(input);
+    const tinygltf::Model out = loadModel(output);
+    for (const char* name : {"still_morph", "still_node", "static"}) {
+        const int a = nodeNamed(in, name), b = nodeNamed(out, name);
+        ASSERT_GE(a, 0);
+        ASSERT_GE(b, 0);
+        const tinygltf::Node& node = out.nodes[size_t(b)];
+        EXPECT_EQ(node.skin, -1) << name;
+        EXPECT_EQ(node.translation, in.nodes[size_t(a)].translation) << name;
+        const tinygltf::Primitive& p_in = in.meshes[size_t(in.nodes[size_t(a)].mesh)].primitives.at(0);
+        const tinygltf::Primitive& p_out = out.meshes[size_t(node.mesh)].primitives.at(0);
+        EXPECT_EQ(p_out.targets.size(), p_in.targets.size()) << name;
+        EXPECT_EQ(p_out.attributes.count("JOINTS_0"), 0u) << name;
+    }
+    std::set<std::pair<std::string, std::string>> channels;  // (node name, path) of the output's channels
+    for (const tinygltf::AnimationChannel& ch : out.animations.at(0).channels)
+        channels.insert({out.nodes[size_t(ch.target_node)].name, ch.target_path});
+    EXPECT_EQ(channels.count({"still_morph", "weights"}), 1u);
+    EXPECT_EQ(channels.count({"still_node", "translation"}), 1u);
+    EXPECT_EQ(channels.count({"empty", "translation"}), 1u);
+    EXPECT_EQ(channels.count({"moving", "weights"}), 0u);
+    expectValid({input, output});
+}
+
+TEST(InputKinds, FileWhoseAnimationMovesNoMeshHasNothingToSolve) {
+    // static_only.gltf: the only animation moves an empty node.
+    Scene scene;
+    std::vector<std::string> warnings;
+    Status st = importGltf(inputPath("static_only.gltf"), ImportSettings{}, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    EXPECT_TRUE(scene.meshes.empty());
+    EXPECT_EQ(warnings, std::vector<std::string>{"node 'static' mesh 'box' primitive 0: no animation moves it; passed through"});
+    Report report;
+    st = compareScenes(scene, scene, report);
+    EXPECT_FALSE(st.ok);
+}
+
+}  // namespace
+}  // namespace hyperskin::test
