@@ -290,13 +290,6 @@ struct Decomposition {
     Matrix3d R2 = Matrix3d::Identity();
 };
 
-Matrix3d nearestRotation(const Matrix3d& M) {
-    Eigen::JacobiSVD<Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Matrix3d U = svd.matrixU();
-    if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
-    return U * svd.matrixV().transpose();
-}
-
 // SVD A = U S V^T with proper U and V, among its 6 x 4 x 4 equivalent forms (axis permutations, sign
 // flips of column pairs) the one nearest `previous`; singular values that coincide get the rotation
 // inside their subspace from `previous` as well. Without `previous`: prefer positive scales, R2 = I.
@@ -358,7 +351,7 @@ Decomposition decomposeAffine(const Matrix3d& A, const Decomposition* previous) 
         const double mean = best.s.mean();
         best.s.setConstant(mean);
         best.R2 = ref.R2;
-        if (mean != 0) best.R1 = nearestRotation(A * ref.R2.transpose() / mean);
+        if (mean != 0) best.R1 = projectToRotation(A * ref.R2.transpose() / mean);
     } else {
         for (int a = 0; a < 3; ++a)
             for (int b = a + 1; b < 3; ++b) {
@@ -873,7 +866,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                 const Matrix3d A = T.leftCols<3>();
                 Decomposition d;
                 if (settings.rigid) {
-                    d.R1 = nearestRotation(A);
+                    d.R1 = projectToRotation(A);
                     const double deviation = (A - d.R1).cwiseAbs().maxCoeff();
                     if (!(deviation <= rigid_deviation)) {
                         rigid_deviation = deviation;
