@@ -9,6 +9,7 @@ endif()
 
 set(INPUTS ${DATA}/inputs)
 set(input_validated "")  # pairs: test name, file
+set(input_slow "")       # names of the tests labelled `slow` (their validator checks are slow too)
 
 # hyperskin_input_test(NAME INPUT RMS_BELOW [flags...]): compress INPUT to ${OUT}/input-NAME.glb (or the
 # OUTPUT_EXTENSION set before the call) with a JSON report; exit 0, rms_relative below the bound.
@@ -23,6 +24,9 @@ macro(hyperskin_input_test name input rms_below)
     JSON ${output}.json rms_relative LESS ${rms_below} rms GREATER 0 frames GREATER 0
     SETUP input.${name} ${HYPERSKIN_INPUT_TEST_EXTRA})
   list(APPEND input_validated ${name} ${output})
+  if(HYPERSKIN_INPUT_TEST_EXTRA MATCHES "slow")
+    list(APPEND input_slow ${name})
+  endif()
   unset(OUTPUT_EXTENSION)
   unset(HYPERSKIN_INPUT_TEST_EXTRA)
 endmacro()
@@ -124,8 +128,12 @@ if(HYPERSKIN_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/node_modules/gltf-validator
   endforeach()
   while(input_validated)
     list(POP_FRONT input_validated name output)
+    set(labels validator)
+    if(name IN_LIST input_slow)
+      list(APPEND labels slow)  # so that -LE slow does not pull in the slow run as its fixture
+    endif()
     hyperskin_cli_test(input.validate.${name}
       COMMAND ${HYPERSKIN_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/validate.mjs ${output}
-      EXIT 0 STDOUT ": 0 errors" REQUIRES input.${name} LABELS validator)
+      EXIT 0 STDOUT ": 0 errors" REQUIRES input.${name} LABELS ${labels})
   endwhile()
 endif()
