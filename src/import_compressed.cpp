@@ -51,18 +51,6 @@ int unsignedField(const nlohmann::json& object, const char* key, uint64_t& out) 
     return 1;
 }
 
-int componentBytes(int component_type) {
-    switch (component_type) {
-        case TINYGLTF_COMPONENT_TYPE_BYTE:
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return 1;
-        case TINYGLTF_COMPONENT_TYPE_SHORT:
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: return 2;
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
-        case TINYGLTF_COMPONENT_TYPE_FLOAT: return 4;
-        default: return 0;
-    }
-}
-
 // Components of the accessor types Draco can carry (no matrices).
 int vectorComponents(int type) {
     switch (type) {
@@ -575,7 +563,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
                                         std::to_string(model.accessors.size()) + " accessors)");
             const tinygltf::Accessor& a = model.accessors[size_t(t.accessor)];
             const std::string aname = t.what + " accessor " + std::to_string(t.accessor);
-            if (componentBytes(a.componentType) == 0 || vectorComponents(a.type) == 0)
+            if (componentSize(a.componentType) == 0 || vectorComponents(a.type) == 0)
                 return error(pname, aname + " has component type " + std::to_string(a.componentType) + " and type " +
                                         std::to_string(a.type) + ", expected a scalar or vector of a glTF component "
                                                                  "type for Draco data");
@@ -617,7 +605,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
             if (done != written.end() && done->second == accessor) continue;  // a primitive sharing the data
             tinygltf::Accessor& a = model.accessors[size_t(accessor)];
             const std::string aname = t.what + " accessor " + std::to_string(accessor);
-            const int comps = vectorComponents(a.type), csize = componentBytes(a.componentType);
+            const int comps = vectorComponents(a.type), csize = componentSize(a.componentType);
             const size_t element = size_t(comps * csize);
             if (t.id < 0) {
                 const bool strip = prim.mode == TINYGLTF_MODE_TRIANGLE_STRIP;

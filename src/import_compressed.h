@@ -14,6 +14,9 @@
 
 namespace hyperskin {
 
+// Bytes of one component of a glTF core component type (BYTE .. FLOAT); 0 for any other value.
+int componentSize(int component_type);
+
 // True for the three compression extensions handled here.
 bool isCompressionExtension(const std::string& name);
 
