@@ -160,6 +160,17 @@ double readComponent(const unsigned char* p, int component_type, bool normalized
     }
 }
 
+// Points p at size bytes from offset into a buffer view; false when they do not lie inside it.
+bool viewBytes(const tinygltf::Model& model, int view_index, size_t offset, size_t size, const unsigned char*& p) {
+    if (view_index < 0 || size_t(view_index) >= model.bufferViews.size()) return false;
+    const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
+    if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size()) return false;
+    const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
+    if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size()) return false;
+    p = data.data() + view.byteOffset + offset;
+    return true;
+}
+
 // Reads an accessor (dense part and sparse substitution) as doubles, count x components.
 bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& out, int& components,
                   std::string& error) {
@@ -171,15 +182,6 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
     components = tinygltf::GetNumComponentsInType(uint32_t(accessor.type));
     const size_t component_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
     out.assign(accessor.count * size_t(components), 0.0);
-    auto viewBytes = [&](int view_index, size_t offset, size_t size, const unsigned char*& p) {
-        if (view_index < 0 || size_t(view_index) >= model.bufferViews.size()) return false;
-        const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
-        if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size()) return false;
-        const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
-        if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size()) return false;
-        p = data.data() + view.byteOffset + offset;
-        return true;
-    };
     const std::string name = "accessor " + std::to_string(index);
     if (accessor.bufferView >= 0 && accessor.count > 0) {
         const size_t element = elementSize(accessor);
@@ -187,7 +189,7 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
                                   ? size_t(accessor.ByteStride(model.bufferViews[size_t(accessor.bufferView)]))
                                   : element;
         const unsigned char* p = nullptr;
-        if (!viewBytes(accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
+        if (!viewBytes(model, accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
             error = name + ": data lies outside its buffer view";
             return false;
         }
@@ -203,9 +205,9 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
         const size_t index_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(index_type)));
         const unsigned char* indices = nullptr;
         const unsigned char* values = nullptr;
-        if (!viewBytes(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
+        if (!viewBytes(model, accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
                        count * index_size, indices) ||
-            !viewBytes(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset),
+            !viewBytes(model, accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset),
                        count * elementSize(accessor), values)) {
             error = name + ": sparse data lies outside its buffer view";
             return false;
@@ -235,21 +237,12 @@ bool readRawElements(const tinygltf::Model& model, int index, std::vector<unsign
     const tinygltf::Accessor& accessor = model.accessors[size_t(index)];
     const size_t element = elementSize(accessor);
     out.assign(accessor.count * element, 0);
-    auto viewBytes = [&](int view_index, size_t offset, size_t size, const unsigned char*& p) {
-        if (view_index < 0 || size_t(view_index) >= model.bufferViews.size()) return false;
-        const tinygltf::BufferView& view = model.bufferViews[size_t(view_index)];
-        if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size()) return false;
-        const std::vector<unsigned char>& data = model.buffers[size_t(view.buffer)].data;
-        if (offset + size > view.byteLength || view.byteOffset + view.byteLength > data.size()) return false;
-        p = data.data() + view.byteOffset + offset;
-        return true;
-    };
     const std::string name = "accessor " + std::to_string(index);
     if (accessor.bufferView >= 0 && accessor.count > 0) {
         const tinygltf::BufferView& view = model.bufferViews.at(size_t(accessor.bufferView));
         const size_t stride = view.byteStride ? view.byteStride : element;
         const unsigned char* p = nullptr;
-        if (!viewBytes(accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
+        if (!viewBytes(model, accessor.bufferView, accessor.byteOffset, (accessor.count - 1) * stride + element, p)) {
             error = name + ": data lies outside its buffer view";
             return false;
         }
@@ -261,9 +254,9 @@ bool readRawElements(const tinygltf::Model& model, int index, std::vector<unsign
         const size_t index_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(index_type)));
         const unsigned char* indices = nullptr;
         const unsigned char* values = nullptr;
-        if (!viewBytes(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
+        if (!viewBytes(model, accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
                        count * index_size, indices) ||
-            !viewBytes(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset), count * element,
+            !viewBytes(model, accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset), count * element,
                        values)) {
             error = name + ": sparse data lies outside its buffer view";
             return false;
