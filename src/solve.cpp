@@ -125,7 +125,7 @@ struct Solver {
     std::function<bool(const char*, int, double)> report;  // false: stop
     Eigen::MatrixXd vertex_transforms;
     Eigen::VectorXd fit_error;
-    bool keep_going = true;
+    mutable bool keep_going = true;  // false once the progress callback asked to stop
 
     int V() const { return int(mesh.rest.cols()); }
     int F() const { return int(mesh.frames.rows() / 3); }
@@ -230,8 +230,7 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
     const int iterations = polish ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
     const int reseed_until = iterations / 2;
     int rejected = 0;
-    bool keep = keep_going;
-    for (int it = 0; it < iterations && keep; ++it) {
+    for (int it = 0; it < iterations && keep_going; ++it) {
         solveWeights(mesh, transforms, K, weights);
         columns = weightColumns(weights);
         std::vector<int> dead;
@@ -252,7 +251,7 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
         Eigen::MatrixXd image = transforms;
         solveTransforms(columns, B, image);
         const double next = squaredError(mesh, columns, image);
-        keep = report("refit", it + 1, next);
+        keep_going = report("refit", it + 1, next);
         if (!(next < best.error) && !reseeded) {
             transforms = best.transforms;
             weights = best.weights;
@@ -388,7 +387,8 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         SolveSettings flat_settings = settings;
         flat_settings.bones = B;
         flat_settings.progress = [&](const SolveProgress& p) {
-            return solver.report("flat", p.iteration, p.rms * p.rms * count) && solver.keep_going;
+            solver.keep_going = solver.keep_going && solver.report("flat", p.iteration, p.rms * p.rms * count);
+            return solver.keep_going;
         };
         Eigen::MatrixXd dense, flat_transforms;
         solveHandleFlat(mesh, solver.vertex_transforms, solver.fit_error, flat_settings, flat_transforms, dense);
