@@ -1687,10 +1687,25 @@ int64_t Exporter::storedBytes(const std::set<int>& accessors) const {
     return bytes;
 }
 
-// tinygltf writes neither buffer nor buffer view extensions: the EXT_meshopt_compression objects and the
-// fallback buffer go into the JSON it wrote (GLB: the JSON chunk, re-padded; the BIN chunk unchanged).
-Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, CompressedView>& views,
-                        size_t fallback_bytes) {
+// glTF forbids null, but Debian's tinygltf 2.7 writes an object whose fields are all defaults (an empty
+// node, scene, sampler or extension such as KHR_materials_unlit) as null (tinygltf issue #457). Such nulls
+// become {} again; extras are user data and stay as they are.
+void replaceNulls(nlohmann::json& value) {
+    if (value.is_null()) {
+        value = nlohmann::json::object();
+    } else if (value.is_array()) {
+        for (nlohmann::json& element : value) replaceNulls(element);
+    } else if (value.is_object()) {
+        for (auto it = value.begin(); it != value.end(); ++it)
+            if (it.key() != "extras") replaceNulls(it.value());
+    }
+}
+
+// Edits the JSON that tinygltf wrote: nulls replaced (above), and, since tinygltf writes neither buffer
+// nor buffer view extensions, the EXT_meshopt_compression objects and the fallback buffer added. GLB: the
+// JSON chunk is re-padded; the BIN chunk is unchanged.
+Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
+                 size_t fallback_bytes) {
     std::string json_text, rest;
     if (binary) {
         uint32_t json_length = 0;
@@ -1703,7 +1718,8 @@ Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, Comp
         json_text = file;
     }
     nlohmann::json root = nlohmann::json::parse(json_text);
-    for (const auto& [index, mv] : views) {
+    replaceNulls(root);
+    for (const auto& [index, mv] : meshopt_views) {
         nlohmann::json object = {{"buffer", 0},
                                  {"byteLength", mv.byte_length},
                                  {"byteStride", mv.byte_stride},
@@ -1713,8 +1729,9 @@ Status patchMeshoptJson(std::string& file, bool binary, const std::map<int, Comp
         if (mv.filter != MeshoptFilter::none) object["filter"] = meshoptFilterName(mv.filter);
         root["bufferViews"][size_t(index)]["extensions"]["EXT_meshopt_compression"] = object;
     }
-    root["buffers"][1] = {{"byteLength", fallback_bytes},
-                          {"extensions", {{"EXT_meshopt_compression", {{"fallback", true}}}}}};
+    if (!meshopt_views.empty())
+        root["buffers"][1] = {{"byteLength", fallback_bytes},
+                              {"extensions", {{"EXT_meshopt_compression", {{"fallback", true}}}}}};
     json_text = binary ? root.dump() : root.dump(2);
     if (!binary) {
         file = json_text;
@@ -1926,10 +1943,8 @@ Status Exporter::run(std::string& file) {
     if (!writer.WriteGltfSceneToStream(&model, stream, !settings.binary, settings.binary))
         return Status::error(path + ": could not write: serialisation failed");
     file = stream.str();
-    if (!meshopt_views.empty()) {
-        status = patchMeshoptJson(file, settings.binary, meshopt_views, meshopt_fallback_bytes);
-        if (!status.ok) return Status::error(path + ": could not write: " + status.message);
-    }
+    status = patchJson(file, settings.binary, meshopt_views, meshopt_fallback_bytes);
+    if (!status.ok) return Status::error(path + ": could not write: " + status.message);
     stats.file_bytes = int64_t(file.size());
     return Status{};
 }

@@ -684,6 +684,48 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
     }
 }
 
+TEST(Export, EmptyObjectsAreWrittenAsObjectsNotNull) {
+    // Debian's tinygltf 2.7 writes an object with only default fields as null (tinygltf issue #457): here an
+    // empty node in the scene, an empty scene, an empty sampler and an empty KHR_materials_unlit. glTF
+    // forbids null, and tinygltf itself cannot read such a file back.
+    BarCase c = makeBarCase(5);
+    MorphDocument d = makeMorphDocument(c);
+    tinygltf::Model& input = d.document->model;
+    input.nodes.emplace_back();
+    input.scenes.at(0).nodes.push_back(int(input.nodes.size()) - 1);
+    input.scenes.emplace_back();
+    input.samplers.emplace_back();
+    input.materials.at(0).extensions["KHR_materials_unlit"] = tinygltf::Value(tinygltf::Value::Object());
+    input.extensionsUsed.push_back("KHR_materials_unlit");
+    Scene scene;
+    scene.path = d.document->path;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    for (bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string path = tempPath(binary ? "empty_objects.glb" : "empty_objects.gltf");
+        ExportSettings settings;
+        settings.binary = binary;
+        const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr);
+        ASSERT_TRUE(status.ok) << status.message;
+        const tinygltf::Model model = loadModel(path);
+        ASSERT_EQ(model.scenes.size(), 2u);
+        int empty_nodes = 0;  // the one added above, still in scene 0
+        for (int n : model.scenes[0].nodes) {
+            const tinygltf::Node& node = model.nodes.at(size_t(n));
+            empty_nodes += node.name.empty() && node.mesh < 0 && node.children.empty() && node.translation.empty() &&
+                           node.rotation.empty() && node.scale.empty() && node.matrix.empty();
+        }
+        EXPECT_EQ(empty_nodes, 1);
+        EXPECT_EQ(model.samplers.size(), input.samplers.size());
+        EXPECT_EQ(model.materials.at(0).extensions.count("KHR_materials_unlit"), 1u);
+        std::ifstream in(path, std::ios::binary);
+        const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        EXPECT_EQ(text.find("null"), std::string::npos);
+        expectValid({path});
+    }
+}
+
 TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
     BarCase c = makeBarCase(5);
     MorphDocument d = makeMorphDocument(c);
