@@ -90,18 +90,22 @@ hyperskin_cli_test(input.passthrough_counts
   STDERR_NOT "solve[^\n]*(still_morph|still_node|'static')"
   REMOVE ${OUT}/input-passthrough-counts.glb ${OUT}/input-passthrough-counts.json
   JSON ${OUT}/input-passthrough-counts.json meshes EQUAL 1 vertices EQUAL 30)
-# static_only.gltf: the animation moves only an empty node, so there is nothing to skin: exit 2 with the
-# reason, and no output. (Issue 5 asks for "reported and passed through, not solved"; today the tool refuses
-# the whole file instead of copying it.)
+# static_only.gltf: the animation moves only an empty node, so there is nothing to skin: the file is written
+# through unsolved (exit 0, a warning, a report of 0 meshes), and the output is valid.
 hyperskin_cli_test(input.static_only
-  ARGS compress ${INPUTS}/static_only.gltf -o ${OUT}/input-static-only.glb
-  EXIT 2 STDERR "^Error: [^\n]*static_only\\.gltf: no animated mesh"
-  REMOVE ${OUT}/input-static-only.glb ABSENT ${OUT}/input-static-only.glb)
+  ARGS compress ${INPUTS}/static_only.gltf -o ${OUT}/input-static_only.glb --report ${OUT}/input-static_only.json
+  EXIT 0 STDERR "Warning: [^\n]*static_only\\.gltf: no animation moves a mesh: nothing to skin; written through unsolved"
+  STDERR_NOT "Error"
+  REMOVE ${OUT}/input-static_only.glb ${OUT}/input-static_only.json
+  PRESENT ${OUT}/input-static_only.glb ${OUT}/input-static_only.json
+  JSON ${OUT}/input-static_only.json meshes EQUAL 0 output_bytes GREATER 0
+  SETUP input.static_only)
+list(APPEND input_validated static_only ${OUT}/input-static_only.glb)
 
 # --- compressed and quantized input (tests/data/compressed) -------------------------------------
 # Reached when written (RMS, % of D): mesh quantization 0.021, meshopt 0.019, meshopt skin 2e-6, Draco 0.017,
-# Draco skin (the Fox, 4 bones) 1.0. (SimpleSkin.gltf-transform-draco.glb is left out: its joint node `{}`
-# is written back as `null`, so the output does not read back; reported with issue 5.)
+# Draco skin (the Fox, 4 bones) 1.0, Draco SimpleSkin (whose joint node is `{}`, which tinygltf 2.7 writes
+# as null unless the exporter puts the `{}` back) 1e-4.
 hyperskin_input_test(mesh_quantization ${DATA}/compressed/cylinder-poses-1.gltf-transform-quantize.glb 0.001
   --bones 4 --quiet)
 if(HYPERSKIN_WITH_MESHOPT)
@@ -111,6 +115,8 @@ if(HYPERSKIN_WITH_MESHOPT)
 endif()
 if(HYPERSKIN_WITH_DRACO)
   hyperskin_input_test(draco ${DATA}/compressed/cylinder-poses-1.gltf-transform-draco.glb 0.001 --bones 4 --quiet)
+  hyperskin_input_test(draco_empty_node ${DATA}/compressed/SimpleSkin.gltf-transform-draco.glb 0.001
+    --bones 2 --influences 2 --quiet)
   set(HYPERSKIN_INPUT_TEST_EXTRA LABELS slow TIMEOUT 300)
   hyperskin_input_test(draco_skin ${DATA}/compressed/Fox.gltf-transform-draco.glb 0.03 --bones 4 --quiet)
 endif()

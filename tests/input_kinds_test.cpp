@@ -451,17 +451,44 @@ TEST(InputKinds, MeshesThatNoAnimationMovesPassThroughUnchanged) {
     expectValid({input, output});
 }
 
-TEST(InputKinds, FileWhoseAnimationMovesNoMeshHasNothingToSolve) {
-    // static_only.gltf: the only animation moves an empty node.
+TEST(InputKinds, FileWhoseAnimationMovesNoMeshIsWrittenThroughUnsolved) {
+    // static_only.gltf: the only animation moves an empty node. Nothing is solved; `compress` writes the
+    // file through (tests cli.input.static_only*), which is writeGltf with no skinning at all.
+    const std::string input = inputPath("static_only.gltf");
     Scene scene;
     std::vector<std::string> warnings;
-    Status st = importGltf(inputPath("static_only.gltf"), ImportSettings{}, scene, &warnings);
+    Status st = importGltf(input, ImportSettings{}, scene, &warnings);
     ASSERT_TRUE(st.ok) << st.message;
     EXPECT_TRUE(scene.meshes.empty());
     EXPECT_EQ(warnings, std::vector<std::string>{"node 'static' mesh 'box' primitive 0: no animation moves it; passed through"});
     Report report;
     st = compareScenes(scene, scene, report);
     EXPECT_FALSE(st.ok);
+
+    Scene all;
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    ASSERT_TRUE(importGltf(input, import_settings, all, nullptr).ok);
+    ASSERT_EQ(all.meshes.size(), 1u);
+    EXPECT_FALSE(all.meshes[0].animated);
+    const std::string output = outputPath("static_only.glb");
+    st = writeGltf(all, {Skinning()}, {QuantizedSkin()}, output, ExportSettings{}, nullptr, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    Scene written;
+    ASSERT_TRUE(importGltf(output, import_settings, written, nullptr).ok);
+    ASSERT_EQ(written.meshes.size(), 1u);
+    EXPECT_TRUE(written.meshes[0].rest == all.meshes[0].rest);
+    EXPECT_TRUE(written.meshes[0].triangles == all.meshes[0].triangles);
+    const tinygltf::Model in = loadModel(input);
+    const tinygltf::Model out = loadModel(output);
+    EXPECT_EQ(out.nodes.size(), in.nodes.size());
+    EXPECT_TRUE(out.skins.empty());
+    ASSERT_EQ(out.animations.size(), 1u);
+    ASSERT_EQ(out.animations[0].channels.size(), 1u);
+    const tinygltf::AnimationChannel& channel = out.animations[0].channels[0];
+    EXPECT_EQ(out.nodes.at(size_t(channel.target_node)).name, "empty");
+    EXPECT_EQ(channel.target_path, "translation");
+    expectValid({output});
 }
 
 }  // namespace

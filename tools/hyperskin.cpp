@@ -213,7 +213,6 @@ int runCompress(const CompressOptions& o) {
     Status status = importAnimation(o.input, o.rest, import_settings, scene, &warnings);
     warn.print(o.input, warnings);
     if (!status.ok) return fail(kExitInput, o.input, status.message);
-    if (animatedCount(scene) == 0) return fail(kExitInput, o.input, "no animated mesh: nothing to skin");
     const double import_seconds = secondsSince(t);
     if (!o.quiet)
         std::cerr << "import: " << scene.meshes.size() << " instance(s), " << animatedCount(scene) << " animated, "
@@ -290,7 +289,12 @@ int runCompress(const CompressOptions& o) {
         rounding_count += vertex_frames;
         quantize_seconds += secondsSince(t);
     }
-    if (solved == 0) return fail(kExitInput, o.input, "no animated mesh with vertices: nothing to skin");
+    // Nothing to skin (no animation moves a mesh): the file is written through unsolved, as a build step
+    // over many files expects, rather than refused.
+    if (solved == 0) {
+        warnings.push_back("no animation moves a mesh: nothing to skin; written through unsolved");
+        warn.print(o.input, warnings);
+    }
 
     // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
     enterStage(kExitOutput, o.output);
@@ -331,7 +335,14 @@ int runCompress(const CompressOptions& o) {
             report.rounding_rms_before = std::sqrt(rounding_before / rounding_count);
             report.rounding_rms_after = std::sqrt(rounding_after / rounding_count);
         }
-        status = compareScenes(scene, written, report);
+        if (solved > 0) {
+            status = compareScenes(scene, written, report);
+        } else {
+            report.input_bytes = scene.input_bytes;
+            if (written.meshes.size() != scene.meshes.size())
+                status = Status::error(std::to_string(written.meshes.size()) + " mesh instances instead of " +
+                                       std::to_string(scene.meshes.size()));
+        }
     }
     if (!status.ok) {
         std::error_code ec;
