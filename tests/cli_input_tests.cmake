@@ -101,6 +101,15 @@ hyperskin_cli_test(input.static_only
   JSON ${OUT}/input-static_only.json meshes EQUAL 0 output_bytes GREATER 0
   SETUP input.static_only)
 list(APPEND input_validated static_only ${OUT}/input-static_only.glb)
+# The same for an OBJ sequence whose frames are all equal (static_obj/): the mesh is written, unsolved.
+hyperskin_cli_test(input.static_obj
+  ARGS compress ${INPUTS}/static_obj -o ${OUT}/input-static_obj.glb --report ${OUT}/input-static_obj.json
+  EXIT 0 STDERR "Warning: [^\n]*static_obj: no animation moves a mesh" STDERR_NOT "Error"
+  REMOVE ${OUT}/input-static_obj.glb ${OUT}/input-static_obj.json
+  PRESENT ${OUT}/input-static_obj.glb ${OUT}/input-static_obj.json
+  JSON ${OUT}/input-static_obj.json meshes EQUAL 0 output_bytes GREATER 0
+  SETUP input.static_obj)
+list(APPEND input_validated static_obj ${OUT}/input-static_obj.glb)
 
 # --- compressed and quantized input (tests/data/compressed) -------------------------------------
 # Reached when written (RMS, % of D): mesh quantization 0.021, meshopt 0.019, meshopt skin 2e-6, Draco 0.017,

@@ -320,7 +320,7 @@ int runCompress(const CompressOptions& o) {
     Scene written;
     ImportSettings reimport;
     reimport.include_static = true;
-    reimport.sample = &sample;
+    reimport.sample = solved > 0 ? &sample : nullptr;  // nothing solved: nothing to sample
     status = importGltf(o.output, reimport, written, &warnings);
     warnings.clear();  // the written file's own import notes are not the user's concern
     if (status.ok) {

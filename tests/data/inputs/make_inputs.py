@@ -416,6 +416,15 @@ def passthrough(static_only):
     g.write_gltf("static_only.gltf" if static_only else "passthrough.gltf")
 
 
+def static_obj():
+    """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
+    positions, indices = tube(3, 6, 0.0, 1.0)
+    lines = ["v %.6g %.6g %.6g" % tuple(positions[i:i + 3]) for i in range(0, len(positions), 3)]
+    lines += ["f %d %d %d" % (indices[i] + 1, indices[i + 1] + 1, indices[i + 2] + 1) for i in range(0, len(indices), 3)]
+    for frame in range(3):
+        write(os.path.join("static_obj", "frame-%d.obj" % frame), ("\n".join(lines) + "\n").encode())
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -424,3 +433,4 @@ if __name__ == "__main__":
     containers()
     passthrough(False)
     passthrough(True)
+    static_obj()
