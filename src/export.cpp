@@ -1867,11 +1867,41 @@ Status Exporter::run(std::string& file) {
         if (!status.ok) return status;
     }
 
-    // Skins that only the converted nodes used (skinned input baked into frames) go.
+    // Skins that only the converted nodes used (skinned input baked into frames) go, and so do the channels
+    // of their joints where nothing else hangs below them: those channels only moved the baked skin, and
+    // on a re-solved skinned input they are most of the file (the Fox at 8 bones: 217 KB with them against
+    // 163 KB in). The joint nodes stay, still, so that no node index changes.
     {
         std::set<int> used;
         for (const tinygltf::Node& node : model.nodes)
             if (node.skin >= 0) used.insert(node.skin);
+        std::set<int> old_joints, kept_joints;
+        for (size_t k = 0; k < model.skins.size(); ++k)
+            for (int joint : model.skins[k].joints)
+                (used.count(int(k)) || !replaced_skins.count(int(k)) ? kept_joints : old_joints).insert(joint);
+        // Whether node n or a node below it shows or drives anything: an unconverted mesh, a camera, an
+        // extension (a light), a joint of a skin that stays, or a converted node's children.
+        std::map<int, bool> matters;
+        std::function<bool(int, int)> mattersBelow = [&](int n, int depth) -> bool {
+            if (n < 0 || size_t(n) >= model.nodes.size() || depth > int(model.nodes.size())) return true;
+            auto it = matters.find(n);
+            if (it != matters.end()) return it->second;
+            const tinygltf::Node& node = model.nodes[size_t(n)];
+            bool result = (node.mesh >= 0 && !converted_nodes.count(n)) || node.camera >= 0 ||
+                          !node.extensions.empty() || kept_joints.count(n) > 0;
+            for (int child : node.children) result = mattersBelow(child, depth + 1) || result;
+            matters[n] = result;
+            return result;
+        };
+        std::set<int> stilled;
+        for (int joint : old_joints)
+            if (!mattersBelow(joint, 0)) stilled.insert(joint);
+        for (tinygltf::Animation& animation : model.animations)
+            animation.channels.erase(std::remove_if(animation.channels.begin(), animation.channels.end(),
+                                                    [&](const tinygltf::AnimationChannel& channel) {
+                                                        return stilled.count(channel.target_node) > 0;
+                                                    }),
+                                     animation.channels.end());
         std::map<int, int> skin_map;
         std::vector<tinygltf::Skin> skins;
         for (size_t k = 0; k < model.skins.size(); ++k)
@@ -1903,7 +1933,8 @@ Status Exporter::run(std::string& file) {
         if (animation.channels.empty()) {
             if (scene.document)
                 warn("animation " + std::to_string(a) + " " + quote(animation.name) +
-                     " animated only the replaced morph weights and is left out");
+                     " animated only what the skin replaced (morph weights, joints of the input skin) and is "
+                     "left out");
             model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
         } else {
             ++a;

@@ -176,6 +176,17 @@ TEST(InputKinds, SkinnedInputResolvedToFewerBones) {
     const tinygltf::Skin& skin = model.skins[size_t(model.nodes[size_t(tube)].skin)];
     EXPECT_EQ(skin.joints.size(), 3u);
     for (const tinygltf::Skin& s : model.skins) EXPECT_NE(s.name, "chain");
+    // The channels of the old joints, which moved only the baked skin, are gone; the joint nodes stay.
+    const tinygltf::Model in = loadModel(inputPath("skinned_chain.glb"));
+    ASSERT_EQ(in.skins.size(), 1u);
+    std::set<std::string> old_joints;
+    for (int joint : in.skins[0].joints) old_joints.insert(in.nodes.at(size_t(joint)).name);
+    ASSERT_EQ(old_joints.size(), 8u);
+    for (const std::string& name : old_joints) EXPECT_GE(nodeNamed(model, name), 0);
+    for (const tinygltf::Animation& animation : model.animations)
+        for (const tinygltf::AnimationChannel& channel : animation.channels)
+            EXPECT_EQ(old_joints.count(model.nodes.at(size_t(channel.target_node)).name), 0u)
+                << animation.name << " still animates old joint " << model.nodes[size_t(channel.target_node)].name;
     ASSERT_EQ(model.animations.size(), 2u);
     EXPECT_EQ(model.animations[0].name, "bend");
     EXPECT_EQ(model.animations[1].name, "wave");
