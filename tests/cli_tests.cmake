@@ -63,6 +63,15 @@ hyperskin_cli_test(bones_zero ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/b0
   EXIT 1 STDERR "^Error: --bones: '0' is out of range \\(accepted: 1 \\.\\. 65535\\)" ABSENT ${OUT}/b0.glb)
 hyperskin_cli_test(bones_not_a_number ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/babc.glb --bones abc
   EXIT 1 STDERR "^Error: --bones: 'abc' is not an integer" ABSENT ${OUT}/babc.glb)
+# A build without Draco or meshoptimizer refuses their --compress value as a usage error (exit 1).
+foreach(codec draco meshopt)
+  string(TOUPPER ${codec} upper)
+  if(NOT HYPERSKIN_WITH_${upper})
+    hyperskin_cli_test(compress_${codec}_not_built
+      ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no-${codec}.glb --compress ${codec}
+      EXIT 1 STDERR "^Error: --compress ${codec}: this hyperskin was built without" ABSENT ${OUT}/no-${codec}.glb)
+  endif()
+endforeach()
 hyperskin_cli_test(influences_above_bones
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/k9.glb --bones 4 --influences 9
   EXIT 1 STDERR "^Error: --influences 9 exceeds --bones 4" ABSENT ${OUT}/k9.glb)

@@ -191,6 +191,15 @@ int runCompress(const CompressOptions& o) {
     const std::string extension = lower(fs::path(o.output).extension().string());
     if (extension != ".glb" && extension != ".gltf")
         return usageError("-o " + o.output + ": the output must end in .glb or .gltf");
+#ifndef HYPERSKIN_WITH_DRACO
+    if (o.compress == "draco")
+        return usageError("--compress draco: this hyperskin was built without Draco (-DHYPERSKIN_WITH_DRACO=OFF)");
+#endif
+#ifndef HYPERSKIN_WITH_MESHOPT
+    if (o.compress == "meshopt")
+        return usageError("--compress meshopt: this hyperskin was built without meshoptimizer "
+                          "(-DHYPERSKIN_WITH_MESHOPT=OFF)");
+#endif
     if (o.influences > o.bones)
         return usageError("--influences " + std::to_string(o.influences) + " exceeds --bones " +
                           std::to_string(o.bones) + " (a vertex cannot follow more bones than there are)");
