@@ -52,7 +52,7 @@ int unsignedField(const nlohmann::json& object, const char* key, uint64_t& out) 
 }
 
 // Components of the accessor types Draco can carry (no matrices).
-int vectorComponents(int type) {
+[[maybe_unused]] int vectorComponents(int type) {
     switch (type) {
         case TINYGLTF_TYPE_SCALAR: return 1;
         case TINYGLTF_TYPE_VEC2: return 2;
@@ -63,7 +63,7 @@ int vectorComponents(int type) {
 }
 
 // Appends `bytes` zero bytes at a 4-byte aligned offset; returns the offset.
-size_t appendZeros(std::vector<unsigned char>& data, size_t bytes) {
+[[maybe_unused]] size_t appendZeros(std::vector<unsigned char>& data, size_t bytes) {
     while (data.size() % 4) data.push_back(0);
     const size_t offset = data.size();
     data.resize(offset + bytes, 0);
@@ -395,7 +395,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
     decoded_flag.assign(model.bufferViews.size(), 0);
     if (views.empty() && primitives.empty()) return {};
 
-    const int decoded_buffer = int(model.buffers.size());
+    [[maybe_unused]] const int decoded_buffer = int(model.buffers.size());
     std::vector<unsigned char> decoded;
     uint64_t decoded_bytes = 0;  // declared sizes of everything decoded, checked against max_bytes
 
