@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -181,6 +182,28 @@ struct CompressOptions {
     bool quiet = false;
 };
 
+// Progress lines of one solve on stderr: the first line of each stage is printed, later ones at most every
+// half second; the last line of a stage is printed when the next stage starts or the solve ends.
+struct ProgressLines {
+    std::string stage, held;
+    double printed_at = -1;
+    void add(const std::string& line_stage, double seconds, const std::string& line) {
+        if (line_stage == stage && seconds < printed_at + 0.5) {
+            held = line;
+            return;
+        }
+        if (line_stage != stage) flush();
+        std::cerr << line;
+        held.clear();
+        stage = line_stage;
+        printed_at = seconds;
+    }
+    void flush() {
+        std::cerr << held;
+        held.clear();
+    }
+};
+
 int runCompress(const CompressOptions& o) {
     const Clock::time_point start = Clock::now();
     const Warnings warn{o.quiet};
@@ -268,17 +291,21 @@ int runCompress(const CompressOptions& o) {
                                                 std::to_string(settings.bones) + ")"
                                           : std::to_string(settings.bones) + " bones")
                       << ", " << settings.influences << " influences\n";
+        // Progress: the first and last line of every stage, and in between at most two lines a second, so a
+        // short solve does not print hundreds of lines and a long one still shows that it moves.
+        auto progress = std::make_shared<ProgressLines>();
         if (!o.quiet)
-            settings.progress = [which](const SolveProgress& p) {
+            settings.progress = [which, progress](const SolveProgress& p) {
                 char line[256];
                 std::snprintf(line, sizeof line, "solve%s: %-7s iter %3d  rms %.4g  %.2f s\n", which.c_str(),
                               p.stage.c_str(), p.iteration, p.rms, p.seconds);
-                std::cerr << line;
+                progress->add(p.stage, p.seconds, line);
                 return true;
             };
         enterStage(kExitSolve, o.input);
         SolveTimings mesh_timings;
         status = solveSkinning(mesh, settings, skinnings[m], &mesh_timings, &warnings);
+        progress->flush();
         warn.print(o.input, warnings);
         if (!status.ok) return fail(kExitSolve, o.input, aboutFile(mesh.label, status.message));
         const int bones = int(skinnings[m].transforms.cols() / 4);
@@ -297,6 +324,14 @@ int runCompress(const CompressOptions& o) {
         rounding_after += vertex_frames * quantized[m].rms_after_refit * quantized[m].rms_after_refit;
         rounding_count += vertex_frames;
         quantize_seconds += secondsSince(t);
+        if (!o.quiet) {
+            char line[256];
+            std::snprintf(line, sizeof line,
+                          "quantize%s: %d-bit weights, rms %.4g with the solved bones -> %.4g refitted, %.2f s\n",
+                          which.c_str(), o.weight_bits, quantized[m].rms_before_refit, quantized[m].rms_after_refit,
+                          secondsSince(t));
+            std::cerr << line;
+        }
     }
     // Nothing to skin (no animation moves a mesh): the file is written through unsolved, as a build step
     // over many files expects, rather than refused.
