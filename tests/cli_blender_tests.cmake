@@ -1,0 +1,38 @@
+# hyperskin tests: Blender, a second engine, plays the output as hyperskin evaluates it (label `blender`;
+# added when Debian's `blender` and python3-numpy are installed at configure time, which CI does not do).
+# tools/blender_playback.py imports the file with Blender's bundled glTF importer and writes the evaluated
+# vertices at each key time as OBJ frames; `hyperskin report` compares them with its own evaluation of the
+# file. Reached when written: max 2.7e-7 of D (tentacle, every variant); horse-gallop at 30 bones 1.5e-6 of D.
+# Not tested because Debian's Blender 3.4 cannot load them: --compress draco (its Draco library is not
+# packaged) and --compress meshopt (the importer has no EXT_meshopt_compression).
+if(NOT COMMAND hyperskin_cli_test)
+  return()
+endif()
+find_program(HYPERSKIN_BLENDER blender)
+if(NOT HYPERSKIN_BLENDER)
+  return()
+endif()
+
+foreach(variant "affine" "rigid;--transforms;rigid" "quantized_mesh;--quantize-mesh" "weights16;--weight-bits;16"
+                "gltf")
+  list(POP_FRONT variant name)
+  set(extension glb)
+  if(name STREQUAL "gltf")
+    set(extension gltf)
+  endif()
+  set(output ${OUT}/blender-${name}.${extension})
+  hyperskin_cli_test(blender.${name}.compress
+    ARGS compress ${SAMPLES}/tentacle.glb -o ${output} --quiet ${variant}
+    EXIT 0 REMOVE ${output} PRESENT ${output} SETUP blender.${name}.compress LABELS blender)
+  hyperskin_cli_test(blender.${name}.play
+    COMMAND ${HYPERSKIN_BLENDER} -b --factory-startup --python-exit-code 1
+            --python ${PROJECT_SOURCE_DIR}/tools/blender_playback.py -- ${output} ${OUT}/blender-${name}
+    EXIT 0 STDOUT "blender_playback.py: 40 frames of 1 mesh object\\(s\\) written"
+    REMOVE ${OUT}/blender-${name} SETUP blender.${name}.play REQUIRES blender.${name}.compress
+    LABELS blender TIMEOUT 120)
+  hyperskin_cli_test(blender.${name}.agrees
+    ARGS report ${OUT}/blender-${name} ${output} --match-vertices --json ${OUT}/blender-${name}.json
+    EXIT 0 REMOVE ${OUT}/blender-${name}.json
+    JSON ${OUT}/blender-${name}.json max_error_relative LESS 1e-5 vertices EQUAL 290 frames EQUAL 40
+    REQUIRES "blender.${name}.compress;blender.${name}.play" LABELS blender)
+endforeach()
