@@ -230,6 +230,11 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
     const int iterations = polish ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
     const int reseed_until = iterations / 2;
     int rejected = 0;
+    // Dense weights (K = B) keep their supports once settled, and there Anderson mixing of the transforms
+    // speeds up the slow linear convergence of the alternation (see the comment at the end of the loop).
+    const bool accelerate = K >= B;
+    Anderson anderson;
+    bool mixed = false;  // the current transforms are a mixed (extrapolated) point
     for (int it = 0; it < iterations && keep_going; ++it) {
         solveWeights(mesh, transforms, K, weights);
         columns = weightColumns(weights);
@@ -255,6 +260,11 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
         if (!(next < best.error) && !reseeded) {
             transforms = best.transforms;
             weights = best.weights;
+            if (mixed) {  // the extrapolation overshot: a plain step from the best iterate next
+                anderson.reset();
+                mixed = false;
+                continue;
+            }
             if (++rejected >= 3) break;
             continue;
         }
@@ -265,7 +275,9 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
         if ((stalled && !reseeded) || next <= 1e-30 * double(V()) * F()) break;
         // No Anderson mixing here: the supports change between iterations, and mixed transforms were
         // rejected more often than they helped (horse-gallop 30 bones K=4: E_RMS 2.47 with, 2.07 without).
-        transforms = image;
+        transforms = accelerate && !reseeded ? anderson.next(transforms, image) : image;
+        mixed = accelerate && !reseeded;
+        if (reseeded) anderson.reset();
     }
     return best;
 }
@@ -402,7 +414,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
         stage_start = Clock::now();
         fit = solver.refine(columns, flat_transforms, error, K, true);
-        if (settings.weight_bits > 0 && solver.keep_going) {
+        if (solver.keep_going) {
             Fit clustered = solver.clusterFit(B, K);
             if (solver.roundedError(clustered) < solver.roundedError(fit)) fit = std::move(clustered);
         }

@@ -401,18 +401,18 @@ GroundTruthResult solveGroundTruth(const std::string& set, int poses, int h) {
 // Times: Release, 2 cores, OMP_WAIT_POLICY=passive; with the default (spinning) wait policy on a loaded
 // machine the small sets take 1-3 s instead of 0.05-0.15 s.
 
-// Measured 2.9e-6 D (5.3e-6 D with a later refit stopping rule; truth's own 4.7e-7 D: the refit stops on
-// the relative tolerance before round-off), E_RMS 1.1e-3, mean weight error 8e-5, 0.06 s.
+// Measured 1.7e-7 D (truth's own 4.7e-7 D; 5.3e-6 D before the Anderson-mixed dense refit), E_RMS 5.2e-5,
+// mean weight error 2.5e-3, 0.1 s.
 TEST(SolveSkinning, GroundTruthCylinderPoses1) {
     const GroundTruthResult r = solveGroundTruth("cylinder", 1, 4);
-    EXPECT_LE(r.max_error, 1e-5);
+    EXPECT_LE(r.max_error, 1e-6);
 }
 
-// Measured 2.5e-6 D (3.2e-6 D with a later refit stopping rule; truth's own 5.8e-7 D), E_RMS 5.7e-4,
-// mean weight error 4e-5, 0.05 s.
+// Measured 1.7e-7 D (truth's own 5.8e-7 D; 4.7e-6 D before the Anderson-mixed dense refit), E_RMS
+// 4.4e-5, mean weight error 6e-4, 0.2 s.
 TEST(SolveSkinning, GroundTruthCylinderPoses2) {
     const GroundTruthResult r = solveGroundTruth("cylinder", 2, 4);
-    EXPECT_LE(r.max_error, 1e-5);
+    EXPECT_LE(r.max_error, 1e-6);
 }
 
 // One pose: measured 3.0e-6 D (truth's own 2.5e-6 D), E_RMS 8.9e-5, mean weight error 0.33 (one pose
@@ -435,19 +435,22 @@ TEST(SolveSkinning, GroundTruthCowPoses1) {
     EXPECT_LE(r.max_error, 1e-6);
 }
 
-// Known gap (issue 3): the flat step ends in a local minimum on cube-poses-1: the right bone count does
-// not reproduce this exact LBS set. Recorded, with only a loose bound the current code meets; tighten to
-// 1e-5 D when fixed. Measured 1.6e-2 D, E_RMS 4.2, mean weight error 0.11, 0.26 s.
-TEST(SolveSkinning, Issue3CubePoses1KnownLocalMinimum) {
+// The flat step ends in a local minimum on cube-poses-1 (flat RMS 0.016 against the step-1 fit's 0.015);
+// the cluster start, refined with Anderson-mixed dense alternation, reproduces the set. Measured 5.7e-7 D
+// (truth's own 2.5e-6 D), E_RMS 6.2e-5, mean weight error 0.0046, 0.4 s (before: 1.6e-2 D from the flat
+// alone; 3.1e-4 D from the cluster start with 100 plain iterations).
+TEST(SolveSkinning, GroundTruthCubePoses1) {
     const GroundTruthResult r = solveGroundTruth("cube", 1, 4);
-    EXPECT_LE(r.max_error, 0.05);
+    EXPECT_LE(r.max_error, 1e-5);
+    EXPECT_LT(r.weight_error, 0.02);
 }
 
-// Known gap (issue 3): the same on cheburashka-poses-3. Measured 2.6e-3 D (the ground truth's own LBS
-// error is 9.7e-5 D), E_RMS 0.17, mean weight error 0.14, 4-6 s. Loose bound 5% D.
-TEST(SolveSkinning, Issue3CheburashkaPoses3KnownLocalMinimum) {
+// Known gap (issue 3): cheburashka-poses-3 is not yet reproduced to round-off. Measured 5.7e-4 D (the
+// ground truth's own LBS error is 9.7e-5 D), E_RMS 0.068, mean weight error 0.065, 5 s; before the
+// accelerated dense refit 2.3e-3 D (2000 plain iterations: 5.1e-4 D in 92 s).
+TEST(SolveSkinning, Issue3CheburashkaPoses3KnownGap) {
     const GroundTruthResult r = solveGroundTruth("cheburashka", 3, 11);
-    EXPECT_LE(r.max_error, 0.05);
+    EXPECT_LE(r.max_error, 1e-3);
 }
 
 }  // namespace
