@@ -62,18 +62,28 @@ std::vector<std::vector<std::pair<int, double>>> clusterStart(const Eigen::Matri
     std::vector<int> order(V);
     for (int i = 0; i < V; ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
+    // The candidates are the better-fitted half, read in place: a copy would be 12F x V/2 doubles (68 MB
+    // on pdance, a quarter of the peak memory).
     const int n = std::max(std::min(V, B), V / 2);
-    Eigen::MatrixXd X(vertex_transforms.rows(), n);
-    for (int c = 0; c < n; ++c) X.col(c) = vertex_transforms.col(order[c]);
-    const Eigen::VectorXd mean = X.rowwise().mean();
+    auto candidate = [&](int c) { return vertex_transforms.col(order[c]); };
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(vertex_transforms.rows());
+    for (int c = 0; c < n; ++c) mean += candidate(c);
+    mean /= double(n);
+    int pick = 0;  // the most typical vertex first
+    double closest = std::numeric_limits<double>::infinity();
+    for (int c = 0; c < n; ++c) {
+        const double d = (candidate(c) - mean).squaredNorm();
+        if (d < closest) closest = d, pick = c;
+    }
     std::vector<Eigen::VectorXd> seeds;
-    Eigen::Index pick = 0;
-    (X.colwise() - mean).colwise().squaredNorm().minCoeff(&pick);  // the most typical vertex first
     Eigen::VectorXd nearest = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::infinity());
     for (int j = 0; j < B; ++j) {
-        seeds.push_back(X.col(pick));
-        nearest = nearest.cwiseMin((X.colwise() - seeds.back()).colwise().squaredNorm().transpose());
-        nearest.maxCoeff(&pick);
+        seeds.push_back(candidate(pick));
+        double farthest = -1;
+        for (int c = 0; c < n; ++c) {
+            nearest(c) = std::min(nearest(c), (candidate(c) - seeds.back()).squaredNorm());
+            if (nearest(c) > farthest) farthest = nearest(c), pick = c;
+        }
     }
     std::vector<std::vector<std::pair<int, double>>> columns(V);
     parallelChunks(V, 256, [&](int, int begin, int end) {
