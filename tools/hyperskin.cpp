@@ -14,7 +14,6 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <memory>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -293,19 +292,19 @@ int runCompress(const CompressOptions& o) {
                       << ", " << settings.influences << " influences\n";
         // Progress: the first and last line of every stage, and in between at most two lines a second, so a
         // short solve does not print hundreds of lines and a long one still shows that it moves.
-        auto progress = std::make_shared<ProgressLines>();
+        ProgressLines progress;  // outlives the solve, the only caller of settings.progress
         if (!o.quiet)
-            settings.progress = [which, progress](const SolveProgress& p) {
+            settings.progress = [which, &progress](const SolveProgress& p) {
                 char line[256];
                 std::snprintf(line, sizeof line, "solve%s: %-7s iter %3d  rms %.4g  %.2f s\n", which.c_str(),
                               p.stage.c_str(), p.iteration, p.rms, p.seconds);
-                progress->add(p.stage, p.seconds, line);
+                progress.add(p.stage, p.seconds, line);
                 return true;
             };
         enterStage(kExitSolve, o.input);
         SolveTimings mesh_timings;
         status = solveSkinning(mesh, settings, skinnings[m], &mesh_timings, &warnings);
-        progress->flush();
+        progress.flush();
         warn.print(o.input, warnings);
         if (!status.ok) return fail(kExitSolve, o.input, aboutFile(mesh.label, status.message));
         const int bones = int(skinnings[m].transforms.cols() / 4);
