@@ -1,5 +1,6 @@
 // hyperskin tests: glTF export (skin, joints, animation, buffers). API and license in src/hyperskin.h.
 #include "compressed_output.h"
+#include "gltf_files.h"
 #include "helpers.h"
 #include "internal.h"
 
@@ -87,25 +88,6 @@ std::string tempPath(const std::string& name) {
 // ---------------------------------------------------------------------------------------------
 // Reading the output back and evaluating its skin
 // ---------------------------------------------------------------------------------------------
-
-bool keepImageBytes(tinygltf::Image* image, const int, std::string*, std::string*, int, int, const unsigned char* bytes,
-                    int size, void*) {
-    image->image.assign(bytes, bytes + size);
-    image->as_is = true;
-    return true;
-}
-
-tinygltf::Model loadModel(const std::string& path) {
-    tinygltf::TinyGLTF loader;
-    loader.SetImageLoader(&keepImageBytes, nullptr);
-    tinygltf::Model model;
-    std::string error, warning;
-    const bool binary = path.size() > 4 && path.substr(path.size() - 4) == ".glb";
-    const bool ok = binary ? loader.LoadBinaryFromFile(&model, &error, &warning, path)
-                           : loader.LoadASCIIFromFile(&model, &error, &warning, path);
-    EXPECT_TRUE(ok) << path << ": " << error << warning;
-    return model;
-}
 
 // count x components doubles (float and normalized/unnormalized integer components).
 std::vector<double> readAccessor(const tinygltf::Model& model, int index, bool raw = false) {
@@ -280,18 +262,9 @@ void expectAnimationMatches(const tinygltf::Model& model, int animation, int nod
 
 // Runs tests/validate.mjs on the files; skips when node or the validator package is missing.
 void expectValid(const std::vector<std::string>& files) {
-    const fs::path root = repositoryRoot();
-    const fs::path script = root / "tests" / "validate.mjs";
-    if (!fs::exists(root / "node_modules" / "gltf-validator") || !haveNode())
-        GTEST_SKIP() << "glTF validator not installed (run `npm install` at " << root.string() << ")";
-    const std::string log = tempPath("validate.log");
-    std::string command = "node \"" + script.string() + "\"";
-    for (const std::string& file : files) command += " \"" + file + "\"";
-    command += " > \"" + log + "\" 2>&1";
-    const int rc = std::system(command.c_str());
-    std::ifstream in(log);
-    const std::string output((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    EXPECT_EQ(rc, 0) << output;
+    if (!validatorInstalled())
+        GTEST_SKIP() << "glTF validator not installed (run `npm install` at " << repositoryRoot().string() << ")";
+    expectValidatorPasses(files, tempPath("validate.log"));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -336,7 +309,7 @@ TEST_P(ExportBar, ObjInputRoundTripsThroughTheSkin) {
     // Per bone translation + rotation (+ joint rotation/scale when needed), 4 bytes per float.
     EXPECT_GE(stats.animation_bytes, 4 * F + 2 * (12 + 16) * F);
 
-    tinygltf::Model model = loadModel(path);
+    tinygltf::Model model = loadModel(path, true);
     ASSERT_EQ(model.skins.size(), 1u);
     ASSERT_EQ(model.meshes.size(), 1u);
     ASSERT_EQ(model.animations.size(), 1u);
@@ -378,7 +351,7 @@ TEST(Export, SixteenBitAndFloatWeights) {
     const QuantizedSkin q16 = localQuantize(skinning16, 16);
     const std::string path16 = tempPath("bar16.glb");
     ASSERT_TRUE(writeGltf(scene, {skinning16}, {q16}, path16, ExportSettings{}, nullptr, nullptr).ok);
-    tinygltf::Model model = loadModel(path16);
+    tinygltf::Model model = loadModel(path16, true);
     const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
     EXPECT_EQ(model.accessors[size_t(primitive.attributes.at("WEIGHTS_0"))].componentType,
               TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
@@ -392,7 +365,7 @@ TEST(Export, SixteenBitAndFloatWeights) {
     makeTwoBoneBar(6, &truth);
     const std::string path_float = tempPath("bar_float.glb");
     ASSERT_TRUE(writeGltf(scene, {truth}, {}, path_float, ExportSettings{}, nullptr, nullptr).ok);
-    model = loadModel(path_float);
+    model = loadModel(path_float, true);
     EXPECT_EQ(model.accessors[size_t(model.meshes[0].primitives[0].attributes.at("WEIGHTS_0"))].componentType,
               TINYGLTF_COMPONENT_TYPE_FLOAT);
     expectAnimationMatches(model, 0, 0, 0, c.mesh, c.mesh.frames.cast<double>(), 1e-5);
@@ -407,6 +380,15 @@ struct MorphDocument {
     AnimatedMesh mesh;
     Matrix4d bind;
 };
+
+// The scene an import of the document would give: its one morphed instance.
+Scene sceneOf(const MorphDocument& d) {
+    Scene scene;
+    scene.path = d.document->path;
+    scene.document = d.document;
+    scene.meshes.push_back(d.mesh);
+    return scene;
+}
 
 template <typename T>
 int addData(tinygltf::Model& model, const std::vector<T>& values, int component_type, int type, int count,
@@ -619,10 +601,7 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
         std::ofstream out(tempPath("hand_built_input.glb"), std::ios::binary);
         ASSERT_TRUE(writer.WriteGltfSceneToStream(&d.document->model, out, false, true));
     }
-    Scene scene;
-    scene.path = d.document->path;
-    scene.document = d.document;
-    scene.meshes.push_back(d.mesh);
+    const Scene scene = sceneOf(d);
     for (bool binary : {true, false}) {
         SCOPED_TRACE(binary ? "glb" : "gltf");
         const std::string path = tempPath(binary ? "morph.glb" : "morph.gltf");
@@ -635,7 +614,7 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
         EXPECT_TRUE(warnings.empty()) << warnings.front();
         EXPECT_EQ(stats.inverse_bind_bytes, 3 * 64);  // two bones and the static joint
 
-        tinygltf::Model model = loadModel(path);
+        tinygltf::Model model = loadModel(path, true);
         ASSERT_EQ(model.animations.size(), 2u);
         EXPECT_EQ(model.animations[0].name, "bend");
         EXPECT_EQ(model.animations[1].name, "idle");
@@ -697,10 +676,7 @@ TEST(Export, EmptyObjectsAreWrittenAsObjectsNotNull) {
     input.samplers.emplace_back();
     input.materials.at(0).extensions["KHR_materials_unlit"] = tinygltf::Value(tinygltf::Value::Object());
     input.extensionsUsed.push_back("KHR_materials_unlit");
-    Scene scene;
-    scene.path = d.document->path;
-    scene.document = d.document;
-    scene.meshes.push_back(d.mesh);
+    const Scene scene = sceneOf(d);
     for (bool binary : {true, false}) {
         SCOPED_TRACE(binary ? "glb" : "gltf");
         const std::string path = tempPath(binary ? "empty_objects.glb" : "empty_objects.gltf");
@@ -708,7 +684,7 @@ TEST(Export, EmptyObjectsAreWrittenAsObjectsNotNull) {
         settings.binary = binary;
         const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr);
         ASSERT_TRUE(status.ok) << status.message;
-        const tinygltf::Model model = loadModel(path);
+        const tinygltf::Model model = loadModel(path, true);
         ASSERT_EQ(model.scenes.size(), 2u);
         int empty_nodes = 0;  // the one added above, still in scene 0
         for (int n : model.scenes[0].nodes) {
@@ -756,7 +732,7 @@ TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
     // Node 1 has its own TRS animation ('idle'), which no longer moves its static quad.
     ASSERT_EQ(warnings.size(), 1u);
     EXPECT_NE(warnings[0].find("'Copy'"), std::string::npos) << warnings[0];
-    tinygltf::Model model = loadModel(path);
+    tinygltf::Model model = loadModel(path, true);
     ASSERT_EQ(model.skins.size(), 2u);
     ASSERT_EQ(model.meshes.size(), 2u);
     EXPECT_NE(model.nodes[0].mesh, model.nodes[1].mesh);
@@ -811,7 +787,7 @@ TEST(Export, ManyInfluencesAndManyJoints) {
                 tempPath("many_" + std::to_string(bones) + (quantize ? "_q" : "_f") + ".glb");
             const Status status = writeGltf(scene, {skinning}, quantized, path, ExportSettings{}, nullptr, nullptr);
             ASSERT_TRUE(status.ok) << status.message;
-            tinygltf::Model model = loadModel(path);
+            tinygltf::Model model = loadModel(path, true);
             const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
             EXPECT_EQ(primitive.attributes.count("JOINTS_1"), influences > 4 ? 1u : 0u);
             EXPECT_EQ(primitive.attributes.count("WEIGHTS_1"), influences > 4 ? 1u : 0u);
@@ -852,7 +828,7 @@ TEST(Export, AffineBoneDecompositionIsContinuous) {
     const std::string path = tempPath("affine.glb");
     const Status status = writeGltf(scene, {skinning}, {quantized}, path, ExportSettings{}, nullptr, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
-    tinygltf::Model model = loadModel(path);
+    tinygltf::Model model = loadModel(path, true);
     expectAnimationMatches(model, 0, 0, 0, mesh, expected, 2e-5);
 
     int rotation_channels = 0, scale_channels = 0;
@@ -885,7 +861,7 @@ TEST(Export, RigidBonesNeedNoScaleOrJointRotation) {
     scene.meshes.push_back(c.mesh);
     const std::string path = tempPath("rigid.glb");
     ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, ExportSettings{}, nullptr, nullptr).ok);
-    tinygltf::Model model = loadModel(path);
+    tinygltf::Model model = loadModel(path, true);
     ASSERT_EQ(model.animations.size(), 1u);
     for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) {
         EXPECT_NE(channel.target_path, "scale");
@@ -906,7 +882,7 @@ TEST(Export, StepClipsAndDeterministicOutput) {
     const std::string da((std::istreambuf_iterator<char>(fa)), std::istreambuf_iterator<char>());
     const std::string db((std::istreambuf_iterator<char>(fb)), std::istreambuf_iterator<char>());
     EXPECT_EQ(da, db);
-    tinygltf::Model model = loadModel(a);
+    tinygltf::Model model = loadModel(a, true);
     for (const tinygltf::AnimationSampler& sampler : model.animations[0].samplers) EXPECT_EQ(sampler.interpolation, "STEP");
 }
 
@@ -1026,10 +1002,7 @@ std::set<std::string> requiredExtensions(const std::string& path) {
 TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
     BarCase c = makeBarCase(8);
     MorphDocument d = makeMorphDocumentWithNormals(c);
-    Scene scene;
-    scene.path = d.document->path;
-    scene.document = d.document;
-    scene.meshes.push_back(d.mesh);
+    const Scene scene = sceneOf(d);
     const double D = diagonal(c.mesh);
     std::vector<std::string> written;
     std::vector<double> reference_joints, reference_weights;
@@ -1054,7 +1027,7 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
         if (option.quantize) expected.insert("KHR_mesh_quantization");
         EXPECT_EQ(requiredExtensions(path), expected);
 
-        tinygltf::Model model = loadModel(decompressed(path));
+        tinygltf::Model model = loadModel(decompressed(path), true);
         // Exact float output plays within float rounding; quantized positions (16 bits over the box),
         // Draco positions (16 bits) and meshopt rotations (16-bit quaternion filter) within 1e-4 D.
         const bool exact = option.compression == Compression::none && !option.quantize;
@@ -1105,10 +1078,7 @@ TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
     BarCase c = makeBarCase(8);
     MorphDocument d = makeMorphDocumentWithNormals(c);
-    Scene scene;
-    scene.path = d.document->path;
-    scene.document = d.document;
-    scene.meshes.push_back(d.mesh);
+    const Scene scene = sceneOf(d);
     for (bool binary : {true, false}) {
         SCOPED_TRACE(binary ? "glb" : "gltf");
         const std::string path = tempPath(binary ? "meshopt_rules.glb" : "meshopt_rules.gltf");
@@ -1175,7 +1145,7 @@ TEST(ExportOptions, DracoKeepsVertexOrderAndTheSkinExactly) {
         for (const auto& [name, index] : primitive["attributes"].items())
             EXPECT_FALSE(file.json["accessors"][index.get<size_t>()].contains("bufferView")) << name;
         EXPECT_FALSE(file.json["accessors"][primitive["indices"].get<size_t>()].contains("bufferView"));
-        tinygltf::Model model = loadModel(decompressed(path));
+        tinygltf::Model model = loadModel(decompressed(path), true);
         const tinygltf::Primitive& p = model.meshes[0].primitives[0];
         const std::vector<double> joints = readAccessor(model, p.attributes.at("JOINTS_0"), true);
         const std::vector<double> weights = readAccessor(model, p.attributes.at("WEIGHTS_0"), true);
@@ -1255,7 +1225,7 @@ TEST(ExportOptions, RigidBonesAreOneNodeEach) {
     std::vector<std::string> warnings;
     ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, &warnings).ok);
     EXPECT_TRUE(warnings.empty()) << warnings.front();
-    tinygltf::Model model = loadModel(path);
+    tinygltf::Model model = loadModel(path, true);
     ASSERT_EQ(model.skins.size(), 1u);
     for (int joint : model.skins[0].joints) {
         EXPECT_EQ(model.nodes[size_t(joint)].name.rfind("hs_bone_", 0), 0u);

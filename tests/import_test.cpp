@@ -1,4 +1,5 @@
 // hyperskin tests: glTF and OBJ import (load, validate, evaluate frames). API and license in src/hyperskin.h.
+#include "gltf_files.h"
 #include "helpers.h"
 #include "internal.h"
 
@@ -22,21 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string samplePath(const std::string& rel) { return dataDir() + "/gltf-samples/" + rel; }
-
-// The model as tinygltf reads it, images left undecoded.
-tinygltf::Model readModel(const std::string& path) {
-    tinygltf::TinyGLTF loader;
-    loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*,
-                             int, void*) { return true; },
-                          nullptr);
-    tinygltf::Model model;
-    std::string err, warn;
-    const bool ok = path.size() > 4 && path.substr(path.size() - 4) == ".glb"
-                        ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
-                        : loader.LoadASCIIFromFile(&model, &err, &warn, path);
-    EXPECT_TRUE(ok) << err;
-    return model;
-}
 
 // Float accessor without sparse data, as count * components values.
 std::vector<float> readFloats(const tinygltf::Model& m, int index) {
@@ -184,7 +170,7 @@ TEST(Import, GroundTruthCylinderFramesAreRestPlusTargets) {
     for (int k = 0; k < 4; ++k) EXPECT_NEAR(mesh.times(k), k / 30.0, 1e-7);
 
     // Exactly float(base + target k), as the file defines frame k.
-    tinygltf::Model model = readModel(path);
+    tinygltf::Model model = loadModel(path);
     const auto& prim = model.meshes[0].primitives[0];
     const Eigen::Matrix3Xf base = readPositions(model, prim.attributes.at("POSITION"));
     EXPECT_EQ(mesh.rest, base);
@@ -224,7 +210,7 @@ TEST(Import, AnimatedMorphCubeFramesAreWorldTimesMorphBlend) {
     const AnimatedMesh& mesh = scene.meshes[0];
     EXPECT_EQ(mesh.label, "node 'AnimatedMorphCube' mesh 'Cube' primitive 0");
 
-    tinygltf::Model model = readModel(path);
+    tinygltf::Model model = loadModel(path);
     const auto& prim = model.meshes[0].primitives[0];
     const Eigen::Matrix3Xf base = readPositions(model, prim.attributes.at("POSITION"));
     const Eigen::Matrix3Xf t0 = readPositions(model, prim.targets[0].at("POSITION"));
@@ -260,7 +246,7 @@ TEST(Import, SimpleMorphFramesMatchHandBlend) {
     ASSERT_EQ(scene.meshes.size(), 1u);
     const AnimatedMesh& mesh = scene.meshes[0];
     EXPECT_EQ(mesh.label, "node 0 mesh 0 primitive 0");
-    tinygltf::Model model = readModel(path);
+    tinygltf::Model model = loadModel(path);
     const auto& prim = model.meshes[0].primitives[0];
     const Eigen::Matrix3Xf base = readPositions(model, prim.attributes.at("POSITION"));
     const Eigen::Matrix3Xf t0 = readPositions(model, prim.targets[0].at("POSITION"));
@@ -357,7 +343,7 @@ TEST(Import, FoxSkinnedHasThreeClipsAtTheirKeyTimes) {
     EXPECT_EQ(mesh.rest.cols(), 1728);
     EXPECT_TRUE(mesh.frames.allFinite());
     EXPECT_EQ(mesh.triangles.cols(), 1728 / 3);
-    tinygltf::Model model = readModel(path);
+    tinygltf::Model model = loadModel(path);
     ASSERT_EQ(mesh.clips.size(), 3u);
     const char* names[] = {"Survey", "Walk", "Run"};
     int first = 0;
@@ -577,7 +563,7 @@ TEST(Import, SampleTimesMustMatchTheCandidate) {
     Status st = importGltf(path, settings, scene, nullptr);
     ASSERT_TRUE(st.ok) << st.message;
     ASSERT_EQ(scene.meshes.size(), 1u);
-    tinygltf::Model model = readModel(path);
+    tinygltf::Model model = loadModel(path);
     const auto& prim = model.meshes[0].primitives[0];
     const Eigen::Matrix3Xf base = readPositions(model, prim.attributes.at("POSITION"));
     const Eigen::Matrix3Xf halfway = base + 0.5f * readPositions(model, prim.targets[0].at("POSITION")) +
@@ -892,7 +878,7 @@ Eigen::Matrix3Xf readVec3(const tinygltf::Model& m, int index) {
 }
 
 MorphData morphData(const std::string& path) {
-    const tinygltf::Model model = readModel(path);
+    const tinygltf::Model model = loadModel(path);
     const auto& prim = model.meshes[0].primitives[0];
     MorphData d;
     d.base = readVec3(model, prim.attributes.at("POSITION"));
@@ -914,7 +900,7 @@ double gltfpackStep(const MorphData& d, int bits) {
 // file's first animation are stored as 8-bit normalized integers (gltfpack -cc): sum over targets of
 // max_k |w - round(255 w) / 255| * max |displacement|. Zero for one-hot (0 / 1) weights.
 double weightRoundingError(const std::string& path, const MorphData& d) {
-    const tinygltf::Model model = readModel(path);
+    const tinygltf::Model model = loadModel(path);
     const std::vector<float> w = readFloats(model, model.animations[0].samplers[0].output);
     const size_t T = d.targets.size();
     double sum = 0;
@@ -1066,7 +1052,7 @@ TEST(ImportCompressed, MeshQuantizationMatchesOriginal) {
           Case{"singleBlendshapeCube_sparse.gltf-transform-quantize.glb",
                samplePath("tinygltf/singleBlendshapeCube_sparse.glb"), 14, TINYGLTF_COMPONENT_TYPE_SHORT, false}}) {
         SCOPED_TRACE(c.compressed);
-        const tinygltf::Model model = readModel(compressedPath(c.compressed));
+        const tinygltf::Model model = loadModel(compressedPath(c.compressed));
         const auto& prim = model.meshes[0].primitives[0];
         const auto& position = model.accessors[size_t(prim.attributes.at("POSITION"))];
         EXPECT_EQ(position.componentType, c.position_type);

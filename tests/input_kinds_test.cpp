@@ -2,6 +2,7 @@
 // API and license in src/hyperskin.h. Inputs: tests/data/inputs (made by make_inputs.py there; its README says
 // what each holds). Each test imports, solves and quantizes every animated instance, writes the result, imports
 // it again at the input's key times and compares, as `hyperskin compress` does.
+#include "gltf_files.h"
 #include "helpers.h"
 
 #include <tiny_gltf.h>
@@ -80,20 +81,6 @@ SolveSettings bones(int count, int influences) {
     return s;
 }
 
-tinygltf::Model loadModel(const std::string& path) {
-    tinygltf::TinyGLTF loader;
-    loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*,
-                             int, void*) { return true; },
-                          nullptr);
-    tinygltf::Model model;
-    std::string error, warning;
-    const bool binary = path.size() > 4 && path.substr(path.size() - 4) == ".glb";
-    const bool ok = binary ? loader.LoadBinaryFromFile(&model, &error, &warning, path)
-                           : loader.LoadASCIIFromFile(&model, &error, &warning, path);
-    EXPECT_TRUE(ok) << path << ": " << error << warning;
-    return model;
-}
-
 int nodeNamed(const tinygltf::Model& model, const std::string& name) {
     for (size_t n = 0; n < model.nodes.size(); ++n)
         if (model.nodes[n].name == name) return int(n);
@@ -104,19 +91,12 @@ int nodeNamed(const tinygltf::Model& model, const std::string& name) {
 // The Khronos validator (tests/validate.mjs) finds no error in the files. Without node or `npm ci` it
 // cannot run; that is printed, and the other checks of the test still count.
 void expectValid(const std::vector<std::string>& files) {
-    const fs::path root = repositoryRoot();
-    if (!fs::exists(root / "node_modules" / "gltf-validator") || !haveNode()) {
-        std::cout << "[ NOTE     ] glTF validator not installed (`npm ci` in " << root.string() << "): not run\n";
+    if (!validatorInstalled()) {
+        std::cout << "[ NOTE     ] glTF validator not installed (`npm ci` in " << repositoryRoot().string()
+                  << "): not run\n";
         return;
     }
-    const std::string log = outputPath("validate.log");
-    std::string command = "node \"" + (root / "tests" / "validate.mjs").string() + "\"";
-    for (const std::string& file : files) command += " \"" + file + "\"";
-    command += " > \"" + log + "\" 2>&1";
-    const int rc = std::system(command.c_str());
-    std::ifstream in(log);
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    EXPECT_EQ(rc, 0) << text;
+    expectValidatorPasses(files, outputPath("validate.log"));
 }
 
 Eigen::Matrix3Xf frameAt(const AnimatedMesh& mesh, double time, int clip = 0) {
