@@ -110,7 +110,7 @@ struct Skinning {
 };
 
 struct SolveProgress {
-    std::string stage;      // "vertex", "flat", "simplex", "refit"
+    std::string stage;      // "vertex", "flat", "simplex", "cluster" / "grow" (the two refit starts), "refit"
     int iteration = 0;
     double rms = 0;         // current RMS vertex distance over all frames, mesh units
     double seconds = 0;     // since the solve started
@@ -120,7 +120,8 @@ struct SolveSettings {
     int bones = 16;                 // B, 1 .. V
     int influences = 4;             // K, 1 .. B (clamped to B)
     int flat_iterations = 30;       // step 2 (bi-quadratic alternation) at most
-    int refit_iterations = 100;     // sparse weight / transform alternation at most
+    int refit_iterations = 300;     // sparse weight / transform alternation at most (the tolerance
+                                    // usually stops it first; dense K = B refits run a fifteenth)
     double tolerance = 1e-4;        // stop when the relative error drop of one iteration is below this
     double keep_fraction = 0.5;     // step 1: share of vertices (lowest one-ring fit error) for PCA
     int weight_bits = 8;            // weights will be stored with this many bits (0 = float): with K = B

@@ -190,13 +190,50 @@ struct Solver {
         }
     }
 
-    // Sparse refit: alternate <= K non-negative weights and the transform solve until the relative
-    // improvement falls below the tolerance; returns the best iterate. Bones that lose every vertex
-    // are re-seeded where the error is largest (first half of the iterations).
-    // `polish`: the start is already converged dense weights (the simplex), so a fifth of the iterations.
-    Fit refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, bool polish = false) const;
+    // How long a refine runs and how it reports: iterations first + 1 .. first + count, re-seeding
+    // dead bones before iteration reseed_until, progress under `stage`.
+    struct Span {
+        int first, count, reseed_until;
+        const char* stage;
+    };
+    Span wholeRefit() const { return {0, settings.refit_iterations, settings.refit_iterations / 2, "refit"}; }
 
-    // Start from clusters of similar step-1 vertex transforms (see clusterStart), then refine.
+    // Sparse refit: alternate <= K non-negative weights and the transform solve over the span, until the
+    // relative improvement falls below the tolerance; returns the best iterate. Bones that lose every
+    // vertex are re-seeded where the error is largest.
+    Fit refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, const Span& span) const;
+
+    // Hard-assignment rounds (K = 1, k-means in the LBS error): each vertex to the bone that alone fits
+    // it best, then the transforms for that assignment, until no vertex changes bone or `rounds` ran.
+    void settleClusters(Columns& assignment, int B, Eigen::MatrixXd& transforms, int rounds) const {
+        Eigen::SparseMatrix<double> hard = weightMatrix(assignment, B);
+        for (int it = 0; it < rounds && keep_going; ++it) {
+            solveWeights(mesh, transforms, 1, hard);
+            Columns next = weightColumns(hard);
+            const bool settled = next == assignment;
+            assignment = std::move(next);
+            solveTransforms(assignment, B, transforms);
+            if (settled) break;
+        }
+    }
+
+    // The second start of clusterFit: one bone for the whole mesh, then one bone at a time where the
+    // error is largest (seedBones), each addition followed by one hard-assignment round, like the
+    // cluster splitting of Le & Deng 2012. Returns one-hot weight columns and their transforms.
+    Columns grownClusters(int B, Eigen::MatrixXd& transforms) const {
+        Columns assignment(V(), {{0, 1.0}});
+        solveTransforms(assignment, 1, transforms);
+        for (int b = 1; b < B && keep_going; ++b) {
+            transforms.conservativeResize(Eigen::NoChange, 4 * (b + 1));
+            seedBones({b}, assignment, transforms);
+            solveTransforms(assignment, b + 1, transforms);
+            settleClusters(assignment, b + 1, transforms, 1);
+        }
+        return assignment;
+    }
+
+    // Two cluster starts, each settled by hard-assignment rounds and refined a few iterations; the one
+    // with the lower error is refined to the end. Neither start wins everywhere (see clusterFit).
     Fit clusterFit(int B, int K) const;
 
     // Adds bones to a fit (seeded by seedBones) and refines: the warm start of the bone-count search.
@@ -217,7 +254,7 @@ struct Solver {
         std::vector<int> added;
         for (int j = from.bones(); j < B; ++j) added.push_back(j);
         seedBones(added, columns, transforms);
-        return refine(columns, transforms, std::numeric_limits<double>::infinity(), std::min(K, B));
+        return refine(columns, transforms, std::numeric_limits<double>::infinity(), std::min(K, B), wholeRefit());
     }
 
     // Squared error once the weights are rounded to settings.weight_bits and the transforms refitted
@@ -230,26 +267,21 @@ struct Solver {
     }
 };
 
-Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, bool polish) const {
+Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, int K, const Span& span) const {
     const int B = int(transforms.cols() / 4);
     Fit best{weightMatrix(columns, B), transforms, error};  // infinite error: the first iterate is taken
     Eigen::SparseMatrix<double> weights = best.weights;
-    // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
-    // the refit only polishes (horse-gallop 30 bones: E_RMS 0.151 -> 0.139 over 100 iterations, 38 s):
-    // a fifth of the iterations keeps most of that gain.
-    const int iterations = polish ? std::max(1, settings.refit_iterations / 5) : settings.refit_iterations;
-    const int reseed_until = iterations / 2;
     int rejected = 0;
     // Dense weights (K = B) keep their supports once settled, and there Anderson mixing of the transforms
     // speeds up the slow linear convergence of the alternation (see the comment at the end of the loop).
     const bool accelerate = K >= B;
     Anderson anderson;
     bool mixed = false;  // the current transforms are a mixed (extrapolated) point
-    for (int it = 0; it < iterations && keep_going; ++it) {
+    for (int it = span.first; it < span.first + span.count && keep_going; ++it) {
         solveWeights(mesh, transforms, K, weights);
         columns = weightColumns(weights);
         std::vector<int> dead;
-        if (it < reseed_until) {
+        if (it < span.reseed_until) {
             std::vector<char> used(B, 0);
             for (const auto& column : columns)
                 for (auto [j, w] : column) used[j] |= w > 0;
@@ -266,7 +298,7 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
         Eigen::MatrixXd image = transforms;
         solveTransforms(columns, B, image);
         const double next = squaredError(mesh, columns, image);
-        keep_going = report("refit", it + 1, next);
+        keep_going = report(span.stage, it + 1, next);
         if (!(next < best.error) && !reseeded) {
             transforms = best.transforms;
             weights = best.weights;
@@ -293,23 +325,36 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
 }
 
 Fit Solver::clusterFit(int B, int K) const {
-    const Columns start = clusterStart(vertex_transforms, fit_error, B);
-    Eigen::MatrixXd transforms;
-    solveTransforms(start, B, transforms);
-    // Hard-assignment rounds (K = 1, k-means in the LBS error) settle the clusters before blending, up
-    // to 30 or until no vertex changes bone. Converged clusters are a better start than 5 rounds:
-    // horse-gallop 30 bones K = 4 E_RMS 1.93 -> 1.57, pdance 24 bones 0.46 -> 0.42, tentacle 0.25 -> 0.24.
-    Eigen::SparseMatrix<double> hard = weightMatrix(start, B);
-    Columns assignment = start;
-    for (int it = 0; it < 30; ++it) {
-        solveWeights(mesh, transforms, 1, hard);
-        Columns next = weightColumns(hard);
-        const bool settled = next == assignment;
-        assignment = std::move(next);
-        solveTransforms(assignment, B, transforms);
-        if (settled) break;
+    // Start 1, farthest-point seeds (clusterStart), spreads bones evenly over the kinds of motion; start 2,
+    // grown one bone at a time (grownClusters), puts them where the error is. E_RMS after the whole solve,
+    // 4 influences, start 1 / start 2: horse-gallop 30 bones 1.55 / 0.93, wolf-poses-2 21 bones 0.90 /
+    // 0.32, cow-poses-2 15 bones 0.37 / 0.28, but pdance 24 bones 0.41 / 0.63, face-poses 16 bones
+    // 4.4 / 6.8, cheburashka-poses-3 11 bones 0.91 / 1.00. After 10 refit iterations the order of the two
+    // is already that of the end on all of these, so only the leader is refined further.
+    constexpr int kRaceIterations = 10;
+    const Span whole = wholeRefit();
+    const int race = std::min(kRaceIterations, whole.count);
+    Fit leader;
+    for (int start = 0; start < 2 && keep_going; ++start) {
+        Eigen::MatrixXd transforms;
+        Columns assignment;
+        if (start == 0) {
+            assignment = clusterStart(vertex_transforms, fit_error, B);
+            solveTransforms(assignment, B, transforms);
+        } else {
+            assignment = grownClusters(B, transforms);
+        }
+        // Converged clusters are a better start than 5 rounds (start 1, horse-gallop 30 bones K = 4:
+        // E_RMS 1.93 -> 1.57, pdance 24 bones 0.46 -> 0.42, tentacle 0.25 -> 0.24).
+        settleClusters(assignment, B, transforms, 30);
+        Fit fit = refine(assignment, transforms, std::numeric_limits<double>::infinity(), K,
+                         {0, race, whole.reseed_until, start == 0 ? "cluster" : "grow"});
+        if (fit.error < leader.error) leader = std::move(fit);
     }
-    return refine(assignment, transforms, std::numeric_limits<double>::infinity(), K);
+    if (!keep_going || race >= whole.count) return leader;
+    const double error = leader.error;
+    return refine(weightColumns(leader.weights), std::move(leader.transforms), error, K,
+                  {race, whole.count - race, whole.reseed_until, whole.stage});
 }
 
 }  // namespace
@@ -423,7 +468,11 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         const double error = squaredError(mesh, columns, flat_transforms);
         solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
         stage_start = Clock::now();
-        fit = solver.refine(columns, flat_transforms, error, K, true);
+        // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
+        // the refit only polishes (horse-gallop 30 bones: E_RMS 0.151 -> 0.139 over 100 iterations, 38 s):
+        // a fifteenth of the iterations (20 of the default 300) keeps most of that gain.
+        const int polish = std::max(1, settings.refit_iterations / 15);
+        fit = solver.refine(columns, flat_transforms, error, K, {0, polish, polish / 2, "refit"});
         if (solver.keep_going) {
             Fit clustered = solver.clusterFit(B, K);
             if (solver.roundedError(clustered) < solver.roundedError(fit)) fit = std::move(clustered);

@@ -27,6 +27,15 @@ struct RestFrame {
     double scale = 1;
 };
 
+// Whether the weight columns are sparse enough that per-vertex accumulation beats the dense GEMMs over
+// Z = w_i (x) u_i: it does K^2 4x4 blocks and K 4 x 3F rank-1 updates per vertex instead of (4B)^2 and
+// 4B x 3F (horse-gallop, 30 bones, K = 4: the transform solve 18 -> ms per iteration).
+bool sparseColumns(const std::vector<std::vector<std::pair<int, double>>>& columns, int bones) {
+    size_t nonzeros = 0;
+    for (const auto& column : columns) nonzeros += column.size();
+    return 4 * nonzeros <= size_t(bones) * columns.size();
+}
+
 RestFrame restFrame(const Eigen::Matrix3Xf& rest) {
     RestFrame f;
     if (rest.cols() == 0) return f;
@@ -72,7 +81,26 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
     const RestFrame rf = restFrame(mesh.rest);
     const int chunks = (V + kChunk - 1) / kChunk;
     std::vector<Eigen::MatrixXd> M_parts(chunks), R_parts(chunks);
+    const bool sparse = sparseColumns(columns, bones);
     parallelChunks(V, kChunk, [&](int c, int begin, int end) {
+        if (sparse) {
+            // M = sum_i (w_i w_i^T) (x) (u_i u_i^T) and R^T = sum_i a_i (w_i (x) u_i)^T, vertex by vertex.
+            Eigen::MatrixXd& M = M_parts[c];
+            Eigen::MatrixXd Rt = Eigen::MatrixXd::Zero(3 * F, nb);
+            M.setZero(nb, nb);
+            for (int i = begin; i < end; ++i) {
+                Eigen::Vector4d u;
+                u << (mesh.rest.col(i).cast<double>() - rf.centre) / rf.scale, 1.0;
+                const Eigen::Matrix4d uu = u * u.transpose();
+                const Eigen::VectorXd a = mesh.frames.col(i).cast<double>();
+                for (auto [j, w] : columns[i]) {
+                    for (auto [l, v] : columns[i]) M.block<4, 4>(4 * j, 4 * l) += (w * v) * uu;
+                    Rt.middleCols<4>(4 * j).noalias() += a * (w * u).transpose();
+                }
+            }
+            R_parts[c] = Rt.transpose();
+            return;
+        }
         // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
         Eigen::MatrixXd Z = Eigen::MatrixXd::Zero(nb, end - begin);
         for (int i = begin; i < end; ++i) {
@@ -130,7 +158,18 @@ double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std:
     const int nb = int(transforms.cols());
     const int chunks = (V + kChunk - 1) / kChunk;
     std::vector<double> parts(chunks, 0.0);
+    const bool sparse = sparseColumns(columns, nb / 4);
     parallelChunks(V, kChunk, [&](int c, int begin, int end) {
+        if (sparse) {
+            Eigen::VectorXd p(transforms.rows());
+            for (int i = begin; i < end; ++i) {
+                const Eigen::Vector4d u = homogeneous(mesh.rest, i);
+                p = -mesh.frames.col(i).cast<double>();
+                for (auto [j, w] : columns[i]) p.noalias() += transforms.middleCols<4>(4 * j) * (w * u);
+                parts[c] += p.squaredNorm();
+            }
+            return;
+        }
         // Reconstruction T Z of the chunk as one GEMM (Z = w_i (x) vt_i), then the residual.
         Eigen::MatrixXd Z = Eigen::MatrixXd::Zero(nb, end - begin);
         for (int i = begin; i < end; ++i) {

@@ -71,21 +71,23 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
                                                                       : std::vector<std::vector<std::pair<int, double>>>(V);
     // Candidates: the bones that alone fit the vertex best plus the strongest previous ones.
     const int candidates = std::min(B, std::max(2 * K, K + 4));
+    // Diagonals of the 16 C[a][b], bone by bone (column j: C[a][b](j, j) at row 4a + b).
+    Eigen::Matrix<double, 16, Eigen::Dynamic> C_diagonal(16, B);
+    for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) C_diagonal.row(4 * a + b) = q.C[a][b].diagonal().transpose();
     std::vector<std::vector<std::pair<int, double>>> columns(V);
     parallelChunks(V, 256, [&](int, int begin, int end) {
         std::vector<int> all(B);
         std::iota(all.begin(), all.end(), 0);
+        Eigen::VectorXd r(B), single(B);
         for (int i = begin; i < end; ++i) {
             const Eigen::Vector4d vt = homogeneous(mesh.rest, i);
-            const Eigen::VectorXd r = q.rhs(vt, i, all);
+            Eigen::Matrix<double, 16, 1> vv;
+            for (int a = 0; a < 4; ++a) vv.segment<4>(4 * a) = vt(a) * vt;
+            r = q.Y[0].col(i) * vt(0) + q.Y[1].col(i) * vt(1) + q.Y[2].col(i) * vt(2) + q.Y[3].col(i) * vt(3);
             // Single-bone error |T_j vt - a|^2 = Q_jj - 2 r_j + |a|^2 for every bone, from the diagonal.
-            Eigen::VectorXd single(B);
-            for (int j = 0; j < B; ++j) {
-                double d = 0;
-                for (int a = 0; a < 4; ++a)
-                    for (int b = 0; b < 4; ++b) d += vt(a) * vt(b) * q.C[a][b](j, j);
-                single(j) = d - 2 * r(j) + q.a_norm2(i);
-            }
+            single.noalias() = C_diagonal.transpose() * vv;
+            single.array() += q.a_norm2(i) - 2 * r.array();
             std::vector<int> chosen;
             if (candidates == B) {
                 chosen = all;
@@ -101,16 +103,6 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
                 std::sort(chosen.begin(), chosen.end());
                 chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
             }
-            // Shifted normal matrix Q' = Q - r 1^T - 1 r^T + |a|^2 1 1^T: same minimiser on sum w = 1,
-            // and no constant term.
-            auto shifted = [&](const std::vector<int>& bones) {
-                Eigen::MatrixXd Qs = q.assemble(vt, bones);
-                const int n = int(bones.size());
-                for (int p = 0; p < n; ++p)
-                    for (int s = 0; s < n; ++s) Qs(p, s) += q.a_norm2(i) - r(bones[p]) - r(bones[s]);
-                Qs.diagonal().array() += 1e-13 * std::max(Qs.trace() / n, 1e-300) + 1e-300;
-                return Qs;
-            };
             // Warm start: previous weights on the candidates, else the best single bone.
             auto start = [&](const std::vector<int>& bones) {
                 Eigen::VectorXd w = Eigen::VectorXd::Zero(int(bones.size()));
@@ -137,6 +129,26 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
                     columns[i] = {{previous[i][0].first, 1.0}};
                 continue;
             }
+            // Shifted normal matrix Q' = Q - r 1^T - 1 r^T + |a|^2 1 1^T: same minimiser on sum w = 1,
+            // and no constant term. Assembled once over the candidates; `shifted` takes the rows and
+            // columns of a subset of them (an entry depends only on its two bones) and adds the ridge.
+            Eigen::MatrixXd Q_chosen = q.assemble(vt, chosen);
+            for (int p = 0; p < int(chosen.size()); ++p)
+                for (int s = 0; s < int(chosen.size()); ++s)
+                    Q_chosen(p, s) += q.a_norm2(i) - r(chosen[p]) - r(chosen[s]);
+            const std::vector<int> candidate_bones = chosen;
+            auto shifted = [&](const std::vector<int>& bones) {
+                const int n = int(bones.size());
+                std::vector<int> at(n);
+                for (int p = 0; p < n; ++p)
+                    at[p] = int(std::lower_bound(candidate_bones.begin(), candidate_bones.end(), bones[p]) -
+                                candidate_bones.begin());
+                Eigen::MatrixXd Qs(n, n);
+                for (int p = 0; p < n; ++p)
+                    for (int s = 0; s < n; ++s) Qs(p, s) = Q_chosen(at[p], at[s]);
+                Qs.diagonal().array() += 1e-13 * std::max(Qs.trace() / n, 1e-300) + 1e-300;
+                return Qs;
+            };
             Eigen::VectorXd w = simplexLeastSquares(shifted(chosen), start(chosen));
             // More than K non-zeros: drop the smallest weight and re-solve on the rest, until K remain.
             for (;;) {

@@ -15,12 +15,25 @@ hyperskin_cli_test(max_error_meets_budget
        rounding_rms_before GREATER 0 rounding_rms_after GREATER 0)
 
 # The weight-rounding error before and after the quantize refit is reported; on the sample the refit
-# removes most of it (measured 8.4e-4 -> 2.5e-4 mesh units at 16 bones).
+# removes most of it (measured 3.0e-4 -> 1.3e-4 mesh units at 16 bones).
 hyperskin_cli_test(rounding_error_reported
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rounding.glb --report ${OUT}/rounding.json
   EXIT 0 STDOUT "weight rounding +[0-9.e-]+ -> [0-9.e-]+ +mesh units"
   REMOVE ${OUT}/rounding.glb ${OUT}/rounding.json
-  JSON ${OUT}/rounding.json rounding_rms_before GREATER 0.0005 rounding_rms_after LESS 0.0004)
+  JSON ${OUT}/rounding.json rounding_rms_before GREATER 0.0002 rounding_rms_after LESS 0.00016)
+# --iterations caps the refit: one iteration leaves the sample far from the default's E_RMS 0.070
+# (measured 0.62); out-of-range counts are usage errors.
+hyperskin_cli_test(iterations_cap
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/iterations-1.glb --iterations 1 --report ${OUT}/iterations-1.json
+  EXIT 0 REMOVE ${OUT}/iterations-1.glb ${OUT}/iterations-1.json
+  JSON ${OUT}/iterations-1.json e_rms GREATER 0.3)
+hyperskin_cli_test(iterations_default
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/iterations-default.glb --report ${OUT}/iterations-default.json
+  EXIT 0 REMOVE ${OUT}/iterations-default.glb ${OUT}/iterations-default.json
+  JSON ${OUT}/iterations-default.json e_rms LESS 0.1)
+hyperskin_cli_test(iterations_bad_value
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/iterations-bad.glb --iterations 0
+  EXIT 1 STDERR "--iterations: '0' is out of range" REMOVE ${OUT}/iterations-bad.glb ABSENT ${OUT}/iterations-bad.glb)
 hyperskin_cli_test(max_error_bad_value
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/max-error-bad.glb --max-error -1
   EXIT 1 STDERR "--max-error" REMOVE ${OUT}/max-error-bad.glb ABSENT ${OUT}/max-error-bad.glb)

@@ -53,7 +53,7 @@ endfunction()
 # --- usage: exit 1 -----------------------------------------------------------------------------
 hyperskin_cli_test(version ARGS --version EXIT 0 STDOUT "^0\\.1\\.0")
 hyperskin_cli_test(help ARGS --help EXIT 0
-  STDOUT "compress" "report" "--bones.*16" "--influences.*4" "--weight-bits.*8" "--threads.*0" "--report"
+  STDOUT "compress" "report" "--bones.*16" "--influences.*4" "--weight-bits.*8" "--iterations.*300" "--threads.*0" "--report"
          "--quiet" "--rest" "--json" "-o,--output" "Exit codes: 0 ok, 1 usage error, 2 input")
 hyperskin_cli_test(no_arguments EXIT 1 STDERR "Usage: hyperskin compress" "hyperskin report")
 hyperskin_cli_test(unknown_flag ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/unknown.glb --frobnicate

@@ -1,6 +1,7 @@
 // hyperskin tests: step 2, the handle flat (solveHandleFlat), and the transform solve (solveTransforms).
 // API and license in src/hyperskin.h.
 #include "helpers.h"
+#include "internal.h"
 
 #include <cstdio>
 
@@ -160,6 +161,37 @@ TEST(SolveTransforms, UnusedBoneKeepsPreviousTransforms) {
     ASSERT_TRUE(transforms.allFinite());
     expectMatrixNear(transforms.middleCols(8, 4), previous.middleCols(8, 4), 1e-9, "unused bone");
     expectMatrixNear(transforms.leftCols(8), truth.transforms, 3e-7, "used bones");
+}
+
+// With few weights per vertex against many bones the transform solve and the error accumulate vertex
+// by vertex instead of through dense GEMMs; both paths give the same answer. The bar's two bones
+// alone take the dense path; with 14 unused bones added, the sparse one.
+TEST(SolveTransforms, SparseAndDensePathsAgree) {
+    Skinning truth;
+    const int F = 5;
+    const AnimatedMesh mesh = makeTwoBoneBar(F, &truth);
+    const auto columns = weightColumns(truth.weights);
+    size_t nonzeros = 0;
+    for (const auto& column : columns) nonzeros += column.size();
+    ASSERT_GT(4 * nonzeros, 2 * columns.size()) << "two bones must take the dense path";
+    ASSERT_LE(4 * nonzeros, 16 * columns.size()) << "sixteen bones must take the sparse path";
+    Eigen::MatrixXd two, sixteen = Eigen::MatrixXd::Zero(3 * F, 4 * 16);
+    solveTransformsFromColumns(mesh, columns, 2, two);
+    solveTransformsFromColumns(mesh, columns, 16, sixteen);
+    // Not bit-equal: the tiny ridge scales with the mean diagonal, which the unused bones lower.
+    expectMatrixNear(sixteen.leftCols(8), two, 1e-9, "used bones, sparse against dense");
+    expectMatrixNear(two, truth.transforms, 3e-7, "dense against truth");
+    const double dense_error = squaredError(mesh, columns, two);
+    const double sparse_error = squaredError(mesh, columns, sixteen);
+    EXPECT_NEAR(sparse_error, dense_error, 1e-6 * dense_error + 1e-24);  // both at round-off
+    // A wrong transform shows in both error sums alike.
+    Eigen::MatrixXd moved = two;
+    moved(0, 3) += 0.1;
+    Eigen::MatrixXd moved_sixteen = sixteen;
+    moved_sixteen(0, 3) += 0.1;
+    EXPECT_GT(squaredError(mesh, columns, moved), 1e3 * (dense_error + 1e-20));
+    EXPECT_NEAR(squaredError(mesh, columns, moved_sixteen), squaredError(mesh, columns, moved),
+                1e-9 * squaredError(mesh, columns, moved));
 }
 
 }  // namespace

@@ -174,7 +174,7 @@ int printReports(const Report& report, const std::string& json_path, bool quiet)
 
 struct CompressOptions {
     std::string input, output, rest, report;
-    int bones = 16, influences = 4, weight_bits = 8, threads = 0;
+    int bones = 16, influences = 4, weight_bits = 8, threads = 0, iterations = SolveSettings{}.refit_iterations;
     double max_error = 0;
     std::string transforms = "affine", compress = "none";
     bool quantize_mesh = false, bones_given = false;
@@ -271,6 +271,7 @@ int runCompress(const CompressOptions& o) {
         settings.bones = o.bones;
         settings.influences = o.influences;
         settings.threads = o.threads;
+        settings.refit_iterations = o.iterations;
         settings.weight_bits = o.weight_bits;
         settings.rigid = o.transforms == "rigid";
         settings.max_error = o.max_error;
@@ -510,6 +511,12 @@ int main(int argc, char** argv) {
         ->type_name("K")
         ->capture_default_str()
         ->check(integerIn(1, 65535));
+    compress->add_option("--iterations", c.iterations,
+                         "Weight / transform refit iterations at most, 1 .. 100000 (it stops earlier once an "
+                         "iteration improves the error by less than 0.01%); fewer: faster, higher error")
+        ->type_name("N")
+        ->capture_default_str()
+        ->check(integerIn(1, 100000));
     compress->add_option("--weight-bits", c.weight_bits, "Bits per stored weight: 8 or 16")
         ->type_name("8|16")
         ->capture_default_str()
