@@ -136,6 +136,7 @@ struct Solver {
     Eigen::MatrixXd vertex_transforms;
     Eigen::VectorXd fit_error;
     mutable bool keep_going = true;  // false once the progress callback asked to stop
+    int refit_iterations = settings.refit_iterations;  // the cap of wholeRefit (lower while searching)
 
     int V() const { return int(mesh.rest.cols()); }
     int F() const { return int(mesh.frames.rows() / 3); }
@@ -200,7 +201,7 @@ struct Solver {
         int first, count, reseed_until;
         const char* stage;
     };
-    Span wholeRefit() const { return {0, settings.refit_iterations, settings.refit_iterations / 2, "refit"}; }
+    Span wholeRefit() const { return {0, refit_iterations, refit_iterations / 2, "refit"}; }
 
     // Sparse refit: alternate <= K non-negative weights and the transform solve over the span, until the
     // relative improvement falls below the tolerance; returns the best iterate. Bones that lose every
@@ -413,11 +414,14 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         // 2 log2(B) refits instead of B solves; assumes the error falls with the bone count.
         stage_start = Clock::now();
         const double budget = settings.max_error * settings.max_error * count;
+        // The counts visited are refitted a third of the iterations (less converged: the search may pick a
+        // count too many, never too few); the chosen one is refitted to the end below.
+        solver.refit_iterations = std::max(1, settings.refit_iterations / 3);
         int hi = 1;
         fit = solver.clusterFit(1, 1);
         Fit miss;
         int lo = 0;
-        double hi_error = solver.roundedError(fit);
+        double hi_error = fit.error = solver.roundedError(fit);  // every fit.error here is after rounding
         while (hi_error > budget && hi < B && solver.keep_going) {
             lo = hi;
             miss = fit;
@@ -444,6 +448,14 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
                     miss = std::move(candidate);
                 }
             }
+        }
+        solver.refit_iterations = settings.refit_iterations;
+        if (solver.keep_going && solver.refit_iterations > 1) {
+            const int k = std::min(settings.influences, fit.bones());
+            Fit polished = solver.refine(weightColumns(fit.weights), fit.transforms,
+                                         std::numeric_limits<double>::infinity(), k, solver.wholeRefit());
+            polished.error = solver.roundedError(polished);
+            if (!(fit.error < polished.error)) fit = std::move(polished);
         }
         t.refit = since(stage_start);
     } else if (K == B && !settings.rigid && B > 1) {
