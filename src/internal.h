@@ -36,14 +36,20 @@ inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
 // The per-vertex quadratic forms of the weight solve, for fixed transforms T (3F x 4B):
 //   || sum_j w_j T_j vt_i - a_i ||^2 = w^T Q_i w - 2 r_i^T w + |a_i|^2, with
 //   Q_i = sum_{a,b} vt_ia vt_ib C[a][b]  (C[a][b] = Fa^T Fb, B x B, Fa = columns 4j+a of T)
-//   r_i = sum_a vt_ia Y[a].col(i)        (Y[a] = Fa^T A, B x V)
-// (ALGORITHM.md section 7: ten precomputed B x B matrices and one big product.)
+//   r_i = sum_a vt_ia Y_a,i              (Y = F^T A, 4B x V, F = [F0 F1 F2 F3]; row a B + j of Y is Fa_j^T A)
+// (ALGORITHM.md section 7: ten precomputed B x B matrices and one big product.) Y is formed a block of
+// vertices at a time by whoever loops over them (rhsBlock): a whole 4B x V Y was allocated afresh at every
+// weight solve, and clearing its new pages took a third of the time at 128 bones.
 struct VertexQuadratics {
     Eigen::MatrixXd C[4][4];
-    Eigen::MatrixXd Y[4];
+    Eigen::MatrixXd F;        // 3F x 4B: column a B + j = column a of bone j's transforms
     Eigen::VectorXd a_norm2;  // V; |a_i|^2
+    int bones() const { return int(F.cols() / 4); }
     Eigen::MatrixXd assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones) const;
-    Eigen::VectorXd rhs(const Eigen::Vector4d& vt, int i, const std::vector<int>& bones) const;
+    // Y for vertices begin .. end-1 (column i - begin).
+    void rhsBlock(const AnimatedMesh& mesh, int begin, int end, Eigen::MatrixXd& Y) const;
+    // r_i over all bones, from column `col` of a rhsBlock.
+    void rhs(const Eigen::Vector4d& vt, const Eigen::MatrixXd& Y, int col, Eigen::VectorXd& r) const;
 };
 VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms);
 

@@ -81,24 +81,33 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
     const RestFrame rf = restFrame(mesh.rest);
     const int chunks = (V + kChunk - 1) / kChunk;
     std::vector<Eigen::MatrixXd> M_parts(chunks), R_parts(chunks);
+    std::vector<std::vector<int>> chunk_bones(chunks);  // sparse path: the bones of chunk c, in local order
     const bool sparse = sparseColumns(columns, bones);
     parallelChunks(V, kChunk, [&](int c, int begin, int end) {
         if (sparse) {
-            // M = sum_i (w_i w_i^T) (x) (u_i u_i^T) and R^T = sum_i a_i (w_i (x) u_i)^T, vertex by vertex.
+            // M = sum_i (w_i w_i^T) (x) (u_i u_i^T) and R^T = sum_i a_i (w_i (x) u_i)^T, vertex by vertex,
+            // over the few bones the chunk uses (a 4B x 4B part per chunk was mostly zeros to clear:
+            // a third of the time at 128 bones).
+            std::vector<int>& used = chunk_bones[c];
+            std::vector<int> local(bones, -1);
+            for (int i = begin; i < end; ++i)
+                for (auto [j, w] : columns[i])
+                    if (local[j] < 0) local[j] = int(used.size()), used.push_back(j);
+            const int n = 4 * int(used.size());
             Eigen::MatrixXd& M = M_parts[c];
-            Eigen::MatrixXd Rt = Eigen::MatrixXd::Zero(3 * F, nb);
-            M.setZero(nb, nb);
+            Eigen::MatrixXd& Rt = R_parts[c];
+            M.setZero(n, n);
+            Rt.setZero(3 * F, n);
             for (int i = begin; i < end; ++i) {
                 Eigen::Vector4d u;
                 u << (mesh.rest.col(i).cast<double>() - rf.centre) / rf.scale, 1.0;
                 const Eigen::Matrix4d uu = u * u.transpose();
                 const Eigen::VectorXd a = mesh.frames.col(i).cast<double>();
                 for (auto [j, w] : columns[i]) {
-                    for (auto [l, v] : columns[i]) M.block<4, 4>(4 * j, 4 * l) += (w * v) * uu;
-                    Rt.middleCols<4>(4 * j).noalias() += a * (w * u).transpose();
+                    for (auto [l, v] : columns[i]) M.block<4, 4>(4 * local[j], 4 * local[l]) += (w * v) * uu;
+                    Rt.middleCols<4>(4 * local[j]).noalias() += a * (w * u).transpose();
                 }
             }
-            R_parts[c] = Rt.transpose();
             return;
         }
         // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
@@ -113,8 +122,17 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
     });
     Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nb, nb), R = Eigen::MatrixXd::Zero(nb, 3 * F);
     for (int c = 0; c < chunks; ++c) {
-        M += M_parts[c];
-        R += R_parts[c];
+        if (!sparse) {
+            M += M_parts[c];
+            R += R_parts[c];
+            continue;
+        }
+        const std::vector<int>& used = chunk_bones[c];
+        for (size_t p = 0; p < used.size(); ++p) {
+            for (size_t q = 0; q < used.size(); ++q)
+                M.block<4, 4>(4 * used[p], 4 * used[q]) += M_parts[c].block<4, 4>(4 * p, 4 * q);
+            R.middleRows<4>(4 * used[p]) += R_parts[c].middleCols<4>(4 * p).transpose();
+        }
     }
     // Previous transforms in the normalised frame: T'' = T [s I, c; 0, 1].
     Eigen::Matrix4d to_normalised = Eigen::Matrix4d::Identity();
@@ -184,27 +202,28 @@ double squaredError(const AnimatedMesh& mesh, const std::vector<std::vector<std:
 }
 
 VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms) {
-    const int V = int(mesh.rest.cols());
     const int B = int(transforms.cols() / 4);
     VertexQuadratics q;
-    Eigen::MatrixXd Fa[4];
-    for (int a = 0; a < 4; ++a) {
-        Fa[a].resize(transforms.rows(), B);
-        for (int j = 0; j < B; ++j) Fa[a].col(j) = transforms.col(4 * j + a);
-    }
+    q.F.resize(transforms.rows(), 4 * B);
+    for (int a = 0; a < 4; ++a)
+        for (int j = 0; j < B; ++j) q.F.col(a * B + j) = transforms.col(4 * j + a);
     for (int a = 0; a < 4; ++a)
         for (int b = a; b < 4; ++b) {
-            q.C[a][b].noalias() = Fa[a].transpose() * Fa[b];
+            q.C[a][b].noalias() = q.F.middleCols(a * B, B).transpose() * q.F.middleCols(b * B, B);
             if (b != a) q.C[b][a] = q.C[a][b].transpose();
         }
-    for (int a = 0; a < 4; ++a) q.Y[a].resize(B, V);
-    q.a_norm2.resize(V);
-    parallelChunks(V, kChunk, [&](int, int begin, int end) {
-        const Eigen::MatrixXd A = mesh.frames.middleCols(begin, end - begin).cast<double>();
-        for (int a = 0; a < 4; ++a) q.Y[a].middleCols(begin, end - begin).noalias() = Fa[a].transpose() * A;
-        q.a_norm2.segment(begin, end - begin) = A.colwise().squaredNorm().transpose();
-    });
+    q.a_norm2 = mesh.frames.cast<double>().colwise().squaredNorm().transpose();
     return q;
+}
+
+void VertexQuadratics::rhsBlock(const AnimatedMesh& mesh, int begin, int end, Eigen::MatrixXd& Y) const {
+    Y.noalias() = F.transpose() * mesh.frames.middleCols(begin, end - begin).cast<double>();
+}
+
+void VertexQuadratics::rhs(const Eigen::Vector4d& vt, const Eigen::MatrixXd& Y, int col, Eigen::VectorXd& r) const {
+    const int B = bones();
+    r = vt(0) * Y.block(0, col, B, 1) + vt(1) * Y.block(B, col, B, 1) + vt(2) * Y.block(2 * B, col, B, 1) +
+        vt(3) * Y.block(3 * B, col, B, 1);
 }
 
 Eigen::MatrixXd VertexQuadratics::assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones) const {
@@ -220,12 +239,6 @@ Eigen::MatrixXd VertexQuadratics::assemble(const Eigen::Vector4d& vt, const std:
     return Q;
 }
 
-Eigen::VectorXd VertexQuadratics::rhs(const Eigen::Vector4d& vt, int i, const std::vector<int>& bones) const {
-    Eigen::VectorXd r = Eigen::VectorXd::Zero(int(bones.size()));
-    for (int a = 0; a < 4; ++a)
-        for (size_t p = 0; p < bones.size(); ++p) r(p) += vt(a) * Y[a](bones[p], i);
-    return r;
-}
 
 namespace {
 
@@ -340,9 +353,12 @@ void solveFlatWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transform
     flat_weights.resize(B, V);
     parallelChunks(V, kChunk, [&](int, int begin, int end) {
         const Eigen::VectorXd ones = Eigen::VectorXd::Ones(B);
+        Eigen::MatrixXd Y;
+        Eigen::VectorXd r;
+        q.rhsBlock(mesh, begin, end, Y);
         for (int i = begin; i < end; ++i) {
             const Eigen::Vector4d vt = homogeneous(mesh.rest, i);
-            const Eigen::VectorXd r = q.rhs(vt, i, all);
+            q.rhs(vt, Y, i - begin, r);
             Eigen::MatrixXd Qs = q.assemble(vt, all);
             Qs -= r * ones.transpose() + ones * r.transpose();
             Qs.array() += q.a_norm2(i);

@@ -80,11 +80,13 @@ void solveWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms, i
         std::vector<int> all(B);
         std::iota(all.begin(), all.end(), 0);
         Eigen::VectorXd r(B), single(B);
+        Eigen::MatrixXd Y;
+        q.rhsBlock(mesh, begin, end, Y);
         for (int i = begin; i < end; ++i) {
             const Eigen::Vector4d vt = homogeneous(mesh.rest, i);
             Eigen::Matrix<double, 16, 1> vv;
             for (int a = 0; a < 4; ++a) vv.segment<4>(4 * a) = vt(a) * vt;
-            r = q.Y[0].col(i) * vt(0) + q.Y[1].col(i) * vt(1) + q.Y[2].col(i) * vt(2) + q.Y[3].col(i) * vt(3);
+            q.rhs(vt, Y, i - begin, r);
             // Single-bone error |T_j vt - a|^2 = Q_jj - 2 r_j + |a|^2 for every bone, from the diagonal.
             single.noalias() = C_diagonal.transpose() * vv;
             single.array() += q.a_norm2(i) - 2 * r.array();
