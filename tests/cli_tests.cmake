@@ -296,4 +296,13 @@ if(TARGET hyperskin_bench)
   hyperskin_cli_test(bench_smoke
     COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench --bones 4
     EXIT 0 STDOUT "^file\tvertices\t" "\ncylinder-poses-1\\.glb\t420\t4\t4\t4\t[0-9]" REQUIRES bench_folder TIMEOUT 20)
+  # A file whose animation moves no mesh is a "skipped" row, not a failure (compress writes it through).
+  file(MAKE_DIRECTORY ${OUT}/bench-static)
+  hyperskin_cli_test(bench_static_copy
+    COMMAND ${CMAKE_COMMAND} -E copy ${DATA}/inputs/static_only.gltf ${OUT}/bench-static/static_only.gltf
+    EXIT 0 SETUP bench_static_folder)
+  hyperskin_cli_test(bench_static_skipped
+    COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench-static --bones 4
+    EXIT 0 STDOUT "\nstatic_only\\.gltf\tskipped: no animation moves a mesh" STDOUT_NOT "ERROR"
+    REQUIRES bench_static_folder TIMEOUT 20)
 endif()

@@ -2,7 +2,8 @@
 //   hyperskin-bench FOLDER [--bones N] [--influences K] [--threads N] [--bones-for NAME=N ...]
 // Per file (sorted by name; subfolders are skipped): import -> solve -> quantize (8 bit) -> write a temporary
 // .glb -> re-import it at the input's key times -> compareScenes, as `hyperskin compress` does. A file that
-// fails prints its error in its row and the run goes on. Exit: 0 every file ran, 1 usage error, 2 a file failed.
+// fails prints its error in its row and the run goes on; a file whose animation moves no mesh prints
+// "skipped" (not a failure). Exit: 0 every file ran or was skipped, 1 usage error, 2 a file failed.
 // API and license in src/hyperskin.h.
 #include "hyperskin.h"
 
@@ -54,6 +55,7 @@ struct Row {
     Report report;
     SolveTimings timings;
     double total = 0;
+    bool skipped = false;  // no animation moves a mesh: nothing to skin (compress writes such a file through)
 };
 
 // The pipeline of `hyperskin compress` (tools/hyperskin.cpp) for one file. Returns "" or the error.
@@ -90,7 +92,10 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
         row.timings.refit += t.refit;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
     }
-    if (solved == 0) return "no animated mesh with vertices: nothing to skin";
+    if (solved == 0) {
+        row.skipped = true;
+        return "";
+    }
 
     ExportSettings export_settings;
     export_settings.binary = true;
@@ -206,7 +211,10 @@ int main(int argc, char** argv) {
         }
         fs::remove(temp, ec);
         const std::string name = file.filename().string();
-        if (!error.empty()) {
+        if (error.empty() && row.skipped) {
+            std::printf("%s\tskipped: no animation moves a mesh, nothing to skin\t\t\t\t\t\t\t\t\t\t\t\t\t%.1f\n",
+                        name.c_str(), peakMiB());
+        } else if (!error.empty()) {
             ++failed;
             std::printf("%s\tERROR: %s\t\t\t\t\t\t\t\t\t\t\t\t\t%.1f\n", name.c_str(), oneLine(error).c_str(), peakMiB());
         } else {
