@@ -25,11 +25,16 @@ constexpr int kChunk = 512;  // vertices per parallel chunk (fixed: results must
 struct RestFrame {
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
     double scale = 1;
+    Eigen::Vector4d point(const Eigen::Matrix3Xf& rest, int i) const {
+        Eigen::Vector4d u;
+        u << (rest.col(i).cast<double>() - centre) / scale, 1.0;
+        return u;
+    }
 };
 
 // Whether the weight columns are sparse enough that per-vertex accumulation beats the dense GEMMs over
 // Z = w_i (x) u_i: it does K^2 4x4 blocks and K 4 x 3F rank-1 updates per vertex instead of (4B)^2 and
-// 4B x 3F (horse-gallop, 30 bones, K = 4: the transform solve 18 -> ms per iteration).
+// 4B x 3F (horse-gallop, 30 bones, K = 4: a whole refit iteration 60 -> 50 ms).
 bool sparseColumns(const std::vector<std::vector<std::pair<int, double>>>& columns, int bones) {
     size_t nonzeros = 0;
     for (const auto& column : columns) nonzeros += column.size();
@@ -99,8 +104,7 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
             M.setZero(n, n);
             Rt.setZero(3 * F, n);
             for (int i = begin; i < end; ++i) {
-                Eigen::Vector4d u;
-                u << (mesh.rest.col(i).cast<double>() - rf.centre) / rf.scale, 1.0;
+                const Eigen::Vector4d u = rf.point(mesh.rest, i);
                 const Eigen::Matrix4d uu = u * u.transpose();
                 const Eigen::VectorXd a = mesh.frames.col(i).cast<double>();
                 for (auto [j, w] : columns[i]) {
@@ -113,8 +117,7 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
         // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
         Eigen::MatrixXd Z = Eigen::MatrixXd::Zero(nb, end - begin);
         for (int i = begin; i < end; ++i) {
-            Eigen::Vector4d u;
-            u << (mesh.rest.col(i).cast<double>() - rf.centre) / rf.scale, 1.0;
+            const Eigen::Vector4d u = rf.point(mesh.rest, i);
             for (auto [j, w] : columns[i]) Z.block<4, 1>(4 * j, i - begin) = w * u;
         }
         M_parts[c].noalias() = Z * Z.transpose();
@@ -238,7 +241,6 @@ Eigen::MatrixXd VertexQuadratics::assemble(const Eigen::Vector4d& vt, const std:
         }
     return Q;
 }
-
 
 namespace {
 

@@ -58,7 +58,8 @@ struct Row {
     bool skipped = false;  // no animation moves a mesh: nothing to skin (compress writes such a file through)
 };
 
-// The pipeline of `hyperskin compress` (tools/hyperskin.cpp) for one file. Returns "" or the error.
+// The pipeline of `hyperskin compress` (tools/hyperskin.cpp) for one file. Returns "" or the error; "" with
+// row.skipped set when no animation moves a mesh.
 std::string runFile(const fs::path& input, int bones, int influences, int threads, const fs::path& temp, Row& row) {
     const Clock::time_point start = Clock::now();
     std::vector<std::string> warnings;
