@@ -142,14 +142,16 @@ struct SolveTimings {
 // Step 1: per-vertex affine transforms from one-ring least squares.
 // Out: vertex_transforms 12F x V (per frame the 3x4 matrix, column-major), fit_error V (RMS of the
 // one-ring fit residual). Vertices in no triangle use themselves and their nearest neighbours.
-void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXd& vertex_transforms,
+// Solved in double, stored in float: 12F x V is four times the (float) frames and the largest array of
+// a solve; double would double the peak memory (pdance: 136 MB of 205 MB) for digits the frames lack.
+void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms,
                            Eigen::VectorXd& fit_error);
 
 // Step 2: the handle flat {F w : sum w = 1} by bi-quadratic alternation from the PCA start.
 // In: vertex_transforms and fit_error of step 1 (PCA over the keep_fraction best vertices).
 // Out: transforms 3F x 4B (the B points spanning the flat, as bone transforms) and flat_weights
 // B x V (sum 1, any sign) minimising the vertex position error.
-void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms,
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_transforms,
                      const Eigen::VectorXd& fit_error, const SolveSettings& settings,
                      Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);
 

@@ -56,16 +56,16 @@ Eigen::MatrixXd denormalised(const Eigen::MatrixXd& transforms, const Normalisat
 // truncate badly, so bones start instead as clusters of similar vertex transforms (farthest-point seeds
 // among the well-fitted vertices, then nearest-seed assignment), like the rigid-bone initialisations of
 // Le & Deng 2012 and Kavan et al. 2010. Returns one-hot weight columns.
-std::vector<std::vector<std::pair<int, double>>> clusterStart(const Eigen::MatrixXd& vertex_transforms,
+std::vector<std::vector<std::pair<int, double>>> clusterStart(const Eigen::MatrixXf& vertex_transforms,
                                                               const Eigen::VectorXd& fit_error, int B) {
     const int V = int(vertex_transforms.cols());
     std::vector<int> order(V);
     for (int i = 0; i < V; ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
-    // The candidates are the better-fitted half, read in place: a copy would be 12F x V/2 doubles (68 MB
+    // The candidates are the better-fitted half, read in place: a copy would be 12F x V/2 floats (34 MB
     // on pdance, a quarter of the peak memory).
     const int n = std::max(std::min(V, B), V / 2);
-    auto candidate = [&](int c) { return vertex_transforms.col(order[c]); };
+    auto candidate = [&](int c) { return vertex_transforms.col(order[c]).cast<double>(); };
     Eigen::VectorXd mean = Eigen::VectorXd::Zero(vertex_transforms.rows());
     for (int c = 0; c < n; ++c) mean += candidate(c);
     mean /= double(n);
@@ -91,7 +91,7 @@ std::vector<std::vector<std::pair<int, double>>> clusterStart(const Eigen::Matri
             int best = 0;
             double best_d = std::numeric_limits<double>::infinity();
             for (int j = 0; j < B; ++j) {
-                const double d = (vertex_transforms.col(i) - seeds[j]).squaredNorm();
+                const double d = (vertex_transforms.col(i).cast<double>() - seeds[j]).squaredNorm();
                 if (d < best_d) best_d = d, best = j;
             }
             columns[i] = {{best, 1.0}};
@@ -133,7 +133,7 @@ struct Solver {
     const std::string& label;
     std::vector<std::string>* warnings;
     std::function<bool(const char*, int, double)> report;  // false: stop
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     mutable bool keep_going = true;  // false once the progress callback asked to stop
     int refit_iterations = settings.refit_iterations;  // the cap of wholeRefit (lower while searching)
@@ -175,7 +175,7 @@ struct Solver {
         for (int j : bones) {
             Eigen::Index worst = 0;
             e.maxCoeff(&worst);
-            Eigen::MatrixXd seed = pointsToTransforms(vertex_transforms.col(worst));
+            Eigen::MatrixXd seed = pointsToTransforms(vertex_transforms.col(worst).cast<double>());
             if (settings.rigid) {
                 makeRigid(seed);
                 const Eigen::Vector3d x = mesh.rest.col(worst).cast<double>();

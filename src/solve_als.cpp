@@ -408,7 +408,7 @@ double alternateFlat(const AnimatedMesh& mesh, int B, int iterations, double tol
 
 }  // namespace
 
-void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms, const Eigen::VectorXd& fit_error,
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_transforms, const Eigen::VectorXd& fit_error,
                      const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
     const auto start = std::chrono::steady_clock::now();
     const int V = int(mesh.rest.cols());
@@ -420,7 +420,7 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_tra
     auto best_vertices = [&](int count) {
         count = std::min(V, std::max(B + 1, count));
         Eigen::MatrixXd X(vertex_transforms.rows(), count);
-        for (int c = 0; c < count; ++c) X.col(c) = vertex_transforms.col(order[c]);
+        for (int c = 0; c < count; ++c) X.col(c) = vertex_transforms.col(order[c]).cast<double>();
         return X;
     };
     // Vertices whose one-ring is fitted exactly (to 1e-5 of the unit diagonal) lie on the flat when the

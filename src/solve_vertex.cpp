@@ -43,7 +43,7 @@ std::vector<std::vector<int>> oneRings(const AnimatedMesh& mesh) {
 
 }  // namespace
 
-void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXd& vertex_transforms, Eigen::VectorXd& fit_error) {
+void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms, Eigen::VectorXd& fit_error) {
     const int V = int(mesh.rest.cols());
     const int F = int(mesh.frames.rows() / 3);
     const std::vector<std::vector<int>> rings = oneRings(mesh);
@@ -89,7 +89,8 @@ void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXd& vertex_tra
                     residual += (Tc * u - mesh.frames.block<3, 1>(3 * k, j).cast<double>()).squaredNorm();
                 }
                 const Eigen::Matrix<double, 3, 4> T = Tc * uncentre;
-                vertex_transforms.block<12, 1>(12 * k, i) = Eigen::Map<const Eigen::Matrix<double, 12, 1>>(T.data());
+                vertex_transforms.block<12, 1>(12 * k, i) =
+                    Eigen::Map<const Eigen::Matrix<double, 12, 1>>(T.data()).cast<float>();
             }
             fit_error(i) = std::sqrt(residual / double(F * ring.size()));
         }

@@ -22,7 +22,8 @@ TEST(SolveHandleFlat, TwoBoneBarReproducesFrames) {
     const int F = 6;
     const AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
     const double D = diagonal(mesh);
-    Eigen::MatrixXd vertex_transforms, transforms, flat_weights;
+    Eigen::MatrixXf vertex_transforms;
+    Eigen::MatrixXd transforms, flat_weights;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     SolveSettings settings;
@@ -46,7 +47,8 @@ TEST(SolveHandleFlat, TwoBoneBarReproducesFrames) {
 // The flat step reports its progress as stage "flat" with a falling error, and stops when asked to.
 TEST(SolveHandleFlat, ReportsProgressAndStopsWhenAsked) {
     const AnimatedMesh mesh = makeTwoBoneBar(4, nullptr);
-    Eigen::MatrixXd vertex_transforms, transforms, flat_weights;
+    Eigen::MatrixXf vertex_transforms;
+    Eigen::MatrixXd transforms, flat_weights;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     SolveSettings settings;
@@ -68,7 +70,8 @@ TEST(SolveHandleFlat, ReportsProgressAndStopsWhenAsked) {
 // B = 1: the flat is one point, every weight is 1.
 TEST(SolveHandleFlat, OneBoneHasUnitWeights) {
     const AnimatedMesh mesh = makeTwoBoneBar(3, nullptr);
-    Eigen::MatrixXd vertex_transforms, transforms, flat_weights;
+    Eigen::MatrixXf vertex_transforms;
+    Eigen::MatrixXd transforms, flat_weights;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     SolveSettings settings;

@@ -31,8 +31,8 @@ std::vector<std::vector<int>> oneRings(const AnimatedMesh& mesh) {
 }
 
 // Frame k's 3x4 transform of vertex i: 12 numbers per frame, column-major.
-Eigen::Matrix<double, 3, 4> vertexTransform(const Eigen::MatrixXd& vertex_transforms, int i, int k) {
-    return Eigen::Map<const Eigen::Matrix<double, 3, 4>>(vertex_transforms.col(i).data() + 12 * k);
+Eigen::Matrix<double, 3, 4> vertexTransform(const Eigen::MatrixXf& vertex_transforms, int i, int k) {
+    return Eigen::Map<const Eigen::Matrix<float, 3, 4>>(vertex_transforms.col(i).data() + 12 * k).cast<double>();
 }
 
 // The bone that alone drives vertex i (weight 1), or -1.
@@ -79,7 +79,7 @@ AnimatedMesh makeGrid(int n, const Eigen::Vector3d& origin, const Eigen::Vector3
 
 // Largest distance, over frames and ring members, between vertex i's transform applied to a member's rest
 // position and that member's frame position.
-double ringMisfit(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transforms, int i,
+double ringMisfit(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_transforms, int i,
                   const std::vector<int>& ring) {
     double worst = 0;
     const int F = int(mesh.frames.rows() / 3);
@@ -94,7 +94,7 @@ double ringMisfit(const AnimatedMesh& mesh, const Eigen::MatrixXd& vertex_transf
 
 TEST(SolveVertexTransforms, OutputShapes) {
     const AnimatedMesh mesh = makeTwoBoneBar(5, nullptr);
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     EXPECT_EQ(vertex_transforms.rows(), 12 * 5);
@@ -115,7 +115,7 @@ TEST(SolveVertexTransforms, RigidOneRingGetsItsBoneTransform) {
     const int F = 5;
     const AnimatedMesh mesh = makeTwoBoneBar(F, &truth);
     const double D = diagonal(mesh.rest);
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     const auto rings = oneRings(mesh);
@@ -162,7 +162,7 @@ TEST(SolveVertexTransforms, ExactFramesGiveBoneTransformToRoundOff) {
     }
     mesh.frames = skinVertices(mesh, truth).cast<float>();
     const double D = diagonal(mesh.rest);
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     const auto rings = oneRings(mesh);
@@ -190,7 +190,7 @@ TEST(SolveVertexTransforms, BlendedVertexHasFitError) {
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(5, &truth);
     const double D = diagonal(mesh.rest);
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     const auto rings = oneRings(mesh);
@@ -222,7 +222,7 @@ TEST(SolveVertexTransforms, PlanarOneRingReproducesRing) {
         std::vector<Eigen::Matrix<double, 3, 4>> truth;
         const AnimatedMesh mesh = makeGrid(8, Eigen::Vector3d(0.3, -0.1, 0.2), u, v, 4, &truth);
         const double D = diagonal(mesh.rest);
-        Eigen::MatrixXd vertex_transforms;
+        Eigen::MatrixXf vertex_transforms;
         Eigen::VectorXd fit_error;
         solveVertexTransforms(mesh, vertex_transforms, fit_error);
         ASSERT_TRUE(vertex_transforms.allFinite());
@@ -262,7 +262,7 @@ TEST(SolveVertexTransforms, VertexInNoTriangleGetsFiniteTransform) {
             mesh.frames.block<3, 1>(3 * k, V0 + q) = (truth[size_t(k)] * loose[size_t(q)].homogeneous()).cast<float>();
     }
     const double D = diagonal(mesh.rest);
-    Eigen::MatrixXd vertex_transforms;
+    Eigen::MatrixXf vertex_transforms;
     Eigen::VectorXd fit_error;
     solveVertexTransforms(mesh, vertex_transforms, fit_error);
     ASSERT_TRUE(vertex_transforms.allFinite());
@@ -288,7 +288,7 @@ TEST(SolveVertexTransforms, DegenerateNeighbourhoodsStayFinite) {
             mesh.frames.block<3, 1>(0, i) = mesh.rest.col(i) + Eigen::Vector3f(0.1f, 0, 0);
             mesh.frames.block<3, 1>(3, i) = mesh.rest.col(i) + Eigen::Vector3f(0, 0.2f * float(i), 0.3f);
         }
-        Eigen::MatrixXd vertex_transforms;
+        Eigen::MatrixXf vertex_transforms;
         Eigen::VectorXd fit_error;
         solveVertexTransforms(mesh, vertex_transforms, fit_error);
         ASSERT_TRUE(vertex_transforms.allFinite()) << V << " vertices";
