@@ -8,7 +8,9 @@
 #endif
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 namespace hyperskin {
 
@@ -98,10 +100,82 @@ bool meshoptEncode(const unsigned char* data, size_t count, size_t stride, Mesho
     return size > 0;
 }
 
+// Whether the QUATERNION filter's decode of one encoded quaternion (meshoptimizer's arithmetic) leaves
+// every value it rounds to an integer at least `margin` from a rounding boundary.
+static bool roundsSafely(const short* encoded, double margin) {
+    const float scale = 1.f / std::sqrt(2.f);
+    const float ss = scale / float(encoded[3] | 3);
+    const float x = float(encoded[0]) * ss, y = float(encoded[1]) * ss, z = float(encoded[2]) * ss;
+    const float ww = 1.f - x * x - y * y - z * z;
+    const float values[4] = {x, y, z, std::sqrt(ww >= 0.f ? ww : 0.f)};
+    for (float v : values) {
+        const double scaled = std::abs(double(v) * 32767.0);
+        if (std::abs(scaled - std::floor(scaled) - 0.5) < margin) return false;
+    }
+    return true;
+}
+
+// The QUATERNION filter decodes to normalized SHORT x y z w whose length l is 1 only to about 3e-5, and
+// engines differ on such a quaternion: three.js composes it as stored, which acts as l^2 R + (1 - l^2) I,
+// while Blender, the Khronos sample viewer and importGltf normalise it first. A vertex at distance r from
+// the bone's pivot then lands up to |1 - l^2| |R - I| r apart (tentacle sample: 8.3e-6 D). So each key
+// takes, among the encodings within kSearch steps of meshopt's own in each stored component, the one that
+// minimises its rotation error plus kDisagreementWeight times that disagreement (both per unit r).
+// Decoders round x y z w * 32767 with different float operation orders (three.js's WebAssembly decoder
+// and this meshoptimizer differ by one unit on about 1 in 2500 components), so only encodings whose
+// values lie at least kRoundingMargin from a rounding boundary are taken: every decoder then agrees.
 std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyzw, int bits) {
+    constexpr int kSearch = 2;
+    constexpr int kSide = 2 * kSearch + 1, kCandidates = kSide * kSide * kSide;
+    constexpr double kDisagreementWeight = 30;
+    constexpr double kRoundingMargin = 0.02;  // units of 1/32767; float reorderings move them ~1e-3
+    bits = std::clamp(bits, 4, 16);
+    const int limit = (1 << (bits - 1)) - 1;
     const size_t count = xyzw.size() / 4;
     std::vector<unsigned char> out(count * 8);
-    if (count > 0) meshopt_encodeFilterQuat(out.data(), count, 8, std::clamp(bits, 4, 16), xyzw.data());
+    if (count == 0) return out;
+    std::vector<short> encoded(count * 4);
+    meshopt_encodeFilterQuat(encoded.data(), count, 8, bits, xyzw.data());
+    parallelChunks(int(count), 256, [&](int, int begin, int end) {
+        std::vector<short> candidates(size_t(kCandidates) * 4), decoded;
+        for (int i = begin; i < end; ++i) {
+            short* base = &encoded[size_t(i) * 4];
+            for (int c = 0; c < kCandidates; ++c) {
+                const int offsets[3] = {c % kSide - kSearch, (c / kSide) % kSide - kSearch, c / (kSide * kSide) - kSearch};
+                for (int k = 0; k < 3; ++k)
+                    candidates[size_t(c) * 4 + k] = short(std::clamp(base[k] + offsets[k], -limit, limit));
+                candidates[size_t(c) * 4 + 3] = base[3];
+            }
+            decoded = candidates;
+            meshopt_decodeFilterQuat(decoded.data(), kCandidates, 8);
+            double q[4], norm = 0;
+            for (int k = 0; k < 4; ++k) norm += double(xyzw[size_t(i) * 4 + k]) * xyzw[size_t(i) * 4 + k];
+            norm = std::sqrt(norm);
+            for (int k = 0; k < 4; ++k) q[k] = norm > 0 ? xyzw[size_t(i) * 4 + k] / norm : k == 3;
+            double best_cost = std::numeric_limits<double>::infinity();
+            int best = kCandidates / 2;  // meshopt's own encoding, if every candidate were fragile
+            for (int c = 0; c < kCandidates; ++c) {
+                if (!roundsSafely(&candidates[size_t(c) * 4], kRoundingMargin)) continue;
+                double f[4], length2 = 0, dot = 0;
+                for (int k = 0; k < 4; ++k) {
+                    f[k] = double(float(decoded[size_t(c) * 4 + k]) / 32767.f);  // as a loader reads it
+                    length2 += f[k] * f[k];
+                    dot += f[k] * q[k];
+                }
+                if (!(length2 > 0)) continue;
+                const double l = std::sqrt(length2), sign = dot < 0 ? -1.0 : 1.0;
+                double rotation_error = 0, vector_part = 0;
+                for (int k = 0; k < 4; ++k) rotation_error += std::pow(f[k] / l - sign * q[k], 2);
+                for (int k = 0; k < 3; ++k) vector_part += f[k] * f[k] / length2;
+                // |R1 - R2| <= 2 |q1 - q2| and |R - I| = 2 |sin(angle / 2)| = 2 |vector part|.
+                const double cost = 2 * std::sqrt(rotation_error) +
+                                    kDisagreementWeight * std::abs(1 - length2) * 2 * std::sqrt(vector_part);
+                if (cost < best_cost) best_cost = cost, best = c;
+            }
+            std::copy_n(&candidates[size_t(best) * 4], 4, base);
+        }
+    });
+    std::memcpy(out.data(), encoded.data(), out.size());
     return out;
 }
 

@@ -273,12 +273,12 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     }
     EXPECT_GT(compared, 0);
     // Float data plays to float rounding. Meshopt stores rotations as 16-bit normalized quaternions, whose length
-    // is 1 only to +-3e-5 (the decoder rounds each component); three.js composes them as stored, importGltf
-    // normalizes them (as the Khronos sample viewer does), and a quaternion of length l turns into
-    // l^2 R + (1 - l^2) I: at most 2 |1 - l^2| <= 1.2e-4 times the distance to the bone's pivot per rotation, two
-    // rotations per affine bone, vertices within D of the pivot: 2.5e-4 D (measured: below 1e-5 D, README).
+    // is 1 only to about 1e-5 even as meshoptQuaternionFilter picks them; three.js composes them as stored,
+    // importGltf normalizes them (as Blender and the Khronos sample viewer do), and a quaternion of length l
+    // turns into l^2 R + (1 - l^2) I. Measured: 8.4e-7 D (tentacle, affine), 2.8e-7 D (rigid), README; meshopt's
+    // own encoding gave 8.3e-6 D and 1.9e-6 D. Bound 4e-6 D.
     const bool short_rotations = o.settings.compression == Compression::meshopt;
-    EXPECT_LE(worst, (short_rotations ? 2.5e-4 : 1e-5) * D) << "worst at " << worst_at;
+    EXPECT_LE(worst, (short_rotations ? 4e-6 : 1e-5) * D) << "worst at " << worst_at;
 
     // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
     double squared = 0, max_squared = 0;

@@ -1074,6 +1074,52 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
     expectValid(written);
 }
 
+// Meshopt's 16-bit quaternions have length 1 only to about 3e-5, and engines that use them as stored
+// (three.js) and engines that normalise them (Blender, importGltf) then differ by |1 - l^2| |R - I| per
+// unit distance from the pivot. The filter picks, near meshopt's own encoding, quaternions whose length is
+// closer to 1. Measured on 4000 rotations of any angle: that disagreement mean 1.3e-6, max 3.1e-5 (meshopt's
+// own encoding: mean 1.8e-5, max 9.1e-5); rotation error |R' - R| <= 2 |q' - q| at most 2.8e-4 (meshopt's
+// own: 8.3e-5). Bounds: mean 3e-6 (a sixth of meshopt's own), max 6e-5, rotation error 5e-4.
+TEST(ExportOptions, MeshoptQuaternionsNearUnitLength) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    const int count = 4000;
+    std::vector<float> xyzw(4 * count);
+    std::vector<Quaterniond> truth;
+    for (int i = 0; i < count; ++i) {
+        // Deterministic spread of axes and angles (0 .. pi), no library random numbers.
+        const double t = (i + 0.5) / count, angle = 3.14159265358979 * std::fmod(i * 0.618033988749895, 1.0);
+        const double z = 1 - 2 * t, r = std::sqrt(std::max(0.0, 1 - z * z)), phi = i * 2.399963229728653;
+        const Quaterniond q(Eigen::AngleAxisd(angle, Vector3d(r * std::cos(phi), r * std::sin(phi), z)));
+        truth.push_back(q);
+        xyzw[4 * i] = float(q.x()), xyzw[4 * i + 1] = float(q.y()), xyzw[4 * i + 2] = float(q.z()), xyzw[4 * i + 3] = float(q.w());
+    }
+    const std::vector<unsigned char> filtered = meshoptQuaternionFilter(xyzw, 16);
+    std::vector<unsigned char> encoded, decoded;
+    ASSERT_TRUE(meshoptEncode(filtered.data(), count, 8, MeshoptMode::attributes, encoded));
+    ASSERT_TRUE(meshoptDecode(encoded.data(), encoded.size(), count, 8, MeshoptMode::attributes,
+                              MeshoptFilter::quaternion, decoded));
+    double disagreement_sum = 0, disagreement_max = 0, rotation_max = 0;
+    for (int i = 0; i < count; ++i) {
+        Eigen::Vector4d f;
+        for (int k = 0; k < 4; ++k) {
+            int16_t v;
+            std::memcpy(&v, &decoded[size_t(8 * i + 2 * k)], 2);
+            f(k) = double(float(v) / 32767.f);
+        }
+        const double length2 = f.squaredNorm();
+        const Eigen::Vector4d unit = f / std::sqrt(length2), q = truth[size_t(i)].coeffs();  // x y z w
+        const double disagreement = std::abs(1 - length2) * 2 * unit.head<3>().norm();
+        disagreement_sum += disagreement;
+        disagreement_max = std::max(disagreement_max, disagreement);
+        rotation_max = std::max(rotation_max, 2 * std::min((unit - q).norm(), (unit + q).norm()));
+    }
+    std::printf("[ export   ] meshopt quaternions: disagreement mean %.3g max %.3g, rotation error max %.3g\n",
+                disagreement_sum / count, disagreement_max, rotation_max);
+    EXPECT_LE(disagreement_sum / count, 3e-6);
+    EXPECT_LE(disagreement_max, 6e-5);
+    EXPECT_LE(rotation_max, 5e-4);
+}
+
 TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
     BarCase c = makeBarCase(8);
