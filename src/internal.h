@@ -41,11 +41,28 @@ inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
 // vertices at a time by whoever loops over them (rhsBlock): a whole 4B x V Y was allocated afresh at every
 // weight solve, and clearing its new pages took a third of the time at 128 bones.
 struct VertexQuadratics {
-    Eigen::MatrixXd C[4][4];
+    // The 16 C[a][b] interleaved, 16 x B^2: column j + B k holds C[a][b](j, k) at row 4a + b, so that an
+    // entry of Q_i is one dot product over contiguous memory (16 B x B matrices read entry by entry were
+    // 7% of a refit).
+    Eigen::Matrix<double, 16, Eigen::Dynamic> C;
     Eigen::MatrixXd F;        // 3F x 4B: column a B + j = column a of bone j's transforms
     Eigen::VectorXd a_norm2;  // V; |a_i|^2
     int bones() const { return int(F.cols() / 4); }
-    Eigen::MatrixXd assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones) const;
+    // vv = vt (x) vt, row 4a + b = vt_a vt_b: Q_i(j, k) = vv . C.col(j + B k).
+    static Eigen::Matrix<double, 16, 1> outer(const Eigen::Vector4d& vt) {
+        Eigen::Matrix<double, 16, 1> vv;
+        for (int a = 0; a < 4; ++a) vv.segment<4>(4 * a) = vt(a) * vt;
+        return vv;
+    }
+    // Q_i over `bones` (n x n, symmetric) into Q: any Eigen matrix type, so callers can keep it on the stack.
+    template <class Matrix>
+    void assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones, Matrix& Q) const {
+        const int n = int(bones.size()), B = this->bones();
+        const Eigen::Matrix<double, 16, 1> vv = outer(vt);
+        Q.resize(n, n);
+        for (int s = 0; s < n; ++s)
+            for (int p = s; p < n; ++p) Q(p, s) = Q(s, p) = vv.dot(C.col(bones[p] + B * bones[s]));
+    }
     // Y for vertices begin .. end-1 (column i - begin).
     void rhsBlock(const AnimatedMesh& mesh, int begin, int end, Eigen::MatrixXd& Y) const;
     // r_i over all bones, from column `col` of a rhsBlock.

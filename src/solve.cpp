@@ -491,7 +491,10 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         fit = solver.refine(columns, flat_transforms, error, K, {0, polish, polish / 2, "refit"});
         if (solver.keep_going) {
             Fit clustered = solver.clusterFit(B, K);
-            if (solver.roundedError(clustered) < solver.roundedError(fit)) fit = std::move(clustered);
+            // Written so that a NaN simplex start loses: where the animation is fitted to round-off by
+            // coincident bones (a rigid motion with 2 bones), the shifted normal matrices of the flat
+            // weights are rounding noise and the simplex of such weights may not be finite.
+            if (!(solver.roundedError(fit) <= solver.roundedError(clustered))) fit = std::move(clustered);
         }
         t.refit = since(stage_start);
     } else {

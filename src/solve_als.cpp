@@ -90,9 +90,9 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
     const bool sparse = sparseColumns(columns, bones);
     parallelChunks(V, kChunk, [&](int c, int begin, int end) {
         if (sparse) {
-            // M = sum_i (w_i w_i^T) (x) (u_i u_i^T) and R^T = sum_i a_i (w_i (x) u_i)^T, vertex by vertex,
-            // over the few bones the chunk uses (a 4B x 4B part per chunk was mostly zeros to clear:
-            // a third of the time at 128 bones).
+            // M = sum_i (w_i w_i^T) (x) (u_i u_i^T) vertex by vertex, and R^T = A Z^T as one GEMM, both over
+            // only the bones the chunk uses (a 4B x 4B part per chunk was mostly zeros to clear: a third of
+            // the time at 128 bones; R^T by rank-one updates was a fifth of a pdance refit).
             std::vector<int>& used = chunk_bones[c];
             std::vector<int> local(bones, -1);
             for (int i = begin; i < end; ++i)
@@ -100,18 +100,17 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
                     if (local[j] < 0) local[j] = int(used.size()), used.push_back(j);
             const int n = 4 * int(used.size());
             Eigen::MatrixXd& M = M_parts[c];
-            Eigen::MatrixXd& Rt = R_parts[c];
             M.setZero(n, n);
-            Rt.setZero(3 * F, n);
+            Eigen::MatrixXd Zt = Eigen::MatrixXd::Zero(end - begin, n);  // row i - begin: w_i (x) u_i
             for (int i = begin; i < end; ++i) {
                 const Eigen::Vector4d u = rf.point(mesh.rest, i);
                 const Eigen::Matrix4d uu = u * u.transpose();
-                const Eigen::VectorXd a = mesh.frames.col(i).cast<double>();
                 for (auto [j, w] : columns[i]) {
                     for (auto [l, v] : columns[i]) M.block<4, 4>(4 * local[j], 4 * local[l]) += (w * v) * uu;
-                    Rt.middleCols<4>(4 * local[j]).noalias() += a * (w * u).transpose();
+                    Zt.block<1, 4>(i - begin, 4 * local[j]) = (w * u).transpose();
                 }
             }
+            R_parts[c].noalias() = mesh.frames.middleCols(begin, end - begin).cast<double>() * Zt;
             return;
         }
         // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
@@ -210,10 +209,16 @@ VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixX
     q.F.resize(transforms.rows(), 4 * B);
     for (int a = 0; a < 4; ++a)
         for (int j = 0; j < B; ++j) q.F.col(a * B + j) = transforms.col(4 * j + a);
+    q.C.resize(16, B * B);
+    Eigen::MatrixXd Cab;
     for (int a = 0; a < 4; ++a)
         for (int b = a; b < 4; ++b) {
-            q.C[a][b].noalias() = q.F.middleCols(a * B, B).transpose() * q.F.middleCols(b * B, B);
-            if (b != a) q.C[b][a] = q.C[a][b].transpose();
+            Cab.noalias() = q.F.middleCols(a * B, B).transpose() * q.F.middleCols(b * B, B);
+            for (int k = 0; k < B; ++k)
+                for (int j = 0; j < B; ++j) {
+                    q.C(4 * a + b, j + B * k) = Cab(j, k);
+                    if (b != a) q.C(4 * b + a, k + B * j) = Cab(j, k);  // C[b][a] = C[a][b]^T
+                }
         }
     q.a_norm2 = mesh.frames.cast<double>().colwise().squaredNorm().transpose();
     return q;
@@ -227,19 +232,6 @@ void VertexQuadratics::rhs(const Eigen::Vector4d& vt, const Eigen::MatrixXd& Y, 
     const int B = bones();
     r = vt(0) * Y.block(0, col, B, 1) + vt(1) * Y.block(B, col, B, 1) + vt(2) * Y.block(2 * B, col, B, 1) +
         vt(3) * Y.block(3 * B, col, B, 1);
-}
-
-Eigen::MatrixXd VertexQuadratics::assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones) const {
-    const int n = int(bones.size());
-    Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(n, n);
-    for (int a = 0; a < 4; ++a)
-        for (int b = 0; b < 4; ++b) {
-            const double s = vt(a) * vt(b);
-            if (s == 0) continue;
-            for (int p = 0; p < n; ++p)
-                for (int r = 0; r < n; ++r) Q(p, r) += s * C[a][b](bones[p], bones[r]);
-        }
-    return Q;
 }
 
 namespace {
@@ -361,7 +353,8 @@ void solveFlatWeights(const AnimatedMesh& mesh, const Eigen::MatrixXd& transform
         for (int i = begin; i < end; ++i) {
             const Eigen::Vector4d vt = homogeneous(mesh.rest, i);
             q.rhs(vt, Y, i - begin, r);
-            Eigen::MatrixXd Qs = q.assemble(vt, all);
+            Eigen::MatrixXd Qs;
+            q.assemble(vt, all, Qs);
             Qs -= r * ones.transpose() + ones * r.transpose();
             Qs.array() += q.a_norm2(i);
             Qs.diagonal().array() += 1e-12 * std::max(Qs.trace() / B, 1e-300) + 1e-300;
