@@ -54,14 +54,20 @@ struct VertexQuadratics {
         for (int a = 0; a < 4; ++a) vv.segment<4>(4 * a) = vt(a) * vt;
         return vv;
     }
-    // Q_i over `bones` (n x n, symmetric) into Q: any Eigen matrix type, so callers can keep it on the stack.
+    // Q_i over `bones` (n x n) into Q: any Eigen matrix type, so callers can keep it on the stack. Each
+    // entry sums its 16 terms in order (a, b), as the 16 separate matrices did.
     template <class Matrix>
     void assemble(const Eigen::Vector4d& vt, const std::vector<int>& bones, Matrix& Q) const {
         const int n = int(bones.size()), B = this->bones();
         const Eigen::Matrix<double, 16, 1> vv = outer(vt);
         Q.resize(n, n);
         for (int s = 0; s < n; ++s)
-            for (int p = s; p < n; ++p) Q(p, s) = Q(s, p) = vv.dot(C.col(bones[p] + B * bones[s]));
+            for (int p = 0; p < n; ++p) {
+                const double* c = C.col(bones[p] + B * bones[s]).data();
+                double sum = 0;
+                for (int k = 0; k < 16; ++k) sum += vv(k) * c[k];
+                Q(p, s) = sum;
+            }
     }
     // Y for vertices begin .. end-1 (column i - begin).
     void rhsBlock(const AnimatedMesh& mesh, int begin, int end, Eigen::MatrixXd& Y) const;
