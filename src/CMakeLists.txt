@@ -13,6 +13,7 @@ add_library(hyperskin STATIC
   compress_meshopt.cpp
   report.cpp
   match.cpp
+  ground_truth.cpp
   threads.cpp
 )
 target_compile_features(hyperskin PUBLIC cxx_std_17)

@@ -178,6 +178,8 @@ Status solveSkinning(const AnimatedMesh& mesh, const SolveSettings& settings, Sk
 
 // Reconstruction of the frames by LBS: 3F x V.
 Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning);
+// Largest distance between a frame's vertex and its LBS reconstruction, over every vertex and frame.
+double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------
 // Quantize
@@ -278,6 +280,17 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
 // distance, which bounds how far the correspondence can be off.
 // Errors: fewer candidate instances than reference instances, or an instance without vertices -> !ok.
 Status matchVertices(const Scene& reference, Scene& candidate, double* max_distance);
+
+// Ground-truth skinning of an exact LBS set, in the files of the Liu et al. 2020 sets (../shared/corpus):
+// SET.gtw.bin, V x h float32 weights (vertex by vertex), and SET-poses-N.gtt.bin, F x h row-major 3x4
+// float32 transforms (frame by frame, bone by bone). h comes from the weight file's size.
+// Errors: a file that cannot be read, or sizes that do not fit V vertices and F frames -> !ok.
+Status readGroundTruth(const std::string& weights_path, const std::string& transforms_path, int vertices,
+                       int frames, Skinning& truth);
+
+// Mean |w - w_true| over all h x V entries (both h x V, dense) after pairing recovered and true bones
+// greedily by the correlation of their weight rows over the vertices, highest first.
+double matchedWeightError(const Eigen::MatrixXd& recovered, const Eigen::MatrixXd& truth);
 
 // Aligned "name  value  unit" lines for people, one metric per line.
 std::string reportText(const Report& report);

@@ -113,6 +113,13 @@ Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning)
     return out;
 }
 
+double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::MatrixXd P = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    double worst = 0;
+    for (int k = 0; k < P.rows() / 3; ++k) worst = std::max(worst, P.middleRows<3>(3 * k).colwise().norm().maxCoeff());
+    return worst;
+}
+
 namespace {
 
 // A weights + transforms pair of the normalised mesh with its squared error (infinity: not measured).

@@ -296,6 +296,32 @@ if(TARGET hyperskin_bench)
   hyperskin_cli_test(bench_smoke
     COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench --bones 4
     EXIT 0 STDOUT "^file\tvertices\t" "\ncylinder-poses-1\\.glb\t420\t4\t4\t4\t[0-9]" REQUIRES bench_folder TIMEOUT 20)
+  # --ground-truth: only SET-poses-N files with SET.gtw.bin and SET-poses-N.gtt.bin beside them; the
+  # cylinder set is reproduced to round-off (measured 1.7e-7 D: the row must show e-07 or smaller).
+  file(MAKE_DIRECTORY ${OUT}/bench-gt)
+  hyperskin_cli_test(bench_gt_copy
+    COMMAND ${CMAKE_COMMAND} -E copy ${DATA}/groundtruth/cylinder-poses-1.glb ${DATA}/groundtruth/cylinder.gtw.bin
+            ${DATA}/groundtruth/cylinder-poses-1.gtt.bin ${DATA}/inputs/static_only.gltf ${OUT}/bench-gt
+    EXIT 0 SETUP bench_gt_folder)
+  hyperskin_cli_test(bench_ground_truth
+    COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench-gt --ground-truth
+    EXIT 0 STDOUT "^file\tvertices\tframes\tbones\tmax_error_relative\ttruth_max_error_relative\t"
+                  "\ncylinder-poses-1\\.glb\t420\t4\t4\t[0-9.]+e-(0[7-9]|[1-9][0-9])\t"
+    STDOUT_NOT "static_only" REQUIRES bench_gt_folder TIMEOUT 30)
+  # Weights of another set (1538 vertices) beside a 420-vertex file: an ERROR row naming the file, exit 2.
+  file(MAKE_DIRECTORY ${OUT}/bench-gt-bad)
+  hyperskin_cli_test(bench_gt_bad_copy
+    COMMAND ${CMAKE_COMMAND} -E copy ${DATA}/groundtruth/cylinder-poses-1.glb ${DATA}/groundtruth/cylinder-poses-1.gtt.bin
+            ${OUT}/bench-gt-bad
+    EXIT 0 SETUP bench_gt_bad_folder)
+  hyperskin_cli_test(bench_gt_bad_weights_copy
+    COMMAND ${CMAKE_COMMAND} -E copy ${DATA}/groundtruth/cube.gtw.bin ${OUT}/bench-gt-bad/cylinder.gtw.bin
+    EXIT 0 SETUP bench_gt_bad_weights REQUIRES bench_gt_bad_folder)
+  hyperskin_cli_test(bench_ground_truth_bad_sizes
+    COMMAND $<TARGET_FILE:hyperskin_bench> ${OUT}/bench-gt-bad --ground-truth
+    EXIT 2 STDOUT "\ncylinder-poses-1\\.glb\tERROR: ground truth: .*cylinder\\.gtw\\.bin: 6152 floats, expected a multiple of 420"
+    REQUIRES bench_gt_bad_weights TIMEOUT 30)
+
   # A file whose animation moves no mesh is a "skipped" row, not a failure (compress writes it through).
   file(MAKE_DIRECTORY ${OUT}/bench-static)
   hyperskin_cli_test(bench_static_copy

@@ -96,13 +96,6 @@ inline double diagonal(const AnimatedMesh& mesh) {
 }
 
 // Largest vertex distance over all frames between the mesh and the LBS reconstruction of `skinning`.
-inline double maxVertexError(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const Eigen::MatrixXd P = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
-    double worst = 0;
-    for (int k = 0; k < P.rows() / 3; ++k) worst = std::max(worst, P.middleRows<3>(3 * k).colwise().norm().maxCoeff());
-    return worst;
-}
-
 // Fails with the worst index when |a - b| > tolerance anywhere.
 template <typename A, typename B>
 void expectMatrixNear(const A& a, const B& b, double tolerance, const std::string& what = "") {

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 
@@ -268,18 +269,9 @@ TEST(SolveSkinning, ProgressCanStopEarly) {
 // Ground-truth sets of Liu et al. 2020 (tests/data/groundtruth, see tests/data/README.md)
 // ---------------------------------------------------------------------------------------------
 
-std::vector<float> readFloats(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    EXPECT_TRUE(in.good()) << path;
-    const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::vector<float> v(bytes.size() / 4);
-    std::memcpy(v.data(), bytes.data(), v.size() * 4);
-    return v;
-}
-
 struct GroundTruth {
     AnimatedMesh mesh;
-    Eigen::MatrixXd weights;  // h x V (the file is V x h, row-major)
+    Eigen::MatrixXd weights;     // h x V
     Eigen::MatrixXd transforms;  // 3F x 4h
 };
 
@@ -294,52 +286,14 @@ GroundTruth loadGroundTruth(const std::string& set, int poses, int h) {
     if (!st.ok || scene.meshes.size() != 1) return gt;
     gt.mesh = scene.meshes[0];
     const int V = int(gt.mesh.rest.cols()), F = int(gt.mesh.frames.rows() / 3);
-    const std::vector<float> w = readFloats(dir + set + ".gtw.bin");
-    const std::vector<float> t = readFloats(dir + name + ".gtt.bin");
-    EXPECT_EQ(w.size(), size_t(V) * size_t(h)) << set;
-    EXPECT_EQ(t.size(), size_t(F) * size_t(h) * 12) << name;
-    if (w.size() != size_t(V) * size_t(h) || t.size() != size_t(F) * size_t(h) * 12) return gt;
-    gt.weights.resize(h, V);
-    for (int i = 0; i < V; ++i)
-        for (int j = 0; j < h; ++j) gt.weights(j, i) = w[size_t(i) * size_t(h) + size_t(j)];
-    gt.transforms.resize(3 * F, 4 * h);
-    for (int k = 0; k < F; ++k)
-        for (int j = 0; j < h; ++j)
-            for (int r = 0; r < 3; ++r)
-                for (int c = 0; c < 4; ++c)
-                    gt.transforms(3 * k + r, 4 * j + c) =
-                        t[((size_t(k) * size_t(h) + size_t(j)) * 3 + size_t(r)) * 4 + size_t(c)];
+    Skinning truth;
+    const Status read = readGroundTruth(dir + set + ".gtw.bin", dir + name + ".gtt.bin", V, F, truth);
+    EXPECT_TRUE(read.ok) << read.message;
+    EXPECT_EQ(truth.weights.rows(), h) << set;
+    if (!read.ok || truth.weights.rows() != h) return gt;
+    gt.weights = Eigen::MatrixXd(truth.weights);
+    gt.transforms = truth.transforms;
     return gt;
-}
-
-// Mean |w - w_true| over all h x V entries after pairing recovered and true bones greedily by the
-// correlation of their weight rows (over vertices), highest first.
-double matchedWeightError(const Eigen::MatrixXd& recovered, const Eigen::MatrixXd& truth) {
-    const int h = int(truth.rows());
-    auto centred = [](const Eigen::MatrixXd& W) {
-        Eigen::MatrixXd C = W.colwise() - W.rowwise().mean();
-        for (int j = 0; j < C.rows(); ++j) {
-            const double n = C.row(j).norm();
-            if (n > 0) C.row(j) /= n;
-        }
-        return C;
-    };
-    const Eigen::MatrixXd correlation = centred(recovered) * centred(truth).transpose();  // h x h
-    std::vector<int> match(h, -1);
-    std::vector<char> used(h, 0);
-    for (int round = 0; round < h; ++round) {
-        double best = -std::numeric_limits<double>::infinity();
-        int ba = 0, bb = 0;
-        for (int a = 0; a < h; ++a)
-            for (int b = 0; b < h; ++b)
-                if (match[size_t(a)] < 0 && !used[size_t(b)] && correlation(a, b) > best)
-                    best = correlation(a, b), ba = a, bb = b;
-        match[size_t(ba)] = bb;
-        used[size_t(bb)] = 1;
-    }
-    double sum = 0;
-    for (int a = 0; a < h; ++a) sum += (recovered.row(a) - truth.row(match[size_t(a)])).cwiseAbs().sum();
-    return sum / double(truth.size());
 }
 
 struct GroundTruthResult {
@@ -445,12 +399,58 @@ TEST(SolveSkinning, GroundTruthCubePoses1) {
     EXPECT_LT(r.weight_error, 0.02);
 }
 
-// Known gap (issue 3): cheburashka-poses-3 is not yet reproduced to round-off. Measured 5.7e-4 D (the
-// ground truth's own LBS error is 9.7e-5 D), E_RMS 0.068, mean weight error 0.065, 5 s; before the
-// accelerated dense refit 2.3e-3 D (2000 plain iterations: 5.1e-4 D in 92 s).
+// Known gap (issue 3): cheburashka-poses-3 is not yet reproduced to round-off. Measured 2.8e-4 D (the
+// ground truth's own LBS error is 9.7e-5 D), E_RMS 0.031, mean weight error 0.072, 5 s; 5.7e-4 D before the
+// weight solve's stack matrices changed its rounding, 2.3e-3 D before the accelerated dense refit. The sets
+// with more poses are further off (README, `hyperskin-bench FOLDER --ground-truth`).
 TEST(SolveSkinning, Issue3CheburashkaPoses3KnownGap) {
     const GroundTruthResult r = solveGroundTruth("cheburashka", 3, 11);
-    EXPECT_LE(r.max_error, 1e-3);
+    EXPECT_LE(r.max_error, 5e-4);
+}
+
+// readGroundTruth reads the sets' float32 layouts (weights vertex by vertex, transforms frame by frame and
+// bone by bone, row-major 3x4) and refuses files whose sizes do not fit; matchedWeightError pairs bones by
+// correlation, so a permutation of the true bones costs nothing.
+TEST(GroundTruthFiles, ReadBackAndMatchBones) {
+    const int V = 3, F = 2, h = 2;
+    const std::string dir = (std::filesystem::temp_directory_path() / "hyperskin_solve_test_gt").string();
+    std::filesystem::create_directories(dir);
+    const std::vector<float> w = {1, 0, 0.25f, 0.75f, 0, 1};  // V x h
+    std::vector<float> t(size_t(F) * h * 12);
+    for (size_t n = 0; n < t.size(); ++n) t[n] = float(n);
+    auto write = [](const std::string& path, const std::vector<float>& values, size_t count) {
+        std::ofstream out(path, std::ios::binary);
+        out.write(reinterpret_cast<const char*>(values.data()), std::streamsize(count * 4));
+    };
+    write(dir + "/set.gtw.bin", w, w.size());
+    write(dir + "/set-poses-1.gtt.bin", t, t.size());
+    write(dir + "/short.gtt.bin", t, t.size() - 1);
+    Skinning truth;
+    const Status st = readGroundTruth(dir + "/set.gtw.bin", dir + "/set-poses-1.gtt.bin", V, F, truth);
+    ASSERT_TRUE(st.ok) << st.message;
+    const Eigen::MatrixXd W(truth.weights);
+    ASSERT_EQ(W.rows(), h);
+    ASSERT_EQ(W.cols(), V);
+    EXPECT_EQ(W(0, 1), 0.25);
+    EXPECT_EQ(W(1, 1), 0.75);
+    ASSERT_EQ(truth.transforms.rows(), 3 * F);
+    ASSERT_EQ(truth.transforms.cols(), 4 * h);
+    EXPECT_EQ(truth.transforms(0, 0), 0);        // frame 0, bone 0, row 0, column 0
+    EXPECT_EQ(truth.transforms(1, 3), 7);        // row 1, column 3: float 1 * 4 + 3
+    EXPECT_EQ(truth.transforms(3, 4), 36);       // frame 1, bone 1: ((1 * 2 + 1) * 3 + 0) * 4
+    EXPECT_EQ(truth.transforms(5, 7), 47);       // the last float
+    const Status wrong_frames = readGroundTruth(dir + "/set.gtw.bin", dir + "/short.gtt.bin", V, F, truth);
+    EXPECT_FALSE(wrong_frames.ok);
+    EXPECT_NE(wrong_frames.message.find("short.gtt.bin"), std::string::npos) << wrong_frames.message;
+    EXPECT_FALSE(readGroundTruth(dir + "/set.gtw.bin", dir + "/set-poses-1.gtt.bin", 4, F, truth).ok);  // 6 % 4
+    EXPECT_FALSE(readGroundTruth(dir + "/missing.gtw.bin", dir + "/set-poses-1.gtt.bin", V, F, truth).ok);
+
+    Eigen::MatrixXd swapped(h, V);
+    swapped << W.row(1), W.row(0);
+    EXPECT_EQ(matchedWeightError(swapped, W), 0.0);
+    Eigen::MatrixXd off = swapped;
+    off(0, 0) += 0.3;  // one entry of six off by 0.3
+    EXPECT_NEAR(matchedWeightError(off, W), 0.3 / 6, 1e-12);
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
 // hyperskin-bench: the whole pipeline over every .glb/.gltf file of a folder, one tab-separated row per file.
-//   hyperskin-bench FOLDER [--bones N] [--influences K] [--threads N] [--bones-for NAME=N ...]
+//   hyperskin-bench FOLDER [--bones N] [--influences K] [--threads N] [--bones-for NAME=N ...] [--ground-truth]
 // Per file (sorted by name; subfolders are skipped): import -> solve -> quantize (8 bit) -> write a temporary
 // .glb -> re-import it at the input's key times -> compareScenes, as `hyperskin compress` does. A file that
 // fails prints its error in its row and the run goes on; a file whose animation moves no mesh prints
@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -129,6 +130,44 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
     return "";
 }
 
+// --ground-truth: an exact LBS set (STEM = SET-poses-N with SET.gtw.bin and STEM.gtt.bin beside it) solved
+// with bones = influences = h and float weights, against its true skinning. Returns "" or the error.
+std::string runGroundTruth(const fs::path& input, const fs::path& weights, const fs::path& transforms, int threads,
+                           std::string& row) {
+    const Clock::time_point start = Clock::now();
+    std::vector<std::string> warnings;
+    Scene scene;
+    Status status = importGltf(input.string(), ImportSettings{}, scene, &warnings);
+    if (!status.ok) return "import: " + status.message;
+    if (scene.meshes.size() != 1 || !scene.meshes[0].animated) return "import: expected one animated mesh";
+    const AnimatedMesh& mesh = scene.meshes[0];
+    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
+    Skinning truth;
+    status = readGroundTruth(weights.string(), transforms.string(), V, F, truth);
+    if (!status.ok) return "ground truth: " + status.message;
+    const int h = int(truth.weights.rows());
+    SolveSettings settings;
+    settings.bones = settings.influences = h;
+    settings.weight_bits = 0;  // the solve itself: no storage rounding
+    settings.threads = threads;
+    Skinning solved;
+    SolveTimings timings;
+    status = solveSkinning(mesh, settings, solved, &timings, &warnings);
+    if (!status.ok) return "solve: " + status.message;
+    const double seconds = secondsSince(start);
+    const double D = double((mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).norm());
+    const double scale = D > 0 ? 1 / D : 0;
+    const double e_rms = 1000 * (skinVertices(mesh, solved) - mesh.frames.cast<double>()).norm() /
+                         std::sqrt(3.0 * F * V) * 2 * scale;
+    char text[400];
+    std::snprintf(text, sizeof text, "%d\t%d\t%d\t%.3g\t%.3g\t%.4g\t%.4f\t%.3f\t%.1f", V, F, h,
+                  maxVertexError(mesh, solved) * scale, maxVertexError(mesh, truth) * scale, e_rms,
+                  matchedWeightError(Eigen::MatrixXd(solved.weights), Eigen::MatrixXd(truth.weights)), seconds,
+                  peakMiB());
+    row = text;
+    return "";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -154,6 +193,10 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0, 1024));
     app.add_option("--bones-for", bones_for, "NAME=N: N bones for the file with stem NAME (repeatable)")
         ->type_name("NAME=N");
+    bool ground_truth = false;
+    app.add_flag("--ground-truth", ground_truth,
+                 "Only the exact LBS sets: SET-poses-N.glb with SET.gtw.bin and SET-poses-N.gtt.bin beside it, "
+                 "solved with bones = influences = h and float weights, against the true skinning");
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -192,6 +235,32 @@ int main(int argc, char** argv) {
     }
     std::sort(files.begin(), files.end(),
               [](const fs::path& a, const fs::path& b) { return a.filename().string() < b.filename().string(); });
+
+    if (ground_truth) {
+        std::printf("file\tvertices\tframes\tbones\tmax_error_relative\ttruth_max_error_relative\te_rms\t"
+                    "weight_error\ttotal_s\tpeak_MiB\n");
+        std::fflush(stdout);
+        int failed = 0;
+        for (const fs::path& file : files) {
+            const std::string stem = file.stem().string();
+            const size_t at = stem.rfind("-poses-");
+            if (at == std::string::npos || at == 0) continue;
+            const fs::path weights = file.parent_path() / (stem.substr(0, at) + ".gtw.bin");
+            const fs::path transforms = file.parent_path() / (stem + ".gtt.bin");
+            if (!fs::is_regular_file(weights, ec) || !fs::is_regular_file(transforms, ec)) continue;
+            std::string row, error;
+            try {
+                error = runGroundTruth(file, weights, transforms, threads, row);
+            } catch (const std::exception& e) {
+                error = std::string("unexpected failure: ") + e.what();
+            }
+            if (!error.empty()) ++failed;
+            std::printf("%s\t%s\n", file.filename().string().c_str(),
+                        error.empty() ? row.c_str() : ("ERROR: " + oneLine(error)).c_str());
+            std::fflush(stdout);
+        }
+        return failed == 0 ? 0 : 2;
+    }
 
     const fs::path temp = fs::temp_directory_path(ec) / ("hyperskin-bench-" + std::to_string(getpid()) + ".glb");
     std::printf(
