@@ -1,6 +1,7 @@
 // hyperskin: ground-truth skinning files and the weight error against them. API and license in hyperskin.h.
 #include "hyperskin.h"
 
+#include <algorithm>
 #include <fstream>
 #include <iterator>
 #include <limits>

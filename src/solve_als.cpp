@@ -32,9 +32,9 @@ struct RestFrame {
     }
 };
 
-// Whether the weight columns are sparse enough that per-vertex accumulation beats the dense GEMMs over
-// Z = w_i (x) u_i: it does K^2 4x4 blocks and K 4 x 3F rank-1 updates per vertex instead of (4B)^2 and
-// 4B x 3F (horse-gallop, 30 bones, K = 4: a whole refit iteration 60 -> 50 ms).
+// Whether the weight columns are sparse enough that the sparse path beats the dense GEMMs over
+// Z = w_i (x) u_i: K^2 4x4 blocks per vertex and products over only the bones each chunk uses, instead of
+// (4B)^2 and 4B x 3F per vertex (horse-gallop, 30 bones, K = 4: a whole refit iteration 60 -> 50 ms).
 bool sparseColumns(const std::vector<std::vector<std::pair<int, double>>>& columns, int bones) {
     size_t nonzeros = 0;
     for (const auto& column : columns) nonzeros += column.size();

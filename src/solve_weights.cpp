@@ -102,8 +102,10 @@ void fitVertex(const VertexQuadratics& q, const Eigen::Vector4d& vt, double a_no
     };
     // Warm start: previous weights on the candidates, else the best single bone.
     SmallVector<Max> w = SmallVector<Max>::Zero(n);
-    for (auto [j, value] : previous)
-        if (position(j) >= 0) w(position(j)) = value;
+    for (auto [j, value] : previous) {
+        const int p = position(j);
+        if (p >= 0) w(p) = value;
+    }
     if (!(w.sum() > 0)) {
         int best = 0;
         for (int p = 1; p < n; ++p)
