@@ -206,11 +206,29 @@ bool meshoptDecode(const unsigned char* data, size_t size, size_t count, size_t 
     return true;
 }
 
-void meshoptOptimizeTriangles(std::vector<uint32_t>& indices, size_t vertex_count) {
+void meshoptOptimizeTriangles(std::vector<uint32_t>& indices, size_t vertex_count, bool strip) {
     if (indices.empty() || indices.size() % 3 != 0) return;
     std::vector<unsigned int> in(indices.begin(), indices.end()), out(indices.size());
-    meshopt_optimizeVertexCache(out.data(), in.data(), in.size(), vertex_count);
+    if (strip)
+        meshopt_optimizeVertexCacheStrip(out.data(), in.data(), in.size(), vertex_count);
+    else
+        meshopt_optimizeVertexCache(out.data(), in.data(), in.size(), vertex_count);
     indices.assign(out.begin(), out.end());
+}
+
+std::vector<uint32_t> meshoptVertexFetchOrder(const std::vector<uint32_t>& indices, size_t vertex_count) {
+    std::vector<unsigned int> remap(vertex_count, ~0u);
+    if (!indices.empty()) {
+        const std::vector<unsigned int> in(indices.begin(), indices.end());
+        meshopt_optimizeVertexFetchRemap(remap.data(), in.data(), in.size(), vertex_count);
+    }
+    // meshopt leaves vertices no triangle uses out (~0u); they keep their relative order at the end.
+    std::vector<uint32_t> order(vertex_count);
+    size_t used = 0;
+    for (unsigned int r : remap) used += r != ~0u;
+    size_t next_unused = used;
+    for (size_t i = 0; i < vertex_count; ++i) order[remap[i] != ~0u ? remap[i] : next_unused++] = uint32_t(i);
+    return order;
 }
 
 #else  // !HYPERSKIN_WITH_MESHOPT
@@ -227,7 +245,12 @@ bool meshoptDecode(const unsigned char*, size_t, size_t, size_t, MeshoptMode, Me
     out.clear();
     return false;
 }
-void meshoptOptimizeTriangles(std::vector<uint32_t>&, size_t) {}
+void meshoptOptimizeTriangles(std::vector<uint32_t>&, size_t, bool) {}
+std::vector<uint32_t> meshoptVertexFetchOrder(const std::vector<uint32_t>&, size_t vertex_count) {
+    std::vector<uint32_t> order(vertex_count);
+    for (size_t i = 0; i < vertex_count; ++i) order[i] = uint32_t(i);
+    return order;
+}
 
 #endif
 

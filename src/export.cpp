@@ -57,17 +57,15 @@ constexpr int kQuaternionBits = 16;
 constexpr int kScaleMantissaBits = 16;
 
 // KHR_draco_mesh_compression quantization of float attributes (integer attributes, JOINTS/WEIGHTS
-// among them, are stored exactly): positions 16 bits over the largest bounding-box side, normals 12,
-// texture coordinates 14, colours 10; other float attributes exactly.
-constexpr int kDracoPositionBits = 16;
+// among them, are stored exactly): positions ExportSettings::position_bits over the largest bounding-box
+// side, normals 12, texture coordinates 14, colours 10; other float attributes exactly.
 constexpr int kDracoNormalBits = 12;
 constexpr int kDracoTexcoordBits = 14;
 constexpr int kDracoColorBits = 10;
 
-// KHR_mesh_quantization (ExportSettings::quantize_mesh): positions on a 16-bit grid over the largest
-// bounding-box side (one scale for x y z, so normals stay unaffected by the dequantization folded into
-// the inverse bind matrices).
-constexpr double kPositionSteps = 65535.0;
+// KHR_mesh_quantization (ExportSettings::quantize_mesh): positions on a grid of 2^position_bits - 1 steps
+// over the largest bounding-box side, stored as unsigned shorts (bytes for 8 bits; one scale for x y z, so normals stay
+// unaffected by the dequantization folded into the inverse bind matrices).
 
 // One compressed buffer view: the EXT_meshopt_compression object of the view with the same index.
 struct CompressedView {
@@ -616,6 +614,7 @@ struct Exporter {
                         const std::vector<int>& joint_nodes);
     Status quantizeGeometry(tinygltf::Primitive& primitive, const std::string& what, Matrix4d& dequantize);
     Status optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what);
+    Status reorderVertices(tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& order);
     Status compressDraco();
     Status rebuildBuffers();
     Status compressMeshopt();
@@ -672,6 +671,8 @@ Status Exporter::buildObjModel() {
 }
 
 Status Exporter::checkInputs() {
+    if (settings.position_bits < 8 || settings.position_bits > 16)
+        return Status::error(path + ": position bits must be 8 .. 16, not " + std::to_string(settings.position_bits));
     if (skinnings.size() != scene.meshes.size())
         return Status::error(path + ": " + std::to_string(skinnings.size()) + " skinnings for " +
                              std::to_string(scene.meshes.size()) + " meshes");
@@ -944,6 +945,10 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             skin_accessors.insert(weights_accessor);
         }
         primitive.targets.clear();
+        if (settings.compression == Compression::meshopt && settings.reorder_vertices) {
+            status = reorderVertices(primitive, am.label, stats.vertex_order[m]);
+            if (!status.ok) return status;
+        }
         solved_primitives.push_back(SolvedPrimitive{mesh_index, inst_prim[m], am.label});
 
         status = addAnimation(m, bones, bone_nodes, joint_nodes);
@@ -1346,12 +1351,19 @@ Status Exporter::quantizeGeometry(tinygltf::Primitive& primitive, const std::str
         }
         if (values.empty()) lo = hi = Vector3d::Zero();
         const double extent = (hi - lo).maxCoeff();
-        const double step = extent > 0 ? extent / kPositionSteps : 1.0;
+        const double steps = double((1 << settings.position_bits) - 1);
+        const double step = extent > 0 ? extent / steps : 1.0;
         std::vector<uint16_t> q(values.size());
         for (size_t e = 0; e < values.size(); ++e)
-            q[e] = uint16_t(std::clamp(std::round((values[e] - lo(int(e % 3))) / step), 0.0, kPositionSteps));
-        primitive.attributes["POSITION"] =
-            appendAccessor(model, pending_buffer, q, kUShort, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            q[e] = uint16_t(std::clamp(std::round((values[e] - lo(int(e % 3))) / step), 0.0, steps));
+        if (settings.position_bits <= 8) {  // unsigned bytes: half the size (4 instead of 8 with padding)
+            const std::vector<uint8_t> narrow(q.begin(), q.end());
+            primitive.attributes["POSITION"] =
+                appendAccessor(model, pending_buffer, narrow, kUByte, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+        } else {
+            primitive.attributes["POSITION"] =
+                appendAccessor(model, pending_buffer, q, kUShort, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+        }
         Eigen::Affine3d d = Eigen::Affine3d::Identity();
         d.translate(lo);
         d.scale(step);
@@ -1396,7 +1408,7 @@ Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::st
         if (!(values[e] >= 0 && values[e] < double(V))) return Status{};  // left for the importer to reject
         indices[e] = uint32_t(values[e]);
     }
-    meshoptOptimizeTriangles(indices, V);
+    meshoptOptimizeTriangles(indices, V, settings.reorder_vertices);
     if (model.accessors[size_t(primitive.indices)].componentType == kUInt || V > 65535) {
         primitive.indices = appendAccessor(model, pending_buffer, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
                                            kElementArrayBuffer, true);
@@ -1408,9 +1420,59 @@ Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::st
     return Status{};
 }
 
+// Vertices in the order the (already optimised) triangles first use them, every attribute and the indices
+// permuted alike, as gltfpack does: the TRIANGLES codec and the attribute deltas then compress best
+// (face-poses, 16 bones, --quantize-mesh, compressed bytes: indices 118 -> 59 KB, positions 124 -> 119,
+// joints 34 -> 29, weights 63 -> 60). order[n] = the input vertex of output vertex n.
+Status Exporter::reorderVertices(tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& order) {
+    order.clear();
+    if (primitive.indices < 0 || (primitive.mode != TINYGLTF_MODE_TRIANGLES && primitive.mode != -1)) return Status{};
+    std::vector<double> values;
+    int components = 0;
+    std::string error;
+    if (!readAccessor(model, primitive.indices, values, components, error)) return Status::error(what + ": indices " + error);
+    const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
+    std::vector<uint32_t> indices(values.size());
+    for (size_t e = 0; e < values.size(); ++e) {
+        if (!(values[e] >= 0 && values[e] < double(V))) return Status{};  // left for the importer to reject
+        indices[e] = uint32_t(values[e]);
+    }
+    order = meshoptVertexFetchOrder(indices, V);
+    std::vector<uint32_t> new_index(V);
+    for (size_t n = 0; n < V; ++n) new_index[order[n]] = uint32_t(n);
+    for (uint32_t& index : indices) index = new_index[index];
+    for (auto& attribute : primitive.attributes) {
+        std::vector<unsigned char> raw;
+        if (!readRawElements(model, attribute.second, raw, error))
+            return Status::error(what + ": " + attribute.first + " " + error);
+        tinygltf::Accessor accessor = model.accessors[size_t(attribute.second)];
+        if (accessor.count != V) return Status::error(what + ": " + attribute.first + " does not have " + std::to_string(V) + " elements");
+        const size_t element = elementSize(accessor);
+        std::vector<unsigned char> permuted(raw.size());
+        for (size_t n = 0; n < V; ++n) std::memcpy(&permuted[n * element], &raw[order[n] * element], element);
+        accessor.bufferView = appendView(model, pending_buffer, permuted.data(), permuted.size(), kArrayBuffer);
+        accessor.byteOffset = 0;
+        accessor.sparse = tinygltf::Accessor().sparse;  // substituted into the dense copy
+        model.accessors.push_back(accessor);
+        const int copy = int(model.accessors.size()) - 1;
+        if (skin_accessors.erase(attribute.second)) skin_accessors.insert(copy);
+        attribute.second = copy;
+    }
+    const bool wide = model.accessors[size_t(primitive.indices)].componentType == kUInt;
+    if (wide) {
+        primitive.indices = appendAccessor(model, pending_buffer, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
+                                           kElementArrayBuffer, true);
+    } else {
+        const std::vector<uint16_t> narrow(indices.begin(), indices.end());
+        primitive.indices = appendAccessor(model, pending_buffer, narrow, kUShort, TINYGLTF_TYPE_SCALAR, false,
+                                           kElementArrayBuffer, true);
+    }
+    return Status{};
+}
+
 // Draco quantization bits of a float attribute (0 = exact).
-int dracoBits(const std::string& name) {
-    if (name == "POSITION") return kDracoPositionBits;
+int dracoBits(const std::string& name, int position_bits) {
+    if (name == "POSITION") return position_bits;
     if (name == "NORMAL") return kDracoNormalBits;
     if (name.rfind("TEXCOORD_", 0) == 0) return kDracoTexcoordBits;
     if (name.rfind("COLOR_", 0) == 0) return kDracoColorBits;
@@ -1461,7 +1523,7 @@ Status Exporter::compressDraco() {
             }
             std::string error;
             if (!readRawElements(model, index, a.data, error)) return Status::error(what + ": " + name + " " + error);
-            if (a.component_type == kFloat) a.quantization_bits = dracoBits(name);
+            if (a.component_type == kFloat) a.quantization_bits = dracoBits(name, settings.position_bits);
             attributes.push_back(std::move(a));
         }
         if (!encodable) continue;
@@ -1850,6 +1912,7 @@ Status Exporter::run(std::string& file) {
     }
     model.buffers.emplace_back();
     pending_buffer = int(model.buffers.size()) - 1;
+    stats.vertex_order.assign(scene.meshes.size(), {});
 
     std::map<int, std::vector<size_t>> by_node;  // ordered: output does not depend on pointers
     for (size_t m = 0; m < scene.meshes.size(); ++m)

@@ -210,6 +210,10 @@ struct ExportSettings {
     Compression compression = Compression::none; // meshopt: EXT_meshopt_compression; draco: KHR_draco_mesh_compression
     bool quantize_mesh = false;                  // KHR_mesh_quantization for the skinned primitives' rest geometry
     bool rigid = false;                          // every bone is rotation + translation: one node per bone
+    int position_bits = 16;                      // quantize_mesh and draco: bits per rest-position coordinate
+                                                 // over the largest bounding-box side, 8 .. 16
+    bool reorder_vertices = false;               // meshopt only: the skinned primitives' vertices in the order
+                                                 // their triangles use them (smaller; ExportStats::vertex_order)
 };
 
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
@@ -220,6 +224,9 @@ struct ExportStats {
     int64_t animation_bytes = 0;     // sampler inputs and outputs of the joint channels
     int64_t skin_bytes = 0;          // JOINTS_n and WEIGHTS_n accessors
     int64_t inverse_bind_bytes = 0;  // inverse bind matrices
+    // Per scene mesh m: the input vertex of each written vertex (empty: the input's order). Re-imported
+    // output is compared with the input after restoreVertexOrder.
+    std::vector<std::vector<uint32_t>> vertex_order;
 };
 
 // Writes the skinned result: scene.document with each solved instance's morph targets and weight
@@ -280,6 +287,11 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
 // distance, which bounds how far the correspondence can be off.
 // Errors: fewer candidate instances than reference instances, or an instance without vertices -> !ok.
 Status matchVertices(const Scene& reference, Scene& candidate, double* max_distance);
+
+// Undoes ExportSettings::reorder_vertices on a re-imported output: candidate instance m's vertex n goes
+// back to input vertex vertex_order[m][n] (rest, frames and triangles). Errors: an order whose size is
+// not the instance's vertex count, or that is not a permutation -> !ok.
+Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order, Scene& candidate);
 
 // Ground-truth skinning of an exact LBS set, in the files of the Liu et al. 2020 sets (../shared/corpus):
 // SET.gtw.bin, V x h float32 weights (vertex by vertex), and SET-poses-N.gtt.bin, F x h row-major 3x4

@@ -152,8 +152,15 @@ std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& va
 bool meshoptDecode(const unsigned char* data, size_t size, size_t count, size_t stride, MeshoptMode mode,
                    MeshoptFilter filter, std::vector<unsigned char>& out);
 // Reorders a triangle list for vertex-cache locality (vertex indices unchanged), which the TRIANGLES
-// codec compresses best. No-op without meshoptimizer.
-void meshoptOptimizeTriangles(std::vector<uint32_t>& indices, size_t vertex_count);
+// codec compresses best. strip: meshopt's strip-like order, a slightly lower cache hit rate but, with the
+// vertices then put in fetch order (meshoptVertexFetchOrder), smaller streams (face-poses 16 bones:
+// 10.00 -> 9.06 bits per vertex per frame; with the input's vertex order it is not better). No-op without
+// meshoptimizer.
+void meshoptOptimizeTriangles(std::vector<uint32_t>& indices, size_t vertex_count, bool strip);
+// Vertex order for fetch locality (first use by the triangles, as meshopt_optimizeVertexFetch), which
+// the TRIANGLES codec and the attribute deltas compress best: order[n] = the old index of new vertex n.
+// Vertices no triangle uses follow in their old order. Identity without meshoptimizer.
+std::vector<uint32_t> meshoptVertexFetchOrder(const std::vector<uint32_t>& indices, size_t vertex_count);
 
 // One attribute of a KHR_draco_mesh_compression block, vertex i at data[i * element size].
 struct DracoAttribute {

@@ -101,4 +101,36 @@ Status matchVertices(const Scene& reference, Scene& candidate, double* max_dista
     return Status{};
 }
 
+Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order, Scene& candidate) {
+    for (size_t m = 0; m < vertex_order.size() && m < candidate.meshes.size(); ++m) {
+        const std::vector<uint32_t>& order = vertex_order[m];
+        if (order.empty()) continue;
+        AnimatedMesh& cand = candidate.meshes[m];
+        const int V = int(cand.rest.cols());
+        if (order.size() != size_t(V))
+            return Status::error(cand.label + ": vertex order has " + std::to_string(order.size()) + " entries, expected " +
+                                 std::to_string(V));
+        std::vector<int> new_index(V, -1);
+        for (int n = 0; n < V; ++n) {
+            if (order[n] >= uint32_t(V) || new_index[order[n]] >= 0)
+                return Status::error(cand.label + ": vertex order is not a permutation");
+            new_index[order[n]] = n;
+        }
+        Eigen::Matrix3Xf rest(3, V);
+        Eigen::MatrixXf frames(cand.frames.rows(), cand.frames.cols() == V ? V : cand.frames.cols());
+        for (int n = 0; n < V; ++n) {
+            rest.col(order[n]) = cand.rest.col(n);
+            if (cand.frames.cols() == V) frames.col(order[n]) = cand.frames.col(n);
+        }
+        if (cand.frames.cols() != V) frames = cand.frames;
+        for (int e = 0; e < cand.triangles.size(); ++e) {
+            int& index = cand.triangles.data()[e];
+            if (index >= 0 && index < V) index = int(order[index]);
+        }
+        cand.rest = std::move(rest);
+        cand.frames = std::move(frames);
+    }
+    return Status{};
+}
+
 }  // namespace hyperskin

@@ -79,6 +79,15 @@ hyperskin_cli_test(influences_zero ARGS compress ${SAMPLES}/tentacle.glb -o ${OU
   EXIT 1 STDERR "^Error: --influences: '0' is out of range")
 hyperskin_cli_test(weight_bits_12 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/w12.glb --weight-bits 12
   EXIT 1 STDERR "^Error: --weight-bits" ABSENT ${OUT}/w12.glb)
+hyperskin_cli_test(position_bits_7 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p7.glb --quantize-mesh --position-bits 7
+  EXIT 1 STDERR "^Error: --position-bits" ABSENT ${OUT}/p7.glb)
+hyperskin_cli_test(position_bits_without_quantization
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p12.glb --position-bits 12
+  EXIT 1 STDERR "^Error: --position-bits 12: positions are quantized only with --quantize-mesh or --compress draco"
+  ABSENT ${OUT}/p12.glb)
+hyperskin_cli_test(keep_vertex_order_without_meshopt
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept.glb --keep-vertex-order --compress draco
+  EXIT 1 STDERR "^Error: --keep-vertex-order: only --compress meshopt" ABSENT ${OUT}/kept.glb)
 hyperskin_cli_test(threads_negative ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/tneg.glb --threads -1
   EXIT 1 STDERR "^Error: --threads")
 hyperskin_cli_test(output_txt ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/out.txt
@@ -261,14 +270,36 @@ endif()
 if(HYPERSKIN_WITH_DRACO)
   list(APPEND reproduced options_rigid_draco_quantized_gltf)
 endif()
+# --compress meshopt puts the vertices in the order the triangles use them, so `report` pairs them by
+# position (--match-vertices) and, without that flag, warns that they look reordered.
 foreach(name ${reproduced})
   string(REGEX REPLACE "^.*_(glb|gltf)$" "${name}.\\1" file ${name})
+  set(match "")
+  if(name MATCHES "meshopt")
+    set(match --match-vertices)
+  endif()
   hyperskin_cli_test(report_reproduces_compress.${name}
-    ARGS report ${SAMPLES}/tentacle.glb ${OUT}/${file} --json ${OUT}/${name}-report.json
+    ARGS report ${SAMPLES}/tentacle.glb ${OUT}/${file} --json ${OUT}/${name}-report.json ${match}
     EXIT 0 STDOUT "\ne_rms +[0-9]" REMOVE ${OUT}/${name}-report.json
     JSON_SAME ${OUT}/${file}.json ${OUT}/${name}-report.json e_rms rms max_error kg_error vertices frames
     REQUIRES compressed.${name} LABELS slow)
 endforeach()
+if(HYPERSKIN_WITH_MESHOPT)
+  hyperskin_cli_test(report_reordered_vertices_warns
+    ARGS report ${SAMPLES}/tentacle.glb ${OUT}/options_affine_meshopt_quantized_glb.glb
+    EXIT 0 STDERR "look reordered|use --match-vertices" REQUIRES compressed.options_affine_meshopt_quantized_glb
+    LABELS slow)
+  # --keep-vertex-order: the input's order, compared by index as compress itself does.
+  hyperskin_cli_test(compress.keep_vertex_order
+    ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept-order.glb --bones 6 --compress meshopt --quantize-mesh
+         --keep-vertex-order --report ${OUT}/kept-order.json --quiet
+    EXIT 0 REMOVE ${OUT}/kept-order.glb PRESENT ${OUT}/kept-order.glb SETUP kept_order LABELS slow)
+  hyperskin_cli_test(report_kept_vertex_order
+    ARGS report ${SAMPLES}/tentacle.glb ${OUT}/kept-order.glb --json ${OUT}/kept-order-report.json
+    EXIT 0 STDERR_NOT "match-vertices" REMOVE ${OUT}/kept-order-report.json
+    JSON_SAME ${OUT}/kept-order.json ${OUT}/kept-order-report.json e_rms rms max_error kg_error
+    REQUIRES kept_order LABELS slow)
+endif()
 hyperskin_cli_test(compressed_output_folder_missing
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/c.glb --compress meshopt --quantize-mesh
   EXIT 4 STDERR "^Error: [^\n]*c\\.glb: folder" ABSENT ${OUT}/no/such/folder/c.glb)

@@ -108,6 +108,16 @@ EngineOutput output(const std::string& name, Compression compression, bool quant
     return o;
 }
 
+// What `hyperskin compress --compress meshopt` writes by default: vertices in their triangles' fetch order.
+EngineOutput reordered(EngineOutput o) {
+    o.settings.reorder_vertices = true;
+    return o;
+}
+EngineOutput withPositionBits(EngineOutput o, int bits) {
+    o.settings.position_bits = bits;
+    return o;
+}
+
 struct EngineCase {
     std::string name;
     std::string input;
@@ -180,7 +190,8 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     const std::string glb = (folder / (o.name + (o.settings.binary ? ".glb" : ".gltf"))).string();
     ExportSettings settings = o.settings;
     settings.rigid = c.rigid;
-    Status status = writeGltf(input, skinnings, quantized, glb, settings, nullptr, nullptr);
+    ExportStats stats;
+    Status status = writeGltf(input, skinnings, quantized, glb, settings, &stats, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
     std::string note;
 
@@ -195,6 +206,8 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     reimport.sample = &at_input;
     Scene written;
     status = importWritten(glb, reimport, written, note);
+    ASSERT_TRUE(status.ok) << status.message;
+    status = restoreVertexOrder(stats.vertex_order, written);  // reorder_vertices: back to the input's order
     ASSERT_TRUE(status.ok) << status.message;
     Report report;
     status = compareScenes(input, written, report);
@@ -283,8 +296,10 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
     double squared = 0, max_squared = 0;
     int64_t vertex_frames = 0;
-    for (const AnimatedMesh& ref : input.meshes) {
+    for (size_t m = 0; m < input.meshes.size(); ++m) {
+        const AnimatedMesh& ref = input.meshes[m];
         if (!ref.animated || ref.frames.rows() == 0 || ref.rest.cols() == 0) continue;
+        const std::vector<uint32_t>& order = m < stats.vertex_order.size() ? stats.vertex_order[m] : std::vector<uint32_t>{};
         size_t t = 0;
         while (t < three.meshes.size() &&
                (three.meshes[t].node != ref.node || three.meshes[t].primitive != ref.primitive))
@@ -297,8 +312,13 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
                 const auto key = std::lower_bound(tc.times.begin(), tc.times.end(), ref.times(f));
                 ASSERT_TRUE(key != tc.times.end() && *key == ref.times(f))
                     << ref.label << ": three's clip " << clip.animation << " has no key at " << ref.times(f);
-                const Eigen::MatrixXd diff = ref.frames.middleRows(3 * f, 3).cast<double>() -
-                                             tc.frames[size_t(key - tc.times.begin())][t].cast<double>();
+                Eigen::MatrixXd played = tc.frames[size_t(key - tc.times.begin())][t].cast<double>();
+                if (!order.empty()) {  // three's vertex n is input vertex order[n]
+                    ASSERT_EQ(order.size(), size_t(played.cols())) << ref.label;
+                    const Eigen::MatrixXd as_written = played;
+                    for (size_t n = 0; n < order.size(); ++n) played.col(order[n]) = as_written.col(Eigen::Index(n));
+                }
+                const Eigen::MatrixXd diff = ref.frames.middleRows(3 * f, 3).cast<double>() - played;
                 const Eigen::VectorXd distance2 = diff.colwise().squaredNorm().transpose();
                 squared += distance2.sum();
                 max_squared = std::max(max_squared, distance2.maxCoeff());
@@ -332,7 +352,10 @@ std::vector<EngineOutput> compressedOutputs() {
             output("draco", Compression::draco, false),
             output("draco-quantized-gltf", Compression::draco, true, false),
             output("quantized", Compression::none, true),
-            output("meshopt-quantized-gltf", Compression::meshopt, true, false)};
+            output("meshopt-quantized-gltf", Compression::meshopt, true, false),
+            reordered(output("meshopt-reordered", Compression::meshopt, true)),
+            withPositionBits(output("quantized-8bit", Compression::none, true), 8),
+            withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12)};
 }
 
 TEST(EngineAgreement, TentacleCompressed) {

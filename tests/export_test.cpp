@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -1210,6 +1211,161 @@ TEST(ExportOptions, DracoKeepsVertexOrderAndTheSkinExactly) {
         for (Eigen::Index e = 0; e < c.mesh.triangles.size(); ++e)
             ASSERT_EQ(indices[size_t(e)], double(c.mesh.triangles(e))) << "index " << e;
     }
+}
+
+// Triangles as input vertex triples, each rotated to start at its smallest index, sorted: the same set
+// whatever the triangle order (meshopt reorders triangles; it keeps each triangle's winding).
+std::vector<std::array<uint32_t, 3>> triangleSet(const std::vector<double>& indices, const std::vector<uint32_t>* order) {
+    std::vector<std::array<uint32_t, 3>> out;
+    for (size_t e = 0; e + 2 < indices.size(); e += 3) {
+        std::array<uint32_t, 3> t;
+        for (int k = 0; k < 3; ++k) t[size_t(k)] = order ? (*order)[size_t(indices[e + size_t(k)])] : uint32_t(indices[e + size_t(k)]);
+        std::rotate(t.begin(), std::min_element(t.begin(), t.end()), t.end());
+        out.push_back(t);
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+// --compress meshopt with reorder_vertices: every attribute (the skin's, NORMAL, TEXCOORD_0) and the
+// triangles follow the vertices, vertex_order says where each came from, and after restoreVertexOrder
+// the file plays exactly what the input-order file plays.
+TEST(ExportOptions, MeshoptReorderedVerticesCarryEveryAttribute) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    BarCase c = makeBarCase(8);
+    MorphDocument d = makeMorphDocumentWithNormals(c);
+    const Scene scene = sceneOf(d);
+    const int V = int(c.mesh.rest.cols());
+    for (bool quantize : {false, true}) {
+        SCOPED_TRACE(quantize ? "quantized" : "float");
+        ExportSettings settings;
+        settings.compression = Compression::meshopt;
+        settings.quantize_mesh = quantize;
+        const std::string kept_path = tempPath(quantize ? "kept_order_q.glb" : "kept_order.glb");
+        const std::string moved_path = tempPath(quantize ? "reordered_q.glb" : "reordered.glb");
+        ExportStats kept_stats, moved_stats;
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, kept_path, settings, &kept_stats, nullptr).ok);
+        settings.reorder_vertices = true;
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, moved_path, settings, &moved_stats, nullptr).ok);
+        expectValid({moved_path});
+
+        ASSERT_EQ(kept_stats.vertex_order.size(), 1u);
+        EXPECT_TRUE(kept_stats.vertex_order[0].empty());
+        ASSERT_EQ(moved_stats.vertex_order.size(), 1u);
+        const std::vector<uint32_t>& order = moved_stats.vertex_order[0];
+        ASSERT_EQ(order.size(), size_t(V));
+        std::vector<uint32_t> sorted = order;
+        std::sort(sorted.begin(), sorted.end());
+        for (int i = 0; i < V; ++i) ASSERT_EQ(sorted[size_t(i)], uint32_t(i)) << "not a permutation";
+        int moved = 0;
+        for (int i = 0; i < V; ++i) moved += order[size_t(i)] != uint32_t(i);
+        EXPECT_GT(moved, V / 4) << "the bar's input order is not its triangles' fetch order";
+
+        const tinygltf::Model kept = loadModel(decompressed(kept_path), true);
+        const tinygltf::Model reordered = loadModel(decompressed(moved_path), true);
+        const tinygltf::Primitive& a = kept.meshes[size_t(kept.nodes[0].mesh)].primitives[0];
+        const tinygltf::Primitive& b = reordered.meshes[size_t(reordered.nodes[0].mesh)].primitives[0];
+        ASSERT_EQ(a.attributes.size(), 5u) << "POSITION, NORMAL, TEXCOORD_0, JOINTS_0, WEIGHTS_0";
+        ASSERT_EQ(a.attributes.size(), b.attributes.size());
+        for (const auto& [name, index] : a.attributes) {
+            SCOPED_TRACE(name);
+            ASSERT_TRUE(b.attributes.count(name));
+            const std::vector<double> x = readAccessor(kept, index, true);
+            const std::vector<double> y = readAccessor(reordered, b.attributes.at(name), true);
+            ASSERT_EQ(x.size(), y.size());
+            const size_t n = x.size() / size_t(V);
+            for (int i = 0; i < V; ++i)
+                for (size_t k = 0; k < n; ++k)
+                    ASSERT_EQ(y[size_t(i) * n + k], x[order[size_t(i)] * n + k]) << "output vertex " << i;
+        }
+        EXPECT_EQ(triangleSet(readAccessor(reordered, b.indices), &order), triangleSet(readAccessor(kept, a.indices), nullptr));
+
+        // The document's other instances (a static primitive, a kept morph mesh) come along on import; the
+        // order belongs to the converted one.
+        auto converted = [&](const std::string& path) {
+            Scene all, one;
+            EXPECT_TRUE(importGltf(path, ImportSettings{}, all, nullptr).ok);
+            for (const AnimatedMesh& mesh : all.meshes)
+                if (mesh.node == d.mesh.node && mesh.primitive == d.mesh.primitive) one.meshes.push_back(mesh);
+            EXPECT_EQ(one.meshes.size(), 1u);
+            return one;
+        };
+        const Scene kept_scene = converted(kept_path);
+        Scene moved_scene = converted(moved_path);
+        ASSERT_TRUE(kept_scene.meshes.size() == 1 && moved_scene.meshes.size() == 1);
+        ASSERT_TRUE(restoreVertexOrder(moved_stats.vertex_order, moved_scene).ok);
+        expectMatrixNear(moved_scene.meshes[0].rest, kept_scene.meshes[0].rest, 1e-6 * diagonal(c.mesh), "rest");
+        expectMatrixNear(moved_scene.meshes[0].frames, kept_scene.meshes[0].frames, 1e-6 * diagonal(c.mesh), "frames");
+    }
+}
+
+TEST(ExportOptions, RestoreVertexOrderRejectsWhatIsNotAPermutation) {
+    BarCase c = makeBarCase(2);
+    Scene scene;
+    c.mesh.label = "node 'Bar' mesh 'Bar' primitive 0";
+    scene.meshes.push_back(c.mesh);
+    const int V = int(c.mesh.rest.cols());
+    std::vector<uint32_t> reversal(static_cast<size_t>(V));
+    for (int i = 0; i < V; ++i) reversal[size_t(i)] = uint32_t(V - 1 - i);
+    Status status = restoreVertexOrder({std::vector<uint32_t>(reversal.begin(), reversal.end() - 1)}, scene);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("node 'Bar' mesh 'Bar' primitive 0: vertex order has"), std::string::npos) << status.message;
+    std::vector<uint32_t> twice = reversal;
+    twice[0] = twice[1];
+    status = restoreVertexOrder({twice}, scene);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("not a permutation"), std::string::npos) << status.message;
+    // Reversed and back: vertex V-1-i of the candidate is input vertex i.
+    Scene reversed = scene;
+    for (int i = 0; i < V; ++i) {
+        reversed.meshes[0].rest.col(i) = scene.meshes[0].rest.col(V - 1 - i);
+        reversed.meshes[0].frames.col(i) = scene.meshes[0].frames.col(V - 1 - i);
+    }
+    ASSERT_TRUE(restoreVertexOrder({reversal}, reversed).ok);
+    EXPECT_EQ(reversed.meshes[0].rest, scene.meshes[0].rest);
+    EXPECT_EQ(reversed.meshes[0].frames, scene.meshes[0].frames);
+}
+
+// Fewer position bits (KHR_mesh_quantization, alone or with meshopt, and Draco): fewer bytes, and every
+// rest position through the skin within half a grid step (per coordinate) of the input's.
+TEST(ExportOptions, PositionBitsSetTheGrid) {
+    BarCase c = makeBarCase(6);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    const double extent = (c.mesh.rest.rowwise().maxCoeff() - c.mesh.rest.rowwise().minCoeff()).maxCoeff();
+    for (Compression compression : {Compression::none, Compression::meshopt, Compression::draco}) {
+        if (!compressionBuiltIn(compression)) continue;
+        SCOPED_TRACE(compression == Compression::draco ? "draco" : compression == Compression::meshopt ? "meshopt" : "none");
+        std::map<int, ExportStats> stats;
+        std::map<int, double> worst;
+        for (int bits : {16, 10, 8}) {
+            ExportSettings settings;
+            settings.compression = compression;
+            settings.quantize_mesh = compression != Compression::draco;
+            settings.position_bits = bits;
+            const std::string path = tempPath("position_bits_" + std::to_string(bits) + ".glb");
+            ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, &stats[bits], nullptr).ok);
+            const tinygltf::Model model = loadModel(decompressed(path), true);
+            const Eigen::Matrix3Xd rest = skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, -1, 0)));
+            worst[bits] = (rest - c.mesh.rest.cast<double>()).colwise().norm().maxCoeff();
+            const double half_step = 0.5 * extent / double((1 << bits) - 1);
+            EXPECT_LE(worst[bits], std::sqrt(3.0) * half_step * 1.01 + 1e-6 * extent) << bits << " bits";
+        }
+        // Uncompressed, 9 to 16 bits are all unsigned shorts and 8 bits bytes; compressed, fewer bits are fewer bytes.
+        if (compression == Compression::none)
+            EXPECT_EQ(stats[10].geometry_bytes, stats[16].geometry_bytes);
+        else
+            EXPECT_LT(stats[10].geometry_bytes, stats[16].geometry_bytes);
+        EXPECT_LT(stats[8].geometry_bytes, stats[10].geometry_bytes);
+        EXPECT_GT(worst[8], 0.1 * 0.5 * extent / 255.0) << "8 bits should show their grid";
+    }
+    ExportSettings bad;
+    bad.quantize_mesh = true;
+    bad.position_bits = 17;
+    const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, tempPath("position_bits_17.glb"), bad, nullptr, nullptr);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("position bits must be 8 .. 16"), std::string::npos) << status.message;
 }
 
 TEST(ExportOptions, GeometryBytesAreTheStoredRestGeometry) {

@@ -177,7 +177,8 @@ struct CompressOptions {
     int bones = 16, influences = 4, weight_bits = 8, threads = 0, iterations = SolveSettings{}.refit_iterations;
     double max_error = 0;
     std::string transforms = "affine", compress = "none";
-    bool quantize_mesh = false, bones_given = false;
+    bool quantize_mesh = false, keep_vertex_order = false, bones_given = false;
+    int position_bits = 16;
     bool quiet = false;
 };
 
@@ -225,6 +226,11 @@ int runCompress(const CompressOptions& o) {
     if (o.influences > o.bones)
         return usageError("--influences " + std::to_string(o.influences) + " exceeds --bones " +
                           std::to_string(o.bones) + " (a vertex cannot follow more bones than there are)");
+    if (o.position_bits != 16 && !o.quantize_mesh && o.compress != "draco")
+        return usageError("--position-bits " + std::to_string(o.position_bits) +
+                          ": positions are quantized only with --quantize-mesh or --compress draco");
+    if (o.keep_vertex_order && o.compress != "meshopt")
+        return usageError("--keep-vertex-order: only --compress meshopt reorders vertices");
     if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
     const bool folder = fs::is_directory(o.input);
     if (!o.rest.empty() && !folder)
@@ -347,6 +353,8 @@ int runCompress(const CompressOptions& o) {
     export_settings.binary = extension == ".glb";
     export_settings.rigid = o.transforms == "rigid";
     export_settings.quantize_mesh = o.quantize_mesh;
+    export_settings.reorder_vertices = !o.keep_vertex_order;
+    export_settings.position_bits = o.position_bits;
     export_settings.compression = o.compress == "meshopt" ? Compression::meshopt
                                   : o.compress == "draco" ? Compression::draco
                                                           : Compression::none;
@@ -380,7 +388,8 @@ int runCompress(const CompressOptions& o) {
             report.rounding_rms_after = std::sqrt(rounding_after / rounding_count);
         }
         if (solved > 0) {
-            status = compareScenes(scene, written, report);
+            status = restoreVertexOrder(stats.vertex_order, written);
+            if (status.ok) status = compareScenes(scene, written, report);
         } else {
             report.input_bytes = scene.input_bytes;
             if (written.meshes.size() != scene.meshes.size())
@@ -545,6 +554,15 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"none", "meshopt", "draco"}));
     compress->add_flag("--quantize-mesh", c.quantize_mesh,
                        "Store the rest geometry quantized (KHR_mesh_quantization)");
+    compress->add_option("--position-bits", c.position_bits,
+                         "Bits per rest-position coordinate with --quantize-mesh or --compress draco, 8 .. 16 (fewer: "
+                         "smaller, and the error of the grid, about 2^-bits of the largest side, adds to the solve's)")
+        ->type_name("N")
+        ->capture_default_str()
+        ->check(integerIn(8, 16));
+    compress->add_flag("--keep-vertex-order", c.keep_vertex_order,
+                       "With --compress meshopt: keep the input's vertex order (by default the skinned meshes' vertices "
+                       "are reordered as their triangles use them, which compresses better)");
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
