@@ -67,6 +67,18 @@ constexpr int kDracoColorBits = 10;
 // over the largest bounding-box side, stored as unsigned shorts (bytes for 8 bits; one scale for x y z, so normals stay
 // unaffected by the dequantization folded into the inverse bind matrices).
 
+// The grid of quantized positions: 2^bits - 1 steps over the largest side of the box lo .. hi.
+struct PositionGrid {
+    Vector3d lo;
+    double steps, step;
+    PositionGrid(const Vector3d& lo_, const Vector3d& hi, int bits)
+        : lo(lo_), steps(double((1 << bits) - 1)), step((hi - lo_).maxCoeff() > 0 ? (hi - lo_).maxCoeff() / steps : 1.0) {}
+    uint16_t index(double value, int axis) const {
+        return uint16_t(std::clamp(std::round((value - lo(axis)) / step), 0.0, steps));
+    }
+    double value(uint16_t index, int axis) const { return lo(axis) + step * double(index); }
+};
+
 // One compressed buffer view: the EXT_meshopt_compression object of the view with the same index.
 struct CompressedView {
     size_t byte_offset = 0, byte_length = 0;  // compressed bytes in buffer 0
@@ -1350,12 +1362,10 @@ Status Exporter::quantizeGeometry(tinygltf::Primitive& primitive, const std::str
             hi = hi.cwiseMax(p);
         }
         if (values.empty()) lo = hi = Vector3d::Zero();
-        const double extent = (hi - lo).maxCoeff();
-        const double steps = double((1 << settings.position_bits) - 1);
-        const double step = extent > 0 ? extent / steps : 1.0;
+        const PositionGrid grid(lo, hi, settings.position_bits);
+        const double step = grid.step;
         std::vector<uint16_t> q(values.size());
-        for (size_t e = 0; e < values.size(); ++e)
-            q[e] = uint16_t(std::clamp(std::round((values[e] - lo(int(e % 3))) / step), 0.0, steps));
+        for (size_t e = 0; e < values.size(); ++e) q[e] = grid.index(values[e], int(e % 3));
         if (settings.position_bits <= 8) {  // unsigned bytes: half the size (4 instead of 8 with padding)
             const std::vector<uint8_t> narrow(q.begin(), q.end());
             primitive.attributes["POSITION"] =
@@ -2044,6 +2054,38 @@ Status Exporter::run(std::string& file) {
 }
 
 }  // namespace
+
+Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings) {
+    if ((!settings.quantize_mesh && settings.compression != Compression::draco) || mesh.rest.cols() == 0) return mesh.rest;
+    const Eigen::Matrix4d to_position = mesh.bind.inverse();
+    Eigen::Matrix3Xd local(3, mesh.rest.cols());
+    for (Eigen::Index i = 0; i < mesh.rest.cols(); ++i)
+        local.col(i) = (to_position * mesh.rest.col(i).cast<double>().homogeneous()).hnormalized();
+    // The accessor's values are floats: round as writeGltf reads them.
+    local = local.cast<float>().cast<double>();
+    const int bits = std::clamp(settings.position_bits, 8, 16);
+    if (!settings.quantize_mesh) {
+        // Draco quantizes the float positions itself, in float arithmetic (draco::Quantizer and Dequantizer):
+        // q = floor((v - min) * steps / range + 0.5), v' = min + q * (range / steps).
+        const Eigen::Vector3f lo = local.rowwise().minCoeff().cast<float>();
+        float range = (local.rowwise().maxCoeff().cast<float>() - lo).maxCoeff();
+        if (!(range > 0)) range = 1;
+        const float steps = float((1 << bits) - 1), inverse_delta = steps / range, delta = range / steps;
+        for (Eigen::Index i = 0; i < local.cols(); ++i)
+            for (int r = 0; r < 3; ++r) {
+                const float q = std::floor((float(local(r, i)) - lo(r)) * inverse_delta + 0.5f);
+                local(r, i) = double(q * delta + lo(r));
+            }
+    } else {
+        const PositionGrid grid(local.rowwise().minCoeff(), local.rowwise().maxCoeff(), bits);
+        for (Eigen::Index i = 0; i < local.cols(); ++i)
+            for (int r = 0; r < 3; ++r) local(r, i) = grid.value(grid.index(local(r, i), r), r);
+    }
+    Eigen::Matrix3Xf out(3, mesh.rest.cols());
+    for (Eigen::Index i = 0; i < mesh.rest.cols(); ++i)
+        out.col(i) = (mesh.bind * local.col(i).homogeneous()).hnormalized().cast<float>();
+    return out;
+}
 
 Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings, const std::vector<QuantizedSkin>& quantized,
                  const std::string& path, const ExportSettings& settings, ExportStats* stats,

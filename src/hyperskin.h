@@ -216,6 +216,16 @@ struct ExportSettings {
                                                  // their triangles use them (smaller; ExportStats::vertex_order)
 };
 
+// The rest pose as a file written with these settings stores it: with quantize_mesh or Draco, each POSITION
+// (bind^-1 rest) on the grid of 2^position_bits - 1 steps over the largest side of the POSITION bounding box
+// (writeGltf's, or without quantize_mesh Draco's own, computed as Draco does in float), mapped back through
+// bind; otherwise rest unchanged. quantizeSkin on a copy of the
+// mesh with this rest refits the transforms to the stored positions: an affine bone that few, nearly
+// coplanar vertices pin has a large 3x3 part, which turns the grid's half step into a large error
+// (face-poses, 256 bones, meshopt, 12 bits: RMS 0.26 % and max 44 % of the diagonal refitted to the float
+// rest, 0.033 % and 0.47 % refitted to this).
+Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings);
+
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
 struct ExportStats {
     int64_t file_bytes = 0;          // the whole output file

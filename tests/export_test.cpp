@@ -1349,6 +1349,8 @@ TEST(ExportOptions, PositionBitsSetTheGrid) {
             const tinygltf::Model model = loadModel(decompressed(path), true);
             const Eigen::Matrix3Xd rest = skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, -1, 0)));
             worst[bits] = (rest - c.mesh.rest.cast<double>()).colwise().norm().maxCoeff();
+            // storedRest predicts what the file stores (Draco: its own grid, in float arithmetic).
+            expectMatrixNear(rest, storedRest(c.mesh, settings).cast<double>(), 1e-6 * extent, "storedRest");
             const double half_step = 0.5 * extent / double((1 << bits) - 1);
             EXPECT_LE(worst[bits], std::sqrt(3.0) * half_step * 1.01 + 1e-6 * extent) << bits << " bits";
         }
@@ -1366,6 +1368,46 @@ TEST(ExportOptions, PositionBitsSetTheGrid) {
     const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, tempPath("position_bits_17.glb"), bad, nullptr, nullptr);
     EXPECT_FALSE(status.ok);
     EXPECT_NE(status.message.find("position bits must be 8 .. 16"), std::string::npos) << status.message;
+}
+
+// The weight rounding's transform refit on the rest positions the file stores (storedRest), as compress does,
+// against the refit on the float rest: the written file's error is no larger, and with 8-bit positions
+// clearly smaller (tentacle sample, 16 bones: measured RMS 2.0e-3 -> 5.3e-4 of the diagonal, max 3.6e-3 -> 2.0e-3).
+TEST(ExportOptions, RefitToTheStoredRestPositions) {
+    Scene scene;
+    ASSERT_TRUE(importGltf(samplesDir() + "/tentacle.glb", ImportSettings{}, scene, nullptr).ok);
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    SolveSettings solve;
+    solve.bones = 16;
+    Skinning solved;
+    ASSERT_TRUE(solveSkinning(mesh, solve, solved, nullptr, nullptr).ok);
+    ExportSettings settings;
+    settings.quantize_mesh = true;
+    settings.position_bits = 8;
+    std::map<std::string, Report> reports;
+    for (const bool to_stored : {false, true}) {
+        Skinning skinning = solved;
+        AnimatedMesh as_stored = mesh;
+        if (to_stored) as_stored.rest = storedRest(mesh, settings);
+        const QuantizedSkin q = quantizeSkin(as_stored, 8, skinning);
+        const std::string path = tempPath(to_stored ? "refit_stored.glb" : "refit_float.glb");
+        ASSERT_TRUE(writeGltf(scene, {skinning}, {q}, path, settings, nullptr, nullptr).ok);
+        Scene written;
+        ImportSettings at_input;
+        SampleTimes times{{mesh.times}, {mesh.clips}};
+        at_input.sample = &times;
+        ASSERT_TRUE(importGltf(path, at_input, written, nullptr).ok);
+        ASSERT_TRUE(compareScenes(scene, written, reports[to_stored ? "stored" : "float"]).ok);
+    }
+    std::printf("[ export   ] 8-bit positions, refit to the float rest / to the stored rest: RMS %.3g / %.3g D, "
+                "max %.3g / %.3g D\n",
+                reports["float"].rms_relative, reports["stored"].rms_relative, reports["float"].max_error_relative,
+                reports["stored"].max_error_relative);
+    EXPECT_LT(reports["stored"].rms_relative, 0.9 * reports["float"].rms_relative);
+    EXPECT_LE(reports["stored"].max_error_relative, reports["float"].max_error_relative);
+    // Without quantized positions the file stores the float rest.
+    EXPECT_EQ(storedRest(mesh, ExportSettings{}), mesh.rest);
 }
 
 TEST(ExportOptions, GeometryBytesAreTheStoredRestGeometry) {

@@ -204,6 +204,19 @@ struct ProgressLines {
     }
 };
 
+ExportSettings exportSettings(const CompressOptions& o) {
+    ExportSettings s;
+    s.binary = lower(fs::path(o.output).extension().string()) == ".glb";
+    s.rigid = o.transforms == "rigid";
+    s.quantize_mesh = o.quantize_mesh;
+    s.reorder_vertices = !o.keep_vertex_order;
+    s.position_bits = o.position_bits;
+    s.compression = o.compress == "meshopt" ? Compression::meshopt
+                    : o.compress == "draco" ? Compression::draco
+                                            : Compression::none;
+    return s;
+}
+
 int runCompress(const CompressOptions& o) {
     const Clock::time_point start = Clock::now();
     const Warnings warn{o.quiet};
@@ -324,7 +337,10 @@ int runCompress(const CompressOptions& o) {
         timings.refit += mesh_timings.refit;
 
         t = Clock::now();
-        quantized[m] = quantizeSkin(mesh, o.weight_bits, skinnings[m]);
+        // The weight rounding's transform refit sees the rest positions the file will store.
+        AnimatedMesh as_stored = mesh;
+        as_stored.rest = storedRest(mesh, exportSettings(o));
+        quantized[m] = quantizeSkin(as_stored, o.weight_bits, skinnings[m]);
         const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);
         rounding_before += vertex_frames * quantized[m].rms_before_refit * quantized[m].rms_before_refit;
         rounding_after += vertex_frames * quantized[m].rms_after_refit * quantized[m].rms_after_refit;
@@ -349,15 +365,7 @@ int runCompress(const CompressOptions& o) {
     // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
     enterStage(kExitOutput, o.output);
     t = Clock::now();
-    ExportSettings export_settings;
-    export_settings.binary = extension == ".glb";
-    export_settings.rigid = o.transforms == "rigid";
-    export_settings.quantize_mesh = o.quantize_mesh;
-    export_settings.reorder_vertices = !o.keep_vertex_order;
-    export_settings.position_bits = o.position_bits;
-    export_settings.compression = o.compress == "meshopt" ? Compression::meshopt
-                                  : o.compress == "draco" ? Compression::draco
-                                                          : Compression::none;
+    const ExportSettings export_settings = exportSettings(o);
     ExportStats stats;
     status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
     warn.print(o.output, warnings);
