@@ -625,6 +625,10 @@ struct Exporter {
     Status addAnimation(size_t m, const std::vector<BoneKeys>& bones, const std::vector<int>& bone_nodes,
                         const std::vector<int>& joint_nodes);
     Status quantizeGeometry(tinygltf::Primitive& primitive, const std::string& what, Matrix4d& dequantize);
+    // An indexed triangle list's indices (empty: not one, or an index out of range, left for the importer to
+    // reject), and its replacement by new indices (unsigned int where the old ones were or V > 65535).
+    Status readTriangles(const tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& indices);
+    void writeTriangles(tinygltf::Primitive& primitive, const std::vector<uint32_t>& indices);
     Status optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what);
     Status reorderVertices(tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& order);
     Status compressDraco();
@@ -1405,20 +1409,29 @@ Status Exporter::quantizeGeometry(tinygltf::Primitive& primitive, const std::str
     return Status{};
 }
 
-Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what) {
+Status Exporter::readTriangles(const tinygltf::Primitive& primitive, const std::string& what,
+                               std::vector<uint32_t>& indices) {
+    indices.clear();
     if (primitive.indices < 0 || (primitive.mode != TINYGLTF_MODE_TRIANGLES && primitive.mode != -1)) return Status{};
     std::vector<double> values;
     int components = 0;
     std::string error;
     if (!readAccessor(model, primitive.indices, values, components, error)) return Status::error(what + ": indices " + error);
-    if (values.empty() || values.size() % 3 != 0) return Status{};
+    if (values.size() % 3 != 0) return Status{};
     const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
-    std::vector<uint32_t> indices(values.size());
+    indices.resize(values.size());
     for (size_t e = 0; e < values.size(); ++e) {
-        if (!(values[e] >= 0 && values[e] < double(V))) return Status{};  // left for the importer to reject
+        if (!(values[e] >= 0 && values[e] < double(V))) {  // left for the importer to reject
+            indices.clear();
+            return Status{};
+        }
         indices[e] = uint32_t(values[e]);
     }
-    meshoptOptimizeTriangles(indices, V, settings.reorder_vertices);
+    return Status{};
+}
+
+void Exporter::writeTriangles(tinygltf::Primitive& primitive, const std::vector<uint32_t>& indices) {
+    const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
     if (model.accessors[size_t(primitive.indices)].componentType == kUInt || V > 65535) {
         primitive.indices = appendAccessor(model, pending_buffer, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
                                            kElementArrayBuffer, true);
@@ -1427,6 +1440,15 @@ Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::st
         primitive.indices = appendAccessor(model, pending_buffer, narrow, kUShort, TINYGLTF_TYPE_SCALAR, false,
                                            kElementArrayBuffer, true);
     }
+}
+
+Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what) {
+    std::vector<uint32_t> indices;
+    Status status = readTriangles(primitive, what, indices);
+    if (!status.ok || indices.empty()) return status;
+    meshoptOptimizeTriangles(indices, model.accessors[size_t(primitive.attributes.at("POSITION"))].count,
+                             settings.reorder_vertices);
+    writeTriangles(primitive, indices);
     return Status{};
 }
 
@@ -1436,17 +1458,11 @@ Status Exporter::optimizeTriangles(tinygltf::Primitive& primitive, const std::st
 // joints 34 -> 29, weights 63 -> 60). order[n] = the input vertex of output vertex n.
 Status Exporter::reorderVertices(tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& order) {
     order.clear();
-    if (primitive.indices < 0 || (primitive.mode != TINYGLTF_MODE_TRIANGLES && primitive.mode != -1)) return Status{};
-    std::vector<double> values;
-    int components = 0;
-    std::string error;
-    if (!readAccessor(model, primitive.indices, values, components, error)) return Status::error(what + ": indices " + error);
+    std::vector<uint32_t> indices;
+    Status status = readTriangles(primitive, what, indices);
+    if (!status.ok || indices.empty()) return status;
     const size_t V = model.accessors[size_t(primitive.attributes.at("POSITION"))].count;
-    std::vector<uint32_t> indices(values.size());
-    for (size_t e = 0; e < values.size(); ++e) {
-        if (!(values[e] >= 0 && values[e] < double(V))) return Status{};  // left for the importer to reject
-        indices[e] = uint32_t(values[e]);
-    }
+    std::string error;
     order = meshoptVertexFetchOrder(indices, V);
     std::vector<uint32_t> new_index(V);
     for (size_t n = 0; n < V; ++n) new_index[order[n]] = uint32_t(n);
@@ -1468,15 +1484,7 @@ Status Exporter::reorderVertices(tinygltf::Primitive& primitive, const std::stri
         if (skin_accessors.erase(attribute.second)) skin_accessors.insert(copy);
         attribute.second = copy;
     }
-    const bool wide = model.accessors[size_t(primitive.indices)].componentType == kUInt;
-    if (wide) {
-        primitive.indices = appendAccessor(model, pending_buffer, indices, kUInt, TINYGLTF_TYPE_SCALAR, false,
-                                           kElementArrayBuffer, true);
-    } else {
-        const std::vector<uint16_t> narrow(indices.begin(), indices.end());
-        primitive.indices = appendAccessor(model, pending_buffer, narrow, kUShort, TINYGLTF_TYPE_SCALAR, false,
-                                           kElementArrayBuffer, true);
-    }
+    writeTriangles(primitive, indices);
     return Status{};
 }
 
