@@ -33,6 +33,31 @@ inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
     return Eigen::Vector4d(rest(0, i), rest(1, i), rest(2, i), 1.0);
 }
 
+// Step 1 one vertex at a time (solveVertexTransforms is this over all vertices): the one-ring and its
+// 4x4 pseudo-inverse are kept per vertex, the 12F transform is recomputed on demand. The sparse solve
+// reads a few columns (seeds) or one pass at a time (cluster start), and storing all of them was
+// four times the frames, half the peak memory of a solve (pdance: 68 of 135 MB).
+class VertexTransformFits {
+public:
+    explicit VertexTransformFits(const AnimatedMesh& mesh);  // keeps a reference to mesh
+    // Vertex i's transforms (12F, per frame a column-major 3x4) into column, exactly as
+    // solveVertexTransforms stores them; returns the fit error (RMS of the one-ring residual), or 0
+    // without with_error (a third less work, for the passes that only read the transforms).
+    double fit(int i, Eigen::Ref<Eigen::VectorXf> column, bool with_error = true) const;
+    Eigen::VectorXd fitErrors() const;  // fit() of every vertex, columns discarded
+    int rows() const { return int(12 * (mesh_.frames.rows() / 3)); }
+
+private:
+    const AnimatedMesh& mesh_;
+    std::vector<std::vector<int>> rings_;
+    Eigen::Matrix3Xd centres_;                      // one-ring centroid per vertex
+    Eigen::Matrix<double, 16, Eigen::Dynamic> pseudo_inverses_;  // its centred 4x4 Gram pseudo-inverse
+};
+
+// Step 2 (solveHandleFlat of hyperskin.h) with step 1's transforms recomputed as its PCA start reads them.
+void solveHandleFlat(const AnimatedMesh& mesh, const VertexTransformFits& fits, const Eigen::VectorXd& fit_error,
+                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);
+
 // The per-vertex quadratic forms of the weight solve, for fixed transforms T (3F x 4B):
 //   || sum_j w_j T_j vt_i - a_i ||^2 = w^T Q_i w - 2 r_i^T w + |a_i|^2, with
 //   Q_i = sum_{a,b} vt_ia vt_ib C[a][b]  (C[a][b] = Fa^T Fb, B x B, Fa = columns 4j+a of T)

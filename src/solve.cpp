@@ -56,42 +56,61 @@ Eigen::MatrixXd denormalised(const Eigen::MatrixXd& transforms, const Normalisat
 // truncate badly, so bones start instead as clusters of similar vertex transforms (farthest-point seeds
 // among the well-fitted vertices, then nearest-seed assignment), like the rigid-bone initialisations of
 // Le & Deng 2012 and Kavan et al. 2010. Returns one-hot weight columns.
-std::vector<std::vector<std::pair<int, double>>> clusterStart(const Eigen::MatrixXf& vertex_transforms,
+std::vector<std::vector<std::pair<int, double>>> clusterStart(const VertexTransformFits& fits,
                                                               const Eigen::VectorXd& fit_error, int B) {
-    const int V = int(vertex_transforms.cols());
+    const int V = int(fit_error.size());
     std::vector<int> order(V);
     for (int i = 0; i < V; ++i) order[i] = i;
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
-    // The candidates are the better-fitted half, read in place: a copy would be 12F x V/2 floats (34 MB
-    // on pdance, a quarter of the peak memory).
+    // The candidates are the better-fitted half. Their transforms are recomputed at each pass, a block at
+    // a time in parallel, then read in order as before (the same sums, so the same seeds): storing them
+    // would be 12F x V/2 floats, twice the frames (pdance: 34 MB). Costs B + 2 fits per candidate
+    // (pdance 24 bones: about 1 s of 26).
     const int n = std::max(std::min(V, B), V / 2);
-    auto candidate = [&](int c) { return vertex_transforms.col(order[c]).cast<double>(); };
-    Eigen::VectorXd mean = Eigen::VectorXd::Zero(vertex_transforms.rows());
-    for (int c = 0; c < n; ++c) mean += candidate(c);
+    constexpr int kBlock = 256;
+    Eigen::MatrixXf block(fits.rows(), kBlock);
+    // body(c, x): candidate c, x its column of `block` (a column of a float matrix, as the stored
+    // transforms were: Eigen then sums the distances in the same order, and the seeds come out the same).
+    auto forEachCandidate = [&](const std::function<void(int c, Eigen::MatrixXf::ColXpr x)>& body) {
+        for (int first = 0; first < n; first += kBlock) {
+            const int count = std::min(kBlock, n - first);
+            parallelChunks(count, 16, [&](int, int begin, int end) {
+                for (int c = begin; c < end; ++c) fits.fit(order[first + c], block.col(c), false);
+            });
+            for (int c = 0; c < count; ++c) body(first + c, block.col(c));
+        }
+    };
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(fits.rows());
+    forEachCandidate([&](int, Eigen::MatrixXf::ColXpr x) { mean += x.cast<double>(); });
     mean /= double(n);
     int pick = 0;  // the most typical vertex first
     double closest = std::numeric_limits<double>::infinity();
-    for (int c = 0; c < n; ++c) {
-        const double d = (candidate(c) - mean).squaredNorm();
+    forEachCandidate([&](int c, Eigen::MatrixXf::ColXpr x) {
+        const double d = (x.cast<double>() - mean).squaredNorm();
         if (d < closest) closest = d, pick = c;
-    }
+    });
     std::vector<Eigen::VectorXd> seeds;
     Eigen::VectorXd nearest = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::infinity());
+    Eigen::MatrixXf column(fits.rows(), 1);
     for (int j = 0; j < B; ++j) {
-        seeds.push_back(candidate(pick));
+        fits.fit(order[pick], column.col(0), false);
+        seeds.push_back(column.col(0).cast<double>());
+        if (j + 1 == B) break;  // the last pick needs no new distances
         double farthest = -1;
-        for (int c = 0; c < n; ++c) {
-            nearest(c) = std::min(nearest(c), (candidate(c) - seeds.back()).squaredNorm());
+        forEachCandidate([&](int c, Eigen::MatrixXf::ColXpr x) {
+            nearest(c) = std::min(nearest(c), (x.cast<double>() - seeds.back()).squaredNorm());
             if (nearest(c) > farthest) farthest = nearest(c), pick = c;
-        }
+        });
     }
     std::vector<std::vector<std::pair<int, double>>> columns(V);
     parallelChunks(V, 256, [&](int, int begin, int end) {
+        Eigen::MatrixXf x(fits.rows(), 1);
         for (int i = begin; i < end; ++i) {
+            fits.fit(i, x.col(0), false);
             int best = 0;
             double best_d = std::numeric_limits<double>::infinity();
             for (int j = 0; j < B; ++j) {
-                const double d = (vertex_transforms.col(i).cast<double>() - seeds[j]).squaredNorm();
+                const double d = (x.col(0).cast<double>() - seeds[j]).squaredNorm();
                 if (d < best_d) best_d = d, best = j;
             }
             columns[i] = {{best, 1.0}};
@@ -140,7 +159,7 @@ struct Solver {
     const std::string& label;
     std::vector<std::string>* warnings;
     std::function<bool(const char*, int, double)> report;  // false: stop
-    Eigen::MatrixXf vertex_transforms;
+    const VertexTransformFits& fits;  // step 1, a vertex at a time
     Eigen::VectorXd fit_error;
     mutable bool keep_going = true;  // false once the progress callback asked to stop
     int refit_iterations = settings.refit_iterations;  // the cap of wholeRefit (lower while searching)
@@ -182,7 +201,9 @@ struct Solver {
         for (int j : bones) {
             Eigen::Index worst = 0;
             e.maxCoeff(&worst);
-            Eigen::MatrixXd seed = pointsToTransforms(vertex_transforms.col(worst).cast<double>());
+            Eigen::MatrixXf column(fits.rows(), 1);
+            fits.fit(int(worst), column.col(0), false);
+            Eigen::MatrixXd seed = pointsToTransforms(column.col(0).cast<double>());
             if (settings.rigid) {
                 makeRigid(seed);
                 const Eigen::Vector3d x = mesh.rest.col(worst).cast<double>();
@@ -351,7 +372,7 @@ Fit Solver::clusterFit(int B, int K) const {
         Eigen::MatrixXd transforms;
         Columns assignment;
         if (start == 0) {
-            assignment = clusterStart(vertex_transforms, fit_error, B);
+            assignment = clusterStart(fits, fit_error, B);
             solveTransforms(assignment, B, transforms);
         } else {
             assignment = grownClusters(B, transforms);
@@ -395,7 +416,9 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     Normalisation norm;
     const AnimatedMesh mesh = normalised(input, norm);
     const double count = double(V) * F;
-    Solver solver{mesh, settings, input.label, warnings, nullptr, {}, {}};
+    auto stage_start = Clock::now();
+    const VertexTransformFits fits(mesh);
+    Solver solver{mesh, settings, input.label, warnings, nullptr, fits, {}};
     solver.report = [&](const char* stage, int iteration, double squared_error) {
         if (!settings.progress) return true;
         SolveProgress p;
@@ -406,9 +429,8 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         return settings.progress(p);
     };
 
-    // Step 1.
-    auto stage_start = Clock::now();
-    solveVertexTransforms(mesh, solver.vertex_transforms, solver.fit_error);
+    // Step 1 (its transforms are recomputed where needed, see VertexTransformFits).
+    solver.fit_error = fits.fitErrors();
     t.vertex = since(stage_start);
     solver.keep_going = solver.report("vertex", 0, solver.fit_error.squaredNorm() * F);
 
@@ -481,7 +503,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
             return solver.keep_going;
         };
         Eigen::MatrixXd dense, flat_transforms;
-        solveHandleFlat(mesh, solver.vertex_transforms, solver.fit_error, flat_settings, flat_transforms, dense);
+        solveHandleFlat(mesh, fits, solver.fit_error, flat_settings, flat_transforms, dense);
         t.flat = since(stage_start);
 
         stage_start = Clock::now();

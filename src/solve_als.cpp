@@ -236,28 +236,74 @@ void VertexQuadratics::rhs(const Eigen::Vector4d& vt, const Eigen::MatrixXd& Y, 
 
 namespace {
 
+// Step 1's transforms of chosen vertices, a block of columns at a time: `fill(vertex, column)` writes one
+// (recomputed by VertexTransformFits, or copied from stored ones). The PCA start reads them in a few
+// passes instead of a 12F x n double copy (and its centred twin): the two copies were 8 times the
+// frames, and dense pdance 24 bones peaked at 514 MB.
+struct VertexColumns {
+    std::function<void(int vertex, Eigen::MatrixXf::ColXpr column)> fill;
+    int rows = 0;  // 12F
+    std::vector<int> vertices;
+    int count() const { return int(vertices.size()); }
+    // body(first, block): block = the transforms of vertices[first .. first + block.cols() - 1], in double.
+    void forEachBlock(const std::function<void(int first, const Eigen::MatrixXd& block)>& body) const {
+        constexpr int kBlock = 256;
+        Eigen::MatrixXf floats(rows, kBlock);
+        Eigen::MatrixXd block;
+        for (int first = 0; first < count(); first += kBlock) {
+            const int n = std::min(kBlock, count() - first);
+            parallelChunks(n, 16, [&](int, int begin, int end) {
+                for (int c = begin; c < end; ++c) fill(vertices[size_t(first + c)], floats.col(c));
+            });
+            block = floats.leftCols(n).cast<double>();
+            body(first, block);
+        }
+    }
+    Eigen::MatrixXd all() const {  // 12F x count, for the small sets that need them at once
+        Eigen::MatrixXd X(rows, count());
+        forEachBlock([&](int first, const Eigen::MatrixXd& block) { X.middleCols(first, block.cols()) = block; });
+        return X;
+    }
+};
+
 // PCA start of the flat: mean plus the first B-1 principal directions of the kept vertex transforms,
 // by a randomised range finder (fixed seed, deterministic) since only B-1 of up to 12F directions are needed.
-Eigen::MatrixXd pcaFlat(const Eigen::MatrixXd& X, int B) {
-    const int n = int(X.cols()), D = int(X.rows());
-    const Eigen::VectorXd mean = X.rowwise().mean();
+Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
+    const int n = X.count(), D = X.rows;
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
+    X.forEachBlock([&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
+    mean /= double(n);
     Eigen::MatrixXd points(D, B);
     points.col(0) = mean;
     if (B == 1) return points;
-    const Eigen::MatrixXd Xc = X.colwise() - mean;
+    // Products with the centred data Xc = X - mean 1^T, block by block.
+    auto times = [&](const Eigen::MatrixXd& right) {  // Xc * right (D x cols)
+        Eigen::MatrixXd out = Eigen::MatrixXd::Zero(D, right.cols());
+        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+            out.noalias() += (block.colwise() - mean) * right.middleRows(first, block.cols());
+        });
+        return out;
+    };
+    auto transposeTimes = [&](const Eigen::MatrixXd& left) {  // left^T * Xc (cols x n)
+        Eigen::MatrixXd out(left.cols(), n);
+        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+            out.middleCols(first, block.cols()).noalias() = left.transpose() * (block.colwise() - mean);
+        });
+        return out;
+    };
     const int l = std::min({B - 1 + 10, D, n});
     std::mt19937 rng(12345);
     std::normal_distribution<double> normal;
     Eigen::MatrixXd Omega(n, l);
     for (int c = 0; c < l; ++c)
         for (int r = 0; r < n; ++r) Omega(r, c) = normal(rng);
-    Eigen::MatrixXd Y = Xc * Omega;
+    Eigen::MatrixXd Y = times(Omega);
     for (int power = 0; power < 3; ++power) {
         Y = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ() * Eigen::MatrixXd::Identity(D, l);
-        Y = Xc * (Xc.transpose() * Y);
+        Y = times(transposeTimes(Y).transpose());
     }
     const Eigen::MatrixXd Q = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ() * Eigen::MatrixXd::Identity(D, l);
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(Q.transpose() * Xc, Eigen::ComputeThinU);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(transposeTimes(Q), Eigen::ComputeThinU);
     const Eigen::MatrixXd U = Q * svd.matrixU();
     const Eigen::VectorXd sigma = svd.singularValues() / std::sqrt(double(n));
     const double floor_sigma = 1e-3 * std::max(sigma(0), 1e-300);
@@ -401,8 +447,11 @@ double alternateFlat(const AnimatedMesh& mesh, int B, int iterations, double tol
 
 }  // namespace
 
-void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_transforms, const Eigen::VectorXd& fit_error,
-                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+namespace {
+
+void solveHandleFlat(const AnimatedMesh& mesh, const std::function<void(int, Eigen::MatrixXf::ColXpr)>& fill,
+                     const Eigen::VectorXd& fit_error, const SolveSettings& settings, Eigen::MatrixXd& transforms,
+                     Eigen::MatrixXd& flat_weights) {
     const auto start = std::chrono::steady_clock::now();
     const int V = int(mesh.rest.cols());
     const int B = std::max(1, std::min(settings.bones, V));
@@ -412,15 +461,13 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_tra
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
     auto best_vertices = [&](int count) {
         count = std::min(V, std::max(B + 1, count));
-        Eigen::MatrixXd X(vertex_transforms.rows(), count);
-        for (int c = 0; c < count; ++c) X.col(c) = vertex_transforms.col(order[c]).cast<double>();
-        return X;
+        return VertexColumns{fill, int(12 * (mesh.frames.rows() / 3)), std::vector<int>(order.begin(), order.begin() + count)};
     };
     // Vertices whose one-ring is fitted exactly (to 1e-5 of the unit diagonal) lie on the flat when the
     // animation is exact LBS; the authors' code uses such a threshold (4-38% pass on their data).
     int exact = 0;
     while (exact < V && fit_error(order[exact]) <= 1e-5) ++exact;
-    const Eigen::MatrixXd kept = best_vertices(int(std::ceil(settings.keep_fraction * V)));
+    const VertexColumns kept = best_vertices(int(std::ceil(settings.keep_fraction * V)));
 
     // The flat problem has local minima. Where many one-rings fit exactly (exact LBS data, where the
     // answer is known to be reachable) try a few starts, a short run each, then the best to convergence;
@@ -429,9 +476,9 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_tra
     starts.push_back(pointsToTransforms(pcaFlat(kept, B)));
     if (exact >= std::max(2 * B, V / 50)) {
         starts.push_back(pointsToTransforms(pcaFlat(best_vertices(V), B)));
-        const Eigen::MatrixXd X = best_vertices(exact);
+        const VertexColumns X = best_vertices(exact);
         starts.push_back(pointsToTransforms(pcaFlat(X, B)));
-        starts.push_back(pointsToTransforms(extremeFlat(X, B)));
+        starts.push_back(pointsToTransforms(extremeFlat(X.all(), B)));
     }
     const int kTrialIterations = starts.size() > 1 ? 8 : 0;
     double best = std::numeric_limits<double>::infinity();
@@ -455,6 +502,20 @@ void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_tra
                   transforms);
     // The weights that go with the final transforms.
     solveFlatWeights(mesh, transforms, flat_weights);
+}
+
+}  // namespace
+
+void solveHandleFlat(const AnimatedMesh& mesh, const Eigen::MatrixXf& vertex_transforms, const Eigen::VectorXd& fit_error,
+                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    solveHandleFlat(mesh, [&](int i, Eigen::MatrixXf::ColXpr column) { column = vertex_transforms.col(i); }, fit_error,
+                    settings, transforms, flat_weights);
+}
+
+void solveHandleFlat(const AnimatedMesh& mesh, const VertexTransformFits& fits, const Eigen::VectorXd& fit_error,
+                     const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights) {
+    solveHandleFlat(mesh, [&](int i, Eigen::MatrixXf::ColXpr column) { fits.fit(i, column, false); }, fit_error, settings,
+                    transforms, flat_weights);
 }
 
 }  // namespace hyperskin

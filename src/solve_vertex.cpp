@@ -43,16 +43,13 @@ std::vector<std::vector<int>> oneRings(const AnimatedMesh& mesh) {
 
 }  // namespace
 
-void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms, Eigen::VectorXd& fit_error) {
+VertexTransformFits::VertexTransformFits(const AnimatedMesh& mesh) : mesh_(mesh), rings_(oneRings(mesh)) {
     const int V = int(mesh.rest.cols());
-    const int F = int(mesh.frames.rows() / 3);
-    const std::vector<std::vector<int>> rings = oneRings(mesh);
-    vertex_transforms.setZero(12 * F, V);
-    fit_error.setZero(V);
-
+    centres_.resize(3, V);
+    pseudo_inverses_.resize(16, V);
     parallelChunks(V, 256, [&](int, int begin, int end) {
         for (int i = begin; i < end; ++i) {
-            const std::vector<int>& ring = rings[i];
+            const std::vector<int>& ring = rings_[i];
             // Centre the one-ring so the 4x4 Gram matrix is well conditioned at any mesh offset.
             Eigen::Vector3d centre = Eigen::Vector3d::Zero();
             for (int j : ring) centre += mesh.rest.col(j).cast<double>();
@@ -70,30 +67,60 @@ void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_tra
             for (int q = 0; q < 4; ++q)
                 if (eig.eigenvalues()(q) > 1e-10 * largest) inv_values(q) = 1.0 / eig.eigenvalues()(q);
             const Eigen::Matrix4d G_pinv = eig.eigenvectors() * inv_values.asDiagonal() * eig.eigenvectors().transpose();
-            // Undo the centring: T [v; 1] = Tc [v - centre; 1].
-            Eigen::Matrix4d uncentre = Eigen::Matrix4d::Identity();
-            uncentre.block<3, 1>(0, 3) = -centre;
-
-            double residual = 0;
-            for (int k = 0; k < F; ++k) {
-                Eigen::Matrix<double, 3, 4> P = Eigen::Matrix<double, 3, 4>::Zero();
-                for (int j : ring) {
-                    Eigen::Vector4d u;
-                    u << mesh.rest.col(j).cast<double>() - centre, 1.0;
-                    P += mesh.frames.block<3, 1>(3 * k, j).cast<double>() * u.transpose();
-                }
-                const Eigen::Matrix<double, 3, 4> Tc = P * G_pinv;
-                for (int j : ring) {
-                    Eigen::Vector4d u;
-                    u << mesh.rest.col(j).cast<double>() - centre, 1.0;
-                    residual += (Tc * u - mesh.frames.block<3, 1>(3 * k, j).cast<double>()).squaredNorm();
-                }
-                const Eigen::Matrix<double, 3, 4> T = Tc * uncentre;
-                vertex_transforms.block<12, 1>(12 * k, i) =
-                    Eigen::Map<const Eigen::Matrix<double, 12, 1>>(T.data()).cast<float>();
-            }
-            fit_error(i) = std::sqrt(residual / double(F * ring.size()));
+            centres_.col(i) = centre;
+            pseudo_inverses_.col(i) = Eigen::Map<const Eigen::Matrix<double, 16, 1>>(G_pinv.data());
         }
+    });
+}
+
+double VertexTransformFits::fit(int i, Eigen::Ref<Eigen::VectorXf> column, bool with_error) const {
+    const AnimatedMesh& mesh = mesh_;
+    const int F = int(mesh.frames.rows() / 3);
+    const std::vector<int>& ring = rings_[size_t(i)];
+    const Eigen::Vector3d centre = centres_.col(i);
+    const Eigen::Matrix4d G_pinv = Eigen::Map<const Eigen::Matrix4d>(pseudo_inverses_.col(i).data());
+    // Undo the centring: T [v; 1] = Tc [v - centre; 1].
+    Eigen::Matrix4d uncentre = Eigen::Matrix4d::Identity();
+    uncentre.block<3, 1>(0, 3) = -centre;
+    double residual = 0;
+    for (int k = 0; k < F; ++k) {
+        Eigen::Matrix<double, 3, 4> P = Eigen::Matrix<double, 3, 4>::Zero();
+        for (int j : ring) {
+            Eigen::Vector4d u;
+            u << mesh.rest.col(j).cast<double>() - centre, 1.0;
+            P += mesh.frames.block<3, 1>(3 * k, j).cast<double>() * u.transpose();
+        }
+        const Eigen::Matrix<double, 3, 4> Tc = P * G_pinv;
+        for (size_t q = 0; with_error && q < ring.size(); ++q) {
+            const int j = ring[q];
+            Eigen::Vector4d u;
+            u << mesh.rest.col(j).cast<double>() - centre, 1.0;
+            residual += (Tc * u - mesh.frames.block<3, 1>(3 * k, j).cast<double>()).squaredNorm();
+        }
+        const Eigen::Matrix<double, 3, 4> T = Tc * uncentre;
+        column.segment<12>(12 * k) = Eigen::Map<const Eigen::Matrix<double, 12, 1>>(T.data()).cast<float>();
+    }
+    return with_error ? std::sqrt(residual / double(F * ring.size())) : 0.0;
+}
+
+Eigen::VectorXd VertexTransformFits::fitErrors() const {
+    const int V = int(mesh_.rest.cols());
+    Eigen::VectorXd errors(V);
+    parallelChunks(V, 256, [&](int, int begin, int end) {
+        Eigen::VectorXf column(12 * (mesh_.frames.rows() / 3));
+        for (int i = begin; i < end; ++i) errors(i) = fit(i, column);
+    });
+    return errors;
+}
+
+void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms, Eigen::VectorXd& fit_error) {
+    const int V = int(mesh.rest.cols());
+    const int F = int(mesh.frames.rows() / 3);
+    const VertexTransformFits fits(mesh);
+    vertex_transforms.setZero(12 * F, V);
+    fit_error.setZero(V);
+    parallelChunks(V, 256, [&](int, int begin, int end) {
+        for (int i = begin; i < end; ++i) fit_error(i) = fits.fit(i, vertex_transforms.col(i));
     });
 }
 

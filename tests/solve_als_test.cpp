@@ -45,6 +45,24 @@ TEST(SolveHandleFlat, TwoBoneBarReproducesFrames) {
 }
 
 // The flat step reports its progress as stage "flat" with a falling error, and stops when asked to.
+// The solver's flat reads step 1's transforms recomputed a block at a time (no 12F x V copy): the same
+// flat as from the stored transforms, exactly, on a start with several trial starts (exact LBS bar).
+TEST(SolveHandleFlat, RecomputedTransformsGiveTheSameFlat) {
+    const int F = 6;
+    const AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    Eigen::MatrixXf vertex_transforms;
+    Eigen::VectorXd fit_error;
+    solveVertexTransforms(mesh, vertex_transforms, fit_error);
+    SolveSettings settings;
+    settings.bones = 3;
+    Eigen::MatrixXd stored_transforms, stored_weights, transforms, weights;
+    solveHandleFlat(mesh, vertex_transforms, fit_error, settings, stored_transforms, stored_weights);
+    solveHandleFlat(mesh, VertexTransformFits(mesh), fit_error, settings, transforms, weights);
+    ASSERT_EQ(transforms.cols(), 12);
+    EXPECT_TRUE(transforms == stored_transforms);
+    EXPECT_TRUE(weights == stored_weights);
+}
+
 TEST(SolveHandleFlat, ReportsProgressAndStopsWhenAsked) {
     const AnimatedMesh mesh = makeTwoBoneBar(4, nullptr);
     Eigen::MatrixXf vertex_transforms;

@@ -1,6 +1,7 @@
 // hyperskin tests: step 1, per-vertex affine transforms from one-ring least squares (solveVertexTransforms).
 // API and license in src/hyperskin.h.
 #include "helpers.h"
+#include "internal.h"
 
 #include <cstdio>
 #include <set>
@@ -103,6 +104,33 @@ TEST(SolveVertexTransforms, OutputShapes) {
     EXPECT_TRUE(vertex_transforms.allFinite());
     EXPECT_TRUE(fit_error.allFinite());
     EXPECT_GE(fit_error.minCoeff(), 0.0);
+}
+
+// The solver recomputes step 1's transforms where it needs them (VertexTransformFits) instead of storing
+// all 12F x V: each recomputed column and fit error must be the stored one, bit for bit (the outputs stay
+// byte-identical), also for a vertex in no triangle (it borrows its nearest neighbours).
+TEST(SolveVertexTransforms, RecomputedColumnsEqualTheStoredOnes) {
+    const int F = 4;
+    AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    const int V = int(mesh.rest.cols());
+    mesh.rest.conservativeResize(Eigen::NoChange, V + 1);  // one loose vertex near the first
+    mesh.rest.col(V) = mesh.rest.col(0) + Eigen::Vector3f(0.01f, 0.02f, 0.0f);
+    mesh.frames.conservativeResize(Eigen::NoChange, V + 1);
+    mesh.frames.col(V) = mesh.frames.col(0);
+    Eigen::MatrixXf stored;
+    Eigen::VectorXd stored_error;
+    solveVertexTransforms(mesh, stored, stored_error);
+    const VertexTransformFits fits(mesh);
+    ASSERT_EQ(fits.rows(), 12 * F);
+    Eigen::MatrixXf column(12 * F, 1);
+    int differing = 0;
+    for (int i = 0; i <= V; ++i) {
+        const double error = fits.fit(i, column.col(0));
+        differing += !(column.col(0) == stored.col(i)) || error != stored_error(i);
+    }
+    EXPECT_EQ(differing, 0);
+    EXPECT_TRUE(fits.fitErrors() == stored_error);
+    EXPECT_GT(stored_error(V), 0.0);  // the loose vertex's borrowed ring does not move with it
 }
 
 // Where a vertex's whole one-ring moves with one bone, its transform is that bone's. The frames are float
