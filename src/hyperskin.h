@@ -142,8 +142,8 @@ struct SolveTimings {
 // Step 1: per-vertex affine transforms from one-ring least squares.
 // Out: vertex_transforms 12F x V (per frame the 3x4 matrix, column-major), fit_error V (RMS of the
 // one-ring fit residual). Vertices in no triangle use themselves and their nearest neighbours.
-// Solved in double, stored in float: 12F x V is four times the (float) frames and the largest array of
-// a solve; double would double the peak memory (pdance: 136 MB of 205 MB) for digits the frames lack.
+// Solved in double, stored in float: 12F x V is four times the (float) frames, and double would double
+// that for digits the frames lack. solveSkinning stores none of it: it recomputes the columns it reads.
 void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms,
                            Eigen::VectorXd& fit_error);
 

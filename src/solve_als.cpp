@@ -259,10 +259,10 @@ struct VertexColumns {
             body(first, block);
         }
     }
-    Eigen::MatrixXd all() const {  // 12F x count, for the small sets that need them at once
-        Eigen::MatrixXd X(rows, count());
-        forEachBlock([&](int first, const Eigen::MatrixXd& block) { X.middleCols(first, block.cols()) = block; });
-        return X;
+    Eigen::MatrixXd columns(const std::vector<int>& which) const {  // of vertices[which[0]], ...
+        Eigen::MatrixXf floats(rows, int(which.size()));
+        for (size_t c = 0; c < which.size(); ++c) fill(vertices[size_t(which[c])], floats.col(Eigen::Index(c)));
+        return floats.cast<double>();
     }
 };
 
@@ -320,23 +320,41 @@ Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
 // Extreme-point start of the flat: B vertex transforms picked by successive projection (each the farthest
 // from the affine hull of those already picked; Araujo et al. 2001, as in VCA/N-FINDR endmember search).
 // Where every bone has vertices it drives alone (their one-ring fits are exact) these are the bones.
-Eigen::MatrixXd extremeFlat(const Eigen::MatrixXd& X, int B) {
-    const int n = int(X.cols()), D = int(X.rows());
+// Each pass recomputes the candidates and projects out the picked directions one by one (modified
+// Gram-Schmidt), instead of deflating a 12F x n copy of them (twice the frames per thousand exact
+// vertices on pdance).
+Eigen::MatrixXd extremeFlat(const VertexColumns& X, int B) {
+    const int D = X.rows;
     Eigen::MatrixXd points(D, B);
-    const Eigen::VectorXd mean = X.rowwise().mean();
-    Eigen::Index first = 0;
-    (X.colwise() - mean).colwise().squaredNorm().maxCoeff(&first);
-    points.col(0) = X.col(first);
-    Eigen::MatrixXd R = X.colwise() - X.col(first);  // residuals after projecting out the picked hull
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
+    X.forEachBlock([&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
+    mean /= double(X.count());
+    // The candidate farthest from `from` after projecting out `directions` (its index, and the residual).
+    auto farthest = [&](const Eigen::VectorXd& from, const std::vector<Eigen::VectorXd>& directions,
+                        Eigen::VectorXd& residual) {
+        int pick = 0;
+        double far = -1;
+        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+            for (int c = 0; c < block.cols(); ++c) {
+                Eigen::VectorXd r = block.col(c) - from;
+                for (const Eigen::VectorXd& q : directions) r -= q.dot(r) * q;
+                const double d = r.squaredNorm();
+                if (d > far) far = d, pick = first + c, residual = r;
+            }
+        });
+        return pick;
+    };
+    std::vector<Eigen::VectorXd> directions;
+    Eigen::VectorXd residual;
+    const Eigen::MatrixXd first = X.columns({farthest(mean, directions, residual)});
+    points.col(0) = first.col(0);
     for (int j = 1; j < B; ++j) {
-        Eigen::Index pick = 0;
-        const double far = R.colwise().squaredNorm().maxCoeff(&pick);
-        points.col(j) = X.col(pick);
+        const int pick = farthest(first.col(0), directions, residual);
+        points.col(j) = X.columns({pick}).col(0);
+        const double far = residual.squaredNorm();
         if (!(far > 0)) continue;  // all points on the hull already: any pick spans it
-        const Eigen::VectorXd q = R.col(pick) / std::sqrt(far);
-        R -= q * (q.transpose() * R);
+        directions.push_back(residual / std::sqrt(far));
     }
-    (void)n;
     return points;
 }
 
@@ -478,7 +496,7 @@ void solveHandleFlat(const AnimatedMesh& mesh, const std::function<void(int, Eig
         starts.push_back(pointsToTransforms(pcaFlat(best_vertices(V), B)));
         const VertexColumns X = best_vertices(exact);
         starts.push_back(pointsToTransforms(pcaFlat(X, B)));
-        starts.push_back(pointsToTransforms(extremeFlat(X.all(), B)));
+        starts.push_back(pointsToTransforms(extremeFlat(X, B)));
     }
     const int kTrialIterations = starts.size() > 1 ? 8 : 0;
     double best = std::numeric_limits<double>::infinity();
