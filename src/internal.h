@@ -54,6 +54,21 @@ private:
     Eigen::Matrix<double, 16, Eigen::Dynamic> pseudo_inverses_;  // its centred 4x4 Gram pseudo-inverse
 };
 
+// Step 1's transforms of chosen vertices, a block of columns at a time, for the starts that read them in
+// passes (cluster start, the flat's PCA and extreme-point starts): fill(vertex, column) writes one,
+// recomputed by VertexTransformFits or copied from stored ones. Copying them out instead was twice the
+// frames per half of the vertices, in float (8 times in double).
+struct VertexColumns {
+    std::function<void(int vertex, Eigen::MatrixXf::ColXpr column)> fill;
+    int rows = 0;               // 12F
+    std::vector<int> vertices;  // the chosen ones, in the order the passes read them
+    int count() const { return int(vertices.size()); }
+    // body(first, n, block): columns 0 .. n-1 of block hold vertices[first .. first + n - 1] (filled in
+    // parallel; body runs in order, on one thread).
+    void forEachBlock(const std::function<void(int first, int n, const Eigen::MatrixXf& block)>& body) const;
+    Eigen::VectorXd column(int c) const;  // vertices[c]'s, in double
+};
+
 // Step 2 (solveHandleFlat of hyperskin.h) with step 1's transforms recomputed as its PCA start reads them.
 void solveHandleFlat(const AnimatedMesh& mesh, const VertexTransformFits& fits, const Eigen::VectorXd& fit_error,
                      const SolveSettings& settings, Eigen::MatrixXd& transforms, Eigen::MatrixXd& flat_weights);

@@ -65,39 +65,34 @@ std::vector<std::vector<std::pair<int, double>>> clusterStart(const VertexTransf
     // The candidates are the better-fitted half. Their transforms are recomputed at each pass, a block at
     // a time in parallel, then read in order as before (the same sums, so the same seeds): storing them
     // would be 12F x V/2 floats, twice the frames (pdance: 34 MB). Costs B + 2 fits per candidate
-    // (pdance 24 bones: about 1 s of 26).
+    // (pdance 24 bones: about 1.4 s of 26).
     const int n = std::max(std::min(V, B), V / 2);
-    constexpr int kBlock = 256;
-    Eigen::MatrixXf block(fits.rows(), kBlock);
-    // body(c, x): candidate c, x its column of `block` (a column of a float matrix, as the stored
-    // transforms were: Eigen then sums the distances in the same order, and the seeds come out the same).
-    auto forEachCandidate = [&](const std::function<void(int c, Eigen::MatrixXf::ColXpr x)>& body) {
-        for (int first = 0; first < n; first += kBlock) {
-            const int count = std::min(kBlock, n - first);
-            parallelChunks(count, 16, [&](int, int begin, int end) {
-                for (int c = begin; c < end; ++c) fits.fit(order[first + c], block.col(c), false);
-            });
+    const VertexColumns candidates{[&](int i, Eigen::MatrixXf::ColXpr column) { fits.fit(i, column, false); },
+                                   fits.rows(),
+                                   {order.begin(), order.begin() + n}};
+    // body(c, x): candidate c, x its column (read as a float column, as the stored transforms were:
+    // Eigen then sums the distances in the same order, and the seeds come out the same).
+    auto forEachCandidate = [&](const std::function<void(int c, Eigen::MatrixXf::ConstColXpr x)>& body) {
+        candidates.forEachBlock([&](int first, int count, const Eigen::MatrixXf& block) {
             for (int c = 0; c < count; ++c) body(first + c, block.col(c));
-        }
+        });
     };
     Eigen::VectorXd mean = Eigen::VectorXd::Zero(fits.rows());
-    forEachCandidate([&](int, Eigen::MatrixXf::ColXpr x) { mean += x.cast<double>(); });
+    forEachCandidate([&](int, Eigen::MatrixXf::ConstColXpr x) { mean += x.cast<double>(); });
     mean /= double(n);
     int pick = 0;  // the most typical vertex first
     double closest = std::numeric_limits<double>::infinity();
-    forEachCandidate([&](int c, Eigen::MatrixXf::ColXpr x) {
+    forEachCandidate([&](int c, Eigen::MatrixXf::ConstColXpr x) {
         const double d = (x.cast<double>() - mean).squaredNorm();
         if (d < closest) closest = d, pick = c;
     });
     std::vector<Eigen::VectorXd> seeds;
     Eigen::VectorXd nearest = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::infinity());
-    Eigen::MatrixXf column(fits.rows(), 1);
     for (int j = 0; j < B; ++j) {
-        fits.fit(order[pick], column.col(0), false);
-        seeds.push_back(column.col(0).cast<double>());
+        seeds.push_back(candidates.column(pick));
         if (j + 1 == B) break;  // the last pick needs no new distances
         double farthest = -1;
-        forEachCandidate([&](int c, Eigen::MatrixXf::ColXpr x) {
+        forEachCandidate([&](int c, Eigen::MatrixXf::ConstColXpr x) {
             nearest(c) = std::min(nearest(c), (x.cast<double>() - seeds.back()).squaredNorm());
             if (nearest(c) > farthest) farthest = nearest(c), pick = c;
         });

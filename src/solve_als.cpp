@@ -236,42 +236,21 @@ void VertexQuadratics::rhs(const Eigen::Vector4d& vt, const Eigen::MatrixXd& Y, 
 
 namespace {
 
-// Step 1's transforms of chosen vertices, a block of columns at a time: `fill(vertex, column)` writes one
-// (recomputed by VertexTransformFits, or copied from stored ones). The PCA start reads them in a few
-// passes instead of a 12F x n double copy (and its centred twin): the two copies were 8 times the
-// frames, and dense pdance 24 bones peaked at 514 MB.
-struct VertexColumns {
-    std::function<void(int vertex, Eigen::MatrixXf::ColXpr column)> fill;
-    int rows = 0;  // 12F
-    std::vector<int> vertices;
-    int count() const { return int(vertices.size()); }
-    // body(first, block): block = the transforms of vertices[first .. first + block.cols() - 1], in double.
-    void forEachBlock(const std::function<void(int first, const Eigen::MatrixXd& block)>& body) const {
-        constexpr int kBlock = 256;
-        Eigen::MatrixXf floats(rows, kBlock);
-        Eigen::MatrixXd block;
-        for (int first = 0; first < count(); first += kBlock) {
-            const int n = std::min(kBlock, count() - first);
-            parallelChunks(n, 16, [&](int, int begin, int end) {
-                for (int c = begin; c < end; ++c) fill(vertices[size_t(first + c)], floats.col(c));
-            });
-            block = floats.leftCols(n).cast<double>();
-            body(first, block);
-        }
-    }
-    Eigen::MatrixXd columns(const std::vector<int>& which) const {  // of vertices[which[0]], ...
-        Eigen::MatrixXf floats(rows, int(which.size()));
-        for (size_t c = 0; c < which.size(); ++c) fill(vertices[size_t(which[c])], floats.col(Eigen::Index(c)));
-        return floats.cast<double>();
-    }
-};
+// X's columns as double blocks (the PCA and extreme-point starts work in double).
+void forEachBlock(const VertexColumns& X, const std::function<void(int first, const Eigen::MatrixXd& block)>& body) {
+    Eigen::MatrixXd block;
+    X.forEachBlock([&](int first, int n, const Eigen::MatrixXf& floats) {
+        block = floats.leftCols(n).cast<double>();
+        body(first, block);
+    });
+}
 
 // PCA start of the flat: mean plus the first B-1 principal directions of the kept vertex transforms,
 // by a randomised range finder (fixed seed, deterministic) since only B-1 of up to 12F directions are needed.
 Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
     const int n = X.count(), D = X.rows;
     Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
-    X.forEachBlock([&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
+    forEachBlock(X, [&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
     mean /= double(n);
     Eigen::MatrixXd points(D, B);
     points.col(0) = mean;
@@ -279,14 +258,14 @@ Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
     // Products with the centred data Xc = X - mean 1^T, block by block.
     auto times = [&](const Eigen::MatrixXd& right) {  // Xc * right (D x cols)
         Eigen::MatrixXd out = Eigen::MatrixXd::Zero(D, right.cols());
-        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+        forEachBlock(X, [&](int first, const Eigen::MatrixXd& block) {
             out.noalias() += (block.colwise() - mean) * right.middleRows(first, block.cols());
         });
         return out;
     };
     auto transposeTimes = [&](const Eigen::MatrixXd& left) {  // left^T * Xc (cols x n)
         Eigen::MatrixXd out(left.cols(), n);
-        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+        forEachBlock(X, [&](int first, const Eigen::MatrixXd& block) {
             out.middleCols(first, block.cols()).noalias() = left.transpose() * (block.colwise() - mean);
         });
         return out;
@@ -327,14 +306,14 @@ Eigen::MatrixXd extremeFlat(const VertexColumns& X, int B) {
     const int D = X.rows;
     Eigen::MatrixXd points(D, B);
     Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
-    X.forEachBlock([&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
+    forEachBlock(X, [&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
     mean /= double(X.count());
     // The candidate farthest from `from` after projecting out `directions` (its index, and the residual).
     auto farthest = [&](const Eigen::VectorXd& from, const std::vector<Eigen::VectorXd>& directions,
                         Eigen::VectorXd& residual) {
         int pick = 0;
         double far = -1;
-        X.forEachBlock([&](int first, const Eigen::MatrixXd& block) {
+        forEachBlock(X, [&](int first, const Eigen::MatrixXd& block) {
             for (int c = 0; c < block.cols(); ++c) {
                 Eigen::VectorXd r = block.col(c) - from;
                 for (const Eigen::VectorXd& q : directions) r -= q.dot(r) * q;
@@ -346,11 +325,10 @@ Eigen::MatrixXd extremeFlat(const VertexColumns& X, int B) {
     };
     std::vector<Eigen::VectorXd> directions;
     Eigen::VectorXd residual;
-    const Eigen::MatrixXd first = X.columns({farthest(mean, directions, residual)});
-    points.col(0) = first.col(0);
+    const Eigen::VectorXd first = X.column(farthest(mean, directions, residual));
+    points.col(0) = first;
     for (int j = 1; j < B; ++j) {
-        const int pick = farthest(first.col(0), directions, residual);
-        points.col(j) = X.columns({pick}).col(0);
+        points.col(j) = X.column(farthest(first, directions, residual));
         const double far = residual.squaredNorm();
         if (!(far > 0)) continue;  // all points on the hull already: any pick spans it
         directions.push_back(residual / std::sqrt(far));
@@ -479,7 +457,7 @@ void solveHandleFlat(const AnimatedMesh& mesh, const std::function<void(int, Eig
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return fit_error(a) < fit_error(b); });
     auto best_vertices = [&](int count) {
         count = std::min(V, std::max(B + 1, count));
-        return VertexColumns{fill, int(12 * (mesh.frames.rows() / 3)), std::vector<int>(order.begin(), order.begin() + count)};
+        return VertexColumns{fill, int(12 * (mesh.frames.rows() / 3)), {order.begin(), order.begin() + count}};
     };
     // Vertices whose one-ring is fitted exactly (to 1e-5 of the unit diagonal) lie on the flat when the
     // animation is exact LBS; the authors' code uses such a threshold (4-38% pass on their data).

@@ -113,6 +113,24 @@ Eigen::VectorXd VertexTransformFits::fitErrors() const {
     return errors;
 }
 
+void VertexColumns::forEachBlock(const std::function<void(int first, int n, const Eigen::MatrixXf& block)>& body) const {
+    constexpr int kBlock = 256;
+    Eigen::MatrixXf block(rows, kBlock);
+    for (int first = 0; first < count(); first += kBlock) {
+        const int n = std::min(kBlock, count() - first);
+        parallelChunks(n, 16, [&](int, int begin, int end) {
+            for (int c = begin; c < end; ++c) fill(vertices[size_t(first + c)], block.col(c));
+        });
+        body(first, n, block);
+    }
+}
+
+Eigen::VectorXd VertexColumns::column(int c) const {
+    Eigen::MatrixXf one(rows, 1);
+    fill(vertices[size_t(c)], one.col(0));
+    return one.col(0).cast<double>();
+}
+
 void solveVertexTransforms(const AnimatedMesh& mesh, Eigen::MatrixXf& vertex_transforms, Eigen::VectorXd& fit_error) {
     const int V = int(mesh.rest.cols());
     const int F = int(mesh.frames.rows() / 3);
