@@ -1,11 +1,11 @@
 // hyperskin benchmark: rate-distortion of hyperskin against gltfpack on every animation of a folder.
 //
-//   node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--position-bits 16] [--vp 14,11,8] [--out DIR]
-//                                  [--tool build/hyperskin]
+//   node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] [--vp 14,11,8]
+//                                  [--out DIR] [--tool build/hyperskin]
 //
 // For each .glb directly in FOLDER (sorted by name):
-//   - hyperskin: `compress --bones B --compress meshopt --quantize-mesh --position-bits P` for every B and P
-//     (4 influences, 8-bit weights); bits and errors from its JSON report (the error of the written file,
+//   - hyperskin: `compress --bones B --influences K --compress meshopt --quantize-mesh --position-bits P` for
+//     every B, K and P (8-bit weights); bits and errors from its JSON report (the error of the written file,
 //     re-imported).
 //   - gltfpack (npm, the tool a user would pick instead): `-cc -vp N` on the same morph-target input for every N
 //     (position and morph-displacement bits); measured with `hyperskin report INPUT OUTPUT --match-vertices`
@@ -29,13 +29,15 @@ function option(name, fallback) {
   return value;
 }
 const bones = option('--bones', '8,16,32').split(',').map(Number);
+const influences = option('--influences', '4').split(',').map(Number);
 const restBits = option('--position-bits', '16').split(',').map(Number);
 const positionBits = option('--vp', '14,11,8').split(',').map(Number);
 const out = option('--out', fs.mkdtempSync(path.join(os.tmpdir(), 'hyperskin-rd-')));
 const tool = path.resolve(option('--tool', path.join(root, 'build', 'hyperskin')));
 const folder = args[0];
-if (!folder || args.length !== 1 || bones.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN)) {
-  console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--position-bits 16] [--vp 14,11,8] ' +
+if (!folder || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN)) {
+  console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] ' +
+    '[--vp 14,11,8] ' +
     '[--out DIR] [--tool PATH]');
   process.exit(1);
 }
@@ -66,15 +68,18 @@ for (const file of files) {
   const name = path.basename(file, '.glb');
   const ours = [], theirs = [];
   for (const b of bones)
-    for (const p of restBits) {
-      const stem = path.join(out, `${name}-b${b}-p${p}`), output = `${stem}.glb`, json = `${stem}.json`;
-      const seconds = run(tool, ['compress', input, '-o', output, '--bones', String(b), '--compress', 'meshopt',
-        '--quantize-mesh', '--position-bits', String(p), '--report', json, '--quiet']);
-      const r = JSON.parse(fs.readFileSync(json, 'utf8'));
-      ours.push(r);
-      console.log(`| ${name} | hyperskin | ${r.bones} bones, K 4, meshopt + ${p}-bit mesh | ${r.bpvf_file.toFixed(2)} | ` +
-        `${percent(r.rms_relative)} | ${percent(r.max_error_relative)} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
-    }
+    for (const k of influences)
+      for (const p of restBits) {
+        if (k > b) continue;  // more influences than bones: a usage error of compress
+        const stem = path.join(out, `${name}-b${b}-k${k}-p${p}`), output = `${stem}.glb`, json = `${stem}.json`;
+        const seconds = run(tool, ['compress', input, '-o', output, '--bones', String(b), '--influences', String(k),
+          '--compress', 'meshopt', '--quantize-mesh', '--position-bits', String(p), '--report', json, '--quiet']);
+        const r = JSON.parse(fs.readFileSync(json, 'utf8'));
+        ours.push(r);
+        console.log(`| ${name} | hyperskin | ${r.bones} bones, K ${r.influences}, meshopt + ${p}-bit mesh | ` +
+          `${r.bpvf_file.toFixed(2)} | ${percent(r.rms_relative)} | ${percent(r.max_error_relative)} | ` +
+          `${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
+      }
   for (const vp of positionBits) {
     const output = path.join(out, `${name}-gltfpack-vp${vp}.glb`), json = path.join(out, `${name}-gltfpack-vp${vp}.json`);
     const seconds = run(gltfpack, ['-i', input, '-o', output, '-cc', '-vp', String(vp)]);
