@@ -44,6 +44,7 @@ public:
     // solveVertexTransforms stores them; returns the fit error (RMS of the one-ring residual), or 0
     // without with_error (a third less work, for the passes that only read the transforms).
     double fit(int i, Eigen::Ref<Eigen::VectorXf> column, bool with_error = true) const;
+    Eigen::VectorXd transform(int i) const;  // vertex i's transforms, in double
     Eigen::VectorXd fitErrors() const;  // fit() of every vertex, columns discarded
     int rows() const { return int(12 * (mesh_.frames.rows() / 3)); }
 

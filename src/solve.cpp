@@ -196,9 +196,7 @@ struct Solver {
         for (int j : bones) {
             Eigen::Index worst = 0;
             e.maxCoeff(&worst);
-            Eigen::MatrixXf column(fits.rows(), 1);
-            fits.fit(int(worst), column.col(0), false);
-            Eigen::MatrixXd seed = pointsToTransforms(column.col(0).cast<double>());
+            Eigen::MatrixXd seed = pointsToTransforms(fits.transform(int(worst)));
             if (settings.rigid) {
                 makeRigid(seed);
                 const Eigen::Vector3d x = mesh.rest.col(worst).cast<double>();

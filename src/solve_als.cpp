@@ -245,13 +245,17 @@ void forEachBlock(const VertexColumns& X, const std::function<void(int first, co
     });
 }
 
+Eigen::VectorXd columnMean(const VertexColumns& X) {
+    Eigen::VectorXd mean = Eigen::VectorXd::Zero(X.rows);
+    forEachBlock(X, [&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
+    return mean / double(X.count());
+}
+
 // PCA start of the flat: mean plus the first B-1 principal directions of the kept vertex transforms,
 // by a randomised range finder (fixed seed, deterministic) since only B-1 of up to 12F directions are needed.
 Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
     const int n = X.count(), D = X.rows;
-    Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
-    forEachBlock(X, [&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
-    mean /= double(n);
+    const Eigen::VectorXd mean = columnMean(X);
     Eigen::MatrixXd points(D, B);
     points.col(0) = mean;
     if (B == 1) return points;
@@ -305,9 +309,7 @@ Eigen::MatrixXd pcaFlat(const VertexColumns& X, int B) {
 Eigen::MatrixXd extremeFlat(const VertexColumns& X, int B) {
     const int D = X.rows;
     Eigen::MatrixXd points(D, B);
-    Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
-    forEachBlock(X, [&](int, const Eigen::MatrixXd& block) { mean += block.rowwise().sum(); });
-    mean /= double(X.count());
+    const Eigen::VectorXd mean = columnMean(X);
     // The candidate farthest from `from` after projecting out `directions` (its index, and the residual).
     auto farthest = [&](const Eigen::VectorXd& from, const std::vector<Eigen::VectorXd>& directions,
                         Eigen::VectorXd& residual) {

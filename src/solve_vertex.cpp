@@ -103,6 +103,12 @@ double VertexTransformFits::fit(int i, Eigen::Ref<Eigen::VectorXf> column, bool 
     return with_error ? std::sqrt(residual / double(F * ring.size())) : 0.0;
 }
 
+Eigen::VectorXd VertexTransformFits::transform(int i) const {
+    Eigen::MatrixXf column(rows(), 1);
+    fit(i, column.col(0), false);
+    return column.col(0).cast<double>();
+}
+
 Eigen::VectorXd VertexTransformFits::fitErrors() const {
     const int V = int(mesh_.rest.cols());
     Eigen::VectorXd errors(V);

@@ -44,7 +44,6 @@ TEST(SolveHandleFlat, TwoBoneBarReproducesFrames) {
     EXPECT_LE(error, 1e-6);
 }
 
-// The flat step reports its progress as stage "flat" with a falling error, and stops when asked to.
 // The solver's flat reads step 1's transforms recomputed a block at a time (no 12F x V copy): the same
 // flat as from the stored transforms, exactly, on a start with several trial starts (exact LBS bar).
 TEST(SolveHandleFlat, RecomputedTransformsGiveTheSameFlat) {
@@ -63,6 +62,7 @@ TEST(SolveHandleFlat, RecomputedTransformsGiveTheSameFlat) {
     EXPECT_TRUE(weights == stored_weights);
 }
 
+// The flat step reports its progress as stage "flat" with a falling error, and stops when asked to.
 TEST(SolveHandleFlat, ReportsProgressAndStopsWhenAsked) {
     const AnimatedMesh mesh = makeTwoBoneBar(4, nullptr);
     Eigen::MatrixXf vertex_transforms;

@@ -269,6 +269,7 @@ int runCompress(const CompressOptions& o) {
                   << seconds(import_seconds) << "\n";
 
     // Solve and quantize each animated instance; static ones pass through (empty results).
+    const ExportSettings export_settings = exportSettings(o);
     std::vector<Skinning> skinnings(scene.meshes.size());
     std::vector<QuantizedSkin> quantized(scene.meshes.size());
     SolveTimings timings;
@@ -339,7 +340,7 @@ int runCompress(const CompressOptions& o) {
         t = Clock::now();
         // The weight rounding's transform refit sees the rest positions the file will store.
         AnimatedMesh as_stored = mesh;
-        as_stored.rest = storedRest(mesh, exportSettings(o));
+        as_stored.rest = storedRest(mesh, export_settings);
         quantized[m] = quantizeSkin(as_stored, o.weight_bits, skinnings[m]);
         const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);
         rounding_before += vertex_frames * quantized[m].rms_before_refit * quantized[m].rms_before_refit;
@@ -365,7 +366,6 @@ int runCompress(const CompressOptions& o) {
     // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
     enterStage(kExitOutput, o.output);
     t = Clock::now();
-    const ExportSettings export_settings = exportSettings(o);
     ExportStats stats;
     status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
     warn.print(o.output, warnings);
