@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 
@@ -186,6 +187,24 @@ std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& va
     return out;
 }
 
+std::vector<unsigned char> meshoptFixedPointFilter(const std::vector<float>& values, double step) {
+    float largest = 0;
+    for (float v : values) largest = std::max(largest, std::abs(v));
+    // 2^e: the largest power of two up to `step`, coarsened until the largest value's mantissa fits 24 bits
+    // (what the filter stores); it must stay a normal float, as the decoder builds it from exponent bits.
+    constexpr long kLimit = (1L << 23) - 1;
+    auto fits = [&](int e) { return std::ldexp(double(largest), -e) < double(kLimit) + 0.5; };  // rounds to <= kLimit
+    int exponent = step > 0 && std::isfinite(step) ? std::clamp(int(std::floor(std::log2(step))), -126, 127) : -126;
+    while (exponent < 127 && !fits(exponent)) ++exponent;
+    std::vector<unsigned char> out(values.size() * 4);
+    for (size_t k = 0; k < values.size(); ++k) {
+        const int32_t mantissa = int32_t(std::lround(std::ldexp(double(values[k]), -exponent)));
+        const uint32_t word = (uint32_t(exponent) << 24) | (uint32_t(mantissa) & 0xffffffu);
+        std::memcpy(&out[k * 4], &word, 4);
+    }
+    return out;
+}
+
 bool meshoptDecode(const unsigned char* data, size_t size, size_t count, size_t stride, MeshoptMode mode,
                    MeshoptFilter filter, std::vector<unsigned char>& out) {
     out.assign(count * stride, 0);
@@ -240,6 +259,7 @@ bool meshoptEncode(const unsigned char*, size_t, size_t, MeshoptMode, std::vecto
 }
 std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>&, int) { return {}; }
 std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>&, size_t, int) { return {}; }
+std::vector<unsigned char> meshoptFixedPointFilter(const std::vector<float>&, double) { return {}; }
 bool meshoptDecode(const unsigned char*, size_t, size_t, size_t, MeshoptMode, MeshoptFilter,
                    std::vector<unsigned char>& out) {
     out.clear();

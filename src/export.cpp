@@ -18,6 +18,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 namespace hyperskin {
 namespace {
@@ -52,9 +53,13 @@ constexpr double kRigidTolerance = 1e-4;
 
 // EXT_meshopt_compression filters of the joint channels: QUATERNION rotations with 16-bit components
 // (the filter's maximum: about 2e-5 rad), EXPONENTIAL scales with a 16-bit mantissa shared by x y z
-// (relative error 2^-16). Key times, translations and everything else are stored exactly.
+// (relative error 2^-16), and translations in fixed point through the EXPONENTIAL layout with a step of
+// at most 2^-22 of the smallest solved rest diagonal D (error <= 1.2e-7 D, float32's own rounding of a
+// coordinate near D; a 24-bit mantissa where the translations are too large for that step). Key times and
+// everything else are stored exactly.
 constexpr int kQuaternionBits = 16;
 constexpr int kScaleMantissaBits = 16;
+constexpr double kTranslationStep = 1.0 / (1 << 22);  // times D
 
 // KHR_draco_mesh_compression quantization of float attributes (integer attributes, JOINTS/WEIGHTS
 // among them, are stored exactly): positions ExportSettings::position_bits over the largest bounding-box
@@ -594,7 +599,7 @@ struct Exporter {
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
     std::set<int> geometry_accessors;             // rest geometry of the solved primitives (not JOINTS/WEIGHTS)
-    std::set<int> rotation_accessors, scale_accessors;  // joint channel outputs (meshopt filters)
+    std::set<int> rotation_accessors, scale_accessors, translation_accessors;  // joint channel outputs (meshopt filters)
     std::set<int> draco_accessors;                // data inside a Draco block (no buffer view)
     int64_t draco_geometry_bytes = 0, draco_skin_bytes = 0;
     std::map<int, CompressedView> meshopt_views;  // compressed buffer views (final indices)
@@ -1114,6 +1119,7 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
             animation_accessors.insert(output);
             if (std::string(path_name) == "rotation") rotation_accessors.insert(output);
             if (std::string(path_name) == "scale") scale_accessors.insert(output);
+            if (std::string(path_name) == "translation") translation_accessors.insert(output);
             tinygltf::AnimationSampler sampler;
             sampler.input = input;
             sampler.output = output;
@@ -1193,10 +1199,37 @@ Status Exporter::rebuildBuffers() {
 
     std::map<int, int> accessor_map, view_map;  // old -> new
     std::vector<tinygltf::Accessor> accessors;
+    // The joint channels' keys share one view per kind (times, translations, rotations, scales) instead of
+    // a view each: with hundreds of bones the views' JSON (and with meshopt each view's codec header and
+    // tail) outweighed the keys themselves (horse-collapse at 256 bones: 211 KB of views for 393 KB of keys).
+    struct SharedView {
+        std::vector<unsigned char> bytes;
+        std::vector<size_t> users;  // indices into `accessors`
+    };
+    std::map<std::tuple<int, int, int>, SharedView> shared_views;  // (kind, component type, type) -> view
     for (int a : live) {
         tinygltf::Accessor accessor = model.accessors[size_t(a)];
         const std::string what = "accessor " + std::to_string(a);
         const size_t element = elementSize(accessor);
+        if (accessor.bufferView >= 0 && animation_accessors.count(a) && !accessor.sparse.isSparse) {
+            const tinygltf::BufferView& view = model.bufferViews[size_t(accessor.bufferView)];
+            const size_t stride = view.byteStride ? view.byteStride : element;
+            const size_t extent = accessor.count ? (accessor.count - 1) * stride + element : 0;
+            const unsigned char* p = nullptr;
+            Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
+            if (!status.ok) return status;
+            const int kind = rotation_accessors.count(a) ? 1 : scale_accessors.count(a) ? 2 : translation_accessors.count(a) ? 3 : 0;
+            SharedView& shared = shared_views[{kind, accessor.componentType, accessor.type}];
+            const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
+            shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
+            accessor.byteOffset = shared.bytes.size();
+            for (size_t e = 0; e < accessor.count; ++e)
+                shared.bytes.insert(shared.bytes.end(), p + e * stride, p + e * stride + element);
+            shared.users.push_back(accessors.size());
+            accessor_map[a] = int(accessors.size());
+            accessors.push_back(accessor);
+            continue;
+        }
         if (accessor.bufferView >= 0) {
             const tinygltf::BufferView& view = model.bufferViews[size_t(accessor.bufferView)];
             const size_t stride = view.byteStride ? view.byteStride : element;
@@ -1231,6 +1264,10 @@ Status Exporter::rebuildBuffers() {
         }
         accessor_map[a] = int(accessors.size());
         accessors.push_back(accessor);
+    }
+    for (const auto& entry : shared_views) {
+        const int view = appendView(out_data, 0, entry.second.bytes.data(), entry.second.bytes.size(), 0);
+        for (size_t user : entry.second.users) accessors[user].bufferView = view;
     }
 
     // Draco-compressed primitives name their data by buffer view.
@@ -1333,7 +1370,7 @@ Status Exporter::rebuildBuffers() {
         set = mapped;
     };
     for (std::set<int>* set : {&skin_accessors, &animation_accessors, &ibm_accessors, &geometry_accessors,
-                               &rotation_accessors, &scale_accessors, &draco_accessors})
+                               &rotation_accessors, &scale_accessors, &translation_accessors, &draco_accessors})
         remapSet(*set);
 
     model.accessors = std::move(accessors);
@@ -1667,6 +1704,14 @@ Status Exporter::compressMeshopt() {
     for (size_t a = 0; a < model.accessors.size(); ++a)
         if (model.accessors[a].bufferView >= 0) users[model.accessors[a].bufferView].push_back(int(a));
 
+    double smallest_diagonal = std::numeric_limits<double>::infinity();
+    for (size_t m = 0; m < scene.meshes.size(); ++m)
+        if (solved(m) && scene.meshes[m].rest.cols() > 0) {
+            const Eigen::Matrix3Xd rest = scene.meshes[m].rest.cast<double>();
+            smallest_diagonal = std::min(smallest_diagonal, (rest.rowwise().maxCoeff() - rest.rowwise().minCoeff()).norm());
+        }
+    const double translation_step = kTranslationStep * smallest_diagonal;  // not finite: 24-bit mantissas
+
     const std::vector<unsigned char> old = std::move(model.buffers[0].data);
     std::vector<unsigned char> packed;
     size_t fallback = 0;
@@ -1676,16 +1721,35 @@ Status Exporter::compressMeshopt() {
         const unsigned char* p = old.data() + view.byteOffset;
         auto it = users.find(int(v));
         bool compressed = false;
-        if (it != users.end() && it->second.size() == 1 && view.buffer == 0) {
-            const int a = it->second.front();
+        if (it != users.end() && view.buffer == 0) {
+            // One accessor, or several of one kind that tile the view back to back (the shared joint-channel
+            // views): the view is then compressed as one stream of `count` elements.
+            std::vector<int> tiles = it->second;
+            std::sort(tiles.begin(), tiles.end(), [&](int x, int y) {
+                return model.accessors[size_t(x)].byteOffset < model.accessors[size_t(y)].byteOffset;
+            });
+            const int a = tiles.front();
             tinygltf::Accessor& accessor = model.accessors[size_t(a)];
-            const size_t count = accessor.count;
             const size_t element = elementSize(accessor);
+            size_t count = 0;
+            bool tiled = true;
+            for (int t : tiles) {
+                const tinygltf::Accessor& tile = model.accessors[size_t(t)];
+                tiled = tiled && tile.byteOffset == count * element && tile.componentType == accessor.componentType &&
+                        tile.type == accessor.type && tile.normalized == accessor.normalized &&
+                        !tile.sparse.isSparse && index_triangles.count(t) == index_triangles.count(a) &&
+                        rotation_accessors.count(t) == rotation_accessors.count(a) &&
+                        scale_accessors.count(t) == scale_accessors.count(a) &&
+                        translation_accessors.count(t) == translation_accessors.count(a) &&
+                        (attributes.count(t) || others.count(t)) == (attributes.count(a) || others.count(a));
+                count += tile.count;
+            }
             CompressedView mv;
             mv.count = count;
             std::vector<unsigned char> data;
             int new_component_type = accessor.componentType;
-            const bool candidate = accessor.byteOffset == 0 && count > 0 && !accessor.sparse.isSparse;
+            const bool candidate = tiled && (tiles.size() == 1 || count * element == view.byteLength) &&
+                                   count > 0 && (tiles.size() == 1 || !index_triangles.count(a));
             if (candidate && index_triangles.count(a)) {
                 mv.byte_stride = element;
                 data.assign(p, p + count * element);
@@ -1712,6 +1776,13 @@ Status Exporter::compressMeshopt() {
                 data = meshoptExponentialFilter(xyz, 3, kScaleMantissaBits);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
+            } else if (candidate && translation_accessors.count(a) && accessor.componentType == kFloat &&
+                       accessor.type == TINYGLTF_TYPE_VEC3) {
+                std::vector<float> xyz(count * 3);
+                std::memcpy(xyz.data(), p, xyz.size() * 4);
+                data = meshoptFixedPointFilter(xyz, translation_step);
+                mv.byte_stride = 12;
+                mv.filter = MeshoptFilter::exponential;
             } else if (candidate && (attributes.count(a) || others.count(a))) {
                 mv.byte_stride = view.byteStride ? view.byteStride : element;
                 if (view.byteLength >= count * mv.byte_stride) data.assign(p, p + count * mv.byte_stride);
@@ -1729,10 +1800,14 @@ Status Exporter::compressMeshopt() {
                 view.byteOffset = fallback;
                 view.byteLength = count * mv.byte_stride;
                 fallback += view.byteLength;
-                if (new_component_type != accessor.componentType) {
-                    accessor.componentType = new_component_type;
-                    accessor.normalized = new_component_type == kShort;
-                    if (new_component_type == kShort) accessor.minValues.clear(), accessor.maxValues.clear();
+                for (int t : tiles) {
+                    tinygltf::Accessor& tile = model.accessors[size_t(t)];
+                    tile.byteOffset = tile.byteOffset / element * mv.byte_stride;
+                    if (new_component_type != tile.componentType) {
+                        tile.componentType = new_component_type;
+                        tile.normalized = new_component_type == kShort;
+                        if (new_component_type == kShort) tile.minValues.clear(), tile.maxValues.clear();
+                    }
                 }
                 meshopt_views[int(v)] = mv;
                 compressed = true;
@@ -1757,12 +1832,21 @@ Status Exporter::compressMeshopt() {
 
 int64_t Exporter::storedBytes(const std::set<int>& accessors) const {
     int64_t bytes = 0;
+    std::map<int, size_t> compressed_elements;  // compressed view -> elements of `accessors` in it
     for (int a : accessors) {
         if (a < 0 || size_t(a) >= model.accessors.size() || draco_accessors.count(a)) continue;
         const tinygltf::Accessor& accessor = model.accessors[size_t(a)];
         auto it = meshopt_views.find(accessor.bufferView);
-        bytes += it != meshopt_views.end() ? int64_t(it->second.byte_length)
-                                           : int64_t(accessor.count * elementSize(accessor));
+        if (it == meshopt_views.end()) {
+            bytes += int64_t(accessor.count * elementSize(accessor));
+            continue;
+        }
+        // A compressed view shared by several accessors: each takes its share of the elements.
+        compressed_elements[accessor.bufferView] += accessor.count;
+    }
+    for (const auto& [view, elements] : compressed_elements) {
+        const CompressedView& mv = meshopt_views.at(view);
+        bytes += mv.count ? int64_t(std::llround(double(mv.byte_length) * double(elements) / double(mv.count))) : 0;
     }
     return bytes;
 }
@@ -1781,8 +1865,8 @@ void replaceNulls(nlohmann::json& value) {
     }
 }
 
-// Edits the JSON that tinygltf wrote: nulls replaced (above), and, since tinygltf writes neither buffer
-// nor buffer view extensions, the EXT_meshopt_compression objects and the fallback buffer added. GLB: the
+// Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations left out, and, since
+// tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the fallback buffer added. GLB: the
 // JSON chunk is re-padded; the BIN chunk is unchanged.
 Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
                  size_t fallback_bytes) {
@@ -1799,6 +1883,13 @@ Status patchJson(std::string& file, bool binary, const std::map<int, CompressedV
     }
     nlohmann::json root = nlohmann::json::parse(json_text);
     replaceNulls(root);
+    // LINEAR is the default interpolation; tinygltf names it on every sampler (24 bytes a channel).
+    if (root.contains("animations") && root["animations"].is_array())
+        for (nlohmann::json& animation : root["animations"])
+            if (animation.contains("samplers") && animation["samplers"].is_array())
+                for (nlohmann::json& sampler : animation["samplers"])
+                    if (sampler.is_object() && sampler.value("interpolation", std::string()) == "LINEAR")
+                        sampler.erase("interpolation");
     for (const auto& [index, mv] : meshopt_views) {
         nlohmann::json object = {{"buffer", 0},
                                  {"byteLength", mv.byte_length},

@@ -189,6 +189,10 @@ bool meshoptEncode(const unsigned char* data, size_t count, size_t stride, Mesho
 // `components` floats -> 4 bytes per float (one exponent per vector), `bits` mantissa bits 1..24.
 std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyzw, int bits);
 std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& values, size_t components, int bits);
+// EXPONENTIAL layout with one exponent for all `values`: fixed point with the step 2^e, the largest power
+// of two up to `step` that still gives every value a 24-bit mantissa (else as coarse as that needs). Keys
+// then differ by small integers, which the codec stores in fewer bytes than floats.
+std::vector<unsigned char> meshoptFixedPointFilter(const std::vector<float>& values, double step);
 // Decodes a compressed view into count * stride bytes and applies the filter. False on corrupt data.
 bool meshoptDecode(const unsigned char* data, size_t size, size_t count, size_t stride, MeshoptMode mode,
                    MeshoptFilter filter, std::vector<unsigned char>& out);

@@ -885,6 +885,8 @@ TEST(Export, StepClipsAndDeterministicOutput) {
     EXPECT_EQ(da, db);
     tinygltf::Model model = loadModel(a, true);
     for (const tinygltf::AnimationSampler& sampler : model.animations[0].samplers) EXPECT_EQ(sampler.interpolation, "STEP");
+    for (const nlohmann::json& sampler : readGltfFile(a).json["animations"][0]["samplers"])
+        EXPECT_EQ(sampler.value("interpolation", std::string()), "STEP");  // written: it is not the default
 }
 
 TEST(Export, UnwritableFolderFailsAndLeavesNoFile) {
@@ -1119,6 +1121,48 @@ TEST(ExportOptions, MeshoptQuaternionsNearUnitLength) {
     EXPECT_LE(disagreement_sum / count, 3e-6);
     EXPECT_LE(disagreement_max, 6e-5);
     EXPECT_LE(rotation_max, 5e-4);
+}
+
+// Translations in fixed point: every value decodes (meshoptimizer's own EXPONENTIAL decoder) to a multiple
+// of one power of two, the largest up to the requested step, so within half of it; values too large for
+// 24-bit mantissas at that step get the finest step that fits, which is float32's precision at their size.
+TEST(ExportOptions, MeshoptFixedPointTranslations) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    auto roundTrip = [](const std::vector<float>& values, double step) {
+        const std::vector<unsigned char> filtered = meshoptFixedPointFilter(values, step);
+        std::vector<unsigned char> encoded, decoded;
+        EXPECT_TRUE(meshoptEncode(filtered.data(), values.size() / 3, 12, MeshoptMode::attributes, encoded));
+        EXPECT_TRUE(meshoptDecode(encoded.data(), encoded.size(), values.size() / 3, 12, MeshoptMode::attributes,
+                                  MeshoptFilter::exponential, decoded));
+        std::vector<float> out(values.size());
+        std::memcpy(out.data(), decoded.data(), std::min(decoded.size(), out.size() * 4));
+        return out;
+    };
+    std::vector<float> keys;
+    for (int k = 0; k < 60; ++k)  // a smooth path within the unit box, one negative coordinate
+        for (float v : {std::sin(0.1f * float(k)), 0.5f * std::cos(0.07f * float(k)), -0.25f + 0.001f * float(k)})
+            keys.push_back(v);
+    const double step = 1.0 / (1 << 22) * 1.7;  // 2^-22 is the largest power of two up to it
+    const std::vector<float> out = roundTrip(keys, step);
+    double worst = 0;
+    for (size_t k = 0; k < keys.size(); ++k) {
+        worst = std::max(worst, std::abs(double(out[k]) - keys[k]));
+        const double steps = double(out[k]) * (1 << 22);
+        EXPECT_EQ(steps, std::round(steps)) << "value " << k << " is not on the grid";
+    }
+    EXPECT_LE(worst, 0.5 / (1 << 22));
+    EXPECT_GT(worst, 0.0);  // the grid is coarser than float32 here, so some values moved
+
+    // 1000 units away at a step of 2^-22: 1000 * 2^22 does not fit 24 bits; the step becomes 2^-13
+    // (1000 < 2^23 * 2^-13 = 1024), float32's own spacing near 1000 is 2^-14.
+    std::vector<float> far = {1000.f, 999.123f, -3.f, 0.f, 1e-6f, 998.5f};
+    const std::vector<float> far_out = roundTrip(far, 1.0 / (1 << 22));
+    for (size_t k = 0; k < far.size(); ++k) EXPECT_LE(std::abs(double(far_out[k]) - far[k]), 0.5 / (1 << 13)) << k;
+    EXPECT_EQ(far_out[0], 1000.f);
+    EXPECT_EQ(far_out[3], 0.f);
+    // No step (no solved mesh): the finest grid that fits, the same here.
+    EXPECT_EQ(roundTrip(far, std::numeric_limits<double>::infinity()), far_out);
+    EXPECT_EQ(roundTrip({0.f, 0.f, 0.f}, 1e-3), std::vector<float>({0.f, 0.f, 0.f}));
 }
 
 TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
@@ -1408,6 +1452,78 @@ TEST(ExportOptions, RefitToTheStoredRestPositions) {
     EXPECT_LE(reports["stored"].max_error_relative, reports["float"].max_error_relative);
     // Without quantized positions the file stores the float rest.
     EXPECT_EQ(storedRest(mesh, ExportSettings{}), mesh.rest);
+}
+
+// The joint channels' keys share one buffer view per kind (key times, translations, rotations), which their
+// accessors tile back to back, plain or meshopt-compressed as one stream; the animation bytes are then
+// exactly those views' stored bytes.
+TEST(ExportOptions, JointChannelsShareOneViewPerKind) {
+    BarCase c = makeBarCase(12);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    for (Compression compression : {Compression::none, Compression::meshopt}) {
+        if (!compressionBuiltIn(compression)) continue;
+        SCOPED_TRACE(compression == Compression::none ? "none" : "meshopt");
+        const std::string path = tempPath("shared_views.glb");
+        ExportSettings settings;
+        settings.compression = compression;
+        ExportStats stats;
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, &stats, nullptr).ok);
+        const nlohmann::json j = readGltfFile(path).json;
+        std::map<int, std::vector<std::pair<size_t, size_t>>> ranges;  // view -> accessors' byte ranges
+        std::map<std::string, std::set<int>> views_of_path;
+        size_t channels = 0;
+        for (const nlohmann::json& animation : j["animations"])
+            for (const nlohmann::json& channel : animation["channels"]) {
+                const nlohmann::json& sampler = animation["samplers"][channel["sampler"].get<size_t>()];
+                EXPECT_FALSE(sampler.contains("interpolation"));  // LINEAR, the default, is left out
+                ++channels;
+                for (const char* role : {"input", "output"}) {
+                    const nlohmann::json& accessor = j["accessors"][sampler[role].get<size_t>()];
+                    const int view = accessor["bufferView"];
+                    const std::string path_name = role == std::string("input") ? "time" : channel["target"]["path"];
+                    views_of_path[path_name].insert(view);
+                    const size_t component = accessor["componentType"] == 5126 ? 4 : 2;  // float or normalized short
+                    const size_t width = accessor["type"] == "SCALAR" ? 1 : accessor["type"] == "VEC3" ? 3 : 4;
+                    const size_t begin = accessor.value("byteOffset", size_t(0));
+                    ranges[view].push_back({begin, begin + accessor["count"].get<size_t>() * component * width});
+                }
+            }
+        EXPECT_EQ(channels, 4u);  // two bones, translation and rotation each
+        ASSERT_EQ(views_of_path.size(), 3u);
+        for (const auto& [path_name, views] : views_of_path) EXPECT_EQ(views.size(), 1u) << path_name;
+        ASSERT_EQ(ranges.size(), 3u);
+        int64_t stored = 0;
+        int compressed_views = 0;
+        for (auto& [view, accessor_ranges] : ranges) {
+            std::sort(accessor_ranges.begin(), accessor_ranges.end());
+            accessor_ranges.erase(std::unique(accessor_ranges.begin(), accessor_ranges.end()), accessor_ranges.end());
+            size_t end = 0;
+            for (const auto& range : accessor_ranges) {
+                EXPECT_EQ(range.first, end) << "view " << view;  // back to back, no gap, no overlap
+                end = range.second;
+            }
+            const nlohmann::json& v = j["bufferViews"][size_t(view)];
+            EXPECT_EQ(end, v["byteLength"].get<size_t>()) << "view " << view;
+            const bool compressed = v.contains("extensions") && v["extensions"].contains("EXT_meshopt_compression");
+            // (a view that the codec would not shrink, such as 12 key times, stays plain)
+            EXPECT_TRUE(!compressed || compression == Compression::meshopt) << "view " << view;
+            compressed_views += compressed;
+            stored += compressed ? v["extensions"]["EXT_meshopt_compression"]["byteLength"].get<int64_t>()
+                                 : int64_t(end);
+        }
+        if (compression == Compression::meshopt) { EXPECT_GE(compressed_views, 2); }  // translations, rotations
+        EXPECT_EQ(stats.animation_bytes, stored);
+        // And every tile plays its bone's keys (meshopt rotations within their 16 bits).
+        tinygltf::Model model = loadModel(decompressed(path), true);
+        int skinned_node = -1;
+        for (size_t n = 0; n < model.nodes.size(); ++n)
+            if (model.nodes[n].skin >= 0) skinned_node = int(n);
+        ASSERT_GE(skinned_node, 0);
+        expectAnimationMatches(model, 0, skinned_node, 0, c.mesh, c.expected,
+                               compression == Compression::none ? 1e-5 : 1e-4 * diagonal(c.mesh));
+    }
 }
 
 TEST(ExportOptions, GeometryBytesAreTheStoredRestGeometry) {
