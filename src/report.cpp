@@ -131,6 +131,12 @@ std::string percent(double fraction) {
     return text;
 }
 
+// The file bytes outside the measured parts: the JSON, what the input carries over (images, other meshes
+// and animations) and padding.
+int64_t otherBytes(const Report& r) {
+    return r.output_bytes - r.animation_bytes - r.skin_bytes - r.inverse_bind_bytes - r.geometry_bytes;
+}
+
 struct Lines {
     std::string text;
     void add(const std::string& name, const std::string& value, const std::string& unit = "") {
@@ -183,6 +189,8 @@ std::string reportText(const Report& r) {
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");
     }
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
+    if (measured && r.output_bytes > 0)
+        out.add("other data", std::to_string(otherBytes(r)), "bytes (JSON, what the input carries over, padding)");
     for (const auto& [stage, seconds] : r.seconds) out.add("time " + stage, number(seconds), "s");
     return out.text;
 }
@@ -216,6 +224,7 @@ std::string reportJson(const Report& r) {
     j["skin_bytes"] = r.skin_bytes;
     j["inverse_bind_bytes"] = r.inverse_bind_bytes;
     j["geometry_bytes"] = r.geometry_bytes;
+    j["other_bytes"] = r.output_bytes > 0 && r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0 ? otherBytes(r) : 0;
     j["morph_target_bytes"] = r.morph_target_bytes;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();
     for (const auto& [stage, value] : r.seconds) seconds[stage] = value;

@@ -185,6 +185,10 @@ TEST(CompareScenes, BitratesFromCallerCountsAndFileSizes) {
     EXPECT_DOUBLE_EQ(report.bpvf_input_morph, 48.0);
     EXPECT_EQ(report.input_bytes, 1000);
     EXPECT_EQ(report.output_bytes, 200);
+    // What the measured parts leave of the file (JSON, carried-over data, padding): 200 - 128 - 30.
+    report.geometry_bytes = 30;
+    EXPECT_EQ(nlohmann::json::parse(reportJson(report))["other_bytes"].get<int64_t>(), 42);
+    EXPECT_NE(reportText(report).find("\nother data           42 "), std::string::npos) << reportText(report);
 
     // More bones than vertices count as V bones; an output size set by the caller is kept.
     Report clamped;
