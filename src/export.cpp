@@ -599,7 +599,7 @@ struct Exporter {
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
     std::set<int> geometry_accessors;             // rest geometry of the solved primitives (not JOINTS/WEIGHTS)
-    std::set<int> rotation_accessors, scale_accessors, translation_accessors;  // joint channel outputs (meshopt filters)
+    std::set<int> rotation_accessors, scale_accessors, translation_accessors;  // joint channel outputs
     std::set<int> draco_accessors;                // data inside a Draco block (no buffer view)
     int64_t draco_geometry_bytes = 0, draco_skin_bytes = 0;
     std::map<int, CompressedView> meshopt_views;  // compressed buffer views (final indices)
@@ -1218,7 +1218,10 @@ Status Exporter::rebuildBuffers() {
             const unsigned char* p = nullptr;
             Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
             if (!status.ok) return status;
-            const int kind = rotation_accessors.count(a) ? 1 : scale_accessors.count(a) ? 2 : translation_accessors.count(a) ? 3 : 0;
+            const int kind = rotation_accessors.count(a)      ? 1
+                             : scale_accessors.count(a)       ? 2
+                             : translation_accessors.count(a) ? 3
+                                                              : 0;  // key times
             SharedView& shared = shared_views[{kind, accessor.componentType, accessor.type}];
             const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
             shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
@@ -1866,8 +1869,8 @@ void replaceNulls(nlohmann::json& value) {
 }
 
 // Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations left out, and, since
-// tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the fallback buffer added. GLB: the
-// JSON chunk is re-padded; the BIN chunk is unchanged.
+// tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the
+// fallback buffer added. GLB: the JSON chunk is re-padded; the BIN chunk is unchanged.
 Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
                  size_t fallback_bytes) {
     std::string json_text, rest;

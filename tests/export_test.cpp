@@ -885,7 +885,8 @@ TEST(Export, StepClipsAndDeterministicOutput) {
     EXPECT_EQ(da, db);
     tinygltf::Model model = loadModel(a, true);
     for (const tinygltf::AnimationSampler& sampler : model.animations[0].samplers) EXPECT_EQ(sampler.interpolation, "STEP");
-    for (const nlohmann::json& sampler : readGltfFile(a).json["animations"][0]["samplers"])
+    const GltfFile file = readGltfFile(a);
+    for (const nlohmann::json& sampler : file.json["animations"][0]["samplers"])
         EXPECT_EQ(sampler.value("interpolation", std::string()), "STEP");  // written: it is not the default
 }
 
