@@ -1211,28 +1211,6 @@ Status Exporter::rebuildBuffers() {
         tinygltf::Accessor accessor = model.accessors[size_t(a)];
         const std::string what = "accessor " + std::to_string(a);
         const size_t element = elementSize(accessor);
-        if (accessor.bufferView >= 0 && animation_accessors.count(a) && !accessor.sparse.isSparse) {
-            const tinygltf::BufferView& view = model.bufferViews[size_t(accessor.bufferView)];
-            const size_t stride = view.byteStride ? view.byteStride : element;
-            const size_t extent = accessor.count ? (accessor.count - 1) * stride + element : 0;
-            const unsigned char* p = nullptr;
-            Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
-            if (!status.ok) return status;
-            const int kind = rotation_accessors.count(a)      ? 1
-                             : scale_accessors.count(a)       ? 2
-                             : translation_accessors.count(a) ? 3
-                                                              : 0;  // key times
-            SharedView& shared = shared_views[{kind, accessor.componentType, accessor.type}];
-            const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
-            shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
-            accessor.byteOffset = shared.bytes.size();
-            for (size_t e = 0; e < accessor.count; ++e)
-                shared.bytes.insert(shared.bytes.end(), p + e * stride, p + e * stride + element);
-            shared.users.push_back(accessors.size());
-            accessor_map[a] = int(accessors.size());
-            accessors.push_back(accessor);
-            continue;
-        }
         if (accessor.bufferView >= 0) {
             const tinygltf::BufferView& view = model.bufferViews[size_t(accessor.bufferView)];
             const size_t stride = view.byteStride ? view.byteStride : element;
@@ -1240,14 +1218,28 @@ Status Exporter::rebuildBuffers() {
             const unsigned char* p = nullptr;
             Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
             if (!status.ok) return status;
-            const bool attribute = attributes.count(a) > 0;
-            const size_t new_stride = attribute ? (element + 3) / 4 * 4 : element;
-            std::vector<unsigned char> bytes(accessor.count * new_stride, 0);
-            for (size_t e = 0; e < accessor.count; ++e) std::memcpy(&bytes[e * new_stride], p + e * stride, element);
-            const int target = attribute ? kArrayBuffer : indices.count(a) ? kElementArrayBuffer : 0;
-            accessor.bufferView = appendView(out_data, 0, bytes.data(), bytes.size(), target,
-                                             new_stride != element ? new_stride : 0);
-            accessor.byteOffset = 0;
+            if (animation_accessors.count(a) && !accessor.sparse.isSparse) {
+                const int kind = rotation_accessors.count(a)      ? 1
+                                 : scale_accessors.count(a)       ? 2
+                                 : translation_accessors.count(a) ? 3
+                                                                  : 0;  // key times
+                SharedView& shared = shared_views[{kind, accessor.componentType, accessor.type}];
+                const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
+                shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
+                accessor.byteOffset = shared.bytes.size();
+                for (size_t e = 0; e < accessor.count; ++e)
+                    shared.bytes.insert(shared.bytes.end(), p + e * stride, p + e * stride + element);
+                shared.users.push_back(accessors.size());  // its view is appended after the loop
+            } else {
+                const bool attribute = attributes.count(a) > 0;
+                const size_t new_stride = attribute ? (element + 3) / 4 * 4 : element;
+                std::vector<unsigned char> bytes(accessor.count * new_stride, 0);
+                for (size_t e = 0; e < accessor.count; ++e) std::memcpy(&bytes[e * new_stride], p + e * stride, element);
+                const int target = attribute ? kArrayBuffer : indices.count(a) ? kElementArrayBuffer : 0;
+                accessor.bufferView = appendView(out_data, 0, bytes.data(), bytes.size(), target,
+                                                 new_stride != element ? new_stride : 0);
+                accessor.byteOffset = 0;
+            }
         }
         if (accessor.sparse.isSparse) {
             const size_t count = size_t(accessor.sparse.count);
@@ -1772,18 +1764,12 @@ Status Exporter::compressMeshopt() {
                 mv.byte_stride = 8;
                 mv.filter = MeshoptFilter::quaternion;
                 new_component_type = kShort;  // the filter decodes to normalized SHORT x y z w
-            } else if (candidate && scale_accessors.count(a) && accessor.componentType == kFloat &&
-                       accessor.type == TINYGLTF_TYPE_VEC3) {
+            } else if (candidate && (scale_accessors.count(a) || translation_accessors.count(a)) &&
+                       accessor.componentType == kFloat && accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
-                data = meshoptExponentialFilter(xyz, 3, kScaleMantissaBits);
-                mv.byte_stride = 12;
-                mv.filter = MeshoptFilter::exponential;
-            } else if (candidate && translation_accessors.count(a) && accessor.componentType == kFloat &&
-                       accessor.type == TINYGLTF_TYPE_VEC3) {
-                std::vector<float> xyz(count * 3);
-                std::memcpy(xyz.data(), p, xyz.size() * 4);
-                data = meshoptFixedPointFilter(xyz, translation_step);
+                data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, kScaleMantissaBits)
+                                                : meshoptFixedPointFilter(xyz, translation_step);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
             } else if (candidate && (attributes.count(a) || others.count(a))) {
