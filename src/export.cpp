@@ -1701,10 +1701,8 @@ Status Exporter::compressMeshopt() {
 
     double smallest_diagonal = std::numeric_limits<double>::infinity();
     for (size_t m = 0; m < scene.meshes.size(); ++m)
-        if (solved(m) && scene.meshes[m].rest.cols() > 0) {
-            const Eigen::Matrix3Xd rest = scene.meshes[m].rest.cast<double>();
-            smallest_diagonal = std::min(smallest_diagonal, (rest.rowwise().maxCoeff() - rest.rowwise().minCoeff()).norm());
-        }
+        if (solved(m) && scene.meshes[m].rest.cols() > 0)
+            smallest_diagonal = std::min(smallest_diagonal, boundingDiagonal(scene.meshes[m].rest));
     const double translation_step = kTranslationStep * smallest_diagonal;  // not finite: 24-bit mantissas
 
     const std::vector<unsigned char> old = std::move(model.buffers[0].data);

@@ -1612,7 +1612,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         }
         am.animated = false;
         if (F > 0 && V > 0) {
-            const double diagonal = (am.rest.rowwise().maxCoeff() - am.rest.rowwise().minCoeff()).cast<double>().norm();
+            const double diagonal = boundingDiagonal(am.rest);
             const double tolerance = 1e-7 * diagonal;
             for (int j = 0; j < F && !am.animated; ++j)
                 if ((am.frames.middleRows(3 * Eigen::Index(j), 3) - am.rest).cwiseAbs().maxCoeff() > tolerance)
@@ -1782,7 +1782,7 @@ Status importObjImpl(const std::string& folder, const std::string& rest_obj, Sce
     am.clips.push_back(ClipRange{0, folder_name, 0, F, false});
     am.triangles.resize(3, Eigen::Index(rest.triangles.size()));
     for (size_t t = 0; t < rest.triangles.size(); ++t) am.triangles.col(Eigen::Index(t)) = rest.triangles[t];
-    const double diagonal = (am.rest.rowwise().maxCoeff() - am.rest.rowwise().minCoeff()).cast<double>().norm();
+    const double diagonal = boundingDiagonal(am.rest);
     am.animated = false;
     for (int k = 0; k < F && !am.animated; ++k)
         if ((am.frames.middleRows(3 * Eigen::Index(k), 3) - am.rest).cwiseAbs().maxCoeff() > 1e-7 * diagonal)

@@ -28,6 +28,12 @@ int threadCount(int threads);
 // byte-identical results with any number of threads.
 void parallelChunks(int count, int chunk, const std::function<void(int chunk_index, int begin, int end)>& body);
 
+// Diagonal of the points' bounding box (0 for none), in double.
+inline double boundingDiagonal(const Eigen::Matrix3Xf& points) {
+    if (points.cols() == 0) return 0.0;
+    return (points.rowwise().maxCoeff().cast<double>() - points.rowwise().minCoeff().cast<double>()).norm();
+}
+
 // Homogeneous rest point [v; 1] of vertex i.
 inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
     return Eigen::Vector4d(rest(0, i), rest(1, i), rest(2, i), 1.0);
