@@ -50,6 +50,70 @@ bool meshoptLayoutAllowed(size_t count, size_t stride, MeshoptMode mode, Meshopt
     return false;
 }
 
+// A stored key f against the unit quaternion q it stands for, per unit distance r from the bone's pivot:
+// its rotation error |R(f / l) - R(q)| <= 2 |f / l - q| plus `weight` times the engines' disagreement. For
+// a key of length l != 1 three.js composes f as stored, which acts as l^2 R + (1 - l^2) I, while Blender,
+// the Khronos sample viewer and importGltf normalise it first: a vertex lands |1 - l^2| |R - I| r apart,
+// and |R - I| = 2 |sin(angle / 2)| = 2 |vector part|.
+static double quaternionKeyCost(const double f[4], const double q[4], double weight) {
+    double length2 = 0, dot = 0;
+    for (int k = 0; k < 4; ++k) length2 += f[k] * f[k], dot += f[k] * q[k];
+    if (!(length2 > 0)) return std::numeric_limits<double>::infinity();
+    const double l = std::sqrt(length2), sign = dot < 0 ? -1.0 : 1.0;
+    double rotation_error = 0, vector_part = 0;
+    for (int k = 0; k < 4; ++k) rotation_error += (f[k] / l - sign * q[k]) * (f[k] / l - sign * q[k]);
+    for (int k = 0; k < 3; ++k) vector_part += f[k] * f[k] / length2;
+    return 2 * std::sqrt(rotation_error) + weight * std::abs(1 - length2) * 2 * std::sqrt(vector_part);
+}
+
+// Key i of `xyzw` scaled to unit length in double (identity if it is zero).
+static void unitKey(const std::vector<float>& xyzw, size_t i, double q[4]) {
+    double norm = 0;
+    for (int k = 0; k < 4; ++k) norm += double(xyzw[i * 4 + k]) * xyzw[i * 4 + k];
+    norm = std::sqrt(norm);
+    for (int k = 0; k < 4; ++k) q[k] = norm > 0 ? xyzw[i * 4 + k] / norm : k == 3;
+}
+
+std::vector<float> unitQuaternionsOnGrid(const std::vector<float>& xyzw, double step) {
+    constexpr int kSearch = 3;
+    constexpr int kSide = 2 * kSearch + 1, kCandidates = kSide * kSide * kSide;
+    constexpr double kDisagreementWeight = 100;
+    const size_t count = xyzw.size() / 4;
+    std::vector<float> out(count * 4);
+    parallelChunks(int(count), 256, [&](int, int begin, int end) {
+        for (int i = begin; i < end; ++i) {
+            double q[4];
+            unitKey(xyzw, size_t(i), q);
+            // The largest component follows from the other three: of the two grid values around
+            // sqrt(1 - x^2 - y^2 - z^2) one makes the length a little short of 1, the other a little over.
+            int largest = 0;
+            for (int k = 1; k < 4; ++k)
+                if (std::abs(q[k]) > std::abs(q[largest])) largest = k;
+            int others[3], n = 0;
+            for (int k = 0; k < 4; ++k)
+                if (k != largest) others[n++] = k;
+            double best_cost = std::numeric_limits<double>::infinity(), best[4] = {0, 0, 0, 1};
+            for (int c = 0; c < kCandidates; ++c) {
+                const int offsets[3] = {c % kSide - kSearch, (c / kSide) % kSide - kSearch, c / (kSide * kSide) - kSearch};
+                double f[4], rest = 1;
+                for (int k = 0; k < 3; ++k) {
+                    f[others[k]] = (std::round(q[others[k]] / step) + offsets[k]) * step;  // exact: integer * 2^e
+                    rest -= f[others[k]] * f[others[k]];
+                }
+                if (rest < 0) continue;
+                const double below = std::floor(std::sqrt(rest) / step) * step;
+                for (double value : {below, below + step}) {
+                    f[largest] = q[largest] < 0 ? -value : value;
+                    const double cost = quaternionKeyCost(f, q, kDisagreementWeight);
+                    if (cost < best_cost) best_cost = cost, std::copy_n(f, 4, best);
+                }
+            }
+            for (int k = 0; k < 4; ++k) out[size_t(i) * 4 + k] = float(best[k]);
+        }
+    });
+    return out;
+}
+
 #ifdef HYPERSKIN_WITH_MESHOPT
 
 bool meshoptAvailable() { return true; }
@@ -116,12 +180,9 @@ static bool roundsSafely(const short* encoded, double margin) {
     return true;
 }
 
-// The QUATERNION filter decodes to normalized SHORT x y z w whose length l is 1 only to about 3e-5, and
-// engines differ on such a quaternion: three.js composes it as stored, which acts as l^2 R + (1 - l^2) I,
-// while Blender, the Khronos sample viewer and importGltf normalise it first. A vertex at distance r from
-// the bone's pivot then lands up to |1 - l^2| |R - I| r apart (tentacle sample: 8.3e-6 D). So each key
-// takes, among the encodings within kSearch steps of meshopt's own in each stored component, the one that
-// minimises its rotation error plus kDisagreementWeight times that disagreement (both per unit r).
+// The QUATERNION filter decodes to normalized SHORT x y z w whose length is 1 only to about 3e-5 (tentacle
+// sample, meshopt's own encoding: engines 8.3e-6 D apart). So each key takes, among the encodings within
+// kSearch steps of meshopt's own in each stored component, the one of least quaternionKeyCost.
 // Decoders round x y z w * 32767 with different float operation orders (three.js's WebAssembly decoder
 // and this meshoptimizer differ by one unit on about 1 in 2500 components), so only encodings whose
 // values lie at least kRoundingMargin from a rounding boundary are taken: every decoder then agrees.
@@ -149,28 +210,15 @@ std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyz
             }
             decoded = candidates;
             meshopt_decodeFilterQuat(decoded.data(), kCandidates, 8);
-            double q[4], norm = 0;
-            for (int k = 0; k < 4; ++k) norm += double(xyzw[size_t(i) * 4 + k]) * xyzw[size_t(i) * 4 + k];
-            norm = std::sqrt(norm);
-            for (int k = 0; k < 4; ++k) q[k] = norm > 0 ? xyzw[size_t(i) * 4 + k] / norm : k == 3;
+            double q[4];
+            unitKey(xyzw, size_t(i), q);
             double best_cost = std::numeric_limits<double>::infinity();
             int best = kCandidates / 2;  // meshopt's own encoding, if every candidate were fragile
             for (int c = 0; c < kCandidates; ++c) {
                 if (!roundsSafely(&candidates[size_t(c) * 4], kRoundingMargin)) continue;
-                double f[4], length2 = 0, dot = 0;
-                for (int k = 0; k < 4; ++k) {
-                    f[k] = double(float(decoded[size_t(c) * 4 + k]) / 32767.f);  // as a loader reads it
-                    length2 += f[k] * f[k];
-                    dot += f[k] * q[k];
-                }
-                if (!(length2 > 0)) continue;
-                const double l = std::sqrt(length2), sign = dot < 0 ? -1.0 : 1.0;
-                double rotation_error = 0, vector_part = 0;
-                for (int k = 0; k < 4; ++k) rotation_error += std::pow(f[k] / l - sign * q[k], 2);
-                for (int k = 0; k < 3; ++k) vector_part += f[k] * f[k] / length2;
-                // |R1 - R2| <= 2 |q1 - q2| and |R - I| = 2 |sin(angle / 2)| = 2 |vector part|.
-                const double cost = 2 * std::sqrt(rotation_error) +
-                                    kDisagreementWeight * std::abs(1 - length2) * 2 * std::sqrt(vector_part);
+                double f[4];
+                for (int k = 0; k < 4; ++k) f[k] = double(float(decoded[size_t(c) * 4 + k]) / 32767.f);  // as a loader reads it
+                const double cost = quaternionKeyCost(f, q, kDisagreementWeight);
                 if (cost < best_cost) best_cost = cost, best = c;
             }
             std::copy_n(&candidates[size_t(best) * 4], 4, base);

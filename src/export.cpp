@@ -51,12 +51,15 @@ constexpr double kDefaultTolerance = 1e-7;
 // more than this (max entry) is written as that rotation, with a warning.
 constexpr double kRigidTolerance = 1e-4;
 
-// EXT_meshopt_compression filters of the joint channels: QUATERNION rotations with 16-bit components
-// (the filter's maximum: about 2e-5 rad), EXPONENTIAL scales with a 16-bit mantissa shared by x y z
-// (relative error 2^-16), and translations in fixed point through the EXPONENTIAL layout with a step of
-// at most 2^-22 of the smallest solved rest diagonal D (error <= 1.2e-7 D, float32's own rounding of a
-// coordinate near D; a 24-bit mantissa where the translations are too large for that step). Key times and
-// everything else are stored exactly.
+// EXT_meshopt_compression filters of the joint channels: rotations in fixed point through the EXPONENTIAL
+// layout, on the grid of 2^-22 at unit length to about 1e-7 (unitQuaternionsOnGrid: engines that compose a
+// key as stored and engines that normalise it agree to float precision), or with ExportSettings::
+// short_rotations QUATERNION keys of 16-bit components (the filter's maximum: about 2e-5 rad, half the
+// bytes); EXPONENTIAL scales with a 16-bit mantissa shared by x y z (relative error 2^-16); translations
+// in fixed point through the EXPONENTIAL layout with a step of at most 2^-22 of the smallest solved rest
+// diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near D; a 24-bit mantissa where
+// the translations are too large for that step). Key times and everything else are stored exactly.
+constexpr double kRotationStep = 1.0 / (1 << 22);
 constexpr int kQuaternionBits = 16;
 constexpr int kScaleMantissaBits = 16;
 constexpr double kTranslationStep = 1.0 / (1 << 22);  // times D
@@ -1758,10 +1761,16 @@ Status Exporter::compressMeshopt() {
                        accessor.type == TINYGLTF_TYPE_VEC4) {
                 std::vector<float> xyzw(count * 4);
                 std::memcpy(xyzw.data(), p, xyzw.size() * 4);
-                data = meshoptQuaternionFilter(xyzw, kQuaternionBits);
-                mv.byte_stride = 8;
-                mv.filter = MeshoptFilter::quaternion;
-                new_component_type = kShort;  // the filter decodes to normalized SHORT x y z w
+                if (settings.short_rotations) {
+                    data = meshoptQuaternionFilter(xyzw, kQuaternionBits);
+                    mv.byte_stride = 8;
+                    mv.filter = MeshoptFilter::quaternion;
+                    new_component_type = kShort;  // the filter decodes to normalized SHORT x y z w
+                } else {
+                    data = meshoptFixedPointFilter(unitQuaternionsOnGrid(xyzw, kRotationStep), kRotationStep);
+                    mv.byte_stride = 16;
+                    mv.filter = MeshoptFilter::exponential;
+                }
             } else if (candidate && (scale_accessors.count(a) || translation_accessors.count(a)) &&
                        accessor.componentType == kFloat && accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);

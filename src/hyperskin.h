@@ -214,6 +214,9 @@ struct ExportSettings {
                                                  // over the largest bounding-box side, 8 .. 16
     bool reorder_vertices = false;               // meshopt only: the skinned primitives' vertices in the order
                                                  // their triangles use them (smaller; ExportStats::vertex_order)
+    bool short_rotations = false;                // meshopt only: joint rotations as 16-bit QUATERNION-filter
+                                                 // keys (smaller; their length is 1 only to ~1e-5, so engines
+                                                 // that do not normalise them, three.js, differ by ~1e-6 D)
 };
 
 // The rest pose as a file written with these settings stores it: with quantize_mesh or Draco, each POSITION

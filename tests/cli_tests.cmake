@@ -88,6 +88,9 @@ hyperskin_cli_test(position_bits_without_quantization
 hyperskin_cli_test(keep_vertex_order_without_meshopt
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept.glb --keep-vertex-order --compress draco
   EXIT 1 STDERR "^Error: --keep-vertex-order: only --compress meshopt" ABSENT ${OUT}/kept.glb)
+hyperskin_cli_test(short_rotations_without_meshopt
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/short.glb --short-rotations --quantize-mesh
+  EXIT 1 STDERR "^Error: --short-rotations: only --compress meshopt" ABSENT ${OUT}/short.glb)
 hyperskin_cli_test(threads_negative ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/tneg.glb --threads -1
   EXIT 1 STDERR "^Error: --threads")
 hyperskin_cli_test(output_txt ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/out.txt
@@ -294,6 +297,14 @@ if(HYPERSKIN_WITH_MESHOPT)
     ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept-order.glb --bones 6 --compress meshopt --quantize-mesh
          --keep-vertex-order --report ${OUT}/kept-order.json --quiet
     EXIT 0 REMOVE ${OUT}/kept-order.glb PRESENT ${OUT}/kept-order.glb SETUP kept_order LABELS slow)
+  # --short-rotations: 16-bit QUATERNION-filter rotations; validated below.
+  hyperskin_cli_test(compress.short_rotations
+    ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/short-rotations.glb --bones 6 --compress meshopt --short-rotations
+         --report ${OUT}/short-rotations.json --quiet
+    EXIT 0 REMOVE ${OUT}/short-rotations.glb PRESENT ${OUT}/short-rotations.glb
+    JSON ${OUT}/short-rotations.json rms_relative LESS 0.01 animation_bytes GREATER 0
+    SETUP compressed.short_rotations LABELS slow)
+  list(APPEND validated short_rotations ${OUT}/short-rotations.glb)
   hyperskin_cli_test(report_kept_vertex_order
     ARGS report ${SAMPLES}/tentacle.glb ${OUT}/kept-order.glb --json ${OUT}/kept-order-report.json
     EXIT 0 STDERR_NOT "match-vertices" REMOVE ${OUT}/kept-order-report.json

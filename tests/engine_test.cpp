@@ -113,6 +113,10 @@ EngineOutput reordered(EngineOutput o) {
     o.settings.reorder_vertices = true;
     return o;
 }
+EngineOutput shortRotations(EngineOutput o) {
+    o.settings.short_rotations = true;
+    return o;
+}
 EngineOutput withPositionBits(EngineOutput o, int bits) {
     o.settings.position_bits = bits;
     return o;
@@ -285,13 +289,14 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
         }
     }
     EXPECT_GT(compared, 0);
-    // Float data plays to float rounding. Meshopt stores rotations as 16-bit normalized quaternions, whose length
-    // is 1 only to about 1e-5 even as meshoptQuaternionFilter picks them; three.js composes them as stored,
-    // importGltf normalizes them (as Blender and the Khronos sample viewer do), and a quaternion of length l
-    // turns into l^2 R + (1 - l^2) I. Measured: 8.4e-7 D (tentacle, affine), 2.8e-7 D (rigid), README; meshopt's
-    // own encoding gave 8.3e-6 D and 1.9e-6 D. Bound 4e-6 D.
-    const bool short_rotations = o.settings.compression == Compression::meshopt;
-    EXPECT_LE(worst, (short_rotations ? 4e-6 : 1e-5) * D) << "worst at " << worst_at;
+    // Float data plays to float rounding, and so do meshopt's default rotations (unit length to ~1e-7 on the
+    // 2^-22 grid). With short_rotations meshopt stores 16-bit normalized quaternions, whose length is 1 only
+    // to about 1e-5 even as meshoptQuaternionFilter picks them; three.js composes them as stored, importGltf
+    // normalizes them (as Blender and the Khronos sample viewer do), and a quaternion of length l turns into
+    // l^2 R + (1 - l^2) I. Measured, tentacle: float and grid rotations 6.4e-8 D; short rotations 8.2e-7 D
+    // (affine), 2.8e-7 D (rigid); meshopt's own encoding gave 8.3e-6 D and 1.9e-6 D. Bounds 4e-6 D (short),
+    // 4e-7 D (float precision: a float32 coordinate near D rounds by up to 6e-8 D, and skinning adds a few).
+    EXPECT_LE(worst, (o.settings.short_rotations ? 4e-6 : 4e-7) * D) << "worst at " << worst_at;
 
     // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
     double squared = 0, max_squared = 0;
@@ -355,7 +360,8 @@ std::vector<EngineOutput> compressedOutputs() {
             output("meshopt-quantized-gltf", Compression::meshopt, true, false),
             reordered(output("meshopt-reordered", Compression::meshopt, true)),
             withPositionBits(output("quantized-8bit", Compression::none, true), 8),
-            withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12)};
+            withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12),
+            shortRotations(reordered(output("meshopt-reordered-short", Compression::meshopt, true)))};
 }
 
 TEST(EngineAgreement, TentacleCompressed) {

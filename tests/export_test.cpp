@@ -943,10 +943,11 @@ TEST(Export, NonFiniteTransformIsAnError) {
 
 struct OptionCase {
     Compression compression = Compression::none;
-    bool quantize = false, rigid = false, binary = true;
+    bool quantize = false, rigid = false, binary = true, short_rotations = false;
     std::string name() const {
         const char* c = compression == Compression::meshopt ? "meshopt" : compression == Compression::draco ? "draco" : "none";
-        return std::string(c) + (quantize ? "_q" : "") + (rigid ? "_rigid" : "_affine") + (binary ? ".glb" : ".gltf");
+        return std::string(c) + (short_rotations ? "_short" : "") + (quantize ? "_q" : "") +
+               (rigid ? "_rigid" : "_affine") + (binary ? ".glb" : ".gltf");
     }
     ExportSettings settings() const {
         ExportSettings s;
@@ -954,16 +955,20 @@ struct OptionCase {
         s.quantize_mesh = quantize;
         s.rigid = rigid;
         s.binary = binary;
+        s.short_rotations = short_rotations;
         return s;
     }
 };
 
+// Every --compress x --quantize-mesh x --transforms x .glb/.gltf, and meshopt's --short-rotations (.glb).
 std::vector<OptionCase> everyOptionCase() {
     std::vector<OptionCase> cases;
     for (Compression compression : {Compression::none, Compression::meshopt, Compression::draco})
         for (bool quantize : {false, true})
             for (bool rigid : {false, true})
                 for (bool binary : {true, false}) cases.push_back(OptionCase{compression, quantize, rigid, binary});
+    for (bool quantize : {false, true})
+        for (bool rigid : {false, true}) cases.push_back(OptionCase{Compression::meshopt, quantize, rigid, true, true});
     return cases;
 }
 
@@ -1033,7 +1038,7 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
 
         tinygltf::Model model = loadModel(decompressed(path), true);
         // Exact float output plays within float rounding; quantized positions (16 bits over the box),
-        // Draco positions (16 bits) and meshopt rotations (16-bit quaternion filter) within 1e-4 D.
+        // Draco positions (16 bits) and meshopt rotations (2^-22 grid or 16-bit quaternion filter) within 1e-4 D.
         const bool exact = option.compression == Compression::none && !option.quantize;
         expectAnimationMatches(model, 0, 0, 0, d.mesh, c.expected, exact ? 1e-5 : 1e-4 * D);
 
@@ -1068,9 +1073,8 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
                 EXPECT_TRUE(channel.target_path == "translation" || channel.target_path == "rotation");
             }
             if (channel.target_path == "rotation") {
-                EXPECT_EQ(output.componentType, option.compression == Compression::meshopt
-                                                    ? TINYGLTF_COMPONENT_TYPE_SHORT
-                                                    : TINYGLTF_COMPONENT_TYPE_FLOAT);
+                EXPECT_EQ(output.componentType, option.short_rotations ? TINYGLTF_COMPONENT_TYPE_SHORT
+                                                                       : TINYGLTF_COMPONENT_TYPE_FLOAT);
             }
         }
         written.push_back(path);
@@ -1124,6 +1128,58 @@ TEST(ExportOptions, MeshoptQuaternionsNearUnitLength) {
     EXPECT_LE(rotation_max, 5e-4);
 }
 
+// The default meshopt rotations: on the 2^-22 grid, they round-trip the EXPONENTIAL layout exactly, and
+// their length is so near 1 that engines composing them as stored and engines normalising them agree to
+// float precision. Measured on the 4000 rotations of MeshoptQuaternionsNearUnitLength: disagreement
+// |1 - l^2| |R - I| mean 3.6e-9, max 1.4e-7 (16-bit keys: 1.3e-6, 3.1e-5); rotation error max 3.1e-6.
+// Bounds: mean 2e-8, max 4e-7, rotation error 1e-5 (rounding each component to the grid alone would give a
+// mean near 1e-7).
+TEST(ExportOptions, MeshoptRotationsOnAUnitGrid) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    const int count = 4000;
+    const double step = 1.0 / (1 << 22);
+    std::vector<float> xyzw(4 * count);
+    for (int i = 0; i < count; ++i) {
+        const double t = (i + 0.5) / count, angle = 3.14159265358979 * std::fmod(i * 0.618033988749895, 1.0);
+        const double z = 1 - 2 * t, r = std::sqrt(std::max(0.0, 1 - z * z)), phi = i * 2.399963229728653;
+        const Quaterniond q(Eigen::AngleAxisd(angle, Vector3d(r * std::cos(phi), r * std::sin(phi), z)));
+        // Every other key with the opposite sign (the same rotation): the sign must be kept, for continuity.
+        const double sign = i % 2 ? -1.0 : 1.0;
+        for (int k = 0; k < 4; ++k) xyzw[size_t(4 * i + k)] = float(sign * q.coeffs()(k));
+    }
+    const std::vector<float> grid = unitQuaternionsOnGrid(xyzw, step);
+    ASSERT_EQ(grid.size(), xyzw.size());
+    const std::vector<unsigned char> filtered = meshoptFixedPointFilter(grid, step);
+    std::vector<unsigned char> encoded, decoded;
+    ASSERT_TRUE(meshoptEncode(filtered.data(), count, 16, MeshoptMode::attributes, encoded));
+    ASSERT_TRUE(meshoptDecode(encoded.data(), encoded.size(), count, 16, MeshoptMode::attributes,
+                              MeshoptFilter::exponential, decoded));
+    std::vector<float> stored(grid.size());
+    std::memcpy(stored.data(), decoded.data(), stored.size() * 4);
+    EXPECT_EQ(stored, grid) << "the grid values are not what an EXPONENTIAL decoder reads";
+    double disagreement_sum = 0, disagreement_max = 0, rotation_max = 0;
+    for (int i = 0; i < count; ++i) {
+        Eigen::Vector4d f, q;
+        for (int k = 0; k < 4; ++k) {
+            f(k) = stored[size_t(4 * i + k)];
+            q(k) = xyzw[size_t(4 * i + k)];
+            EXPECT_EQ(f(k) / step, std::round(f(k) / step)) << "key " << i << " is not on the grid";
+        }
+        q.normalize();
+        const double length2 = f.squaredNorm();
+        const Eigen::Vector4d unit = f / std::sqrt(length2);
+        const double disagreement = std::abs(1 - length2) * 2 * unit.head<3>().norm();
+        disagreement_sum += disagreement;
+        disagreement_max = std::max(disagreement_max, disagreement);
+        rotation_max = std::max(rotation_max, 2 * (unit - q).norm());  // same sign as given
+    }
+    std::printf("[ export   ] grid rotations: disagreement mean %.3g max %.3g, rotation error max %.3g\n",
+                disagreement_sum / count, disagreement_max, rotation_max);
+    EXPECT_LE(disagreement_sum / count, 2e-8);
+    EXPECT_LE(disagreement_max, 4e-7);
+    EXPECT_LE(rotation_max, 1e-5);
+}
+
 // Translations in fixed point: every value decodes (meshoptimizer's own EXPONENTIAL decoder) to a multiple
 // of one power of two, the largest up to the requested step, so within half of it; values too large for
 // 24-bit mantissas at that step get the finest step that fits, which is float32's precision at their size.
@@ -1171,15 +1227,20 @@ TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
     BarCase c = makeBarCase(8);
     MorphDocument d = makeMorphDocumentWithNormals(c);
     const Scene scene = sceneOf(d);
-    for (bool binary : {true, false}) {
-        SCOPED_TRACE(binary ? "glb" : "gltf");
+    uintmax_t default_size = 0;
+    for (bool binary : {true, false}) for (bool short_rotations : {false, true}) {
+        SCOPED_TRACE(std::string(binary ? "glb" : "gltf") + (short_rotations ? ", short rotations" : ""));
         const std::string path = tempPath(binary ? "meshopt_rules.glb" : "meshopt_rules.gltf");
         ExportSettings settings;
         settings.binary = binary;
         settings.compression = Compression::meshopt;
+        settings.short_rotations = short_rotations;
         ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr).ok);
         const GltfFile file = readGltfFile(path);
         const nlohmann::json& j = file.json;
+        // Half the rotation bytes before compression (8 per key instead of 16): the smaller file.
+        if (short_rotations) { EXPECT_LT(fs::file_size(path), default_size); }
+        default_size = fs::file_size(path);
         ASSERT_EQ(j["buffers"].size(), 2u);
         const nlohmann::json& fallback = j["buffers"][1];
         EXPECT_FALSE(fallback.contains("uri"));
@@ -1208,11 +1269,25 @@ TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
             if (filter == "QUATERNION") { EXPECT_EQ(stride, 8u); }
             if (filter == "EXPONENTIAL") { EXPECT_EQ(stride % 4, 0u); }
         }
-        // Vertex streams, skin, key times, translations, inverse binds; the bar's indices; R1 and R2
-        // rotations quaternion-filtered (the bar is rigid: no scale channel).
+        // Vertex streams, skin, key times, inverse binds; the bar's indices; translations in fixed point.
         EXPECT_GT(modes["ATTRIBUTES/NONE"], 0);
         EXPECT_GT(modes["TRIANGLES/NONE"], 0);
-        EXPECT_GT(modes["ATTRIBUTES/QUATERNION"], 0);
+        EXPECT_GT(modes["ATTRIBUTES/EXPONENTIAL"], 0);
+        // R1 and R2 rotations (the bar is rigid: no scale channel): float keys in fixed point, or with
+        // short_rotations the QUATERNION filter's normalized SHORT.
+        int rotations = 0;
+        for (const nlohmann::json& channel : j["animations"][0]["channels"]) {
+            if (channel["target"]["path"] != "rotation") continue;
+            const nlohmann::json& output =
+                j["accessors"][j["animations"][0]["samplers"][channel["sampler"].get<size_t>()]["output"].get<size_t>()];
+            const nlohmann::json& view = j["bufferViews"][output["bufferView"].get<size_t>()];
+            EXPECT_EQ(view["extensions"]["EXT_meshopt_compression"].value("filter", std::string("NONE")),
+                      short_rotations ? "QUATERNION" : "EXPONENTIAL");
+            EXPECT_EQ(output["componentType"], short_rotations ? TINYGLTF_COMPONENT_TYPE_SHORT : TINYGLTF_COMPONENT_TYPE_FLOAT);
+            EXPECT_EQ(output.value("normalized", false), short_rotations);
+            ++rotations;
+        }
+        EXPECT_GT(rotations, 0);
     }
 }
 

@@ -177,7 +177,7 @@ struct CompressOptions {
     int bones = 16, influences = 4, weight_bits = 8, threads = 0, iterations = SolveSettings{}.refit_iterations;
     double max_error = 0;
     std::string transforms = "affine", compress = "none";
-    bool quantize_mesh = false, keep_vertex_order = false, bones_given = false;
+    bool quantize_mesh = false, keep_vertex_order = false, short_rotations = false, bones_given = false;
     int position_bits = 16;
     bool quiet = false;
 };
@@ -210,6 +210,7 @@ ExportSettings exportSettings(const CompressOptions& o) {
     s.rigid = o.transforms == "rigid";
     s.quantize_mesh = o.quantize_mesh;
     s.reorder_vertices = !o.keep_vertex_order;
+    s.short_rotations = o.short_rotations;
     s.position_bits = o.position_bits;
     s.compression = o.compress == "meshopt" ? Compression::meshopt
                     : o.compress == "draco" ? Compression::draco
@@ -244,6 +245,8 @@ int runCompress(const CompressOptions& o) {
                           ": positions are quantized only with --quantize-mesh or --compress draco");
     if (o.keep_vertex_order && o.compress != "meshopt")
         return usageError("--keep-vertex-order: only --compress meshopt reorders vertices");
+    if (o.short_rotations && o.compress != "meshopt")
+        return usageError("--short-rotations: only --compress meshopt stores 16-bit rotations (otherwise they are float)");
     if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
     const bool folder = fs::is_directory(o.input);
     if (!o.rest.empty() && !folder)
@@ -571,6 +574,10 @@ int main(int argc, char** argv) {
     compress->add_flag("--keep-vertex-order", c.keep_vertex_order,
                        "With --compress meshopt: keep the input's vertex order (by default the skinned meshes' vertices "
                        "are reordered as their triangles use them, which compresses better)");
+    compress->add_flag("--short-rotations", c.short_rotations,
+                       "With --compress meshopt: joint rotations as 16-bit quaternions (QUATERNION filter; about half the "
+                       "rotation bytes, but their length is 1 only to ~1e-5, so three.js, which does not normalise them, "
+                       "and Blender differ by up to ~1e-6 of the diagonal; by default they are unit to ~1e-7)");
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
