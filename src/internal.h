@@ -195,12 +195,12 @@ bool meshoptEncode(const unsigned char* data, size_t count, size_t stride, Mesho
 // `components` floats -> 4 bytes per float (one exponent per vector), `bits` mantissa bits 1..24.
 std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyzw, int bits);
 std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& values, size_t components, int bits);
-// Unit quaternions (x y z w) moved onto the grid of `step` (a power of two, at most 2^-2), each to the grid
-// point near it whose length is closest to 1: among those within 3 steps of it in the three smaller
-// components, with the largest one completing the length, the least rotation error plus 100 times the
-// engines' disagreement (a key of length l: |1 - l^2| |R - I| per unit distance from the pivot). At 2^-22,
-// measured over 13,568 keys (horse-collapse, 128 bones): |1 - l^2| |R - I| <= 2.4e-7 and rotation error
-// <= 4.6e-6. Their x y z w then fit meshoptFixedPointFilter(values, step) exactly.
+// Unit quaternions (x y z w) moved onto the grid of `step` (a power of two, at most 2^-2), each to a grid
+// point near it whose length is nearly 1: among those within 3 steps of it in the three smaller components,
+// the largest one completing the length from below or above, the least rotation error plus 100 times the
+// engines' disagreement (a key of length l: |1 - l^2| |R - I| per unit distance from the pivot). At 2^-22
+// over 4000 rotations (test MeshoptRotationsOnAUnitGrid): disagreement mean 3.6e-9, max 1.4e-7; rotation
+// error max 3.1e-6. Signs are kept. The values then pass meshoptFixedPointFilter(values, step) exactly.
 std::vector<float> unitQuaternionsOnGrid(const std::vector<float>& xyzw, double step);
 // EXPONENTIAL layout with one exponent for all `values`: fixed point with the step 2^e, the largest power
 // of two up to `step` that still gives every value a 24-bit mantissa (else as coarse as that needs). Keys
