@@ -293,8 +293,8 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     // 2^-22 grid). With short_rotations meshopt stores 16-bit normalized quaternions, whose length is 1 only
     // to about 1e-5 even as meshoptQuaternionFilter picks them; three.js composes them as stored, importGltf
     // normalizes them (as Blender and the Khronos sample viewer do), and a quaternion of length l turns into
-    // l^2 R + (1 - l^2) I. Measured, tentacle: float and grid rotations 6.4e-8 D; short rotations 8.2e-7 D
-    // (affine), 2.8e-7 D (rigid); meshopt's own encoding gave 8.3e-6 D and 1.9e-6 D. Bounds 4e-6 D (short),
+    // l^2 R + (1 - l^2) I. Measured, tentacle: float and grid rotations 6.4e-8 D; short rotations 8.3e-7 D
+    // (affine), 2.7e-7 D (rigid); meshopt's own encoding gave 8.3e-6 D and 1.9e-6 D. Bounds 4e-6 D (short),
     // 4e-7 D (float precision: a float32 coordinate near D rounds by up to 6e-8 D, and skinning adds a few).
     EXPECT_LE(worst, (o.settings.short_rotations ? 4e-6 : 4e-7) * D) << "worst at " << worst_at;
 
