@@ -603,6 +603,10 @@ struct Exporter {
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
     std::set<int> geometry_accessors;             // rest geometry of the solved primitives (not JOINTS/WEIGHTS)
     std::set<int> rotation_accessors, scale_accessors, translation_accessors;  // joint channel outputs
+    // Which of those sets holds accessor a (they are disjoint): 1 rotation, 2 scale, 3 translation, 0 none.
+    int channelKind(int a) const {
+        return rotation_accessors.count(a) ? 1 : scale_accessors.count(a) ? 2 : translation_accessors.count(a) ? 3 : 0;
+    }
     std::set<int> draco_accessors;                // data inside a Draco block (no buffer view)
     int64_t draco_geometry_bytes = 0, draco_skin_bytes = 0;
     std::map<int, CompressedView> meshopt_views;  // compressed buffer views (final indices)
@@ -1222,11 +1226,8 @@ Status Exporter::rebuildBuffers() {
             Status status = viewRange(accessor.bufferView, accessor.byteOffset, extent, p, what);
             if (!status.ok) return status;
             if (animation_accessors.count(a) && !accessor.sparse.isSparse) {
-                const int kind = rotation_accessors.count(a)      ? 1
-                                 : scale_accessors.count(a)       ? 2
-                                 : translation_accessors.count(a) ? 3
-                                                                  : 0;  // key times
-                SharedView& shared = shared_views[{kind, accessor.componentType, accessor.type}];
+                // channelKind 0 here: key times
+                SharedView& shared = shared_views[{channelKind(a), accessor.componentType, accessor.type}];
                 const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
                 shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
                 accessor.byteOffset = shared.bytes.size();
@@ -1734,9 +1735,7 @@ Status Exporter::compressMeshopt() {
                 tiled = tiled && tile.byteOffset == count * element && tile.componentType == accessor.componentType &&
                         tile.type == accessor.type && tile.normalized == accessor.normalized &&
                         !tile.sparse.isSparse && index_triangles.count(t) == index_triangles.count(a) &&
-                        rotation_accessors.count(t) == rotation_accessors.count(a) &&
-                        scale_accessors.count(t) == scale_accessors.count(a) &&
-                        translation_accessors.count(t) == translation_accessors.count(a) &&
+                        channelKind(t) == channelKind(a) &&
                         (attributes.count(t) || others.count(t)) == (attributes.count(a) || others.count(a));
                 count += tile.count;
             }
