@@ -1082,6 +1082,49 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
     expectValid(written);
 }
 
+// 4000 rotations: a deterministic spread of axes and angles (0 .. pi), no library random numbers.
+std::vector<Quaterniond> spreadRotations() {
+    const int count = 4000;
+    std::vector<Quaterniond> rotations;
+    for (int i = 0; i < count; ++i) {
+        const double t = (i + 0.5) / count, angle = 3.14159265358979 * std::fmod(i * 0.618033988749895, 1.0);
+        const double z = 1 - 2 * t, r = std::sqrt(std::max(0.0, 1 - z * z)), phi = i * 2.399963229728653;
+        rotations.push_back(Quaterniond(Eigen::AngleAxisd(angle, Vector3d(r * std::cos(phi), r * std::sin(phi), z))));
+    }
+    return rotations;
+}
+
+// `count` elements of `stride` bytes through meshopt's ATTRIBUTES codec and meshoptimizer's decoder for
+// `filter`: the bytes a loader reads.
+std::vector<unsigned char> meshoptRoundTrip(const std::vector<unsigned char>& filtered, size_t count, size_t stride,
+                                            MeshoptFilter filter) {
+    std::vector<unsigned char> encoded, decoded;
+    EXPECT_TRUE(meshoptEncode(filtered.data(), count, stride, MeshoptMode::attributes, encoded));
+    EXPECT_TRUE(meshoptDecode(encoded.data(), encoded.size(), count, stride, MeshoptMode::attributes, filter, decoded));
+    decoded.resize(count * stride);
+    return decoded;
+}
+
+// Stored keys (x y z w, as a loader reads them) against the unit quaternions they stand for: the engines'
+// disagreement |1 - l^2| |R - I| per unit distance from the pivot (mean, max) and the largest rotation error
+// |R' - R| <= 2 |q' - q|, of either sign or, with same_sign, of the truth's own sign.
+struct KeyErrors {
+    double disagreement_mean = 0, disagreement_max = 0, rotation_max = 0;
+};
+KeyErrors keyErrors(const std::vector<Eigen::Vector4d>& stored, const std::vector<Eigen::Vector4d>& truth, bool same_sign) {
+    KeyErrors e;
+    for (size_t i = 0; i < stored.size(); ++i) {
+        const double length2 = stored[i].squaredNorm();
+        const Eigen::Vector4d unit = stored[i] / std::sqrt(length2), q = truth[i];
+        const double disagreement = std::abs(1 - length2) * 2 * unit.head<3>().norm();
+        e.disagreement_mean += disagreement / double(stored.size());
+        e.disagreement_max = std::max(e.disagreement_max, disagreement);
+        e.rotation_max = std::max(e.rotation_max, 2 * (same_sign ? (unit - q).norm()
+                                                                 : std::min((unit - q).norm(), (unit + q).norm())));
+    }
+    return e;
+}
+
 // Meshopt's 16-bit quaternions have length 1 only to about 3e-5, and engines that use them as stored
 // (three.js) and engines that normalise them (Blender, importGltf) then differ by |1 - l^2| |R - I| per
 // unit distance from the pivot. The filter picks, near meshopt's own encoding, quaternions whose length is
@@ -1090,42 +1133,29 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
 // own: 8.3e-5). Bounds: mean 3e-6 (a sixth of meshopt's own), max 6e-5, rotation error 5e-4.
 TEST(ExportOptions, MeshoptQuaternionsNearUnitLength) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
-    const int count = 4000;
-    std::vector<float> xyzw(4 * count);
-    std::vector<Quaterniond> truth;
-    for (int i = 0; i < count; ++i) {
-        // Deterministic spread of axes and angles (0 .. pi), no library random numbers.
-        const double t = (i + 0.5) / count, angle = 3.14159265358979 * std::fmod(i * 0.618033988749895, 1.0);
-        const double z = 1 - 2 * t, r = std::sqrt(std::max(0.0, 1 - z * z)), phi = i * 2.399963229728653;
-        const Quaterniond q(Eigen::AngleAxisd(angle, Vector3d(r * std::cos(phi), r * std::sin(phi), z)));
-        truth.push_back(q);
-        xyzw[4 * i] = float(q.x()), xyzw[4 * i + 1] = float(q.y()), xyzw[4 * i + 2] = float(q.z()), xyzw[4 * i + 3] = float(q.w());
+    const std::vector<Quaterniond> rotations = spreadRotations();
+    const size_t count = rotations.size();
+    std::vector<float> xyzw;
+    std::vector<Eigen::Vector4d> truth;
+    for (const Quaterniond& q : rotations) {
+        for (int k = 0; k < 4; ++k) xyzw.push_back(float(q.coeffs()(k)));  // x y z w
+        truth.push_back(q.coeffs());
     }
-    const std::vector<unsigned char> filtered = meshoptQuaternionFilter(xyzw, 16);
-    std::vector<unsigned char> encoded, decoded;
-    ASSERT_TRUE(meshoptEncode(filtered.data(), count, 8, MeshoptMode::attributes, encoded));
-    ASSERT_TRUE(meshoptDecode(encoded.data(), encoded.size(), count, 8, MeshoptMode::attributes,
-                              MeshoptFilter::quaternion, decoded));
-    double disagreement_sum = 0, disagreement_max = 0, rotation_max = 0;
-    for (int i = 0; i < count; ++i) {
-        Eigen::Vector4d f;
+    const std::vector<unsigned char> decoded =
+        meshoptRoundTrip(meshoptQuaternionFilter(xyzw, 16), count, 8, MeshoptFilter::quaternion);
+    std::vector<Eigen::Vector4d> stored(count);
+    for (size_t i = 0; i < count; ++i)
         for (int k = 0; k < 4; ++k) {
             int16_t v;
-            std::memcpy(&v, &decoded[size_t(8 * i + 2 * k)], 2);
-            f(k) = double(float(v) / 32767.f);
+            std::memcpy(&v, &decoded[8 * i + 2 * size_t(k)], 2);
+            stored[i](k) = double(float(v) / 32767.f);
         }
-        const double length2 = f.squaredNorm();
-        const Eigen::Vector4d unit = f / std::sqrt(length2), q = truth[size_t(i)].coeffs();  // x y z w
-        const double disagreement = std::abs(1 - length2) * 2 * unit.head<3>().norm();
-        disagreement_sum += disagreement;
-        disagreement_max = std::max(disagreement_max, disagreement);
-        rotation_max = std::max(rotation_max, 2 * std::min((unit - q).norm(), (unit + q).norm()));
-    }
+    const KeyErrors e = keyErrors(stored, truth, false);
     std::printf("[ export   ] meshopt quaternions: disagreement mean %.3g max %.3g, rotation error max %.3g\n",
-                disagreement_sum / count, disagreement_max, rotation_max);
-    EXPECT_LE(disagreement_sum / count, 3e-6);
-    EXPECT_LE(disagreement_max, 6e-5);
-    EXPECT_LE(rotation_max, 5e-4);
+                e.disagreement_mean, e.disagreement_max, e.rotation_max);
+    EXPECT_LE(e.disagreement_mean, 3e-6);
+    EXPECT_LE(e.disagreement_max, 6e-5);
+    EXPECT_LE(e.rotation_max, 5e-4);
 }
 
 // The default meshopt rotations: on the 2^-22 grid, they round-trip the EXPONENTIAL layout exactly, and
@@ -1136,48 +1166,36 @@ TEST(ExportOptions, MeshoptQuaternionsNearUnitLength) {
 // mean near 1e-7).
 TEST(ExportOptions, MeshoptRotationsOnAUnitGrid) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
-    const int count = 4000;
     const double step = 1.0 / (1 << 22);
-    std::vector<float> xyzw(4 * count);
-    for (int i = 0; i < count; ++i) {
-        const double t = (i + 0.5) / count, angle = 3.14159265358979 * std::fmod(i * 0.618033988749895, 1.0);
-        const double z = 1 - 2 * t, r = std::sqrt(std::max(0.0, 1 - z * z)), phi = i * 2.399963229728653;
-        const Quaterniond q(Eigen::AngleAxisd(angle, Vector3d(r * std::cos(phi), r * std::sin(phi), z)));
+    const std::vector<Quaterniond> rotations = spreadRotations();
+    const size_t count = rotations.size();
+    std::vector<float> xyzw;
+    std::vector<Eigen::Vector4d> truth;
+    for (size_t i = 0; i < count; ++i) {
         // Every other key with the opposite sign (the same rotation): the sign must be kept, for continuity.
         const double sign = i % 2 ? -1.0 : 1.0;
-        for (int k = 0; k < 4; ++k) xyzw[size_t(4 * i + k)] = float(sign * q.coeffs()(k));
+        for (int k = 0; k < 4; ++k) xyzw.push_back(float(sign * rotations[i].coeffs()(k)));
+        truth.push_back(Eigen::Vector4d(xyzw[4 * i], xyzw[4 * i + 1], xyzw[4 * i + 2], xyzw[4 * i + 3]).normalized());
     }
     const std::vector<float> grid = unitQuaternionsOnGrid(xyzw, step);
     ASSERT_EQ(grid.size(), xyzw.size());
-    const std::vector<unsigned char> filtered = meshoptFixedPointFilter(grid, step);
-    std::vector<unsigned char> encoded, decoded;
-    ASSERT_TRUE(meshoptEncode(filtered.data(), count, 16, MeshoptMode::attributes, encoded));
-    ASSERT_TRUE(meshoptDecode(encoded.data(), encoded.size(), count, 16, MeshoptMode::attributes,
-                              MeshoptFilter::exponential, decoded));
-    std::vector<float> stored(grid.size());
-    std::memcpy(stored.data(), decoded.data(), stored.size() * 4);
-    EXPECT_EQ(stored, grid) << "the grid values are not what an EXPONENTIAL decoder reads";
-    double disagreement_sum = 0, disagreement_max = 0, rotation_max = 0;
-    for (int i = 0; i < count; ++i) {
-        Eigen::Vector4d f, q;
+    const std::vector<unsigned char> decoded =
+        meshoptRoundTrip(meshoptFixedPointFilter(grid, step), count, 16, MeshoptFilter::exponential);
+    std::vector<float> values(grid.size());
+    std::memcpy(values.data(), decoded.data(), values.size() * 4);
+    EXPECT_EQ(values, grid) << "the grid values are not what an EXPONENTIAL decoder reads";
+    std::vector<Eigen::Vector4d> stored(count);
+    for (size_t i = 0; i < count; ++i)
         for (int k = 0; k < 4; ++k) {
-            f(k) = stored[size_t(4 * i + k)];
-            q(k) = xyzw[size_t(4 * i + k)];
-            EXPECT_EQ(f(k) / step, std::round(f(k) / step)) << "key " << i << " is not on the grid";
+            stored[i](k) = values[4 * i + size_t(k)];
+            EXPECT_EQ(stored[i](k) / step, std::round(stored[i](k) / step)) << "key " << i << " is not on the grid";
         }
-        q.normalize();
-        const double length2 = f.squaredNorm();
-        const Eigen::Vector4d unit = f / std::sqrt(length2);
-        const double disagreement = std::abs(1 - length2) * 2 * unit.head<3>().norm();
-        disagreement_sum += disagreement;
-        disagreement_max = std::max(disagreement_max, disagreement);
-        rotation_max = std::max(rotation_max, 2 * (unit - q).norm());  // same sign as given
-    }
+    const KeyErrors e = keyErrors(stored, truth, true);
     std::printf("[ export   ] grid rotations: disagreement mean %.3g max %.3g, rotation error max %.3g\n",
-                disagreement_sum / count, disagreement_max, rotation_max);
-    EXPECT_LE(disagreement_sum / count, 2e-8);
-    EXPECT_LE(disagreement_max, 4e-7);
-    EXPECT_LE(rotation_max, 1e-5);
+                e.disagreement_mean, e.disagreement_max, e.rotation_max);
+    EXPECT_LE(e.disagreement_mean, 2e-8);
+    EXPECT_LE(e.disagreement_max, 4e-7);
+    EXPECT_LE(e.rotation_max, 1e-5);
 }
 
 // Translations in fixed point: every value decodes (meshoptimizer's own EXPONENTIAL decoder) to a multiple
@@ -1186,13 +1204,10 @@ TEST(ExportOptions, MeshoptRotationsOnAUnitGrid) {
 TEST(ExportOptions, MeshoptFixedPointTranslations) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
     auto roundTrip = [](const std::vector<float>& values, double step) {
-        const std::vector<unsigned char> filtered = meshoptFixedPointFilter(values, step);
-        std::vector<unsigned char> encoded, decoded;
-        EXPECT_TRUE(meshoptEncode(filtered.data(), values.size() / 3, 12, MeshoptMode::attributes, encoded));
-        EXPECT_TRUE(meshoptDecode(encoded.data(), encoded.size(), values.size() / 3, 12, MeshoptMode::attributes,
-                                  MeshoptFilter::exponential, decoded));
+        const std::vector<unsigned char> decoded =
+            meshoptRoundTrip(meshoptFixedPointFilter(values, step), values.size() / 3, 12, MeshoptFilter::exponential);
         std::vector<float> out(values.size());
-        std::memcpy(out.data(), decoded.data(), std::min(decoded.size(), out.size() * 4));
+        std::memcpy(out.data(), decoded.data(), out.size() * 4);
         return out;
     };
     std::vector<float> keys;
