@@ -131,9 +131,13 @@ std::string percent(double fraction) {
     return text;
 }
 
+// Whether the writer measured the skin's parts of the file (a report of two files compared has none).
+bool partsMeasured(const Report& r) { return r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0; }
+
 // The file bytes outside the measured parts: the JSON, what the input carries over (images, other meshes
-// and animations) and padding.
+// and animations) and padding; 0 where the parts or the file size are not known.
 int64_t otherBytes(const Report& r) {
+    if (!partsMeasured(r) || r.output_bytes <= 0) return 0;
     return r.output_bytes - r.animation_bytes - r.skin_bytes - r.inverse_bind_bytes - r.geometry_bytes;
 }
 
@@ -167,7 +171,7 @@ std::string reportText(const Report& r) {
         out.add("weight rounding", number(r.rounding_rms_before) + " -> " + number(r.rounding_rms_after),
                 "mesh units RMS (rounded weights: before -> after the quantize refit)");
     const bool skinned = r.bones > 0;
-    const bool measured = r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0;
+    const bool measured = partsMeasured(r);
     out.add("bpvf model", skinned ? number(r.bpvf_model) : "-",
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
@@ -224,7 +228,7 @@ std::string reportJson(const Report& r) {
     j["skin_bytes"] = r.skin_bytes;
     j["inverse_bind_bytes"] = r.inverse_bind_bytes;
     j["geometry_bytes"] = r.geometry_bytes;
-    j["other_bytes"] = r.output_bytes > 0 && r.animation_bytes + r.skin_bytes + r.inverse_bind_bytes > 0 ? otherBytes(r) : 0;
+    j["other_bytes"] = otherBytes(r);
     j["morph_target_bytes"] = r.morph_target_bytes;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();
     for (const auto& [stage, value] : r.seconds) seconds[stage] = value;
