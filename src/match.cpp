@@ -13,21 +13,23 @@ namespace {
 
 // Uniform grid over points for nearest-neighbour queries: cells of `cell` size, searched in growing shells.
 struct Grid {
+    static constexpr int kShells = 8;
     Eigen::Vector3d origin;
     double cell = 1;
     std::unordered_map<int64_t, std::vector<int>> cells;
 
     static int64_t key(int64_t x, int64_t y, int64_t z) { return (x * 73856093) ^ (y * 19349663) ^ (z * 83492791); }
-    Eigen::Vector3i index(const Eigen::Vector3d& p) const {
-        return ((p - origin) / cell).array().floor().cast<int>();
+    Eigen::Vector3i index(const Eigen::Vector3d& p) const {  // clamped: a far query must not overflow int
+        return ((p - origin) / cell).array().floor().max(-1e9).min(1e9).cast<int>();
     }
 
-    Grid(const Eigen::Matrix3Xf& points) {
+    // min_cell: the queries' scale (their diagonal / sqrt(count)), for points that all but coincide.
+    Grid(const Eigen::Matrix3Xf& points, double min_cell) {
         const Eigen::Vector3d lo = points.rowwise().minCoeff().cast<double>();
         const Eigen::Vector3d hi = points.rowwise().maxCoeff().cast<double>();
         origin = lo;
         // About two points per cell for a surface: cells of size diagonal / sqrt(count).
-        cell = std::max((hi - lo).norm() / std::max(1.0, std::sqrt(double(points.cols()))), 1e-30);
+        cell = std::max({(hi - lo).norm() / std::max(1.0, std::sqrt(double(points.cols()))), min_cell, 1e-30});
         for (int i = 0; i < points.cols(); ++i) {
             const Eigen::Vector3i c = index(points.col(i).cast<double>());
             cells[key(c.x(), c.y(), c.z())].push_back(i);
@@ -39,7 +41,9 @@ struct Grid {
         const Eigen::Vector3i c = index(p);
         int best = -1;
         double best_d2 = std::numeric_limits<double>::infinity();
-        for (int shell = 0; shell <= 4096; ++shell) {
+        // A few shells find it where the points are spread like the queries; past them (a query far from every
+        // point) every point is compared, so no query costs more than one pass over the points.
+        for (int shell = 0; shell <= kShells; ++shell) {
             for (int x = -shell; x <= shell; ++x)
                 for (int y = -shell; y <= shell; ++y)
                     for (int z = -shell; z <= shell; ++z) {
@@ -52,7 +56,14 @@ struct Grid {
                         }
                     }
             // Every point outside the searched shells is at least shell * cell away.
-            if (best >= 0 && std::sqrt(best_d2) <= shell * cell) break;
+            if (best >= 0 && std::sqrt(best_d2) <= shell * cell) {
+                distance = std::sqrt(best_d2);
+                return best;
+            }
+        }
+        for (int i = 0; i < points.cols(); ++i) {
+            const double d2 = (points.col(i).cast<double>() - p).squaredNorm();
+            if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
         }
         distance = std::sqrt(best_d2);
         return best;
@@ -77,7 +88,7 @@ Status matchVertices(const Scene& reference, Scene& candidate, double* max_dista
         const bool posed = ref.frames.rows() >= 3 && cand.frames.rows() >= 3;
         const Eigen::Matrix3Xf ref_points = posed ? Eigen::Matrix3Xf(ref.frames.topRows<3>()) : ref.rest;
         const Eigen::Matrix3Xf cand_points = posed ? Eigen::Matrix3Xf(cand.frames.topRows<3>()) : cand.rest;
-        const Grid grid(cand_points);
+        const Grid grid(cand_points, boundingDiagonal(ref_points) / std::sqrt(double(ref_points.cols())));
         std::vector<int> source(ref.rest.cols());
         for (int i = 0; i < ref.rest.cols(); ++i) {
             double d = 0;

@@ -247,5 +247,35 @@ TEST(ReportText, OneAlignedLinePerMetric) {
     EXPECT_EQ(text.find_first_not_of(' ', e_rms + 6) - e_rms, text.find_first_not_of(' ', kg + 9) - kg) << text;
 }
 
+
+TEST(MatchVertices, PairsEachReferenceVertexWithItsNearestCandidate) {
+    Scene reference = sceneOf({makeCube("cube")});
+    Scene candidate = reference;
+    // The candidate's vertices reversed and moved by 1e-4: each reference vertex pairs with its own.
+    AnimatedMesh& c = candidate.meshes[0];
+    const Eigen::Matrix3Xf rest = c.rest.rowwise().reverse();
+    const Eigen::MatrixXf frames = c.frames.rowwise().reverse();
+    c.rest = rest.array() + 1e-4f;
+    c.frames = frames.array() + 1e-4f;
+    double distance = 0;
+    ASSERT_TRUE(matchVertices(reference, candidate, &distance).ok);
+    EXPECT_NEAR(distance, 1e-4 * std::sqrt(3.0), 1e-6);
+    EXPECT_LT((candidate.meshes[0].frames - reference.meshes[0].frames).cwiseAbs().maxCoeff(), 2e-4);
+}
+
+TEST(MatchVertices, CoincidentOrFarCandidatesFinishWithTheNearest) {
+    // Every candidate vertex at one point far from the reference: a grid of zero extent used to search
+    // thousands of empty shells per vertex. Each reference vertex now gets the nearest (lowest index).
+    Scene reference = sceneOf({makeCube("cube")});
+    Scene candidate = reference;
+    AnimatedMesh& c = candidate.meshes[0];
+    c.rest.colwise() = Eigen::Vector3f(1e6f, 0, 0);
+    c.frames.setConstant(1e6f);
+    double distance = 0;
+    ASSERT_TRUE(matchVertices(reference, candidate, &distance).ok);
+    EXPECT_GT(distance, 1e5);
+    EXPECT_TRUE((candidate.meshes[0].frames.array() == 1e6f).all());
+}
+
 }  // namespace
 }  // namespace hyperskin
