@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 namespace hyperskin {
 
@@ -408,6 +409,21 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     SolveTimings& t = timings ? *timings : local_timings;
     Normalisation norm;
     const AnimatedMesh mesh = normalised(input, norm);
+    // The stages multiply coordinates in float (squares, and products of squares in the normal matrices): a
+    // vertex some 1e8 rest diagonals away overflows them, and a diagonal near float's smallest normal number
+    // leaves nothing to resolve. Neither is a mesh animation at its own scale.
+    const double farthest = mesh.frames.cwiseAbs().maxCoeff();
+    char number[32];
+    if (!(farthest <= 1e8)) {
+        std::snprintf(number, sizeof number, "%.3g", farthest);
+        return Status::error(input.label + ": a frame puts a vertex " + number +
+                             " rest-pose diagonals from the rest pose's centre; expected at most 1e8");
+    }
+    if (norm.scale < 1e-30) {
+        std::snprintf(number, sizeof number, "%.3g", norm.scale);
+        return Status::error(input.label + ": the rest pose's bounding-box diagonal is " + number +
+                             "; expected at least 1e-30 (or 0: one point)");
+    }
     const double count = double(V) * F;
     auto stage_start = Clock::now();
     const VertexTransformFits fits(mesh);

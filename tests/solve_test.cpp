@@ -108,6 +108,31 @@ TEST(SolveSkinning, DeterministicAcrossThreadCounts) {
 }
 
 // One frame: a valid skinning of the right shapes that reproduces it. Measured 2.7e-8 D; bound 1e-5 D.
+// Frames far beyond the mesh's own scale (finite in float, but their squares overflow the float stages) and a
+// rest pose too small for float are refused with a message, not solved into NaN (which crashed the quantizer).
+TEST(SolveSkinning, AbsurdScalesAreRefused) {
+    SolveSettings settings;
+    settings.bones = 2;
+    settings.influences = 2;
+    Skinning skinning;
+    AnimatedMesh far = makeTwoBoneBar(3, nullptr);
+    far.frames.middleRows(3, 3) *= 1e30f;
+    Status status = solveSkinning(far, settings, skinning, nullptr, nullptr);
+    ASSERT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("rest-pose diagonals from the rest pose's centre; expected at most 1e8"),
+              std::string::npos) << status.message;
+    AnimatedMesh tiny = makeTwoBoneBar(3, nullptr);
+    tiny.rest *= 1e-35f;
+    tiny.frames *= 1e-35f;
+    status = solveSkinning(tiny, settings, skinning, nullptr, nullptr);
+    ASSERT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("bounding-box diagonal is"), std::string::npos) << status.message;
+    // A large but sane motion (a small prop thrown 1e4 diagonals away) still solves.
+    AnimatedMesh thrown = makeTwoBoneBar(3, nullptr);
+    thrown.frames.middleRows(6, 3).row(0).array() += 2e4f;
+    EXPECT_TRUE(solveSkinning(thrown, settings, skinning, nullptr, nullptr).ok);
+}
+
 TEST(SolveSkinning, SingleFrameInput) {
     const AnimatedMesh mesh = makeTwoBoneBar(1, nullptr);
     SolveSettings settings;
