@@ -972,6 +972,18 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             skin_accessors.insert(joints_accessor);
             skin_accessors.insert(weights_accessor);
         }
+        // A skin moves positions, normals and tangents; a target's other attributes (UVs, colours) animate
+        // nothing it could carry, so the user is told they stop moving.
+        std::set<std::string> lost;
+        for (const auto& target : primitive.targets)
+            for (const auto& [name, accessor] : target)
+                if (name != "POSITION" && name != "NORMAL" && name != "TANGENT") lost.insert(name);
+        if (!lost.empty()) {
+            std::string names;
+            for (const std::string& name : lost) names += (names.empty() ? "" : ", ") + name;
+            warn(am.label + ": the morph targets also animate " + names +
+                 "; a skin moves only positions, normals and tangents, so those stay at their rest values");
+        }
         primitive.targets.clear();
         if (settings.compression == Compression::meshopt && settings.reorder_vertices) {
             status = reorderVertices(primitive, am.label, stats.vertex_order[m]);
@@ -1860,7 +1872,8 @@ void replaceNulls(nlohmann::json& value) {
     }
 }
 
-// Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations left out, and, since
+// Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations and a missing zfar left out,
+// and, since
 // tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the
 // fallback buffer added. GLB: the JSON chunk is re-padded; the BIN chunk is unchanged.
 Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
@@ -1885,6 +1898,13 @@ Status patchJson(std::string& file, bool binary, const std::map<int, CompressedV
                 for (nlohmann::json& sampler : animation["samplers"])
                     if (sampler.is_object() && sampler.value("interpolation", std::string()) == "LINEAR")
                         sampler.erase("interpolation");
+    // tinygltf writes a perspective camera's zfar as 0 where the input had none (an infinite projection); glTF
+    // forbids 0, so it is left out again.
+    if (root.contains("cameras") && root["cameras"].is_array())
+        for (nlohmann::json& camera : root["cameras"])
+            if (camera.is_object() && camera.contains("perspective") && camera["perspective"].is_object() &&
+                camera["perspective"].contains("zfar") && camera["perspective"]["zfar"] == 0)
+                camera["perspective"].erase("zfar");
     for (const auto& [index, mv] : meshopt_views) {
         nlohmann::json object = {{"buffer", 0},
                                  {"byteLength", mv.byte_length},
