@@ -13,6 +13,7 @@ add_library(hyperskin STATIC
   compress_meshopt.cpp
   report.cpp
   match.cpp
+  keys.cpp
   ground_truth.cpp
   threads.cpp
 )

@@ -252,6 +252,37 @@ Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings,
                  const ExportSettings& settings, ExportStats* stats, std::vector<std::string>* warnings);
 
 // ---------------------------------------------------------------------------------------------
+// Between keys (src/keys.cpp)
+// ---------------------------------------------------------------------------------------------
+
+// An engine interpolates the written joints between keys, the input its morph weights or nodes: both agree at
+// the keys, not necessarily in between. These find where they part, so that keys can be added there.
+
+// The midpoint of every two consecutive key times of each clip (none for a STEP clip) of every animated instance
+// of scene; an instance without frames gets none. Clip c of instance m keeps its animation; its midpoint n lies
+// between its keys n and n + 1.
+SampleTimes midpointTimes(const Scene& scene);
+
+// Largest vertex distance per frame between reference instance m and candidate instance m: per_mesh[m] has one
+// entry per reference frame (empty where the reference has no frames). A static candidate instance counts as its
+// rest pose. Errors: a missing candidate instance or shapes that differ -> !ok naming the mesh.
+Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<Eigen::VectorXd>& per_mesh);
+
+// The key times of scene with midpoints added where the candidate strays between keys: the midpoint between keys
+// k and k + 1 (key_errors and midpoint_errors from frameErrors at scene's times and at `midpoints`) is added when
+// its error exceeds both tolerance * the instance's rest diagonal and twice the larger error at keys k, k + 1.
+// times gets, per instance, the merged times and clips (the input to ImportSettings::sample). Returns how many
+// midpoints were added.
+int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::vector<Eigen::VectorXd>& key_errors,
+                   const std::vector<Eigen::VectorXd>& midpoint_errors, double tolerance, SampleTimes& times);
+
+// A skinning solved for `solved_at` extended to mesh, the same instance at more key times (addKeysBetween's, every
+// time of solved_at among them, clip by clip): the weights and the transforms of the frames at the old times are
+// kept, the new frames' transforms fitted to them with the weights fixed (solveTransforms). mesh.rest is the rest
+// the file will store, as for quantizeSkin. Errors: a skinning or clips that do not belong to solved_at -> !ok.
+Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinning& skinning);
+
+// ---------------------------------------------------------------------------------------------
 // Report
 // ---------------------------------------------------------------------------------------------
 
@@ -265,6 +296,10 @@ struct Report {
     double rms_relative = 0;              // rms / D
     double max_error = 0;                 // max vertex distance, mesh units
     double max_error_relative = 0;        // max_error / D
+    double max_error_between_keys = -1;   // compress: max vertex distance at the midpoints of every two keys of the
+                                          // input, mesh units (< 0: not measured: no two keys, OBJ input, report)
+    double max_error_between_keys_relative = 0;  // max_error_between_keys / D
+    int keys_added = 0;                   // compress: midpoints added as keys where the skin strayed (src/keys.cpp)
     double kg_error = 0;                  // 100 * ||A - A'|| / ||A - E(A)||
     double diagonal = 0;                  // D: rest-pose bounding-box diagonal
     double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)

@@ -165,6 +165,11 @@ std::string reportText(const Report& r) {
     out.add("e_rms", number(r.e_rms), "(paper's error: 1000 * RMS coordinate error * 2 / diagonal)");
     out.add("rms", number(r.rms), "mesh units (" + percent(r.rms_relative) + " of diagonal)");
     out.add("max error", number(r.max_error), "mesh units (" + percent(r.max_error_relative) + " of diagonal)");
+    if (r.max_error_between_keys >= 0)
+        out.add("max between keys", number(r.max_error_between_keys),
+                "mesh units (" + percent(r.max_error_between_keys_relative) + " of diagonal, midway between keys)");
+    if (r.keys_added > 0)
+        out.add("keys added", std::to_string(r.keys_added), "midway between the input's, where the skin strayed");
     out.add("kg error", number(r.kg_error), "% (Karni-Gotsman)");
     out.add("diagonal", number(r.diagonal), "mesh units (rest-pose bounding box)");
     if (r.rounding_rms_before > 0 || r.rounding_rms_after > 0)
@@ -213,6 +218,12 @@ std::string reportJson(const Report& r) {
     j["rms_relative"] = r.rms_relative;
     j["max_error"] = r.max_error;
     j["max_error_relative"] = r.max_error_relative;
+    if (r.max_error_between_keys >= 0)
+        j["max_error_between_keys"] = r.max_error_between_keys;
+    else
+        j["max_error_between_keys"] = nullptr;  // not measured
+    j["max_error_between_keys_relative"] = r.max_error_between_keys_relative;
+    j["keys_added"] = r.keys_added;
     j["rounding_rms_before"] = r.rounding_rms_before;
     j["rounding_rms_after"] = r.rounding_rms_after;
     j["kg_error"] = r.kg_error;  // non-finite values are written as null

@@ -14,6 +14,7 @@ set(HYPERSKIN_UNIT_TESTS
   report_test
   engine_test
   input_kinds_test
+  keys_test
 )
 foreach(name ${HYPERSKIN_UNIT_TESTS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)

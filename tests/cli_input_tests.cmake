@@ -54,6 +54,39 @@ if(EXISTS ${DATA}/gltf-samples/Fox/Fox.glb)
   hyperskin_input_test(fox_24_to_8_bones ${DATA}/gltf-samples/Fox/Fox.glb 0.02 --bones 8 --quiet)
 endif()
 
+# --- one large motion between two keys (sparse_keys.glb: a bend ramped by keys 0 and 1 s) ----------------
+# Interpolated joints follow another path than the morph blend between the two keys: 4.0 % of D midway with
+# the input's keys only; compress adds midpoints as keys where the skin strays (src/keys.cpp). Reached when
+# written: 7 keys added, 0.096 % of D between keys, RMS 0.011 % at the keys.
+hyperskin_input_test(sparse_keys ${INPUTS}/sparse_keys.glb 0.001 --bones 4 --quiet)
+hyperskin_cli_test(input.sparse_keys_between
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-sparse_keys.glb.json keys_added GREATER 2 max_error_between_keys_relative LESS 0.003 frames EQUAL 2
+  REQUIRES input.sparse_keys)
+# Its target also moves TEXCOORD_0, which a skin cannot carry: said on stderr (the output validates: its camera
+# has no zfar, as in the input).
+hyperskin_cli_test(input.sparse_keys_uv_target_warned
+  ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-sparse_keys_uv.glb --bones 4
+  EXIT 0 STDERR "also animate TEXCOORD_0; a skin moves only positions, normals and tangents"
+  REMOVE ${OUT}/input-sparse_keys_uv.glb PRESENT ${OUT}/input-sparse_keys_uv.glb)
+hyperskin_input_test(sparse_keys_input_keys_only ${INPUTS}/sparse_keys.glb 0.001 --bones 4 --key-tolerance 0 --quiet)
+hyperskin_cli_test(input.sparse_keys_input_keys_only_between
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-sparse_keys_input_keys_only.glb.json keys_added EQUAL 0 max_error_between_keys_relative GREATER 0.02
+  REQUIRES input.sparse_keys_input_keys_only)
+# `report` reproduces what compress printed at the input's keys; between them, where no key was added, too.
+foreach(variant sparse_keys sparse_keys_input_keys_only)
+  set(same e_rms rms max_error frames)
+  if(variant STREQUAL "sparse_keys_input_keys_only")
+    list(APPEND same max_error_between_keys)
+  endif()
+  hyperskin_cli_test(input.${variant}_reproduced
+    ARGS report ${INPUTS}/sparse_keys.glb ${OUT}/input-${variant}.glb --json ${OUT}/input-${variant}-report.json
+    EXIT 0 STDOUT "\nmax between keys +[0-9]" REMOVE ${OUT}/input-${variant}-report.json
+    JSON_SAME ${OUT}/input-${variant}.glb.json ${OUT}/input-${variant}-report.json ${same}
+    REQUIRES input.${variant})
+endforeach()
+
 # --- skinned and morphed on the same mesh; several clips; several primitives on one skeleton --------
 # Reached when written: RMS 0.031 %, 0.014 % (.glb and .gltf), 0.011 % of D.
 hyperskin_input_test(skinned_morph ${INPUTS}/skinned_morph.gltf 0.001 --bones 3 --influences 3 --quiet)

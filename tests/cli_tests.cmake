@@ -75,6 +75,35 @@ endforeach()
 hyperskin_cli_test(influences_above_bones
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/k9.glb --bones 4 --influences 9
   EXIT 1 STDERR "^Error: --influences 9 exceeds --bones 4" ABSENT ${OUT}/k9.glb)
+# Fewer bones than the default 4 influences: K follows B (only an explicit --influences above B is an error).
+hyperskin_cli_test(influences_default_follows_bones
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/b2.glb --bones 2 --report ${OUT}/b2.json --quiet
+  EXIT 0 REMOVE ${OUT}/b2.glb ${OUT}/b2.json PRESENT ${OUT}/b2.glb JSON ${OUT}/b2.json bones EQUAL 2 influences EQUAL 2)
+# Report paths that would replace a file the run reads or writes: usage errors before any work, nothing written.
+hyperskin_cli_test(report_path_is_input
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rin.glb --report ${SAMPLES}/tentacle.glb
+  EXIT 1 STDERR "^Error: --report .*tentacle.glb: is also .*tentacle.glb \\(the report would replace it\\)"
+  REMOVE ${OUT}/rin.glb ABSENT ${OUT}/rin.glb)
+hyperskin_cli_test(report_path_is_output
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rout.glb --report ${OUT}/rout.glb
+  EXIT 1 STDERR "^Error: --report .*rout.glb: is also" REMOVE ${OUT}/rout.glb ABSENT ${OUT}/rout.glb)
+# A report that cannot be written is found before the solve, like an output folder that is missing (exit 4).
+hyperskin_cli_test(report_path_missing_folder
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rmiss.glb --report ${OUT}/no-such-folder/r.json
+  EXIT 4 STDERR "^Error: [^\n]*r\\.json: folder .* does not exist" REMOVE ${OUT}/rmiss.glb ABSENT ${OUT}/rmiss.glb)
+hyperskin_cli_test(report_path_is_folder
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rdir.glb --report ${OUT}
+  EXIT 4 STDERR "^Error: [^\n]*: is a folder, expected a file name" REMOVE ${OUT}/rdir.glb ABSENT ${OUT}/rdir.glb)
+hyperskin_cli_test(report_json_is_reference
+  ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${SAMPLES}/tentacle.glb
+  EXIT 1 STDERR "^Error: --json .*: is also")
+hyperskin_cli_test(max_error_nan ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/enan.glb --max-error nan
+  EXIT 1 STDERR "^Error: --max-error: 'nan' is not a number \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/enan.glb)
+hyperskin_cli_test(max_error_too_small ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/esmall.glb --max-error 1e-10
+  EXIT 1 STDERR "^Error: --max-error: '1e-10' is out of range \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/esmall.glb)
+hyperskin_cli_test(rest_not_a_file
+  ARGS compress ${DATA}/inputs/static_obj -o ${OUT}/restdev.glb --rest /dev/zero
+  EXIT 2 STDERR "^Error: /dev/zero: not a regular file" ABSENT ${OUT}/restdev.glb)
 hyperskin_cli_test(influences_zero ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/k0.glb --influences 0
   EXIT 1 STDERR "^Error: --influences: '0' is out of range")
 hyperskin_cli_test(weight_bits_12 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/w12.glb --weight-bits 12

@@ -36,6 +36,9 @@ enum Exit : int {
 
 // With --max-error and no --bones: the largest bone count tried.
 constexpr int kMaxErrorBones = 128;
+// Keys added between the input's where the written skin strays (src/keys.cpp): at most this many rounds, each
+// halving the intervals that still stray.
+constexpr int kKeyRounds = 4;
 
 const char* const kUsage =
     "Usage: hyperskin compress INPUT -o OUTPUT [--bones N] [--influences K] [--report FILE.json] [options]\n"
@@ -121,6 +124,50 @@ CLI::Validator integerIn(long lo, long hi) {
         "");
 }
 
+// A decimal option in [lo, hi] (NaN and infinities refused), named as the user wrote the range.
+CLI::Validator numberIn(double lo, double hi, const std::string& range) {
+    return CLI::Validator(
+        [lo, hi, range](std::string& text) -> std::string {
+            size_t used = 0;
+            double value = 0;
+            try {
+                value = std::stod(text, &used);
+            } catch (const std::exception&) {
+                used = 0;
+            }
+            if (used == 0 || used != text.size() || !std::isfinite(value))
+                return "'" + text + "' is not a number (accepted: " + range + ")";
+            if (value < lo || value > hi) return "'" + text + "' is out of range (accepted: " + range + ")";
+            return {};
+        },
+        "");
+}
+
+// Whether two paths name the same file: the same file on disk where both exist, else the same normalised path.
+bool samePath(const std::string& a, const std::string& b) {
+    std::error_code ec;
+    if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+    return fs::weakly_canonical(fs::absolute(a), ec) == fs::weakly_canonical(fs::absolute(b), ec);
+}
+
+// A JSON report path that is a file the run reads or writes ("" if none): a usage error.
+std::string reportPathClash(const std::string& flag, const std::string& path, const std::vector<std::string>& others) {
+    if (path.empty() || path == "-") return {};
+    for (const std::string& other : others)
+        if (samePath(path, other)) return flag + " " + path + ": is also " + other + " (the report would replace it)";
+    return {};
+}
+
+// Why a JSON report could not be written there ("" if it can be tried): checked before any work, as -o is.
+std::string reportPathUnwritable(const std::string& path) {
+    if (path.empty() || path == "-") return {};
+    std::error_code ec;
+    if (fs::is_directory(path, ec)) return "is a folder, expected a file name";
+    const fs::path folder = fs::absolute(fs::path(path)).parent_path();
+    if (!fs::is_directory(folder, ec)) return "folder '" + folder.string() + "' does not exist";
+    return {};
+}
+
 // Writes `text` to `path` ("-" = stdout). Returns false with the reason in `error`.
 bool writeText(const std::string& path, const std::string& text, std::string& error) {
     if (path == "-") {
@@ -176,6 +223,7 @@ struct CompressOptions {
     std::string input, output, rest, report;
     int bones = 16, influences = 4, weight_bits = 8, threads = 0, iterations = SolveSettings{}.refit_iterations;
     double max_error = 0;
+    double key_tolerance = 1e-3;
     std::string transforms = "affine", compress = "none";
     bool quantize_mesh = false, keep_vertex_order = false, short_rotations = false, bones_given = false;
     int position_bits = 16;
@@ -218,11 +266,52 @@ ExportSettings exportSettings(const CompressOptions& o) {
     return s;
 }
 
+std::string percent(double fraction) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.3g%%", 100.0 * fraction);
+    return text;
+}
+
+// The largest vertex distance, per instance and midpoint, between INPUT and the written OUTPUT at `midpoints`
+// (midpointTimes of the input's scene); vertex_order undoes the writer's reordering. Empty when there are none.
+Status betweenKeys(const std::string& input, const std::string& output, const SampleTimes& midpoints,
+                   const std::vector<std::vector<uint32_t>>& vertex_order, std::vector<Eigen::VectorXd>& errors) {
+    errors.clear();
+    bool any = false;
+    for (const Eigen::VectorXf& times : midpoints.times_per_mesh) any = any || times.size() > 0;
+    if (!any) return {};  // no clip has two keys
+    ImportSettings settings;
+    settings.include_static = true;
+    settings.sample = &midpoints;
+    Scene reference, written;
+    std::vector<std::string> notes;  // both files' import notes were given (or do not concern the user) at the keys
+    Status status = importGltf(input, settings, reference, &notes);
+    if (status.ok) status = importGltf(output, settings, written, &notes);
+    if (status.ok) status = restoreVertexOrder(vertex_order, written);
+    if (status.ok) status = frameErrors(reference, written, errors);
+    return status;
+}
+
+// The report's error between keys from betweenKeys' errors (none: not measured).
+void measureBetweenKeys(const std::vector<Eigen::VectorXd>& errors, Report& report) {
+    report.max_error_between_keys = -1;
+    for (const Eigen::VectorXd& e : errors)
+        if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
+    report.max_error_between_keys_relative =
+        report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
+}
+
 int runCompress(const CompressOptions& o) {
     const Clock::time_point start = Clock::now();
     const Warnings warn{o.quiet};
     std::vector<std::string> warnings;
     Report report;
+    // A failure after the first write removes that file: no output that is not the result.
+    auto failRemoving = [&o](bool remove, int code, const std::string& path, const std::string& message) {
+        std::error_code ec;
+        if (remove) fs::remove(o.output, ec);
+        return fail(code, path, message);
+    };
 
     // Usage checks that need more than one flag.
     const std::string extension = lower(fs::path(o.output).extension().string());
@@ -248,11 +337,18 @@ int runCompress(const CompressOptions& o) {
     if (o.short_rotations && o.compress != "meshopt")
         return usageError("--short-rotations: only --compress meshopt stores 16-bit rotations (otherwise they are float)");
     if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
+    if (samePath(o.output, o.input))
+        return usageError("-o " + o.output + ": is the input file (the output would replace it)");
+    const std::string report_clash = reportPathClash("--report", o.report, {o.input, o.output});
+    if (!report_clash.empty()) return usageError(report_clash);
+    const std::string report_unwritable = reportPathUnwritable(o.report);
+    if (!report_unwritable.empty()) return fail(kExitOutput, o.report, report_unwritable);
     const bool folder = fs::is_directory(o.input);
     if (!o.rest.empty() && !folder)
         return usageError("--rest " + o.rest + ": only a folder of OBJ frames takes a separate rest pose; " + o.input +
                           " is a file");
     if (!o.rest.empty() && !exists(o.rest)) return fail(kExitInput, o.rest, "no such file");
+    if (!o.rest.empty() && !fs::is_regular_file(o.rest)) return fail(kExitInput, o.rest, "not a regular file");
     const fs::path out_folder = fs::absolute(fs::path(o.output)).parent_path();
     if (!fs::is_directory(out_folder))
         return fail(kExitOutput, o.output, "folder '" + out_folder.string() + "' does not exist");
@@ -367,61 +463,133 @@ int runCompress(const CompressOptions& o) {
     }
 
     // Export: writeGltf writes a temporary file and renames it, so a failure leaves no partial output.
-    enterStage(kExitOutput, o.output);
-    t = Clock::now();
+    // Rounds: where the written skin strays from the input between two keys (src/keys.cpp), the midpoint becomes a
+    // key too, its bones fitted with the weights kept, and the file is written again; at most kKeyRounds times.
+    double export_seconds = 0, evaluate_seconds = 0, between_seconds = 0;
     ExportStats stats;
-    status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
-    warn.print(o.output, warnings);
-    if (!status.ok) return fail(kExitOutput, o.output, status.message);
-    const double export_seconds = secondsSince(t);
-    if (!o.quiet) std::cerr << "export: " << stats.file_bytes << " bytes, " << seconds(export_seconds) << "\n";
+    Scene input_keys;  // once keys were added: the input at its own key times, which the report measures
+    for (int round = 0;; ++round) {
+        enterStage(kExitOutput, o.output);
+        t = Clock::now();
+        stats = ExportStats();
+        status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
+        warn.print(o.output, warnings);
+        if (!status.ok) return failRemoving(round > 0, kExitOutput, o.output, status.message);
+        export_seconds += secondsSince(t);
+        if (!o.quiet) std::cerr << "export: " << stats.file_bytes << " bytes, " << seconds(secondsSince(t)) << "\n";
 
-    // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would. An output that does not read
-    // back is not a result: it is removed (exit 4) rather than left half-right.
-    t = Clock::now();
-    const SampleTimes sample = sampleTimesOf(scene);
-    Scene written;
-    ImportSettings reimport;
-    reimport.include_static = true;
-    reimport.sample = solved > 0 ? &sample : nullptr;  // nothing solved: nothing to sample
-    status = importGltf(o.output, reimport, written, &warnings);
-    warnings.clear();  // the written file's own import notes are not the user's concern
-    if (status.ok) {
-        report.bones = bones_used;
-        report.influences = influences_used;
-        report.output_bytes = stats.file_bytes;
-        report.animation_bytes = stats.animation_bytes;
-        report.skin_bytes = stats.skin_bytes;
-        report.inverse_bind_bytes = stats.inverse_bind_bytes;
-        report.geometry_bytes = stats.geometry_bytes;
-        if (rounding_count > 0) {
-            report.rounding_rms_before = std::sqrt(rounding_before / rounding_count);
-            report.rounding_rms_after = std::sqrt(rounding_after / rounding_count);
+        // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would. An output that does not read
+        // back is not a result: it is removed (exit 4) rather than left half-right.
+        t = Clock::now();
+        const SampleTimes sample = sampleTimesOf(scene);
+        Scene written;
+        std::vector<Eigen::VectorXd> key_errors;  // per instance and key: the largest vertex distance
+        ImportSettings reimport;
+        reimport.include_static = true;
+        reimport.sample = solved > 0 ? &sample : nullptr;  // nothing solved: nothing to sample
+        status = importGltf(o.output, reimport, written, &warnings);
+        warnings.clear();  // the written file's own import notes are not the user's concern
+        if (status.ok) {
+            report.bones = bones_used;
+            report.influences = influences_used;
+            report.output_bytes = stats.file_bytes;
+            report.animation_bytes = stats.animation_bytes;
+            report.skin_bytes = stats.skin_bytes;
+            report.inverse_bind_bytes = stats.inverse_bind_bytes;
+            report.geometry_bytes = stats.geometry_bytes;
+            if (rounding_count > 0) {
+                report.rounding_rms_before = std::sqrt(rounding_before / rounding_count);
+                report.rounding_rms_after = std::sqrt(rounding_after / rounding_count);
+            }
+            if (solved > 0) {
+                status = restoreVertexOrder(stats.vertex_order, written);
+                if (status.ok) status = compareScenes(scene, written, report);
+                if (status.ok) status = frameErrors(scene, written, key_errors);
+            } else {
+                report.input_bytes = scene.input_bytes;
+                if (written.meshes.size() != scene.meshes.size())
+                    status = Status::error(std::to_string(written.meshes.size()) + " mesh instances instead of " +
+                                           std::to_string(scene.meshes.size()));
+            }
         }
-        if (solved > 0) {
-            status = restoreVertexOrder(stats.vertex_order, written);
-            if (status.ok) status = compareScenes(scene, written, report);
-        } else {
-            report.input_bytes = scene.input_bytes;
-            if (written.meshes.size() != scene.meshes.size())
-                status = Status::error(std::to_string(written.meshes.size()) + " mesh instances instead of " +
-                                       std::to_string(scene.meshes.size()));
+        if (!status.ok) {
+            std::error_code ec;
+            fs::remove(o.output, ec);
+            return fail(kExitOutput, o.output, "the written file does not read back as the input's animation (removed): " +
+                                                   status.message);
         }
+        evaluate_seconds += secondsSince(t);
+
+        // Between the keys: the input and the written file at the midpoints of every two keys.
+        if (solved == 0 || fs::is_directory(o.input)) break;  // OBJ frames say nothing about the time between them
+        t = Clock::now();
+        const SampleTimes midpoints = midpointTimes(scene);
+        std::vector<Eigen::VectorXd> midpoint_errors;
+        status = betweenKeys(o.input, o.output, midpoints, stats.vertex_order, midpoint_errors);
+        if (!status.ok)
+            return failRemoving(true, kExitOutput, o.output,
+                                "the written file does not read back between its keys (removed): " + status.message);
+        measureBetweenKeys(midpoint_errors, report);
+        SampleTimes more;
+        const int added = round < kKeyRounds && o.key_tolerance > 0
+                              ? addKeysBetween(scene, midpoints, key_errors, midpoint_errors, o.key_tolerance, more)
+                              : 0;
+        if (added == 0) {
+            between_seconds += secondsSince(t);
+            break;
+        }
+        if (!o.quiet)
+            std::cerr << "keys: the skin strays up to " << percent(report.max_error_between_keys_relative)
+                      << " of the diagonal between keys; " << added << " key(s) added there\n";
+        report.keys_added += added;
+        enterStage(kExitInput, o.input);
+        Scene denser;
+        ImportSettings denser_settings;
+        denser_settings.include_static = true;
+        denser_settings.sample = &more;
+        std::vector<std::string> notes;  // given at the input's own keys
+        status = importAnimation(o.input, o.rest, denser_settings, denser, &notes);
+        for (size_t m = 0; status.ok && m < scene.meshes.size(); ++m) {
+            if (skinnings[m].transforms.cols() == 0) continue;
+            AnimatedMesh as_stored = denser.meshes[m];
+            as_stored.rest = storedRest(denser.meshes[m], export_settings);
+            status = extendKeys(as_stored, scene.meshes[m], skinnings[m]);
+        }
+        if (!status.ok) return failRemoving(true, kExitInput, o.input, status.message);
+        if (round == 0) input_keys = std::move(scene);
+        scene = std::move(denser);
+        between_seconds += secondsSince(t);
     }
-    if (!status.ok) {
-        std::error_code ec;
-        fs::remove(o.output, ec);
-        return fail(kExitOutput, o.output, "the written file does not read back as the input's animation (removed): " +
-                                               status.message);
+    // The report measures at the input's key times, as `hyperskin report INPUT OUTPUT` does.
+    if (report.keys_added > 0) {
+        t = Clock::now();
+        const SampleTimes sample = sampleTimesOf(input_keys);
+        Scene written;
+        ImportSettings reimport;
+        reimport.include_static = true;
+        reimport.sample = &sample;
+        std::vector<std::string> notes;
+        status = importGltf(o.output, reimport, written, &notes);
+        if (status.ok) status = restoreVertexOrder(stats.vertex_order, written);
+        if (status.ok) status = compareScenes(input_keys, written, report);
+        if (!status.ok)
+            return failRemoving(true, kExitOutput, o.output,
+                                "the written file does not read back as the input's animation (removed): " +
+                                    status.message);
+        evaluate_seconds += secondsSince(t);
     }
-    const double evaluate_seconds = secondsSince(t);
 
     report.seconds = {{"import", import_seconds},         {"solve_vertex", timings.vertex},
                       {"solve_flat", timings.flat},       {"solve_simplex", timings.simplex},
                       {"solve_refit", timings.refit},     {"quantize", quantize_seconds},
                       {"export", export_seconds},         {"evaluate", evaluate_seconds},
-                      {"total", secondsSince(start)}};
-    return printReports(report, o.report, o.quiet);
+                      {"between_keys", between_seconds},  {"total", secondsSince(start)}};
+    const int code = printReports(report, o.report, o.quiet);
+    if (code != kExitOk) {  // the report was asked for and not written: exit 4 means no output
+        std::error_code ec;
+        fs::remove(o.output, ec);
+    }
+    return code;
 }
 
 // Whether some vertex of instance m is more than a tenth of the diagonal away from the same-index vertex of the
@@ -447,6 +615,10 @@ int runReport(const ReportOptions& o) {
     const Warnings warn{false};
     if (!exists(o.reference)) return fail(kExitInput, o.reference, "no such file or folder");
     if (!exists(o.candidate)) return fail(kExitInput, o.candidate, "no such file or folder");
+    const std::string json_clash = reportPathClash("--json", o.json, {o.reference, o.candidate});
+    if (!json_clash.empty()) return usageError(json_clash);
+    const std::string json_unwritable = reportPathUnwritable(o.json);
+    if (!json_unwritable.empty()) return fail(kExitOutput, o.json, json_unwritable);
 
     enterStage(kExitInput, o.reference);
     Clock::time_point t = Clock::now();
@@ -480,6 +652,14 @@ int runReport(const ReportOptions& o) {
     Report report;
     status = compareScenes(reference, candidate, report);
     if (!status.ok) return fail(kExitInput, o.candidate, status.message);
+    // Between the keys, where an engine interpolates each file its own way (not for OBJ frames, which have no
+    // time between them, nor for a candidate whose vertices were matched: its order holds at the keys only).
+    if (!o.match_vertices && !fs::is_directory(o.reference) && !fs::is_directory(o.candidate)) {
+        std::vector<Eigen::VectorXd> midpoint_errors;
+        status = betweenKeys(o.reference, o.candidate, midpointTimes(reference), {}, midpoint_errors);
+        if (!status.ok) return fail(kExitInput, o.candidate, "between the keys: " + status.message);
+        measureBetweenKeys(midpoint_errors, report);
+    }
     if (!o.match_vertices && rearranged(reference, candidate, report.diagonal))
         std::cerr << "report: warning: at the first frame some vertex is more than a tenth of the diagonal from the "
                      "reference's; if the candidate's vertices were reordered (e.g. by gltfpack), use --match-vertices\n";
@@ -527,7 +707,7 @@ int main(int argc, char** argv) {
         ->type_name("N")
         ->capture_default_str()
         ->check(integerIn(1, 65535));
-    compress->add_option("-k,--influences", c.influences, "Bones per vertex K, 1 .. --bones")
+    compress->add_option("-k,--influences", c.influences, "Bones per vertex K, 1 .. --bones (default 4, or --bones if that is fewer)")
         ->type_name("K")
         ->capture_default_str()
         ->check(integerIn(1, 65535));
@@ -550,7 +730,7 @@ int main(int argc, char** argv) {
                              std::to_string(kMaxErrorBones) +
                              ") whose RMS vertex error is <= E x the rest pose's bounding-box diagonal")
         ->type_name("E")
-        ->check(CLI::Range(1e-9, 1.0));
+        ->check(numberIn(1e-9, 1.0, "1e-9 .. 1"));
     compress->add_option("--transforms", c.transforms,
                          "Bone transforms: affine (scale and shear too; two nodes per bone) or rigid "
                          "(rotation + translation; one node per bone)")
@@ -578,6 +758,13 @@ int main(int argc, char** argv) {
                        "With --compress meshopt: joint rotations as 16-bit quaternions (QUATERNION filter; about half the "
                        "rotation bytes, but their length is 1 only to ~1e-5, so three.js, which does not normalise them, "
                        "and Blender differ by up to ~1e-6 of the diagonal; by default they are unit to ~1e-7)");
+    compress->add_option("--key-tolerance", c.key_tolerance,
+                         "Where the skin, as engines interpolate it, strays midway between two keys by more than E x the "
+                         "diagonal and twice the error at those keys, add the midpoint as a key (up to " +
+                             std::to_string(kKeyRounds) + " times); 0: only the input's key times")
+        ->type_name("E")
+        ->capture_default_str()
+        ->check(numberIn(0.0, 1.0, "0 .. 1"));
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
@@ -616,6 +803,8 @@ int main(int argc, char** argv) {
 
     try {
         c.bones_given = compress->count("--bones") > 0;
+        // The default of 4 influences means "up to 4": fewer bones than that are not a usage error.
+        if (compress->count("--influences") == 0) c.influences = std::min(c.influences, c.bones);
         if (compress->parsed()) return runCompress(c);
         return runReport(r);
     } catch (const std::exception& e) {

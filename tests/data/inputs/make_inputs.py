@@ -415,6 +415,39 @@ def passthrough(static_only):
     g.doc["animations"] = [animation]
     g.write_gltf("static_only.gltf" if static_only else "passthrough.gltf")
 
+# ---------------------------------------------------------------------------------------------
+# sparse_keys.glb: one large motion between two keys, where interpolated joints part from the morph blend
+# ---------------------------------------------------------------------------------------------
+
+def sparse_keys():
+    g = Gltf("a morph-target tube whose one target (the tube bent by 90 degrees about z, its UVs shifted) is "
+             "ramped from 0 to 1 by two keys, 0 and 1 s; an infinite perspective camera (no zfar)")
+    positions, indices = tube(9, 8, 0.0, 1.6)
+    bend = []
+    for i in range(0, len(positions), 3):
+        x, y, z = positions[i:i + 3]
+        angle = 0.5 * math.pi * y / 1.6  # the tube bends into a quarter circle of radius 1.6 / (pi / 2)
+        radius = 1.6 / (0.5 * math.pi)
+        bent = [radius - (radius - x) * math.cos(angle), (radius - x) * math.sin(angle), z]
+        bend += [f32(bent[0]) - f32(x), f32(bent[1]) - f32(y), 0.0]
+    uv = [c for i in range(0, len(positions), 3) for c in (0.5, positions[i + 1] / 1.6)]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                  "TEXCOORD_0": g.floats(uv, "VEC2", 2, target=ARRAY_BUFFER)}
+    targets = [{"POSITION": g.floats(bend, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                "TEXCOORD_0": g.floats([0.25, 0.0] * (len(positions) // 3), "VEC2", 2, target=ARRAY_BUFFER)}]
+    g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.doc["cameras"] = [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.05}}]
+    g.add("nodes", {"name": "camera", "camera": 0, "translation": [0.5, 0.8, 4.0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    g.doc["animations"] = [{"name": "bend",
+                            "samplers": [{"input": time_accessor(g, [0.0, 1.0]), "output": g.floats([0.0, 1.0], "SCALAR", 1)}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
+    g.write_glb("sparse_keys.glb")
+
 
 def static_obj():
     """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
@@ -434,3 +467,4 @@ if __name__ == "__main__":
     passthrough(False)
     passthrough(True)
     static_obj()
+    sparse_keys()

@@ -1,0 +1,125 @@
+// Tests of src/keys.cpp: the midpoints between keys, the per-frame errors, where keys are added, and a skinning
+// extended to the added keys.
+#include "helpers.h"
+
+#include <gtest/gtest.h>
+
+namespace hyperskin {
+namespace {
+using namespace test;
+
+// The two-bone bar of helpers.h with its F frames in two clips: frames [0, split) and a STEP clip after.
+Scene twoClipScene(int frames, int split, Skinning* truth) {
+    AnimatedMesh mesh = makeTwoBoneBar(frames, truth);
+    mesh.clips = {ClipRange{0, "walk", 0, split, false}, ClipRange{1, "snap", split, frames - split, true}};
+    Scene scene;
+    scene.meshes.push_back(mesh);
+    AnimatedMesh still = mesh;  // a static instance: no frames, no midpoints
+    still.frames.resize(0, still.rest.cols());
+    still.animated = false;
+    still.times.resize(0);
+    still.clips.clear();
+    scene.meshes.push_back(still);
+    return scene;
+}
+
+TEST(Keys, MidpointsOfEveryTwoKeysOfEachClip) {
+    const Scene scene = twoClipScene(6, 4, nullptr);
+    const SampleTimes mid = midpointTimes(scene);
+    ASSERT_EQ(mid.times_per_mesh.size(), 2u);
+    const Eigen::VectorXf& t = scene.meshes[0].times;
+    // Clip "walk" (keys 0..3): three midpoints; the STEP clip: none (a step holds its value, nothing between).
+    ASSERT_EQ(mid.times_per_mesh[0].size(), 3);
+    for (int n = 0; n < 3; ++n) EXPECT_FLOAT_EQ(mid.times_per_mesh[0][n], 0.5f * (t[n] + t[n + 1]));
+    ASSERT_EQ(mid.clips_per_mesh[0].size(), 2u);
+    EXPECT_EQ(mid.clips_per_mesh[0][0].first_frame, 0);
+    EXPECT_EQ(mid.clips_per_mesh[0][0].frame_count, 3);
+    EXPECT_EQ(mid.clips_per_mesh[0][0].animation, 0);
+    EXPECT_EQ(mid.clips_per_mesh[0][1].frame_count, 0);
+    EXPECT_EQ(mid.clips_per_mesh[0][1].animation, 1);
+    EXPECT_EQ(mid.times_per_mesh[1].size(), 0);
+    EXPECT_TRUE(mid.clips_per_mesh[1].empty());
+}
+
+TEST(Keys, FrameErrorsAreTheLargestVertexDistancePerFrame) {
+    Scene reference = twoClipScene(4, 4, nullptr), candidate = reference;
+    candidate.meshes[0].frames(3 * 2 + 1, 7) += 0.25f;  // frame 2, vertex 7, y
+    candidate.meshes[0].frames(3 * 3 + 0, 9) -= 0.5f;   // frame 3, vertex 9, x
+    std::vector<Eigen::VectorXd> errors;
+    ASSERT_TRUE(frameErrors(reference, candidate, errors).ok);
+    ASSERT_EQ(errors.size(), 2u);
+    ASSERT_EQ(errors[0].size(), 4);
+    EXPECT_EQ(errors[0][0], 0);
+    EXPECT_EQ(errors[0][1], 0);
+    EXPECT_NEAR(errors[0][2], 0.25, 1e-6);
+    EXPECT_NEAR(errors[0][3], 0.5, 1e-6);
+    EXPECT_EQ(errors[1].size(), 0);  // the static reference instance
+    candidate.meshes[0].frames.conservativeResize(9, Eigen::NoChange);
+    const Status status = frameErrors(reference, candidate, errors);
+    EXPECT_FALSE(status.ok);
+    EXPECT_NE(status.message.find("two-bone bar"), std::string::npos) << status.message;
+}
+
+TEST(Keys, AddsOnlyTheMidpointsThatStray) {
+    const Scene scene = twoClipScene(6, 4, nullptr);
+    const SampleTimes mid = midpointTimes(scene);
+    const double D = diagonal(scene.meshes[0]);
+    std::vector<Eigen::VectorXd> key_errors = {Eigen::VectorXd::Constant(6, 1e-4 * D), Eigen::VectorXd()};
+    key_errors[0][3] = 0.02 * D;
+    // Midpoint 0 strays (0.01 D: over the tolerance and twice its keys' error); midpoint 1 is under the
+    // tolerance of 1e-3 D; midpoint 2 is over the tolerance but under twice the error of its key 3.
+    std::vector<Eigen::VectorXd> mid_errors = {Eigen::Vector3d(0.01 * D, 5e-4 * D, 0.03 * D), Eigen::VectorXd()};
+    SampleTimes times;
+    EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 1e-3, times), 1);
+    ASSERT_EQ(times.times_per_mesh.size(), 2u);
+    const Eigen::VectorXf& t = scene.meshes[0].times;
+    ASSERT_EQ(times.times_per_mesh[0].size(), 7);
+    EXPECT_EQ(times.times_per_mesh[0][0], t[0]);
+    EXPECT_EQ(times.times_per_mesh[0][1], mid.times_per_mesh[0][0]);
+    for (int k = 1; k < 6; ++k) EXPECT_EQ(times.times_per_mesh[0][k + 1], t[k]);
+    ASSERT_EQ(times.clips_per_mesh[0].size(), 2u);
+    EXPECT_EQ(times.clips_per_mesh[0][0].frame_count, 5);
+    EXPECT_EQ(times.clips_per_mesh[0][1].first_frame, 5);
+    EXPECT_EQ(times.clips_per_mesh[0][1].frame_count, 2);
+    EXPECT_TRUE(times.clips_per_mesh[0][1].step);
+    EXPECT_EQ(times.times_per_mesh[1].size(), 0);
+    // With a tolerance above every error nothing is added.
+    EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 0.5, times), 0);
+}
+
+TEST(Keys, ExtendedSkinningKeepsTheOldKeysAndFitsTheNewOnes) {
+    // The bar at 9 frames is the truth; solved_at holds its even frames (the keys), mesh all 9.
+    Skinning truth;
+    const AnimatedMesh dense = makeTwoBoneBar(9, &truth);
+    AnimatedMesh keys = dense;
+    keys.frames.resize(3 * 5, dense.frames.cols());
+    keys.times.resize(5);
+    Skinning solved;
+    solved.weights = truth.weights;
+    solved.transforms.resize(3 * 5, truth.transforms.cols());
+    for (int k = 0; k < 5; ++k) {
+        keys.frames.middleRows(3 * k, 3) = dense.frames.middleRows(3 * 2 * k, 3);
+        keys.times[k] = dense.times[2 * k];
+        // Old keys a little off the truth: extendKeys must keep them as they are, not refit them.
+        solved.transforms.middleRows(3 * k, 3) = truth.transforms.middleRows(3 * 2 * k, 3).array() + 1e-3;
+    }
+    keys.clips = {ClipRange{0, "bend", 0, 5, false}};
+    ASSERT_TRUE(extendKeys(dense, keys, solved).ok);
+    ASSERT_EQ(solved.transforms.rows(), 3 * 9);
+    for (int k = 0; k < 9; ++k) {
+        const Eigen::MatrixXd expected = k % 2 == 0 ? Eigen::MatrixXd(truth.transforms.middleRows(3 * k, 3).array() + 1e-3)
+                                                    : Eigen::MatrixXd(truth.transforms.middleRows(3 * k, 3));
+        const double difference = (solved.transforms.middleRows(3 * k, 3) - expected).cwiseAbs().maxCoeff();
+        if (k % 2 == 0)
+            EXPECT_EQ(difference, 0.0) << "frame " << k;  // kept bit for bit
+        else
+            EXPECT_LT(difference, 1e-6) << "frame " << k;  // fitted: the truth (the frames are exact LBS of it)
+    }
+    // A skinning of another frame count is refused.
+    Skinning wrong = solved;
+    const Status status = extendKeys(dense, keys, wrong);
+    EXPECT_FALSE(status.ok);
+}
+
+}  // namespace
+}  // namespace hyperskin
