@@ -492,16 +492,6 @@ tinygltf::Value remapIndexValue(const tinygltf::Value& value, const std::functio
     return value;
 }
 
-// Extensions whose JSON holds no accessor, buffer view or buffer index (or that writeGltf updates).
-bool knownExtension(const std::string& name) {
-    static const std::set<std::string> kKnown = {
-        "KHR_draco_mesh_compression", "EXT_meshopt_compression", "EXT_mesh_gpu_instancing", "KHR_mesh_quantization",
-        "KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif", "MSFT_texture_dds",
-        "KHR_lights_punctual", "KHR_materials_variants", "KHR_xmp_json_ld", "KHR_animation_pointer",
-        "EXT_lights_image_based"};
-    return kKnown.count(name) > 0 || name.rfind("KHR_materials_", 0) == 0;
-}
-
 // ---------------------------------------------------------------------------------------------
 // Skin streams of one instance
 // ---------------------------------------------------------------------------------------------

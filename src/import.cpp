@@ -34,6 +34,15 @@ int componentSize(int component_type) {
     }
 }
 
+bool knownExtension(const std::string& name) {
+    static const std::set<std::string> kKnown = {
+        "KHR_draco_mesh_compression", "EXT_meshopt_compression", "EXT_mesh_gpu_instancing", "KHR_mesh_quantization",
+        "KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif", "MSFT_texture_dds",
+        "KHR_lights_punctual", "KHR_materials_variants", "KHR_xmp_json_ld", "KHR_animation_pointer",
+        "EXT_lights_image_based"};
+    return kKnown.count(name) > 0 || name.rfind("KHR_materials_", 0) == 0;
+}
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -468,6 +477,141 @@ std::string joinLines(std::string text) {
     return out;
 }
 
+// tinygltf and nlohmann parse and copy JSON recursively: deep nesting overflows the stack (and deep
+// extras take minutes and gigabytes to carry over). Refuses text nested deeper than kMaxJsonDepth
+// arrays and objects (strings skipped) before any parser sees it.
+constexpr int kMaxJsonDepth = 256;
+
+Status checkJsonDepth(const std::string& file, const std::string& text) {
+    int depth = 0;
+    bool in_string = false;
+    for (size_t i = 0; i < text.size(); ++i) {
+        const char c = text[i];
+        if (in_string) {
+            if (c == '\\')
+                ++i;
+            else if (c == '"')
+                in_string = false;
+        } else if (c == '"') {
+            in_string = true;
+        } else if (c == '[' || c == '{') {
+            if (++depth > kMaxJsonDepth)
+                return Status::error(file + ": JSON nests deeper than " + std::to_string(kMaxJsonDepth) +
+                                     " arrays and objects (at byte " + std::to_string(i) + ")");
+        } else if (c == ']' || c == '}') {
+            --depth;
+        }
+    }
+    return {};
+}
+
+// tinygltf reads indices and enums as int (2^40 becomes 0) and takes a negative or fractional byte offset,
+// stride, length or count, or an index of the wrong JSON type, as absent. Checks them in the JSON first, by
+// property name (extras and extensions are not glTF's and are left to their readers).
+enum class IntegerProperty { kNone, kIndex, kIndexArray, kIndexMap, kIndexMaps, kSize };
+
+IntegerProperty integerProperty(const std::string& key, bool top_level) {
+    static const std::set<std::string> kIndex = {
+        "scene",   "camera", "skin",     "mesh",     "node",      "sampler",     "source",
+        "index",   "input",  "output",   "buffer",   "bufferView", "indices",    "material",
+        "skeleton", "inverseBindMatrices", "texCoord", "componentType", "mode", "magFilter", "minFilter",
+        "wrapS",   "wrapT"};
+    if (kIndex.count(key)) return IntegerProperty::kIndex;
+    if (key == "children" || key == "joints" || (key == "nodes" && !top_level)) return IntegerProperty::kIndexArray;
+    if (key == "attributes") return IntegerProperty::kIndexMap;
+    if (key == "targets") return IntegerProperty::kIndexMaps;
+    if (key == "byteOffset" || key == "byteLength" || key == "byteStride" || key == "count")
+        return IntegerProperty::kSize;
+    return IntegerProperty::kNone;
+}
+
+// A JSON location, spelled out only for a message.
+struct JsonPath {
+    const JsonPath* parent;
+    const std::string* key;  // null: array element `index`
+    size_t index;
+    std::string text() const {
+        std::string head = parent ? parent->text() : std::string();
+        if (!key) return head + "[" + std::to_string(index) + "]";
+        return head.empty() ? *key : head + "." + *key;
+    }
+};
+
+std::string jsonValueText(const nlohmann::json& v) {
+    if (v.is_object()) return "an object";
+    if (v.is_array()) return "an array";
+    const std::string text = v.dump();
+    return text.size() > 40 ? text.substr(0, 40) + "..." : text;
+}
+
+Status checkJsonIntegers(const std::string& file, const nlohmann::json& value, const JsonPath* path, bool sparse) {
+    constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
+    auto integer = [&](const nlohmann::json& v, const JsonPath& at, bool index, bool in_sparse) -> Status {
+        const int64_t limit = index || in_sparse ? kIntMax : std::numeric_limits<int64_t>::max();
+        if (v.is_number_unsigned() && v.get<uint64_t>() <= uint64_t(limit)) return {};
+        if (v.is_number_integer() && !v.is_number_unsigned() && v.get<int64_t>() >= 0) return {};
+        return Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected " +
+                             (index            ? "an index 0.." + std::to_string(limit)
+                              : in_sparse      ? "an integer 0.." + std::to_string(limit)
+                                               : std::string("a non-negative integer")));
+    };
+    // An attribute map: {"NAME": accessor index, ...}.
+    auto indexMap = [&](const nlohmann::json& v, const JsonPath& at) -> Status {
+        if (!v.is_object())
+            return Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected an object");
+        for (auto e = v.begin(); e != v.end(); ++e) {
+            Status st = integer(e.value(), JsonPath{&at, &e.key(), 0}, true, false);
+            if (!st.ok) return st;
+        }
+        return {};
+    };
+    if (value.is_array()) {
+        for (size_t i = 0; i < value.size(); ++i) {
+            if (!value[i].is_structured()) continue;
+            const JsonPath at{path, nullptr, i};
+            Status st = checkJsonIntegers(file, value[i], &at, sparse);
+            if (!st.ok) return st;
+        }
+        return {};
+    }
+    if (!value.is_object()) return {};
+    for (auto it = value.begin(); it != value.end(); ++it) {
+        const std::string& key = it.key();
+        const nlohmann::json& v = it.value();
+        if (key == "extras" || key == "extensions") continue;
+        const JsonPath at{path, &key, 0};
+        const bool in_sparse = sparse || key == "sparse";
+        Status st;
+        switch (integerProperty(key, path == nullptr)) {
+            case IntegerProperty::kIndex:
+                if (key == "indices" && v.is_object()) {  // an accessor's sparse indices
+                    st = checkJsonIntegers(file, v, &at, in_sparse);
+                    break;
+                }
+                st = integer(v, at, true, in_sparse);
+                break;
+            case IntegerProperty::kSize: st = integer(v, at, false, in_sparse); break;
+            case IntegerProperty::kIndexArray:
+            case IntegerProperty::kIndexMaps:
+                if (!v.is_array()) {
+                    st = Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected an array");
+                    break;
+                }
+                for (size_t i = 0; i < v.size() && st.ok; ++i) {
+                    const JsonPath element{&at, nullptr, i};
+                    st = key == "targets" ? indexMap(v[i], element) : integer(v[i], element, true, false);
+                }
+                break;
+            case IntegerProperty::kIndexMap: st = indexMap(v, at); break;
+            case IntegerProperty::kNone:
+                if (v.is_structured()) st = checkJsonIntegers(file, v, &at, in_sparse);
+                break;
+        }
+        if (!st.ok) return st;
+    }
+    return {};
+}
+
 Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
                  int64_t& input_bytes, CompressedInput& compressed, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
@@ -499,6 +643,8 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         json_text.assign(reinterpret_cast<const char*>(bytes.data() + first), bytes.size() - first);
     }
 
+    st = checkJsonDepth(file, json_text);
+    if (!st.ok) return st;
     nlohmann::json root;
     try {
         root = nlohmann::json::parse(json_text);
@@ -506,15 +652,23 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         return Status::error(file + ": invalid JSON: " + e.what());
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
-    // Compressed data is decoded after loading (import_compressed.cpp) where this build can.
+    st = checkJsonIntegers(file, root, nullptr, false);
+    if (!st.ok) return st;
+    // Compressed data is decoded after loading (import_compressed.cpp) where this build can; any other
+    // required extension must be one that hyperskin reads or carries over correctly.
     auto required = root.find("extensionsRequired");
     if (required != root.end() && required->is_array())
         for (const auto& ext : *required) {
             std::string why;
-            if (ext.is_string() && isCompressionExtension(ext.get<std::string>()) &&
-                !canDecodeExtension(ext.get<std::string>(), why))
-                return Status::error(file + ": requires " + ext.get<std::string>() +
-                                     ", which this build cannot decode (" + why + ")");
+            if (!ext.is_string())
+                return Status::error(file + ": extensionsRequired holds " + jsonValueText(ext) +
+                                     ", expected extension names");
+            const std::string name = ext.get<std::string>();
+            if (isCompressionExtension(name) && !canDecodeExtension(name, why))
+                return Status::error(file + ": requires " + name + ", which this build cannot decode (" + why + ")");
+            if (!isCompressionExtension(name) && !knownExtension(name))
+                return Status::error(file + ": requires " + name +
+                                     " (extensionsRequired), an extension hyperskin does not support");
         }
     st = prepareCompressed(file, root, glb, compressed);
     if (!st.ok) return st;

@@ -20,6 +20,10 @@ struct Document {
     std::string base_dir;   // its folder, for external URIs
 };
 
+// Extensions whose JSON holds no accessor, buffer view or buffer index, or that writeGltf updates: export
+// carries them over unchanged, and import accepts a file that requires them (import.cpp).
+bool knownExtension(const std::string& name);
+
 // Number of worker threads for a `threads` setting (0 = all cores).
 int threadCount(int threads);
 

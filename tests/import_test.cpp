@@ -1464,6 +1464,15 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"uri_absolute.gltf", "absolute path"},
         BadFile{"image_uri_parent.gltf", "image 0: uri '..%2Fsecret.png' points outside"},
         BadFile{"missing_bin.gltf", "buffer 0: file 'missing.bin' not found"},
+        // Integers tinygltf would misread, nesting beyond 256 levels, required extensions hyperskin does not know
+        BadFile{"mesh_index_huge.glb", "nodes[0].mesh is 1099511627776, expected an index 0..2147483647"},
+        BadFile{"channel_node_huge.glb", "animations[0].channels[0].target.node is 8589934592, expected an index"},
+        BadFile{"accessor_offset_negative.glb", "accessors[0].byteOffset is -12, expected a non-negative integer"},
+        BadFile{"stride_negative.glb", "bufferViews[0].byteStride is -12, expected a non-negative integer"},
+        BadFile{"extension_required_unknown.glb",
+                "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
+        BadFile{"deep_extras.gltf", "JSON nests deeper than 256 arrays and objects"},
+        BadFile{"deep_extras.glb", "JSON nests deeper than 256 arrays and objects"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"
@@ -1508,6 +1517,53 @@ TEST(Import, MissingFileAndFolderAreErrors) {
     st = importGltf(dataDir() + "/gltf-samples", ImportSettings{}, scene, nullptr);
     ASSERT_FALSE(st.ok);
     EXPECT_NE(st.message.find("is a folder"), std::string::npos) << st.message;
+}
+
+TEST(Import, DeepJsonIsRefusedBeforeParsing) {
+    // 20000 levels overflowed the stack in tinygltf's parse; 250 (below the limit) still load.
+    const fs::path folder = tempFolder("deep");
+    const std::string deep = std::string(20000, '[') + std::string(20000, ']');
+    writeText(folder / "deep.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"extras\": " + deep + "}");
+    std::string text = "{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [{\"extras\": " + deep + "}]}";
+    while (text.size() % 4) text += ' ';
+    std::string glb = "glTF";
+    for (uint32_t v : {2u, uint32_t(20 + text.size()), uint32_t(text.size()), 0x4E4F534Au})
+        glb.append(reinterpret_cast<const char*>(&v), 4);
+    writeText(folder / "deep.glb", glb + text);
+    for (const char* name : {"deep.gltf", "deep.glb"}) {
+        Scene scene;
+        const Status st = importGltf((folder / name).string(), ImportSettings{}, scene, nullptr);
+        ASSERT_FALSE(st.ok) << name;
+        EXPECT_EQ(st.message.rfind(std::string(name) + ": JSON nests deeper than 256 arrays and objects", 0), 0u)
+            << st.message;
+    }
+    Glb cylinder = readGlb(dataDir() + "/groundtruth/cylinder-poses-1.glb");
+    cylinder.json["nodes"][0]["extras"] = nlohmann::json::parse(std::string(250, '[') + std::string(250, ']'));
+    writeGlb(folder / "extras250.glb", cylinder);
+    Scene scene;
+    const Status st = importGltf((folder / "extras250.glb").string(), ImportSettings{}, scene, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    fs::remove_all(folder);
+}
+
+TEST(Import, RequiredExtensionsMustBeOnesHyperskinReads) {
+    const fs::path folder = tempFolder("required");
+    Glb cylinder = readGlb(dataDir() + "/groundtruth/cylinder-poses-1.glb");
+    const std::vector<std::string> known = {"KHR_texture_transform", "KHR_materials_emissive_strength",
+                                            "KHR_mesh_quantization", "EXT_mesh_gpu_instancing"};
+    cylinder.json["extensionsUsed"] = known;
+    cylinder.json["extensionsRequired"] = known;
+    writeGlb(folder / "known.glb", cylinder);
+    Scene scene;
+    Status st = importGltf((folder / "known.glb").string(), ImportSettings{}, scene, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    cylinder.json["extensionsRequired"].push_back("EXT_unheard_of");
+    writeGlb(folder / "unknown.glb", cylinder);
+    st = importGltf((folder / "unknown.glb").string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message,
+              "unknown.glb: requires EXT_unheard_of (extensionsRequired), an extension hyperskin does not support");
+    fs::remove_all(folder);
 }
 
 TEST(Import, RandomlyCorruptedFilesNeverCrash) {

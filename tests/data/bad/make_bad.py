@@ -106,10 +106,10 @@ def glb(name, gltf, parts, **kw):
     write(name, glb_bytes(g, blob, **kw))
 
 
-def gltf_file(name, gltf, parts, uri=None):
+def gltf_file(name, gltf, parts, uri=None, indent=1):
     g, blob = assemble(gltf, parts)
     g["buffers"][0]["uri"] = uri if uri is not None else "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
-    write(name, json.dumps(g, indent=1, allow_nan=True).encode())
+    write(name, json.dumps(g, indent=indent, allow_nan=True).encode())
 
 
 def variant(edit):
@@ -182,6 +182,20 @@ def main():
         g["nodes"].append({"name": "empty"})
         g["animations"][0]["channels"][0]["target"]["node"] = 1
     glb("weights_without_targets.glb", *variant(weights_on_empty_node))
+
+    # JSON tinygltf would misread: indices beyond int, negative byte offsets and strides
+    glb("mesh_index_huge.glb", *variant(lambda g, p: g["nodes"][0].update(mesh=2 ** 40)))
+    glb("channel_node_huge.glb", *variant(lambda g, p: g["animations"][0]["channels"][0]["target"].update(node=2 ** 33)))
+    glb("accessor_offset_negative.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=-12)))
+    glb("stride_negative.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": -12}])))
+    glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
+        extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
+
+    # Nesting deeper than the importer's limit of 256 (tinygltf's recursive parse overflowed the stack)
+    def deep(g, p):
+        g["nodes"][0]["extras"] = json.loads("[" * 300 + "]" * 300)
+    gltf_file("deep_extras.gltf", *variant(deep), indent=None)
+    glb("deep_extras.glb", *variant(deep))
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
