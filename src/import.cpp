@@ -915,6 +915,48 @@ bool allFinite(const std::vector<double>& v) {
     return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
 }
 
+// An index that the output carries over names an existing object (-1: none).
+Status expectIndex(const Validator& val, const std::string& object, const std::string& what, int index, size_t count,
+                   const char* plural) {
+    if (index >= -1 && index < int64_t(count)) return {};
+    return val.error(object, what + " " + std::to_string(index) + " does not exist (the file has " +
+                                 std::to_string(count) + " " + plural + ")");
+}
+
+// A vertex attribute (or, in a morph target, its displacement) other than POSITION, JOINTS_n and WEIGHTS_n,
+// which validateMeshes checks itself: an accessor of a type glTF allows for the name (with
+// KHR_mesh_quantization's additions), `vertices` elements (0: no POSITION to compare with).
+Status expectAttribute(const Validator& val, const Model& m, const std::string& object, const std::string& what,
+                       const std::string& name, int index, size_t vertices, bool target) {
+    constexpr int kVec2 = TINYGLTF_TYPE_VEC2, kVec3 = TINYGLTF_TYPE_VEC3, kVec4 = TINYGLTF_TYPE_VEC4;
+    auto prefix = [&](const char* p) { return name.rfind(p, 0) == 0; };
+    Status st;
+    if (name == "NORMAL" || (name == "TANGENT" && target))
+        st = val.expectAccessor(index, object, what, {kVec3}, {{kFloat, 0}, {kByte, 1}, {kShort, 1}});
+    else if (name == "TANGENT")
+        st = val.expectAccessor(index, object, what, {kVec4}, {{kFloat, 0}, {kByte, 1}, {kShort, 1}});
+    else if (prefix("TEXCOORD_") && target)
+        st = val.expectAccessor(index, object, what, {kVec2},
+                                {{kFloat, 0}, {kByte, 2}, {kUByte, 1}, {kShort, 2}, {kUShort, 1}});
+    else if (prefix("TEXCOORD_"))
+        st = val.expectAccessor(index, object, what, {kVec2},
+                                {{kFloat, 0}, {kByte, 2}, {kUByte, 2}, {kShort, 2}, {kUShort, 2}});
+    else if (prefix("COLOR_") && target)
+        st = val.expectAccessor(index, object, what, {kVec3, kVec4},
+                                {{kFloat, 0}, {kByte, 1}, {kUByte, 1}, {kShort, 1}, {kUShort, 1}});
+    else if (prefix("COLOR_"))
+        st = val.expectAccessor(index, object, what, {kVec3, kVec4}, {{kFloat, 0}, {kUByte, 1}, {kUShort, 1}});
+    else if (index < 0 || size_t(index) >= m.accessors.size())
+        st = val.error(object, what + " accessor " + std::to_string(index) + " does not exist (" +
+                                   std::to_string(m.accessors.size()) + " accessors)");
+    if (!st.ok) return st;
+    const size_t count = m.accessors[size_t(index)].count;
+    if (vertices > 0 && count != vertices)
+        return val.error(object, what + " has " + std::to_string(count) + " elements, expected " +
+                                     std::to_string(vertices) + " (one per vertex)");
+    return {};
+}
+
 Status validateMeshes(const Validator& val, const Model& m) {
     for (size_t mi = 0; mi < m.meshes.size(); ++mi) {
         const auto& mesh = m.meshes[mi];
@@ -928,9 +970,29 @@ Status validateMeshes(const Validator& val, const Model& m) {
                                             std::to_string(target_count) + " as in primitive 0");
             if (prim.mode < -1 || prim.mode > 6)
                 return val.error(pname, "mode " + std::to_string(prim.mode) + ", expected 0..6");
+            Status st = expectIndex(val, pname, "material", prim.material, m.materials.size(), "materials");
+            if (!st.ok) return st;
             const int position = attribute(prim.attributes, "POSITION");
+            // The other attributes are carried over: every one must be valid.
+            const bool position_ok = position >= 0 && size_t(position) < m.accessors.size();
+            const size_t vertices = position_ok ? m.accessors[size_t(position)].count : 0;
+            auto joints_or_weights = [](const std::string& name) {
+                return name.rfind("JOINTS_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0;
+            };
+            for (const auto& [name, index] : prim.attributes) {
+                if (name == "POSITION" || joints_or_weights(name)) continue;
+                st = expectAttribute(val, m, pname, name, name, index, vertices, false);
+                if (!st.ok) return st;
+            }
+            for (size_t t = 0; t < prim.targets.size(); ++t)
+                for (const auto& [name, index] : prim.targets[t]) {
+                    if (name == "POSITION") continue;
+                    st = expectAttribute(val, m, pname, "morph target " + std::to_string(t) + " " + name, name, index,
+                                         vertices, true);
+                    if (!st.ok) return st;
+                }
             if (position < 0) continue;  // skipped with a warning where instanced
-            Status st = val.expectAccessor(position, pname, "POSITION", {TINYGLTF_TYPE_VEC3},
+            st = val.expectAccessor(position, pname, "POSITION", {TINYGLTF_TYPE_VEC3},
                                            {{kFloat, 0}, {kByte, 2}, {kUByte, 2}, {kShort, 2}, {kUShort, 2}});
             if (!st.ok) return st;
             const size_t V = m.accessors[size_t(position)].count;
@@ -1051,6 +1113,41 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         for (int n : m.scenes[s].nodes)
             if (n < 0 || n >= N)
                 return val.error("scene " + std::to_string(s), "node " + std::to_string(n) + " does not exist");
+    return {};
+}
+
+// Indices of the objects export carries over unchanged (materials, textures, cameras, the default
+// scene); meshes, nodes, skins and animations are checked where they are read.
+Status validateReferences(const Validator& val, const Model& m) {
+    for (size_t i = 0; i < m.materials.size(); ++i) {
+        const auto& mat = m.materials[i];
+        const std::string name = quoted("material", mat.name, int(i));
+        const std::pair<const char*, int> textures[] = {
+            {"baseColorTexture", mat.pbrMetallicRoughness.baseColorTexture.index},
+            {"metallicRoughnessTexture", mat.pbrMetallicRoughness.metallicRoughnessTexture.index},
+            {"normalTexture", mat.normalTexture.index},
+            {"occlusionTexture", mat.occlusionTexture.index},
+            {"emissiveTexture", mat.emissiveTexture.index}};
+        for (const auto& [what, index] : textures) {
+            Status st = expectIndex(val, name, what, index, m.textures.size(), "textures");
+            if (!st.ok) return st;
+        }
+    }
+    for (size_t i = 0; i < m.textures.size(); ++i) {
+        const auto& texture = m.textures[i];
+        const std::string name = quoted("texture", texture.name, int(i));
+        Status st = expectIndex(val, name, "source image", texture.source, m.images.size(), "images");
+        if (!st.ok) return st;
+        st = expectIndex(val, name, "sampler", texture.sampler, m.samplers.size(), "samplers");
+        if (!st.ok) return st;
+    }
+    for (size_t n = 0; n < m.nodes.size(); ++n) {
+        Status st = expectIndex(val, nodeName(m, int(n)), "camera", m.nodes[n].camera, m.cameras.size(), "cameras");
+        if (!st.ok) return st;
+    }
+    if (m.defaultScene < -1 || m.defaultScene >= int(m.scenes.size()))
+        return Status::error(val.file() + ": default scene " + std::to_string(m.defaultScene) +
+                             " does not exist (the file has " + std::to_string(m.scenes.size()) + " scenes)");
     return {};
 }
 
@@ -1601,6 +1698,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     st = validateNodes(val, m, parent, order);
     if (!st.ok) return st;
     st = validateSkins(val, m);
+    if (!st.ok) return st;
+    st = validateReferences(val, m);
     if (!st.ok) return st;
     std::vector<AnimationData> animations;
     st = loadAnimations(val, m, animations, warnings);

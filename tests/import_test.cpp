@@ -1473,6 +1473,18 @@ INSTANTIATE_TEST_SUITE_P(
                 "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
         BadFile{"deep_extras.gltf", "JSON nests deeper than 256 arrays and objects"},
         BadFile{"deep_extras.glb", "JSON nests deeper than 256 arrays and objects"},
+        // References the output carries over
+        BadFile{"material_missing.glb",
+                "mesh 'tri' primitive 0: material 9 does not exist (the file has 0 materials)"},
+        BadFile{"texture_missing.glb", "material 0: baseColorTexture 7 does not exist (the file has 1 textures)"},
+        BadFile{"texture_source_missing.glb", "texture 0: source image 9 does not exist (the file has 0 images)"},
+        BadFile{"texture_sampler_missing.glb", "texture 0: sampler 4 does not exist (the file has 0 samplers)"},
+        BadFile{"camera_missing.glb", "node 'n': camera 3 does not exist (the file has 0 cameras)"},
+        BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
+        BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},
+        BadFile{"normal_count_mismatch.glb", "NORMAL has 2 elements, expected 3 (one per vertex)"},
+        BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
+        BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

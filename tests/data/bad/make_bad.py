@@ -197,6 +197,31 @@ def main():
     gltf_file("deep_extras.gltf", *variant(deep), indent=None)
     glb("deep_extras.glb", *variant(deep))
 
+    # References the output carries over: materials, textures, cameras, every vertex attribute
+    def prim(g):
+        return g["meshes"][0]["primitives"][0]
+
+    def textured(texture_index, texture):
+        def edit(g, p):
+            g["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": texture_index}}}]
+            g["textures"] = [texture]
+            prim(g)["material"] = 0
+        return edit
+    glb("material_missing.glb", *variant(lambda g, p: prim(g).update(material=9)))
+    glb("texture_missing.glb", *variant(textured(7, {})))
+    glb("texture_source_missing.glb", *variant(textured(0, {"source": 9})))
+    glb("texture_sampler_missing.glb", *variant(textured(0, {"sampler": 4})))
+    glb("camera_missing.glb", *variant(lambda g, p: g["nodes"][0].update(camera=3)))
+    glb("normal_missing.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=99)))
+    glb("normal_scalar.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=5)))
+
+    def normal_count(g, p):
+        g["accessors"].append({"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"})
+        prim(g)["attributes"]["NORMAL"] = 6
+    glb("normal_count_mismatch.glb", *variant(normal_count))
+    glb("texcoord_vec3.glb", *variant(lambda g, p: prim(g)["attributes"].update(TEXCOORD_0=1)))
+    glb("target_normal_missing.glb", *variant(lambda g, p: prim(g)["targets"][1].update(NORMAL=42)))
+
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
         g, blob = read_glb(os.path.join(HERE, "..", "compressed", source))
