@@ -403,7 +403,12 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
             if (!why.empty()) return Status::error(file + ": " + object + ": " + why);
             if (text.compare(0, 5, "data:") == 0) continue;
             std::error_code ec;
-            if (!fs::is_regular_file(base / percentDecode(text), ec)) {
+            const fs::path target = base / percentDecode(text);
+            if (fs::exists(target, ec) && !fs::is_regular_file(target, ec))
+                return Status::error(file + ": " + object + ": uri '" + text + "' is " +
+                                     (fs::is_directory(target, ec) ? "a folder" : "not a regular file") +
+                                     ", expected a file");
+            if (!fs::is_regular_file(target, ec)) {
                 if (kind[0] == 'b')
                     return Status::error(file + ": " + object + ": file '" + text + "' not found next to the input");
                 if (warnings)

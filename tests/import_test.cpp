@@ -1485,6 +1485,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"normal_count_mismatch.glb", "NORMAL has 2 elements, expected 3 (one per vertex)"},
         BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
         BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
+        BadFile{"image_uri_folder.gltf", "image 0: uri '.' is a folder, expected a file"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

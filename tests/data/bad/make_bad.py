@@ -222,6 +222,9 @@ def main():
     glb("texcoord_vec3.glb", *variant(lambda g, p: prim(g)["attributes"].update(TEXCOORD_0=1)))
     glb("target_normal_missing.glb", *variant(lambda g, p: prim(g)["targets"][1].update(NORMAL=42)))
 
+    # An image uri naming a folder (the input's own)
+    gltf_file("image_uri_folder.gltf", *variant(lambda g, p: g.update(images=[{"uri": "."}])))
+
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
         g, blob = read_glb(os.path.join(HERE, "..", "compressed", source))
