@@ -423,19 +423,26 @@ uint32_t readU32(const unsigned char* p) {
     return uint32_t(p[0]) | (uint32_t(p[1]) << 8) | (uint32_t(p[2]) << 16) | (uint32_t(p[3]) << 24);
 }
 
+// Checks the GLB header (its first 12 bytes) against the file size; out: length (the declared length).
+Status checkGlbHeader(const std::string& file, const unsigned char* header, uint64_t size, uint64_t& length) {
+    const uint32_t version = readU32(header + 4);
+    length = readU32(header + 8);
+    if (version != 2) return Status::error(file + ": GLB version " + std::to_string(version) + ", expected 2");
+    if (length > size)
+        return Status::error(file + ": truncated GLB: header length " + std::to_string(length) + " exceeds file size " +
+                             std::to_string(size));
+    if (length < 20) return Status::error(file + ": GLB header length " + std::to_string(length) + " is below 20");
+    return {};
+}
+
 // Checks the GLB container; out: length (the GLB's declared length) and the JSON chunk text.
 Status checkGlb(const std::string& file, const std::vector<unsigned char>& bytes, uint64_t& length, std::string& json) {
     const uint64_t size = bytes.size();
     if (size < 20)
         return Status::error(file + ": truncated GLB: " + std::to_string(size) +
                              " bytes, expected at least 20 (header and JSON chunk header)");
-    const uint32_t version = readU32(&bytes[4]);
-    length = readU32(&bytes[8]);
-    if (version != 2) return Status::error(file + ": GLB version " + std::to_string(version) + ", expected 2");
-    if (length > size)
-        return Status::error(file + ": truncated GLB: header length " + std::to_string(length) + " exceeds file size " +
-                             std::to_string(size));
-    if (length < 20) return Status::error(file + ": GLB header length " + std::to_string(length) + " is below 20");
+    Status st = checkGlbHeader(file, bytes.data(), size, length);
+    if (!st.ok) return st;
     const uint64_t json_length = readU32(&bytes[12]);
     if (readU32(&bytes[16]) != 0x4E4F534Au) return Status::error(file + ": GLB chunk 0 is not JSON");
     if (json_length == 0 || 20 + json_length > length)
@@ -455,6 +462,24 @@ Status checkGlb(const std::string& file, const std::vector<unsigned char>& bytes
     return {};
 }
 
+bool isGlb(const unsigned char* bytes, size_t n) { return n >= 4 && std::memcmp(bytes, "glTF", 4) == 0; }
+
+// Position of a glTF text's first character after white space and a UTF-8 byte order mark (n if none).
+size_t jsonStart(const unsigned char* bytes, size_t n) {
+    size_t first = 0;
+    while (first < n && std::isspace(bytes[first])) ++first;
+    if (n >= first + 3 && bytes[first] == 0xEF && bytes[first + 1] == 0xBB && bytes[first + 2] == 0xBF) first += 3;
+    while (first < n && std::isspace(bytes[first])) ++first;
+    return first;
+}
+
+Status notGltf(const std::string& file, const unsigned char* bytes, size_t n) {
+    std::string magic;
+    for (size_t i = 0; i < std::min<size_t>(4, n); ++i) magic += std::isprint(bytes[i]) ? char(bytes[i]) : '?';
+    return Status::error(file + ": not a glTF file: starts with '" + magic +
+                         "', expected the GLB magic 'glTF' or a JSON object");
+}
+
 Status readBytes(const std::string& path, const std::string& file, int64_t max_bytes, std::vector<unsigned char>& out) {
     std::error_code ec;
     if (fs::is_directory(path, ec)) return Status::error(file + ": is a folder, expected a .glb or .gltf file");
@@ -466,8 +491,23 @@ Status readBytes(const std::string& path, const std::string& file, int64_t max_b
                              formatBytes(std::min<int64_t>(max_bytes, std::numeric_limits<uint32_t>::max())));
     std::ifstream in(path, std::ios::binary);
     if (!in) return Status::error(file + ": cannot open for reading");
+    // The first bytes tell a file that is neither GLB nor JSON, or a GLB header that disagrees with the
+    // file size, before a large file is read whole.
+    unsigned char start[64];
+    const size_t head = size_t(std::min<uintmax_t>(size, sizeof(start)));
+    if (head > 0 && !in.read(reinterpret_cast<char*>(start), std::streamsize(head)))
+        return Status::error(file + ": cannot read");
+    if (isGlb(start, head) && head >= 12) {
+        uint64_t length = 0;
+        Status st = checkGlbHeader(file, start, size, length);
+        if (!st.ok) return st;
+    } else if (!isGlb(start, head)) {
+        const size_t first = jsonStart(start, head);
+        if (first + 3 <= head && start[first] != '{') return notGltf(file, start, head);
+    }
     out.resize(size_t(size));
-    if (size > 0 && !in.read(reinterpret_cast<char*>(out.data()), std::streamsize(size)))
+    if (head > 0) std::memcpy(out.data(), start, head);
+    if (size > head && !in.read(reinterpret_cast<char*>(out.data() + head), std::streamsize(size - head)))
         return Status::error(file + ": cannot read");
     return {};
 }
@@ -625,26 +665,15 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     std::vector<unsigned char> glb_bytes;  // the GLB tinygltf reads, when it differs from `bytes`
     if (bytes.empty()) return Status::error(file + ": empty file, expected glTF or GLB");
 
-    const bool glb = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
+    const bool glb = isGlb(bytes.data(), bytes.size());
     std::string json_text;
     uint64_t glb_length = 0;
     if (glb) {
         st = checkGlb(file, bytes, glb_length, json_text);
         if (!st.ok) return st;
     } else {
-        size_t first = 0;
-        while (first < bytes.size() && std::isspace(bytes[first])) ++first;
-        // Skip a UTF-8 byte order mark.
-        if (bytes.size() >= first + 3 && bytes[first] == 0xEF && bytes[first + 1] == 0xBB && bytes[first + 2] == 0xBF)
-            first += 3;
-        while (first < bytes.size() && std::isspace(bytes[first])) ++first;
-        if (first >= bytes.size() || bytes[first] != '{') {
-            std::string magic;
-            for (size_t i = 0; i < std::min<size_t>(4, bytes.size()); ++i)
-                magic += std::isprint(bytes[i]) ? char(bytes[i]) : '?';
-            return Status::error(file + ": not a glTF file: starts with '" + magic +
-                                 "', expected the GLB magic 'glTF' or a JSON object");
-        }
+        const size_t first = jsonStart(bytes.data(), bytes.size());
+        if (first >= bytes.size() || bytes[first] != '{') return notGltf(file, bytes.data(), bytes.size());
         json_text.assign(reinterpret_cast<const char*>(bytes.data() + first), bytes.size() - first);
     }
 

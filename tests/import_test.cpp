@@ -1579,6 +1579,31 @@ TEST(Import, RequiredExtensionsMustBeOnesHyperskinReads) {
     fs::remove_all(folder);
 }
 
+TEST(Import, LargeFileThatIsNotGltfIsRefusedFromItsFirstBytes) {
+    // 3 GB of zeros (sparse, so the test neither writes nor reads them): refused without reading it whole.
+    const fs::path folder = tempFolder("large");
+    const fs::path path = folder / "zeros.glb";
+    { std::ofstream(path, std::ios::binary); }
+    std::error_code ec;
+    fs::resize_file(path, uintmax_t(3) << 30, ec);
+    if (ec) GTEST_SKIP() << "cannot make a 3 GB sparse file here: " << ec.message();
+    Scene scene;
+    Status st = importGltf(path.string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message,
+              "zeros.glb: not a glTF file: starts with '\?\?\?\?', expected the GLB magic 'glTF' or a JSON object");
+    // A GLB header that declares more bytes than the file has.
+    {
+        std::fstream out(path, std::ios::binary | std::ios::in | std::ios::out);
+        const uint32_t header[3] = {0x46546C67u, 2u, 0xFFFFFFF0u};
+        out.write(reinterpret_cast<const char*>(header), sizeof(header));
+    }
+    st = importGltf(path.string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message, "zeros.glb: truncated GLB: header length 4294967280 exceeds file size 3221225472");
+    fs::remove_all(folder);
+}
+
 TEST(Import, RandomlyCorruptedFilesNeverCrash) {
     // Flip bytes of a valid GLB (header, JSON and binary) and import: ok or a clean error, never a crash.
     const std::vector<char> original = readFileBytes(samplePath("tinygltf/singleBlendshapeCube_sparse.glb"));
