@@ -34,6 +34,15 @@ int componentSize(int component_type) {
     }
 }
 
+bool knownExtension(const std::string& name) {
+    static const std::set<std::string> kKnown = {
+        "KHR_draco_mesh_compression", "EXT_meshopt_compression", "EXT_mesh_gpu_instancing", "KHR_mesh_quantization",
+        "KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif", "MSFT_texture_dds",
+        "KHR_lights_punctual", "KHR_materials_variants", "KHR_xmp_json_ld", "KHR_animation_pointer",
+        "EXT_lights_image_based"};
+    return kKnown.count(name) > 0 || name.rfind("KHR_materials_", 0) == 0;
+}
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -394,7 +403,12 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
             if (!why.empty()) return Status::error(file + ": " + object + ": " + why);
             if (text.compare(0, 5, "data:") == 0) continue;
             std::error_code ec;
-            if (!fs::is_regular_file(base / percentDecode(text), ec)) {
+            const fs::path target = base / percentDecode(text);
+            if (fs::exists(target, ec) && !fs::is_regular_file(target, ec))
+                return Status::error(file + ": " + object + ": uri '" + text + "' is " +
+                                     (fs::is_directory(target, ec) ? "a folder" : "not a regular file") +
+                                     ", expected a file");
+            if (!fs::is_regular_file(target, ec)) {
                 if (kind[0] == 'b')
                     return Status::error(file + ": " + object + ": file '" + text + "' not found next to the input");
                 if (warnings)
@@ -409,19 +423,26 @@ uint32_t readU32(const unsigned char* p) {
     return uint32_t(p[0]) | (uint32_t(p[1]) << 8) | (uint32_t(p[2]) << 16) | (uint32_t(p[3]) << 24);
 }
 
+// Checks the GLB header (its first 12 bytes) against the file size; out: length (the declared length).
+Status checkGlbHeader(const std::string& file, const unsigned char* header, uint64_t size, uint64_t& length) {
+    const uint32_t version = readU32(header + 4);
+    length = readU32(header + 8);
+    if (version != 2) return Status::error(file + ": GLB version " + std::to_string(version) + ", expected 2");
+    if (length > size)
+        return Status::error(file + ": truncated GLB: header length " + std::to_string(length) + " exceeds file size " +
+                             std::to_string(size));
+    if (length < 20) return Status::error(file + ": GLB header length " + std::to_string(length) + " is below 20");
+    return {};
+}
+
 // Checks the GLB container; out: length (the GLB's declared length) and the JSON chunk text.
 Status checkGlb(const std::string& file, const std::vector<unsigned char>& bytes, uint64_t& length, std::string& json) {
     const uint64_t size = bytes.size();
     if (size < 20)
         return Status::error(file + ": truncated GLB: " + std::to_string(size) +
                              " bytes, expected at least 20 (header and JSON chunk header)");
-    const uint32_t version = readU32(&bytes[4]);
-    length = readU32(&bytes[8]);
-    if (version != 2) return Status::error(file + ": GLB version " + std::to_string(version) + ", expected 2");
-    if (length > size)
-        return Status::error(file + ": truncated GLB: header length " + std::to_string(length) + " exceeds file size " +
-                             std::to_string(size));
-    if (length < 20) return Status::error(file + ": GLB header length " + std::to_string(length) + " is below 20");
+    Status st = checkGlbHeader(file, bytes.data(), size, length);
+    if (!st.ok) return st;
     const uint64_t json_length = readU32(&bytes[12]);
     if (readU32(&bytes[16]) != 0x4E4F534Au) return Status::error(file + ": GLB chunk 0 is not JSON");
     if (json_length == 0 || 20 + json_length > length)
@@ -441,6 +462,24 @@ Status checkGlb(const std::string& file, const std::vector<unsigned char>& bytes
     return {};
 }
 
+bool isGlb(const unsigned char* bytes, size_t n) { return n >= 4 && std::memcmp(bytes, "glTF", 4) == 0; }
+
+// Position of a glTF text's first character after white space and a UTF-8 byte order mark (n if none).
+size_t jsonStart(const unsigned char* bytes, size_t n) {
+    size_t first = 0;
+    while (first < n && std::isspace(bytes[first])) ++first;
+    if (n >= first + 3 && bytes[first] == 0xEF && bytes[first + 1] == 0xBB && bytes[first + 2] == 0xBF) first += 3;
+    while (first < n && std::isspace(bytes[first])) ++first;
+    return first;
+}
+
+Status notGltf(const std::string& file, const unsigned char* bytes, size_t n) {
+    std::string magic;
+    for (size_t i = 0; i < std::min<size_t>(4, n); ++i) magic += std::isprint(bytes[i]) ? char(bytes[i]) : '?';
+    return Status::error(file + ": not a glTF file: starts with '" + magic +
+                         "', expected the GLB magic 'glTF' or a JSON object");
+}
+
 Status readBytes(const std::string& path, const std::string& file, int64_t max_bytes, std::vector<unsigned char>& out) {
     std::error_code ec;
     if (fs::is_directory(path, ec)) return Status::error(file + ": is a folder, expected a .glb or .gltf file");
@@ -452,8 +491,23 @@ Status readBytes(const std::string& path, const std::string& file, int64_t max_b
                              formatBytes(std::min<int64_t>(max_bytes, std::numeric_limits<uint32_t>::max())));
     std::ifstream in(path, std::ios::binary);
     if (!in) return Status::error(file + ": cannot open for reading");
+    // The first bytes tell a file that is neither GLB nor JSON, or a GLB header that disagrees with the
+    // file size, before a large file is read whole.
+    unsigned char start[64];
+    const size_t head = size_t(std::min<uintmax_t>(size, sizeof(start)));
+    if (head > 0 && !in.read(reinterpret_cast<char*>(start), std::streamsize(head)))
+        return Status::error(file + ": cannot read");
+    if (isGlb(start, head) && head >= 12) {
+        uint64_t length = 0;
+        Status st = checkGlbHeader(file, start, size, length);
+        if (!st.ok) return st;
+    } else if (!isGlb(start, head)) {
+        const size_t first = jsonStart(start, head);
+        if (first + 3 <= head && start[first] != '{') return notGltf(file, start, head);
+    }
     out.resize(size_t(size));
-    if (size > 0 && !in.read(reinterpret_cast<char*>(out.data()), std::streamsize(size)))
+    if (head > 0) std::memcpy(out.data(), start, head);
+    if (size > head && !in.read(reinterpret_cast<char*>(out.data() + head), std::streamsize(size - head)))
         return Status::error(file + ": cannot read");
     return {};
 }
@@ -468,6 +522,141 @@ std::string joinLines(std::string text) {
     return out;
 }
 
+// tinygltf and nlohmann parse and copy JSON recursively: deep nesting overflows the stack (and deep
+// extras take minutes and gigabytes to carry over). Refuses text nested deeper than kMaxJsonDepth
+// arrays and objects (strings skipped) before any parser sees it.
+constexpr int kMaxJsonDepth = 256;
+
+Status checkJsonDepth(const std::string& file, const std::string& text) {
+    int depth = 0;
+    bool in_string = false;
+    for (size_t i = 0; i < text.size(); ++i) {
+        const char c = text[i];
+        if (in_string) {
+            if (c == '\\')
+                ++i;
+            else if (c == '"')
+                in_string = false;
+        } else if (c == '"') {
+            in_string = true;
+        } else if (c == '[' || c == '{') {
+            if (++depth > kMaxJsonDepth)
+                return Status::error(file + ": JSON nests deeper than " + std::to_string(kMaxJsonDepth) +
+                                     " arrays and objects (at byte " + std::to_string(i) + ")");
+        } else if (c == ']' || c == '}') {
+            --depth;
+        }
+    }
+    return {};
+}
+
+// tinygltf reads indices and enums as int (2^40 becomes 0) and takes a negative or fractional byte offset,
+// stride, length or count, or an index of the wrong JSON type, as absent. Checks them in the JSON first, by
+// property name (extras and extensions are not glTF's and are left to their readers).
+enum class IntegerProperty { kNone, kIndex, kIndexArray, kIndexMap, kIndexMaps, kSize };
+
+IntegerProperty integerProperty(const std::string& key, bool top_level) {
+    static const std::set<std::string> kIndex = {
+        "scene",   "camera", "skin",     "mesh",     "node",      "sampler",     "source",
+        "index",   "input",  "output",   "buffer",   "bufferView", "indices",    "material",
+        "skeleton", "inverseBindMatrices", "texCoord", "componentType", "mode", "magFilter", "minFilter",
+        "wrapS",   "wrapT"};
+    if (kIndex.count(key)) return IntegerProperty::kIndex;
+    if (key == "children" || key == "joints" || (key == "nodes" && !top_level)) return IntegerProperty::kIndexArray;
+    if (key == "attributes") return IntegerProperty::kIndexMap;
+    if (key == "targets") return IntegerProperty::kIndexMaps;
+    if (key == "byteOffset" || key == "byteLength" || key == "byteStride" || key == "count")
+        return IntegerProperty::kSize;
+    return IntegerProperty::kNone;
+}
+
+// A JSON location, spelled out only for a message.
+struct JsonPath {
+    const JsonPath* parent;
+    const std::string* key;  // null: array element `index`
+    size_t index;
+    std::string text() const {
+        std::string head = parent ? parent->text() : std::string();
+        if (!key) return head + "[" + std::to_string(index) + "]";
+        return head.empty() ? *key : head + "." + *key;
+    }
+};
+
+std::string jsonValueText(const nlohmann::json& v) {
+    if (v.is_object()) return "an object";
+    if (v.is_array()) return "an array";
+    const std::string text = v.dump();
+    return text.size() > 40 ? text.substr(0, 40) + "..." : text;
+}
+
+Status checkJsonIntegers(const std::string& file, const nlohmann::json& value, const JsonPath* path, bool sparse) {
+    constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
+    auto integer = [&](const nlohmann::json& v, const JsonPath& at, bool index, bool in_sparse) -> Status {
+        const int64_t limit = index || in_sparse ? kIntMax : std::numeric_limits<int64_t>::max();
+        if (v.is_number_unsigned() && v.get<uint64_t>() <= uint64_t(limit)) return {};
+        if (v.is_number_integer() && !v.is_number_unsigned() && v.get<int64_t>() >= 0) return {};
+        return Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected " +
+                             (index            ? "an index 0.." + std::to_string(limit)
+                              : in_sparse      ? "an integer 0.." + std::to_string(limit)
+                                               : std::string("a non-negative integer")));
+    };
+    // An attribute map: {"NAME": accessor index, ...}.
+    auto indexMap = [&](const nlohmann::json& v, const JsonPath& at) -> Status {
+        if (!v.is_object())
+            return Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected an object");
+        for (auto e = v.begin(); e != v.end(); ++e) {
+            Status st = integer(e.value(), JsonPath{&at, &e.key(), 0}, true, false);
+            if (!st.ok) return st;
+        }
+        return {};
+    };
+    if (value.is_array()) {
+        for (size_t i = 0; i < value.size(); ++i) {
+            if (!value[i].is_structured()) continue;
+            const JsonPath at{path, nullptr, i};
+            Status st = checkJsonIntegers(file, value[i], &at, sparse);
+            if (!st.ok) return st;
+        }
+        return {};
+    }
+    if (!value.is_object()) return {};
+    for (auto it = value.begin(); it != value.end(); ++it) {
+        const std::string& key = it.key();
+        const nlohmann::json& v = it.value();
+        if (key == "extras" || key == "extensions") continue;
+        const JsonPath at{path, &key, 0};
+        const bool in_sparse = sparse || key == "sparse";
+        Status st;
+        switch (integerProperty(key, path == nullptr)) {
+            case IntegerProperty::kIndex:
+                if (key == "indices" && v.is_object()) {  // an accessor's sparse indices
+                    st = checkJsonIntegers(file, v, &at, in_sparse);
+                    break;
+                }
+                st = integer(v, at, true, in_sparse);
+                break;
+            case IntegerProperty::kSize: st = integer(v, at, false, in_sparse); break;
+            case IntegerProperty::kIndexArray:
+            case IntegerProperty::kIndexMaps:
+                if (!v.is_array()) {
+                    st = Status::error(file + ": " + at.text() + " is " + jsonValueText(v) + ", expected an array");
+                    break;
+                }
+                for (size_t i = 0; i < v.size() && st.ok; ++i) {
+                    const JsonPath element{&at, nullptr, i};
+                    st = key == "targets" ? indexMap(v[i], element) : integer(v[i], element, true, false);
+                }
+                break;
+            case IntegerProperty::kIndexMap: st = indexMap(v, at); break;
+            case IntegerProperty::kNone:
+                if (v.is_structured()) st = checkJsonIntegers(file, v, &at, in_sparse);
+                break;
+        }
+        if (!st.ok) return st;
+    }
+    return {};
+}
+
 Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
                  int64_t& input_bytes, CompressedInput& compressed, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
@@ -476,29 +665,20 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     std::vector<unsigned char> glb_bytes;  // the GLB tinygltf reads, when it differs from `bytes`
     if (bytes.empty()) return Status::error(file + ": empty file, expected glTF or GLB");
 
-    const bool glb = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
+    const bool glb = isGlb(bytes.data(), bytes.size());
     std::string json_text;
     uint64_t glb_length = 0;
     if (glb) {
         st = checkGlb(file, bytes, glb_length, json_text);
         if (!st.ok) return st;
     } else {
-        size_t first = 0;
-        while (first < bytes.size() && std::isspace(bytes[first])) ++first;
-        // Skip a UTF-8 byte order mark.
-        if (bytes.size() >= first + 3 && bytes[first] == 0xEF && bytes[first + 1] == 0xBB && bytes[first + 2] == 0xBF)
-            first += 3;
-        while (first < bytes.size() && std::isspace(bytes[first])) ++first;
-        if (first >= bytes.size() || bytes[first] != '{') {
-            std::string magic;
-            for (size_t i = 0; i < std::min<size_t>(4, bytes.size()); ++i)
-                magic += std::isprint(bytes[i]) ? char(bytes[i]) : '?';
-            return Status::error(file + ": not a glTF file: starts with '" + magic +
-                                 "', expected the GLB magic 'glTF' or a JSON object");
-        }
+        const size_t first = jsonStart(bytes.data(), bytes.size());
+        if (first >= bytes.size() || bytes[first] != '{') return notGltf(file, bytes.data(), bytes.size());
         json_text.assign(reinterpret_cast<const char*>(bytes.data() + first), bytes.size() - first);
     }
 
+    st = checkJsonDepth(file, json_text);
+    if (!st.ok) return st;
     nlohmann::json root;
     try {
         root = nlohmann::json::parse(json_text);
@@ -506,15 +686,23 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         return Status::error(file + ": invalid JSON: " + e.what());
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
-    // Compressed data is decoded after loading (import_compressed.cpp) where this build can.
+    st = checkJsonIntegers(file, root, nullptr, false);
+    if (!st.ok) return st;
+    // Compressed data is decoded after loading (import_compressed.cpp) where this build can; any other
+    // required extension must be one that hyperskin reads or carries over correctly.
     auto required = root.find("extensionsRequired");
     if (required != root.end() && required->is_array())
         for (const auto& ext : *required) {
             std::string why;
-            if (ext.is_string() && isCompressionExtension(ext.get<std::string>()) &&
-                !canDecodeExtension(ext.get<std::string>(), why))
-                return Status::error(file + ": requires " + ext.get<std::string>() +
-                                     ", which this build cannot decode (" + why + ")");
+            if (!ext.is_string())
+                return Status::error(file + ": extensionsRequired holds " + jsonValueText(ext) +
+                                     ", expected extension names");
+            const std::string name = ext.get<std::string>();
+            if (isCompressionExtension(name) && !canDecodeExtension(name, why))
+                return Status::error(file + ": requires " + name + ", which this build cannot decode (" + why + ")");
+            if (!isCompressionExtension(name) && !knownExtension(name))
+                return Status::error(file + ": requires " + name +
+                                     " (extensionsRequired), an extension hyperskin does not support");
         }
     st = prepareCompressed(file, root, glb, compressed);
     if (!st.ok) return st;
@@ -761,6 +949,48 @@ bool allFinite(const std::vector<double>& v) {
     return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
 }
 
+// An index that the output carries over names an existing object (-1: none).
+Status expectIndex(const Validator& val, const std::string& object, const std::string& what, int index, size_t count,
+                   const char* plural) {
+    if (index >= -1 && index < int64_t(count)) return {};
+    return val.error(object, what + " " + std::to_string(index) + " does not exist (the file has " +
+                                 std::to_string(count) + " " + plural + ")");
+}
+
+// A vertex attribute (or, in a morph target, its displacement) other than POSITION, JOINTS_n and WEIGHTS_n,
+// which validateMeshes checks itself: an accessor of a type glTF allows for the name (with
+// KHR_mesh_quantization's additions), `vertices` elements (0: no POSITION to compare with).
+Status expectAttribute(const Validator& val, const Model& m, const std::string& object, const std::string& what,
+                       const std::string& name, int index, size_t vertices, bool target) {
+    constexpr int kVec2 = TINYGLTF_TYPE_VEC2, kVec3 = TINYGLTF_TYPE_VEC3, kVec4 = TINYGLTF_TYPE_VEC4;
+    auto prefix = [&](const char* p) { return name.rfind(p, 0) == 0; };
+    Status st;
+    if (name == "NORMAL" || (name == "TANGENT" && target))
+        st = val.expectAccessor(index, object, what, {kVec3}, {{kFloat, 0}, {kByte, 1}, {kShort, 1}});
+    else if (name == "TANGENT")
+        st = val.expectAccessor(index, object, what, {kVec4}, {{kFloat, 0}, {kByte, 1}, {kShort, 1}});
+    else if (prefix("TEXCOORD_") && target)
+        st = val.expectAccessor(index, object, what, {kVec2},
+                                {{kFloat, 0}, {kByte, 2}, {kUByte, 1}, {kShort, 2}, {kUShort, 1}});
+    else if (prefix("TEXCOORD_"))
+        st = val.expectAccessor(index, object, what, {kVec2},
+                                {{kFloat, 0}, {kByte, 2}, {kUByte, 2}, {kShort, 2}, {kUShort, 2}});
+    else if (prefix("COLOR_") && target)
+        st = val.expectAccessor(index, object, what, {kVec3, kVec4},
+                                {{kFloat, 0}, {kByte, 1}, {kUByte, 1}, {kShort, 1}, {kUShort, 1}});
+    else if (prefix("COLOR_"))
+        st = val.expectAccessor(index, object, what, {kVec3, kVec4}, {{kFloat, 0}, {kUByte, 1}, {kUShort, 1}});
+    else if (index < 0 || size_t(index) >= m.accessors.size())
+        st = val.error(object, what + " accessor " + std::to_string(index) + " does not exist (" +
+                                   std::to_string(m.accessors.size()) + " accessors)");
+    if (!st.ok) return st;
+    const size_t count = m.accessors[size_t(index)].count;
+    if (vertices > 0 && count != vertices)
+        return val.error(object, what + " has " + std::to_string(count) + " elements, expected " +
+                                     std::to_string(vertices) + " (one per vertex)");
+    return {};
+}
+
 Status validateMeshes(const Validator& val, const Model& m) {
     for (size_t mi = 0; mi < m.meshes.size(); ++mi) {
         const auto& mesh = m.meshes[mi];
@@ -774,9 +1004,29 @@ Status validateMeshes(const Validator& val, const Model& m) {
                                             std::to_string(target_count) + " as in primitive 0");
             if (prim.mode < -1 || prim.mode > 6)
                 return val.error(pname, "mode " + std::to_string(prim.mode) + ", expected 0..6");
+            Status st = expectIndex(val, pname, "material", prim.material, m.materials.size(), "materials");
+            if (!st.ok) return st;
             const int position = attribute(prim.attributes, "POSITION");
+            // The other attributes are carried over: every one must be valid.
+            const bool position_ok = position >= 0 && size_t(position) < m.accessors.size();
+            const size_t vertices = position_ok ? m.accessors[size_t(position)].count : 0;
+            auto joints_or_weights = [](const std::string& name) {
+                return name.rfind("JOINTS_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0;
+            };
+            for (const auto& [name, index] : prim.attributes) {
+                if (name == "POSITION" || joints_or_weights(name)) continue;
+                st = expectAttribute(val, m, pname, name, name, index, vertices, false);
+                if (!st.ok) return st;
+            }
+            for (size_t t = 0; t < prim.targets.size(); ++t)
+                for (const auto& [name, index] : prim.targets[t]) {
+                    if (name == "POSITION") continue;
+                    st = expectAttribute(val, m, pname, "morph target " + std::to_string(t) + " " + name, name, index,
+                                         vertices, true);
+                    if (!st.ok) return st;
+                }
             if (position < 0) continue;  // skipped with a warning where instanced
-            Status st = val.expectAccessor(position, pname, "POSITION", {TINYGLTF_TYPE_VEC3},
+            st = val.expectAccessor(position, pname, "POSITION", {TINYGLTF_TYPE_VEC3},
                                            {{kFloat, 0}, {kByte, 2}, {kUByte, 2}, {kShort, 2}, {kUShort, 2}});
             if (!st.ok) return st;
             const size_t V = m.accessors[size_t(position)].count;
@@ -897,6 +1147,41 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         for (int n : m.scenes[s].nodes)
             if (n < 0 || n >= N)
                 return val.error("scene " + std::to_string(s), "node " + std::to_string(n) + " does not exist");
+    return {};
+}
+
+// Indices of the objects export carries over unchanged (materials, textures, cameras, the default
+// scene); meshes, nodes, skins and animations are checked where they are read.
+Status validateReferences(const Validator& val, const Model& m) {
+    for (size_t i = 0; i < m.materials.size(); ++i) {
+        const auto& mat = m.materials[i];
+        const std::string name = quoted("material", mat.name, int(i));
+        const std::pair<const char*, int> textures[] = {
+            {"baseColorTexture", mat.pbrMetallicRoughness.baseColorTexture.index},
+            {"metallicRoughnessTexture", mat.pbrMetallicRoughness.metallicRoughnessTexture.index},
+            {"normalTexture", mat.normalTexture.index},
+            {"occlusionTexture", mat.occlusionTexture.index},
+            {"emissiveTexture", mat.emissiveTexture.index}};
+        for (const auto& [what, index] : textures) {
+            Status st = expectIndex(val, name, what, index, m.textures.size(), "textures");
+            if (!st.ok) return st;
+        }
+    }
+    for (size_t i = 0; i < m.textures.size(); ++i) {
+        const auto& texture = m.textures[i];
+        const std::string name = quoted("texture", texture.name, int(i));
+        Status st = expectIndex(val, name, "source image", texture.source, m.images.size(), "images");
+        if (!st.ok) return st;
+        st = expectIndex(val, name, "sampler", texture.sampler, m.samplers.size(), "samplers");
+        if (!st.ok) return st;
+    }
+    for (size_t n = 0; n < m.nodes.size(); ++n) {
+        Status st = expectIndex(val, nodeName(m, int(n)), "camera", m.nodes[n].camera, m.cameras.size(), "cameras");
+        if (!st.ok) return st;
+    }
+    if (m.defaultScene < -1 || m.defaultScene >= int(m.scenes.size()))
+        return Status::error(val.file() + ": default scene " + std::to_string(m.defaultScene) +
+                             " does not exist (the file has " + std::to_string(m.scenes.size()) + " scenes)");
     return {};
 }
 
@@ -1447,6 +1732,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     st = validateNodes(val, m, parent, order);
     if (!st.ok) return st;
     st = validateSkins(val, m);
+    if (!st.ok) return st;
+    st = validateReferences(val, m);
     if (!st.ok) return st;
     std::vector<AnimationData> animations;
     st = loadAnimations(val, m, animations, warnings);

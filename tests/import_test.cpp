@@ -1464,6 +1464,28 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"uri_absolute.gltf", "absolute path"},
         BadFile{"image_uri_parent.gltf", "image 0: uri '..%2Fsecret.png' points outside"},
         BadFile{"missing_bin.gltf", "buffer 0: file 'missing.bin' not found"},
+        // Integers tinygltf would misread, nesting beyond 256 levels, required extensions hyperskin does not know
+        BadFile{"mesh_index_huge.glb", "nodes[0].mesh is 1099511627776, expected an index 0..2147483647"},
+        BadFile{"channel_node_huge.glb", "animations[0].channels[0].target.node is 8589934592, expected an index"},
+        BadFile{"accessor_offset_negative.glb", "accessors[0].byteOffset is -12, expected a non-negative integer"},
+        BadFile{"stride_negative.glb", "bufferViews[0].byteStride is -12, expected a non-negative integer"},
+        BadFile{"extension_required_unknown.glb",
+                "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
+        BadFile{"deep_extras.gltf", "JSON nests deeper than 256 arrays and objects"},
+        BadFile{"deep_extras.glb", "JSON nests deeper than 256 arrays and objects"},
+        // References the output carries over
+        BadFile{"material_missing.glb",
+                "mesh 'tri' primitive 0: material 9 does not exist (the file has 0 materials)"},
+        BadFile{"texture_missing.glb", "material 0: baseColorTexture 7 does not exist (the file has 1 textures)"},
+        BadFile{"texture_source_missing.glb", "texture 0: source image 9 does not exist (the file has 0 images)"},
+        BadFile{"texture_sampler_missing.glb", "texture 0: sampler 4 does not exist (the file has 0 samplers)"},
+        BadFile{"camera_missing.glb", "node 'n': camera 3 does not exist (the file has 0 cameras)"},
+        BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
+        BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},
+        BadFile{"normal_count_mismatch.glb", "NORMAL has 2 elements, expected 3 (one per vertex)"},
+        BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
+        BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
+        BadFile{"image_uri_folder.gltf", "image 0: uri '.' is a folder, expected a file"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"
@@ -1508,6 +1530,78 @@ TEST(Import, MissingFileAndFolderAreErrors) {
     st = importGltf(dataDir() + "/gltf-samples", ImportSettings{}, scene, nullptr);
     ASSERT_FALSE(st.ok);
     EXPECT_NE(st.message.find("is a folder"), std::string::npos) << st.message;
+}
+
+TEST(Import, DeepJsonIsRefusedBeforeParsing) {
+    // 20000 levels overflowed the stack in tinygltf's parse; 250 (below the limit) still load.
+    const fs::path folder = tempFolder("deep");
+    const std::string deep = std::string(20000, '[') + std::string(20000, ']');
+    writeText(folder / "deep.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"extras\": " + deep + "}");
+    std::string text = "{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [{\"extras\": " + deep + "}]}";
+    while (text.size() % 4) text += ' ';
+    std::string glb = "glTF";
+    for (uint32_t v : {2u, uint32_t(20 + text.size()), uint32_t(text.size()), 0x4E4F534Au})
+        glb.append(reinterpret_cast<const char*>(&v), 4);
+    writeText(folder / "deep.glb", glb + text);
+    for (const char* name : {"deep.gltf", "deep.glb"}) {
+        Scene scene;
+        const Status st = importGltf((folder / name).string(), ImportSettings{}, scene, nullptr);
+        ASSERT_FALSE(st.ok) << name;
+        EXPECT_EQ(st.message.rfind(std::string(name) + ": JSON nests deeper than 256 arrays and objects", 0), 0u)
+            << st.message;
+    }
+    Glb cylinder = readGlb(dataDir() + "/groundtruth/cylinder-poses-1.glb");
+    cylinder.json["nodes"][0]["extras"] = nlohmann::json::parse(std::string(250, '[') + std::string(250, ']'));
+    writeGlb(folder / "extras250.glb", cylinder);
+    Scene scene;
+    const Status st = importGltf((folder / "extras250.glb").string(), ImportSettings{}, scene, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    fs::remove_all(folder);
+}
+
+TEST(Import, RequiredExtensionsMustBeOnesHyperskinReads) {
+    const fs::path folder = tempFolder("required");
+    Glb cylinder = readGlb(dataDir() + "/groundtruth/cylinder-poses-1.glb");
+    const std::vector<std::string> known = {"KHR_texture_transform", "KHR_materials_emissive_strength",
+                                            "KHR_mesh_quantization", "EXT_mesh_gpu_instancing"};
+    cylinder.json["extensionsUsed"] = known;
+    cylinder.json["extensionsRequired"] = known;
+    writeGlb(folder / "known.glb", cylinder);
+    Scene scene;
+    Status st = importGltf((folder / "known.glb").string(), ImportSettings{}, scene, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    cylinder.json["extensionsRequired"].push_back("EXT_unheard_of");
+    writeGlb(folder / "unknown.glb", cylinder);
+    st = importGltf((folder / "unknown.glb").string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message,
+              "unknown.glb: requires EXT_unheard_of (extensionsRequired), an extension hyperskin does not support");
+    fs::remove_all(folder);
+}
+
+TEST(Import, LargeFileThatIsNotGltfIsRefusedFromItsFirstBytes) {
+    // 3 GB of zeros (sparse, so the test neither writes nor reads them): refused without reading it whole.
+    const fs::path folder = tempFolder("large");
+    const fs::path path = folder / "zeros.glb";
+    { std::ofstream(path, std::ios::binary); }
+    std::error_code ec;
+    fs::resize_file(path, uintmax_t(3) << 30, ec);
+    if (ec) GTEST_SKIP() << "cannot make a 3 GB sparse file here: " << ec.message();
+    Scene scene;
+    Status st = importGltf(path.string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message,
+              "zeros.glb: not a glTF file: starts with '\?\?\?\?', expected the GLB magic 'glTF' or a JSON object");
+    // A GLB header that declares more bytes than the file has.
+    {
+        std::fstream out(path, std::ios::binary | std::ios::in | std::ios::out);
+        const uint32_t header[3] = {0x46546C67u, 2u, 0xFFFFFFF0u};
+        out.write(reinterpret_cast<const char*>(header), sizeof(header));
+    }
+    st = importGltf(path.string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_EQ(st.message, "zeros.glb: truncated GLB: header length 4294967280 exceeds file size 3221225472");
+    fs::remove_all(folder);
 }
 
 TEST(Import, RandomlyCorruptedFilesNeverCrash) {

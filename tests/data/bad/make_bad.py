@@ -106,10 +106,10 @@ def glb(name, gltf, parts, **kw):
     write(name, glb_bytes(g, blob, **kw))
 
 
-def gltf_file(name, gltf, parts, uri=None):
+def gltf_file(name, gltf, parts, uri=None, indent=1):
     g, blob = assemble(gltf, parts)
     g["buffers"][0]["uri"] = uri if uri is not None else "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
-    write(name, json.dumps(g, indent=1, allow_nan=True).encode())
+    write(name, json.dumps(g, indent=indent, allow_nan=True).encode())
 
 
 def variant(edit):
@@ -182,6 +182,48 @@ def main():
         g["nodes"].append({"name": "empty"})
         g["animations"][0]["channels"][0]["target"]["node"] = 1
     glb("weights_without_targets.glb", *variant(weights_on_empty_node))
+
+    # JSON tinygltf would misread: indices beyond int, negative byte offsets and strides
+    glb("mesh_index_huge.glb", *variant(lambda g, p: g["nodes"][0].update(mesh=2 ** 40)))
+    glb("channel_node_huge.glb", *variant(lambda g, p: g["animations"][0]["channels"][0]["target"].update(node=2 ** 33)))
+    glb("accessor_offset_negative.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=-12)))
+    glb("stride_negative.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": -12}])))
+    glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
+        extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
+
+    # Nesting deeper than the importer's limit of 256 (tinygltf's recursive parse overflowed the stack)
+    def deep(g, p):
+        g["nodes"][0]["extras"] = json.loads("[" * 300 + "]" * 300)
+    gltf_file("deep_extras.gltf", *variant(deep), indent=None)
+    glb("deep_extras.glb", *variant(deep))
+
+    # References the output carries over: materials, textures, cameras, every vertex attribute
+    def prim(g):
+        return g["meshes"][0]["primitives"][0]
+
+    def textured(texture_index, texture):
+        def edit(g, p):
+            g["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": texture_index}}}]
+            g["textures"] = [texture]
+            prim(g)["material"] = 0
+        return edit
+    glb("material_missing.glb", *variant(lambda g, p: prim(g).update(material=9)))
+    glb("texture_missing.glb", *variant(textured(7, {})))
+    glb("texture_source_missing.glb", *variant(textured(0, {"source": 9})))
+    glb("texture_sampler_missing.glb", *variant(textured(0, {"sampler": 4})))
+    glb("camera_missing.glb", *variant(lambda g, p: g["nodes"][0].update(camera=3)))
+    glb("normal_missing.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=99)))
+    glb("normal_scalar.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=5)))
+
+    def normal_count(g, p):
+        g["accessors"].append({"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"})
+        prim(g)["attributes"]["NORMAL"] = 6
+    glb("normal_count_mismatch.glb", *variant(normal_count))
+    glb("texcoord_vec3.glb", *variant(lambda g, p: prim(g)["attributes"].update(TEXCOORD_0=1)))
+    glb("target_normal_missing.glb", *variant(lambda g, p: prim(g)["targets"][1].update(NORMAL=42)))
+
+    # An image uri naming a folder (the input's own)
+    gltf_file("image_uri_folder.gltf", *variant(lambda g, p: g.update(images=[{"uri": "."}])))
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
