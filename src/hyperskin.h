@@ -270,7 +270,7 @@ Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<E
 
 // The key times of scene with midpoints added where the candidate strays between keys: the midpoint between keys
 // k and k + 1 (key_errors and midpoint_errors from frameErrors at scene's times and at `midpoints`) is added when
-// its error exceeds both tolerance * the instance's rest diagonal and twice the larger error at keys k, k + 1.
+// its error exceeds both tolerance * the instance's rest diagonal and twice the instance's largest error at a key.
 // times gets, per instance, the merged times and clips (the input to ImportSettings::sample). Returns how many
 // midpoints were added.
 int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::vector<Eigen::VectorXd>& key_errors,

@@ -71,7 +71,10 @@ int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::
         const bool measured = m < midpoints.clips_per_mesh.size() && m < key_errors.size() &&
                               m < midpoint_errors.size() && key_errors[m].size() == mesh.times.size() &&
                               midpoint_errors[m].size() == midpoints.times_per_mesh[m].size();
-        const double floor = tolerance * boundingDiagonal(mesh.rest);
+        // Twice the largest error at any key: between keys the skin may stray as far as the report says it does
+        // at the keys, give or take; keys are spent only where it strays beyond that (and the tolerance).
+        const double worst_key = measured && key_errors[m].size() > 0 ? key_errors[m].maxCoeff() : 0.0;
+        const double floor = std::max(tolerance * boundingDiagonal(mesh.rest), 2.0 * worst_key);
         for (size_t c = 0; c < mesh.clips.size(); ++c) {
             const ClipRange& clip = mesh.clips[c];
             ClipRange grown = clip;
@@ -84,8 +87,7 @@ int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::
                 if (!between || n >= between->frame_count) continue;
                 const double error = midpoint_errors[m][between->first_frame + n];
                 const float t = midpoints.times_per_mesh[m][between->first_frame + n];
-                if (error > floor && error > 2.0 * std::max(key_errors[m][k], key_errors[m][k + 1]) &&
-                    t > mesh.times[k] && t < mesh.times[k + 1]) {  // keys one float apart have no time between
+                if (error > floor && t > mesh.times[k] && t < mesh.times[k + 1]) {  // keys one float apart: no time between
                     merged.push_back(t);
                     ++added;
                 }

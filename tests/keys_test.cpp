@@ -65,10 +65,10 @@ TEST(Keys, AddsOnlyTheMidpointsThatStray) {
     const SampleTimes mid = midpointTimes(scene);
     const double D = diagonal(scene.meshes[0]);
     std::vector<Eigen::VectorXd> key_errors = {Eigen::VectorXd::Constant(6, 1e-4 * D), Eigen::VectorXd()};
-    key_errors[0][3] = 0.02 * D;
-    // Midpoint 0 strays (0.01 D: over the tolerance and twice its keys' error); midpoint 1 is under the
-    // tolerance of 1e-3 D; midpoint 2 is over the tolerance but under twice the error of its key 3.
-    std::vector<Eigen::VectorXd> mid_errors = {Eigen::Vector3d(0.01 * D, 5e-4 * D, 0.03 * D), Eigen::VectorXd()};
+    key_errors[0][3] = 0.004 * D;
+    // Midpoint 0 strays (0.01 D: over the tolerance and twice the largest error at a key, 0.008 D); midpoint 1
+    // is under the tolerance of 1e-3 D; midpoint 2 is over the tolerance but under twice that largest error.
+    std::vector<Eigen::VectorXd> mid_errors = {Eigen::Vector3d(0.01 * D, 5e-4 * D, 0.006 * D), Eigen::VectorXd()};
     SampleTimes times;
     EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 1e-3, times), 1);
     ASSERT_EQ(times.times_per_mesh.size(), 2u);

@@ -223,7 +223,7 @@ struct CompressOptions {
     std::string input, output, rest, report;
     int bones = 16, influences = 4, weight_bits = 8, threads = 0, iterations = SolveSettings{}.refit_iterations;
     double max_error = 0;
-    double key_tolerance = 1e-3;
+    double key_tolerance = 1e-2;
     std::string transforms = "affine", compress = "none";
     bool quantize_mesh = false, keep_vertex_order = false, short_rotations = false, bones_given = false;
     int position_bits = 16;
@@ -760,7 +760,7 @@ int main(int argc, char** argv) {
                        "and Blender differ by up to ~1e-6 of the diagonal; by default they are unit to ~1e-7)");
     compress->add_option("--key-tolerance", c.key_tolerance,
                          "Where the skin, as engines interpolate it, strays midway between two keys by more than E x the "
-                         "diagonal and twice the error at those keys, add the midpoint as a key (up to " +
+                         "diagonal and twice the largest error at a key, add the midpoint as a key (up to " +
                              std::to_string(kKeyRounds) + " times); 0: only the input's key times")
         ->type_name("E")
         ->capture_default_str()
