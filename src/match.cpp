@@ -41,6 +41,10 @@ struct Grid {
         const Eigen::Vector3i c = index(p);
         int best = -1;
         double best_d2 = std::numeric_limits<double>::infinity();
+        auto consider = [&](int i) {
+            const double d2 = (points.col(i).cast<double>() - p).squaredNorm();
+            if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
+        };
         // A few shells find it where the points are spread like the queries; past them (a query far from every
         // point) every point is compared, so no query costs more than one pass over the points.
         for (int shell = 0; shell <= kShells; ++shell) {
@@ -50,10 +54,7 @@ struct Grid {
                         if (std::max({std::abs(x), std::abs(y), std::abs(z)}) != shell) continue;
                         auto it = cells.find(key(c.x() + x, c.y() + y, c.z() + z));
                         if (it == cells.end()) continue;
-                        for (int i : it->second) {
-                            const double d2 = (points.col(i).cast<double>() - p).squaredNorm();
-                            if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
-                        }
+                        for (int i : it->second) consider(i);
                     }
             // Every point outside the searched shells is at least shell * cell away.
             if (best >= 0 && std::sqrt(best_d2) <= shell * cell) {
@@ -61,10 +62,7 @@ struct Grid {
                 return best;
             }
         }
-        for (int i = 0; i < points.cols(); ++i) {
-            const double d2 = (points.col(i).cast<double>() - p).squaredNorm();
-            if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
-        }
+        for (int i = 0; i < points.cols(); ++i) consider(i);
         distance = std::sqrt(best_d2);
         return best;
     }

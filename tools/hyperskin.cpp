@@ -105,42 +105,35 @@ std::string lower(std::string s) {
     return s;
 }
 
-// An integer option in [lo, hi]: the message names the value and the accepted range (CLI11 adds the flag).
-CLI::Validator integerIn(long lo, long hi) {
+// A numeric option in [lo, hi] that `parse` (std::stol or std::stod) must read whole: the message names the value
+// and the accepted range, `range` as the user would write it (CLI11 adds the flag). NaN and infinities are refused.
+template <typename T, typename Parse>
+CLI::Validator numericIn(T lo, T hi, const std::string& range, const std::string& kind, Parse parse) {
     return CLI::Validator(
-        [lo, hi](std::string& text) -> std::string {
-            const std::string range = std::to_string(lo) + " .. " + std::to_string(hi);
+        [lo, hi, range, kind, parse](std::string& text) -> std::string {
             size_t used = 0;
-            long value = 0;
+            T value = 0;
             try {
-                value = std::stol(text, &used);
+                value = parse(text, &used);
             } catch (const std::exception&) {
                 used = 0;
             }
-            if (used == 0 || used != text.size()) return "'" + text + "' is not an integer (accepted: " + range + ")";
+            if (used == 0 || used != text.size() || !std::isfinite(double(value)))
+                return "'" + text + "' is not " + kind + " (accepted: " + range + ")";
             if (value < lo || value > hi) return "'" + text + "' is out of range (accepted: " + range + ")";
             return {};
         },
         "");
 }
 
-// A decimal option in [lo, hi] (NaN and infinities refused), named as the user wrote the range.
+CLI::Validator integerIn(long lo, long hi) {
+    return numericIn<long>(lo, hi, std::to_string(lo) + " .. " + std::to_string(hi), "an integer",
+                           [](const std::string& text, size_t* used) { return std::stol(text, used); });
+}
+
 CLI::Validator numberIn(double lo, double hi, const std::string& range) {
-    return CLI::Validator(
-        [lo, hi, range](std::string& text) -> std::string {
-            size_t used = 0;
-            double value = 0;
-            try {
-                value = std::stod(text, &used);
-            } catch (const std::exception&) {
-                used = 0;
-            }
-            if (used == 0 || used != text.size() || !std::isfinite(value))
-                return "'" + text + "' is not a number (accepted: " + range + ")";
-            if (value < lo || value > hi) return "'" + text + "' is out of range (accepted: " + range + ")";
-            return {};
-        },
-        "");
+    return numericIn<double>(lo, hi, range, "a number",
+                             [](const std::string& text, size_t* used) { return std::stod(text, used); });
 }
 
 // Whether two paths name the same file: the same file on disk where both exist, else the same normalised path.
