@@ -1972,16 +1972,19 @@ void Exporter::cleanExtensions(const std::set<std::string>& source_used) {
                  "inside it were not updated");
 }
 
-// Writes `content` to path.tmp-XXXXXX next to `path`, then renames it over `path`.
+// Writes `content` to .hyperskin-XXXXXX.tmp in the folder of `path` (the same file system, so the rename
+// is atomic; a short name, so an output name near the 255-byte limit still gets one), then renames it
+// over `path`.
 Status writeAtomically(const std::string& path, const std::string& content) {
     const std::string prefix = path + ": could not write: ";
     std::random_device random;
+    const fs::path folder = fs::path(path).parent_path();
     fs::path temp;
     std::error_code ec;
     for (int attempt = 0; attempt < 100; ++attempt) {
-        char suffix[16];
-        std::snprintf(suffix, sizeof(suffix), ".tmp-%06x", unsigned(random()) & 0xffffffu);
-        temp = fs::path(path + suffix);
+        char name[32];
+        std::snprintf(name, sizeof(name), ".hyperskin-%06x.tmp", unsigned(random()) & 0xffffffu);
+        temp = folder / name;
         if (!fs::exists(temp, ec)) break;
     }
     {

@@ -68,7 +68,15 @@ hyperskin_cli_test(input.sparse_keys_between
 hyperskin_cli_test(input.sparse_keys_uv_target_warned
   ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-sparse_keys_uv.glb --bones 4
   EXIT 0 STDERR "also animate TEXCOORD_0; a skin moves only positions, normals and tangents"
+  STDERR_NOT "TEXCOORD_0.*TEXCOORD_0"  # once, not once per key round
   REMOVE ${OUT}/input-sparse_keys_uv.glb PRESENT ${OUT}/input-sparse_keys_uv.glb)
+# --max-error is met by the solve; 8-bit rest positions then add more than the budget, and a warning says so.
+hyperskin_cli_test(input.max_error_above_budget_in_file
+  ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-max-error-8bit.glb --max-error 0.0005 --quantize-mesh
+       --position-bits 8 --report ${OUT}/input-max-error-8bit.json
+  EXIT 0 STDERR "Warning: [^\n]*the written file's RMS error is 0\\.001[0-9]* of the diagonal, above --max-error 0\\.0005"
+  REMOVE ${OUT}/input-max-error-8bit.glb ${OUT}/input-max-error-8bit.json
+  JSON ${OUT}/input-max-error-8bit.json rms_relative GREATER 0.0005)
 hyperskin_input_test(sparse_keys_input_keys_only ${INPUTS}/sparse_keys.glb 0.001 --bones 4 --key-tolerance 0 --quiet)
 hyperskin_cli_test(input.sparse_keys_input_keys_only_between
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0

@@ -233,6 +233,11 @@ hyperskin_cli_test(bones_above_vertices
   JSON ${OUT}/many-bones.json bones EQUAL 3 influences EQUAL 3)
 hyperskin_cli_test(output_folder_missing ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/x.glb
   EXIT 4 STDERR "^Error: [^\n]*x\\.glb: folder" ABSENT ${OUT}/no/such/folder/x.glb)
+# An output name near the 255-byte limit (250 here): the temporary file beside it has a short name of its own.
+string(REPEAT "n" 246 long_name)
+hyperskin_cli_test(output_name_250_bytes
+  ARGS compress ${DATA}/gltf-samples/SimpleMorph/SimpleMorph.gltf -o ${OUT}/${long_name}.glb --quiet
+  EXIT 0 REMOVE ${OUT}/${long_name}.glb PRESENT ${OUT}/${long_name}.glb)
 hyperskin_cli_test(report_json_unwritable
   ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${OUT}/no/such/folder/r.json
   EXIT 4 STDERR "^Error: [^\n]*r\\.json: ")

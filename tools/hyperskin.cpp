@@ -466,6 +466,7 @@ int runCompress(const CompressOptions& o) {
         t = Clock::now();
         stats = ExportStats();
         status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
+        if (round > 0) warnings.clear();  // the same notes on the input as in round 0
         warn.print(o.output, warnings);
         if (!status.ok) return failRemoving(round > 0, kExitOutput, o.output, status.message);
         export_seconds += secondsSince(t);
@@ -572,6 +573,16 @@ int runCompress(const CompressOptions& o) {
         evaluate_seconds += secondsSince(t);
     }
 
+    // The budget is met by the solve, in double; the file stores floats (and, where asked, quantized positions and
+    // rotations), which add their own error. Where that pushes the file past the budget, say so.
+    if (o.max_error > 0 && solved > 0 && report.rms_relative > o.max_error * 1.001) {
+        char rms[32];
+        std::snprintf(rms, sizeof rms, "%.3g", report.rms_relative);
+        warnings.push_back("the written file's RMS error is " + std::string(rms) + " of the diagonal, above --max-error " +
+                           shortNumber(o.max_error) +
+                           ": the solve met it; the file's float or quantized storage adds the rest");
+        warn.print(o.output, warnings);
+    }
     report.seconds = {{"import", import_seconds},         {"solve_vertex", timings.vertex},
                       {"solve_flat", timings.flat},       {"solve_simplex", timings.simplex},
                       {"solve_refit", timings.refit},     {"quantize", quantize_seconds},
