@@ -1150,6 +1150,38 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
     return {};
 }
 
+// Indices inside extensions that export carries over unchanged: `key` of every extension object (for example
+// a texture's KHR_texture_basisu "source"), or, with key "*Texture", the "index" of every textureInfo member
+// named ...Texture (KHR_materials_clearcoat's clearcoatTexture, KHR_materials_sheen's sheenColorTexture, ...).
+Status expectExtensionIndices(const Validator& val, const std::string& object, const tinygltf::ExtensionMap& extensions,
+                              const std::string& key, size_t count, const char* plural) {
+    auto check = [&](const std::string& what, const tinygltf::Value& index) {
+        const double x = index.IsNumber() ? index.GetNumberAsDouble() : -1.0;
+        if (x >= 0 && x < double(count) && x == std::floor(x)) return Status{};
+        if (!index.IsNumber()) return val.error(object, what + " is not an index");
+        char number[32];
+        std::snprintf(number, sizeof number, "%.10g", x);
+        return val.error(object, what + " " + number + " does not exist (the file has " + std::to_string(count) + " " +
+                                     plural + ")");
+    };
+    for (const auto& [extension, value] : extensions) {
+        if (!value.IsObject()) continue;
+        for (const std::string& member : value.Keys()) {
+            const tinygltf::Value& v = value.Get(member);
+            Status st;
+            if (key == "*Texture") {
+                const bool texture_info = member.size() > 7 && member.compare(member.size() - 7, 7, "Texture") == 0;
+                if (texture_info && v.IsObject() && v.Has("index"))
+                    st = check(extension + " " + member, v.Get("index"));
+            } else if (member == key) {
+                st = check(extension + " " + member, v);
+            }
+            if (!st.ok) return st;
+        }
+    }
+    return {};
+}
+
 // Indices of the objects export carries over unchanged (materials, textures, cameras, the default
 // scene); meshes, nodes, skins and animations are checked where they are read.
 Status validateReferences(const Validator& val, const Model& m) {
@@ -1166,6 +1198,8 @@ Status validateReferences(const Validator& val, const Model& m) {
             Status st = expectIndex(val, name, what, index, m.textures.size(), "textures");
             if (!st.ok) return st;
         }
+        Status st = expectExtensionIndices(val, name, mat.extensions, "*Texture", m.textures.size(), "textures");
+        if (!st.ok) return st;
     }
     for (size_t i = 0; i < m.textures.size(); ++i) {
         const auto& texture = m.textures[i];
@@ -1173,6 +1207,8 @@ Status validateReferences(const Validator& val, const Model& m) {
         Status st = expectIndex(val, name, "source image", texture.source, m.images.size(), "images");
         if (!st.ok) return st;
         st = expectIndex(val, name, "sampler", texture.sampler, m.samplers.size(), "samplers");
+        if (!st.ok) return st;
+        st = expectExtensionIndices(val, name, texture.extensions, "source", m.images.size(), "images");
         if (!st.ok) return st;
     }
     for (size_t n = 0; n < m.nodes.size(); ++n) {

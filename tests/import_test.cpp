@@ -1479,6 +1479,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"texture_missing.glb", "material 0: baseColorTexture 7 does not exist (the file has 1 textures)"},
         BadFile{"texture_source_missing.glb", "texture 0: source image 9 does not exist (the file has 0 images)"},
         BadFile{"texture_sampler_missing.glb", "texture 0: sampler 4 does not exist (the file has 0 samplers)"},
+        BadFile{"material_extension_texture_missing.glb",
+                "material 0: KHR_materials_clearcoat clearcoatTexture 6 does not exist (the file has 1 textures)"},
+        BadFile{"texture_extension_source_missing.glb",
+                "texture 0: EXT_texture_webp source 3 does not exist (the file has 0 images)"},
         BadFile{"camera_missing.glb", "node 'n': camera 3 does not exist (the file has 0 cameras)"},
         BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
         BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},
@@ -1576,6 +1580,32 @@ TEST(Import, RequiredExtensionsMustBeOnesHyperskinReads) {
     ASSERT_FALSE(st.ok);
     EXPECT_EQ(st.message,
               "unknown.glb: requires EXT_unheard_of (extensionsRequired), an extension hyperskin does not support");
+    fs::remove_all(folder);
+}
+
+// Texture references inside material and texture extensions, which export carries over unchanged, are read:
+// in range they import; out of range they are refused (tests/data/bad/*extension*).
+TEST(Import, TextureIndicesInsideExtensionsAreChecked) {
+    const fs::path folder = tempFolder("extension-textures");
+    Glb cylinder = readGlb(dataDir() + "/groundtruth/cylinder-poses-1.glb");
+    cylinder.json["images"] = {{{"uri", "data:image/png;base64,iVBORw0KGgo="}}};
+    cylinder.json["textures"] = {{{"extensions", {{"EXT_texture_webp", {{"source", 0}}}}}}};
+    cylinder.json["materials"] = {{{"extensions",
+                                    {{"KHR_materials_clearcoat", {{"clearcoatTexture", {{"index", 0}}}}},
+                                     {"KHR_materials_sheen", {{"sheenColorTexture", {{"index", 0}}}}}}}}};
+    cylinder.json["extensionsUsed"] = {"EXT_texture_webp", "KHR_materials_clearcoat", "KHR_materials_sheen"};
+    writeGlb(folder / "in-range.glb", cylinder);
+    Scene scene;
+    Status st = importGltf((folder / "in-range.glb").string(), ImportSettings{}, scene, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    cylinder.json["materials"][0]["extensions"]["KHR_materials_sheen"]["sheenColorTexture"]["index"] = 1;
+    writeGlb(folder / "sheen.glb", cylinder);
+    st = importGltf((folder / "sheen.glb").string(), ImportSettings{}, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_NE(st.message.find("material 0: KHR_materials_sheen sheenColorTexture 1 does not exist (the file has 1 "
+                              "textures)"),
+              std::string::npos)
+        << st.message;
     fs::remove_all(folder);
 }
 

@@ -211,6 +211,17 @@ def main():
     glb("texture_missing.glb", *variant(textured(7, {})))
     glb("texture_source_missing.glb", *variant(textured(0, {"source": 9})))
     glb("texture_sampler_missing.glb", *variant(textured(0, {"sampler": 4})))
+    def extension_texture_missing(g, p):
+        textured(0, {})(g, p)
+        g["materials"][0]["extensions"] = {"KHR_materials_clearcoat": {"clearcoatFactor": 1,
+                                                                      "clearcoatTexture": {"index": 6}}}
+        g["extensionsUsed"] = ["KHR_materials_clearcoat"]
+    glb("material_extension_texture_missing.glb", *variant(extension_texture_missing))
+
+    def extension_source_missing(g, p):
+        textured(0, {"extensions": {"EXT_texture_webp": {"source": 3}}})(g, p)
+        g["extensionsUsed"] = ["EXT_texture_webp"]
+    glb("texture_extension_source_missing.glb", *variant(extension_source_missing))
     glb("camera_missing.glb", *variant(lambda g, p: g["nodes"][0].update(camera=3)))
     glb("normal_missing.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=99)))
     glb("normal_scalar.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=5)))
