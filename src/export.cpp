@@ -588,6 +588,7 @@ struct Exporter {
     std::vector<std::string>* warnings;
 
     tinygltf::Model model;            // the output, built from a copy of the source
+    std::vector<tinygltf::Mesh> source_meshes;  // the meshes as read, before any node's conversion edits them
     int pending_buffer = -1;          // buffer that collects the new data until the rebuild
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
@@ -783,13 +784,14 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         return Status::error(node_label + ": has no mesh");
 
     // A mesh that another node keeps showing, or that a converted node already owns, is copied:
-    // the skinned mesh gets its own JOINTS/WEIGHTS and loses its morph targets.
+    // the skinned mesh gets its own JOINTS/WEIGHTS and loses its morph targets. The copy is of the mesh as
+    // read: the owner's conversion may have quantized or reordered its vertices already.
     bool copy = claimed_meshes.count(original_mesh) > 0;
     for (size_t n = 0; n < model.nodes.size(); ++n)
         if (int(n) != node_index && model.nodes[n].mesh == original_mesh && !converted_nodes.count(int(n))) copy = true;
     int mesh_index = original_mesh;
     if (copy) {
-        model.meshes.push_back(model.meshes[size_t(original_mesh)]);
+        model.meshes.push_back(source_meshes[size_t(original_mesh)]);
         mesh_index = int(model.meshes.size()) - 1;
     } else {
         claimed_meshes.insert(original_mesh);
@@ -2024,6 +2026,7 @@ Status Exporter::run(std::string& file) {
         status = buildObjModel();
         if (!status.ok) return status;
     }
+    source_meshes = model.meshes;
     model.buffers.emplace_back();
     pending_buffer = int(model.buffers.size()) - 1;
     stats.vertex_order.assign(scene.meshes.size(), {});

@@ -99,6 +99,25 @@ hyperskin_cli_test(input.shared_skeleton_report
   JSON ${OUT}/input-shared_skeleton.glb.json meshes EQUAL 3 vertices EQUAL 136
   REQUIRES input.shared_skeleton)
 
+# --- one morph-target mesh shown by two nodes, each morphed by its own channel ----------------------
+# Both are solved; the second gets a copy of the mesh as read, not of the first one's quantized or reordered
+# primitive (that copy was 2.4e4 x D off with --quantize-mesh, 15 % of D with meshopt). Reached when written:
+# RMS 8e-6 of D (each option).
+hyperskin_input_test(shared_mesh ${INPUTS}/shared_mesh.glb 1e-4 --bones 3 --influences 3 --quiet)
+hyperskin_input_test(shared_mesh_quantized ${INPUTS}/shared_mesh.glb 1e-4 --bones 3 --influences 3 --quantize-mesh --quiet)
+if(HYPERSKIN_WITH_MESHOPT)
+  hyperskin_input_test(shared_mesh_meshopt ${INPUTS}/shared_mesh.glb 1e-4 --bones 3 --influences 3 --compress meshopt
+    --quiet)
+endif()
+if(HYPERSKIN_WITH_DRACO)
+  hyperskin_input_test(shared_mesh_draco ${INPUTS}/shared_mesh.glb 1e-4 --bones 3 --influences 3 --compress draco
+    --quantize-mesh --quiet)
+endif()
+hyperskin_cli_test(input.shared_mesh_report
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-shared_mesh_quantized.glb.json meshes EQUAL 2 vertices EQUAL 144 max_error_relative LESS 1e-3
+  REQUIRES input.shared_mesh_quantized)
+
 # --- the same animation as GLB, .gltf with external .bin files, .gltf with data: URIs --------------
 # All three give the same report (reached when written: RMS 2.4e-8 of D).
 foreach(container wave.glb wave.gltf wave-embedded.gltf)

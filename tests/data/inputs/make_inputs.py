@@ -449,6 +449,39 @@ def sparse_keys():
     g.write_glb("sparse_keys.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# shared_mesh.glb: one morph-target mesh shown by two nodes, each with its own weights channel
+# ---------------------------------------------------------------------------------------------
+
+def shared_mesh():
+    g = Gltf("one morph-target mesh (2 targets) shown by nodes 'left' and 'right', each morphed by its own channel")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway, curl = [], []
+    for i in range(0, len(positions), 3):
+        y = positions[i + 1]
+        sway += [0.1 * y * y, 0.0, 0.0]
+        curl += [0.0, -0.02 * y * y, 0.02 * y * y * y]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+               {"POSITION": g.floats(curl, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": [0, 0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "left", "mesh": 0})
+    g.add("nodes", {"name": "right", "mesh": 0, "translation": [1.5, 0, 0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    times = [0.25 * k for k in range(5)]
+    t = time_accessor(g, times)
+    outputs = [g.floats([w for s in times for w in (math.sin(math.pi * s), 0.0)], "SCALAR", 1),
+               g.floats([w for s in times for w in (0.0, s)], "SCALAR", 1)]
+    g.doc["animations"] = [{"name": "sway",
+                            "samplers": [{"input": t, "output": outputs[0]}, {"input": t, "output": outputs[1]}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                                         {"sampler": 1, "target": {"node": 1, "path": "weights"}}]}]
+    g.write_glb("shared_mesh.glb")
+
+
 def static_obj():
     """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
     positions, indices = tube(3, 6, 0.0, 1.0)
@@ -468,3 +501,4 @@ if __name__ == "__main__":
     passthrough(True)
     static_obj()
     sparse_keys()
+    shared_mesh()
