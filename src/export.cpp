@@ -1064,14 +1064,22 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                  animation.channels.end());
 
     // A skinned mesh ignores its node's transform; a node without children or TRS channels drops it,
-    // so that viewers and validators do not flag it (the joints carry the world pose).
+    // so that viewers and validators do not flag it (the joints carry the world pose). A mirroring one
+    // (negative determinant) stays: engines take the winding order of the triangles from the sign of the
+    // node's global determinant, skinned or not, and the skin mirrors the vertices as the node did, so
+    // without it every face would turn inside out.
     {
         tinygltf::Node& node = model.nodes[size_t(node_index)];
         bool trs_animated = false;
         for (const tinygltf::Animation& animation : model.animations)
             for (const tinygltf::AnimationChannel& channel : animation.channels)
                 trs_animated |= channel.target_node == node_index && channel.target_path != "weights";
-        if (node.children.empty() && !trs_animated) {
+        bool mirrors = false;
+        if (node.matrix.size() == 16)
+            mirrors = Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant() < 0;
+        else if (node.scale.size() == 3)
+            mirrors = node.scale[0] * node.scale[1] * node.scale[2] < 0;
+        if (node.children.empty() && !trs_animated && !mirrors) {
             node.translation.clear();
             node.rotation.clear();
             node.scale.clear();

@@ -322,6 +322,46 @@ TEST(InputKinds, PrimitivesSharingOneSkeleton) {
     expectValid({inputPath("shared_skeleton.glb"), output});
 }
 
+// Determinant of a node's local transform (matrix, or T R S: the sign of the scales' product).
+double localDeterminant(const tinygltf::Node& node) {
+    if (node.matrix.size() == 16) return Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant();
+    return node.scale.size() == 3 ? node.scale[0] * node.scale[1] * node.scale[2] : 1.0;
+}
+
+TEST(InputKinds, MirroredNodeKeepsItsWindingOrder) {
+    // mirrored.glb: node 'mirrored' (a root) has scale (-1, 1, 1). Engines reverse the winding order of a node
+    // whose global determinant is negative, skinned or not; the skin mirrors the vertices as the node did, so
+    // the node must keep its mirror or every front face turns inside out.
+    const std::string output = outputPath("mirrored.glb");
+    Conversion c;
+    convert(inputPath("mirrored.glb"), output, bones(2, 2), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    EXPECT_EQ(c.report.meshes, 1);
+    EXPECT_LT(c.report.max_error_relative, 1e-3);
+    const tinygltf::Model in = loadModel(inputPath("mirrored.glb")), out = loadModel(output);
+    const int n = nodeNamed(out, "mirrored");
+    ASSERT_GE(n, 0);
+    ASSERT_GE(out.nodes[size_t(n)].skin, 0);
+    const double in_det = localDeterminant(in.nodes[0]), out_det = localDeterminant(out.nodes[size_t(n)]);
+    ASSERT_LT(in_det, 0);
+    // The front face of every triangle (its winding in world space, reversed where the determinant is
+    // negative) points the same way at every frame.
+    const AnimatedMesh &a = c.input.meshes[0], &b = c.written.meshes[0];
+    ASSERT_EQ(a.frames.rows(), b.frames.rows());
+    for (Eigen::Index k = 0; k < a.frames.rows() / 3; ++k)
+        for (Eigen::Index t = 0; t < a.triangles.cols(); ++t) {
+            auto normal = [&](const AnimatedMesh& m, double det) {
+                const Eigen::Matrix3Xd p = m.frames.middleRows(3 * k, 3).cast<double>();
+                const Eigen::Vector3d p0 = p.col(a.triangles(0, t)), p1 = p.col(a.triangles(1, t)),
+                                      p2 = p.col(a.triangles(2, t));
+                return Eigen::Vector3d((det < 0 ? -1.0 : 1.0) * (p1 - p0).cross(p2 - p0));
+            };
+            ASSERT_GT(normal(a, in_det).dot(normal(b, out_det)), 0) << "frame " << k << " triangle " << t;
+        }
+    expectValid({inputPath("mirrored.glb"), output});
+}
+
 // ---------------------------------------------------------------------------------------------
 // Containers: GLB, .gltf with external .bin files, .gltf with data: URIs
 // ---------------------------------------------------------------------------------------------

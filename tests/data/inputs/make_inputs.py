@@ -482,6 +482,30 @@ def shared_mesh():
     g.write_glb("shared_mesh.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# mirrored.glb: a morph-target mesh whose node mirrors it (scale -1 in x), so engines reverse its winding
+# ---------------------------------------------------------------------------------------------
+
+def mirrored():
+    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "mirrored", "mesh": 0, "translation": [0.5, 0, 0], "scale": [-1, 1, 1]})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    times = [0.0, 0.5, 1.0]
+    g.doc["animations"] = [{"name": "sway",
+                            "samplers": [{"input": time_accessor(g, times),
+                                          "output": g.floats([0.0, 1.0, 0.0], "SCALAR", 1)}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
+    g.write_glb("mirrored.glb")
+
+
 def static_obj():
     """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
     positions, indices = tube(3, 6, 0.0, 1.0)
@@ -502,3 +526,4 @@ if __name__ == "__main__":
     static_obj()
     sparse_keys()
     shared_mesh()
+    mirrored()
