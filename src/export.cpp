@@ -1872,12 +1872,34 @@ void replaceNulls(nlohmann::json& value) {
     }
 }
 
+// A tinygltf value (extras, extensions) as JSON.
+nlohmann::json valueJson(const tinygltf::Value& value) {
+    switch (value.Type()) {
+        case tinygltf::REAL_TYPE: return value.Get<double>();
+        case tinygltf::INT_TYPE: return value.Get<int>();
+        case tinygltf::BOOL_TYPE: return value.Get<bool>();
+        case tinygltf::STRING_TYPE: return value.Get<std::string>();
+        case tinygltf::ARRAY_TYPE: {
+            nlohmann::json array = nlohmann::json::array();
+            for (int i = 0; i < int(value.ArrayLen()); ++i) array.push_back(valueJson(value.Get(i)));
+            return array;
+        }
+        case tinygltf::OBJECT_TYPE: {
+            nlohmann::json object = nlohmann::json::object();
+            for (const std::string& key : value.Keys()) object[key] = valueJson(value.Get(key));
+            return object;
+        }
+        default: return nullptr;
+    }
+}
+
 // Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations and a missing zfar left out,
-// and, since
+// the texture samplers' names and extensions and the skins' extras and extensions put back (tinygltf 2.7 reads
+// but does not write them), and, since
 // tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the
 // fallback buffer added. GLB: the JSON chunk is re-padded; the BIN chunk is unchanged.
-Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
-                 size_t fallback_bytes) {
+Status patchJson(std::string& file, bool binary, const tinygltf::Model& model,
+                 const std::map<int, CompressedView>& meshopt_views, size_t fallback_bytes) {
     std::string json_text, rest;
     if (binary) {
         uint32_t json_length = 0;
@@ -1905,6 +1927,22 @@ Status patchJson(std::string& file, bool binary, const std::map<int, CompressedV
             if (camera.is_object() && camera.contains("perspective") && camera["perspective"].is_object() &&
                 camera["perspective"].contains("zfar") && camera["perspective"]["zfar"] == 0)
                 camera["perspective"].erase("zfar");
+    auto restore = [&](const char* key, size_t count, const auto& fill) {
+        if (count == 0 || !root.contains(key) || !root[key].is_array() || root[key].size() != count) return;
+        for (size_t k = 0; k < count; ++k)
+            if (root[key][k].is_object()) fill(k, root[key][k]);
+    };
+    auto restoreExtensions = [](const tinygltf::ExtensionMap& extensions, nlohmann::json& object) {
+        for (const auto& [name, value] : extensions) object["extensions"][name] = valueJson(value);
+    };
+    restore("samplers", model.samplers.size(), [&](size_t k, nlohmann::json& sampler) {
+        if (!model.samplers[k].name.empty()) sampler["name"] = model.samplers[k].name;
+        restoreExtensions(model.samplers[k].extensions, sampler);
+    });
+    restore("skins", model.skins.size(), [&](size_t k, nlohmann::json& skin) {
+        if (model.skins[k].extras.Type() != tinygltf::NULL_TYPE) skin["extras"] = valueJson(model.skins[k].extras);
+        restoreExtensions(model.skins[k].extensions, skin);
+    });
     for (const auto& [index, mv] : meshopt_views) {
         nlohmann::json object = {{"buffer", 0},
                                  {"byteLength", mv.byte_length},
@@ -2162,7 +2200,7 @@ Status Exporter::run(std::string& file) {
     if (!writer.WriteGltfSceneToStream(&model, stream, !settings.binary, settings.binary))
         return Status::error(path + ": could not write: serialisation failed");
     file = stream.str();
-    status = patchJson(file, settings.binary, meshopt_views, meshopt_fallback_bytes);
+    status = patchJson(file, settings.binary, model, meshopt_views, meshopt_fallback_bytes);
     if (!status.ok) return Status::error(path + ": could not write: " + status.message);
     stats.file_bytes = int64_t(file.size());
     return Status{};

@@ -703,6 +703,46 @@ TEST(Export, EmptyObjectsAreWrittenAsObjectsNotNull) {
     }
 }
 
+TEST(Export, SamplerNamesAndSkinExtrasAreKept) {
+    // Debian's tinygltf 2.7 reads a texture sampler's name and a skin's extras but does not write them.
+    BarCase c = makeBarCase(5);
+    MorphDocument d = makeMorphDocument(c);
+    tinygltf::Model& input = d.document->model;
+    tinygltf::Sampler sampler;
+    sampler.name = "clamped";
+    sampler.wrapS = TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
+    sampler.extras = tinygltf::Value(tinygltf::Value::Object{{"note", tinygltf::Value(std::string("sampler"))}});
+    input.samplers.push_back(sampler);
+    input.textures.at(0).sampler = 0;
+    tinygltf::Skin skin;  // a skin of node 'Copy' that no mesh uses: carried over as it is
+    skin.name = "unused";
+    skin.joints = {1};
+    skin.extras = tinygltf::Value(tinygltf::Value::Object{{"level", tinygltf::Value(3)}});
+    input.skins.push_back(skin);
+    const Scene scene = sceneOf(d);
+    for (bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string path = tempPath(binary ? "names_extras.glb" : "names_extras.gltf");
+        ExportSettings settings;
+        settings.binary = binary;
+        const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr);
+        ASSERT_TRUE(status.ok) << status.message;
+        const tinygltf::Model model = loadModel(path, true);
+        ASSERT_EQ(model.samplers.size(), 1u);
+        EXPECT_EQ(model.samplers[0].name, "clamped");
+        EXPECT_EQ(model.samplers[0].wrapS, TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE);
+        ASSERT_TRUE(model.samplers[0].extras.IsObject());
+        EXPECT_EQ(model.samplers[0].extras.Get("note").Get<std::string>(), "sampler");
+        const tinygltf::Skin* kept = nullptr;
+        for (const tinygltf::Skin& s : model.skins)
+            if (s.name == "unused") kept = &s;
+        ASSERT_NE(kept, nullptr);
+        ASSERT_TRUE(kept->extras.IsObject());
+        EXPECT_EQ(kept->extras.Get("level").Get<int>(), 3);
+        expectValid({path});
+    }
+}
+
 TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
     BarCase c = makeBarCase(5);
     MorphDocument d = makeMorphDocument(c);
