@@ -588,6 +588,7 @@ struct Exporter {
     std::vector<std::string>* warnings;
 
     tinygltf::Model model;            // the output, built from a copy of the source
+    std::vector<tinygltf::Mesh> source_meshes;  // the meshes as read, before any node's conversion edits them
     int pending_buffer = -1;          // buffer that collects the new data until the rebuild
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
@@ -783,13 +784,14 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         return Status::error(node_label + ": has no mesh");
 
     // A mesh that another node keeps showing, or that a converted node already owns, is copied:
-    // the skinned mesh gets its own JOINTS/WEIGHTS and loses its morph targets.
+    // the skinned mesh gets its own JOINTS/WEIGHTS and loses its morph targets. The copy is of the mesh as
+    // read: the owner's conversion may have quantized or reordered its vertices already.
     bool copy = claimed_meshes.count(original_mesh) > 0;
     for (size_t n = 0; n < model.nodes.size(); ++n)
         if (int(n) != node_index && model.nodes[n].mesh == original_mesh && !converted_nodes.count(int(n))) copy = true;
     int mesh_index = original_mesh;
     if (copy) {
-        model.meshes.push_back(model.meshes[size_t(original_mesh)]);
+        model.meshes.push_back(source_meshes[size_t(original_mesh)]);
         mesh_index = int(model.meshes.size()) - 1;
     } else {
         claimed_meshes.insert(original_mesh);
@@ -1062,14 +1064,22 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                  animation.channels.end());
 
     // A skinned mesh ignores its node's transform; a node without children or TRS channels drops it,
-    // so that viewers and validators do not flag it (the joints carry the world pose).
+    // so that viewers and validators do not flag it (the joints carry the world pose). A mirroring one
+    // (negative determinant) stays: engines take the winding order of the triangles from the sign of the
+    // node's global determinant, skinned or not, and the skin mirrors the vertices as the node did, so
+    // without it every face would turn inside out.
     {
         tinygltf::Node& node = model.nodes[size_t(node_index)];
         bool trs_animated = false;
         for (const tinygltf::Animation& animation : model.animations)
             for (const tinygltf::AnimationChannel& channel : animation.channels)
                 trs_animated |= channel.target_node == node_index && channel.target_path != "weights";
-        if (node.children.empty() && !trs_animated) {
+        bool mirrors = false;
+        if (node.matrix.size() == 16)
+            mirrors = Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant() < 0;
+        else if (node.scale.size() == 3)
+            mirrors = node.scale[0] * node.scale[1] * node.scale[2] < 0;
+        if (node.children.empty() && !trs_animated && !mirrors) {
             node.translation.clear();
             node.rotation.clear();
             node.scale.clear();
@@ -1862,12 +1872,34 @@ void replaceNulls(nlohmann::json& value) {
     }
 }
 
+// A tinygltf value (extras, extensions) as JSON.
+nlohmann::json valueJson(const tinygltf::Value& value) {
+    switch (value.Type()) {
+        case tinygltf::REAL_TYPE: return value.Get<double>();
+        case tinygltf::INT_TYPE: return value.Get<int>();
+        case tinygltf::BOOL_TYPE: return value.Get<bool>();
+        case tinygltf::STRING_TYPE: return value.Get<std::string>();
+        case tinygltf::ARRAY_TYPE: {
+            nlohmann::json array = nlohmann::json::array();
+            for (int i = 0; i < int(value.ArrayLen()); ++i) array.push_back(valueJson(value.Get(i)));
+            return array;
+        }
+        case tinygltf::OBJECT_TYPE: {
+            nlohmann::json object = nlohmann::json::object();
+            for (const std::string& key : value.Keys()) object[key] = valueJson(value.Get(key));
+            return object;
+        }
+        default: return nullptr;
+    }
+}
+
 // Edits the JSON that tinygltf wrote: nulls replaced (above), default interpolations and a missing zfar left out,
-// and, since
+// the texture samplers' names and extensions and the skins' extras and extensions put back (tinygltf 2.7 reads
+// but does not write them), and, since
 // tinygltf writes neither buffer nor buffer view extensions, the EXT_meshopt_compression objects and the
 // fallback buffer added. GLB: the JSON chunk is re-padded; the BIN chunk is unchanged.
-Status patchJson(std::string& file, bool binary, const std::map<int, CompressedView>& meshopt_views,
-                 size_t fallback_bytes) {
+Status patchJson(std::string& file, bool binary, const tinygltf::Model& model,
+                 const std::map<int, CompressedView>& meshopt_views, size_t fallback_bytes) {
     std::string json_text, rest;
     if (binary) {
         uint32_t json_length = 0;
@@ -1895,6 +1927,22 @@ Status patchJson(std::string& file, bool binary, const std::map<int, CompressedV
             if (camera.is_object() && camera.contains("perspective") && camera["perspective"].is_object() &&
                 camera["perspective"].contains("zfar") && camera["perspective"]["zfar"] == 0)
                 camera["perspective"].erase("zfar");
+    auto restore = [&](const char* key, size_t count, const auto& fill) {
+        if (count == 0 || !root.contains(key) || !root[key].is_array() || root[key].size() != count) return;
+        for (size_t k = 0; k < count; ++k)
+            if (root[key][k].is_object()) fill(k, root[key][k]);
+    };
+    auto restoreExtensions = [](const tinygltf::ExtensionMap& extensions, nlohmann::json& object) {
+        for (const auto& [name, value] : extensions) object["extensions"][name] = valueJson(value);
+    };
+    restore("samplers", model.samplers.size(), [&](size_t k, nlohmann::json& sampler) {
+        if (!model.samplers[k].name.empty()) sampler["name"] = model.samplers[k].name;
+        restoreExtensions(model.samplers[k].extensions, sampler);
+    });
+    restore("skins", model.skins.size(), [&](size_t k, nlohmann::json& skin) {
+        if (model.skins[k].extras.Type() != tinygltf::NULL_TYPE) skin["extras"] = valueJson(model.skins[k].extras);
+        restoreExtensions(model.skins[k].extensions, skin);
+    });
     for (const auto& [index, mv] : meshopt_views) {
         nlohmann::json object = {{"buffer", 0},
                                  {"byteLength", mv.byte_length},
@@ -2027,6 +2075,7 @@ Status Exporter::run(std::string& file) {
         status = buildObjModel();
         if (!status.ok) return status;
     }
+    source_meshes = model.meshes;
     model.buffers.emplace_back();
     pending_buffer = int(model.buffers.size()) - 1;
     stats.vertex_order.assign(scene.meshes.size(), {});
@@ -2154,7 +2203,7 @@ Status Exporter::run(std::string& file) {
     if (!writer.WriteGltfSceneToStream(&model, stream, !settings.binary, settings.binary))
         return Status::error(path + ": could not write: serialisation failed");
     file = stream.str();
-    status = patchJson(file, settings.binary, meshopt_views, meshopt_fallback_bytes);
+    status = patchJson(file, settings.binary, model, meshopt_views, meshopt_fallback_bytes);
     if (!status.ok) return Status::error(path + ": could not write: " + status.message);
     stats.file_bytes = int64_t(file.size());
     return Status{};
