@@ -1588,16 +1588,23 @@ int64_t accessorBytes(const Accessor& a, const std::vector<double>& ratio) {
     return bytes;
 }
 
+// `decoded_bytes` counts what the primitives decoded so far hold (POSITION and the targets, as float), so that
+// a file of accessors without buffer views (zeros, no bytes in the file) is refused before it fills the memory.
 Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primitive, int64_t max_bytes,
-                       const std::vector<double>& storage_ratio, PrimitiveData& out) {
+                       const std::vector<double>& storage_ratio, double& decoded_bytes, PrimitiveData& out) {
     const auto& prim = m.meshes[size_t(mesh)].primitives[size_t(primitive)];
     const std::string pname = primitiveName(m, mesh, primitive);
     const int position = attribute(prim.attributes, "POSITION");
     const size_t V = m.accessors[size_t(position)].count;
-    const double target_bytes = double(prim.targets.size()) * double(V) * 12.0;
-    if (target_bytes > double(max_bytes))
-        return val.error(pname, std::to_string(prim.targets.size()) + " morph targets of " + std::to_string(V) +
-                                    " vertices need more than the memory limit of " + formatBytes(max_bytes));
+    const double bytes = double(prim.targets.size() + 1) * double(V) * 12.0;
+    decoded_bytes += bytes;
+    if (bytes + double(V) * 12.0 > double(max_bytes) || decoded_bytes > double(max_bytes))
+        return val.error(pname, "POSITION and " + std::to_string(prim.targets.size()) + " morph targets of " +
+                                    std::to_string(V) + " vertices need " + formatBytes(int64_t(bytes)) +
+                                    (decoded_bytes > bytes ? " (" + formatBytes(int64_t(decoded_bytes)) +
+                                                                 " with the primitives before it)"
+                                                           : std::string()) +
+                                    ", more than the memory limit of " + formatBytes(max_bytes));
     std::vector<float> values;
     decodeAccessor(m, position, values);
     size_t where = 0;
@@ -1779,6 +1786,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     const size_t N = m.nodes.size();
     std::vector<Instance> instances;
     std::map<std::pair<int, int>, std::shared_ptr<PrimitiveData>> decoded;
+    double decoded_bytes = 0;
     for (size_t n = 0; n < N; ++n) {
         const auto& node = m.nodes[n];
         if (node.mesh < 0) continue;
@@ -1799,7 +1807,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             auto& data = decoded[{inst.mesh, inst.primitive}];
             if (!data) {
                 data = std::make_shared<PrimitiveData>();
-                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, storage_ratio, *data);
+                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, storage_ratio, decoded_bytes,
+                                     *data);
                 if (!st.ok) return st;
             }
             inst.data = data;

@@ -635,6 +635,37 @@ TEST(Import, MemoryLimitRefusesLargeEvaluation) {
     EXPECT_NE(st.message.find("memory limit"), std::string::npos) << st.message;
 }
 
+// Accessors without a buffer view are zeros that take no bytes in the file: a million-vertex POSITION and
+// target of a 1 KB file are refused before they are decoded (they filled 9 GB for 200 million vertices).
+TEST(Import, AccessorsWithoutBufferViewsAreRefusedBeforeDecoding) {
+    const fs::path folder = tempFolder("no-buffer-view");
+    GltfBuilder b;
+    const int times = b.addFloats({0, 1}, "SCALAR", 1), weights = b.addFloats({0, 1}, "SCALAR", 1);
+    b.j["accessors"][times]["min"] = {0};
+    b.j["accessors"][times]["max"] = {1};
+    for (int k = 0; k < 2; ++k)
+        b.j["accessors"].push_back(
+            {{"componentType", 5126}, {"count", 1000000}, {"type", "VEC3"}, {"min", {0, 0, 0}}, {"max", {0, 0, 0}}});
+    b.j.update(nlohmann::json::parse(R"({
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 2}, "targets": [{"POSITION": 3}]}]}],
+        "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}],
+        "animations": [{"channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+                        "samplers": [{"input": 0, "output": 1}]}]})"));
+    ASSERT_EQ(times, 0);
+    ASSERT_EQ(weights, 1);
+    const std::string path = b.write(folder / "zeros.gltf");
+    ImportSettings settings;
+    settings.max_bytes = 20 << 20;  // each accessor (12 MB) fits, POSITION and target together (24 MB) do not
+    Scene scene;
+    const Status st = importGltf(path, settings, scene, nullptr);
+    ASSERT_FALSE(st.ok);
+    EXPECT_NE(st.message.find("POSITION and 1 morph targets of 1000000 vertices need"), std::string::npos)
+        << st.message;
+    settings.max_bytes = 64 << 20;
+    EXPECT_TRUE(importGltf(path, settings, scene, nullptr).ok);
+    fs::remove_all(folder);
+}
+
 // ---------------------------------------------------------------------------------------------
 // OBJ sequences
 // ---------------------------------------------------------------------------------------------
