@@ -398,6 +398,9 @@ struct BoneKeys {
     std::vector<Quaterniond> rotation;       // F; R1
     std::vector<Vector3d> scale;             // F; s
     std::vector<Quaterniond> joint_rotation; // F; R2
+    // The nodes' own TRS, which engines show where no channel animates them: at the pivot, or the still pose.
+    Vector3d rest_translation = Vector3d::Zero(), rest_scale = Vector3d::Ones();
+    Quaterniond rest_rotation = Quaterniond::Identity(), rest_joint_rotation = Quaterniond::Identity();
 };
 
 Quaterniond toQuaternion(const Matrix3d& R, const Quaterniond* previous) {
@@ -873,6 +876,24 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         for (int j = 0; j < B; ++j) {
             BoneKeys& bone = bones[size_t(j)];
             bone.pivot = total[size_t(j)] > 1e-12 ? Vector3d(sum[size_t(j)] / total[size_t(j)]) : centroid;
+            bone.rest_translation = bone.pivot;
+            if (skinning.still.cols() == skinning.transforms.cols() && skinning.still.rows() == 3) {
+                // A mesh whose default morph weights are not zero: the joints rest where they show that pose.
+                const Eigen::Matrix<double, 3, 4> T = skinning.still.block<3, 4>(0, 4 * j);
+                const Matrix3d A = T.leftCols<3>();
+                Decomposition d;
+                if (settings.rigid)
+                    d.R1 = projectToRotation(A);
+                else
+                    d = decomposeAffine(A, nullptr);
+                bone.rest_translation = A * bone.pivot + T.col(3);
+                bone.rest_rotation = toQuaternion(d.R1, nullptr);
+                bone.rest_scale = d.s;
+                bone.rest_joint_rotation = toQuaternion(d.R2, nullptr);
+                if (!bone.rest_translation.allFinite() || !d.s.allFinite() ||
+                    !bone.rest_rotation.coeffs().allFinite() || !bone.rest_joint_rotation.coeffs().allFinite())
+                    return Status::error(am.label + ": bone " + std::to_string(j) + ": still pose is not finite");
+            }
             Decomposition previous;
             Quaterniond q1_prev, q2_prev;
             for (int k = 0; k < F; ++k) {
@@ -907,7 +928,17 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             bone_node.name = "hs_bone_" + std::to_string(bone_counter);
             joint_node.name = "hs_joint_" + std::to_string(bone_counter);
             ++bone_counter;
-            bone_node.translation = {bone.pivot.x(), bone.pivot.y(), bone.pivot.z()};
+            bone_node.translation = {bone.rest_translation.x(), bone.rest_translation.y(), bone.rest_translation.z()};
+            if (bone.rest_rotation.coeffs() != Quaterniond::Identity().coeffs()) {
+                const Eigen::Vector4d q = bone.rest_rotation.coeffs();  // x y z w
+                bone_node.rotation = {q.x(), q.y(), q.z(), q.w()};
+            }
+            if (bone.rest_scale != Vector3d::Ones() && !settings.rigid)
+                bone_node.scale = {bone.rest_scale.x(), bone.rest_scale.y(), bone.rest_scale.z()};
+            if (bone.rest_joint_rotation.coeffs() != Quaterniond::Identity().coeffs() && !settings.rigid) {
+                const Eigen::Vector4d q = bone.rest_joint_rotation.coeffs();
+                joint_node.rotation = {q.x(), q.y(), q.z(), q.w()};
+            }
             if (settings.rigid) {
                 model.nodes.push_back(bone_node);
                 bone_nodes[size_t(j)] = joint_nodes[size_t(j)] = int(model.nodes.size()) - 1;
@@ -1159,8 +1190,9 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
                 for (int r = 0; r < 4; ++r) rotation.push_back(float(bone.rotation[k].coeffs()(r)));  // x y z w
                 for (int r = 0; r < 3; ++r) scale.push_back(float(bone.scale[k](r)));
                 for (int r = 0; r < 4; ++r) joint_rotation.push_back(float(bone.joint_rotation[k].coeffs()(r)));
-                scaled |= (bone.scale[k] - Vector3d::Ones()).cwiseAbs().maxCoeff() > kDefaultTolerance;
-                twisted |= bone.joint_rotation[k].vec().norm() > kDefaultTolerance;
+                // A channel is left out only where its keys stay at the node's own value, which engines show then.
+                scaled |= (bone.scale[k] - bone.rest_scale).cwiseAbs().maxCoeff() > kDefaultTolerance;
+                twisted |= (bone.rest_joint_rotation.conjugate() * bone.joint_rotation[k]).vec().norm() > kDefaultTolerance;
             }
             addChannel(bone_nodes[j], "translation", translation, TINYGLTF_TYPE_VEC3);
             addChannel(bone_nodes[j], "rotation", rotation, TINYGLTF_TYPE_VEC4);

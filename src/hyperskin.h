@@ -49,6 +49,8 @@ struct AnimatedMesh {
     Eigen::Matrix4d bind = Eigen::Matrix4d::Identity();  // maps the primitive's POSITION to `rest`
     Eigen::Matrix3Xf rest;             // 3 x V; rest.col(i) = bind * POSITION[i] (world space)
     Eigen::MatrixXf frames;            // 3F x V; frames.block<3, 1>(3 * k, i) = vertex i at frame k
+    Eigen::Matrix3Xf still;            // 3 x V; as shown when no clip animates it (default morph weights, nodes
+                                       // at rest); empty where that is `rest`
     Eigen::VectorXf times;             // F; key time of frame k in seconds, within its clip
     std::vector<ClipRange> clips;      // partition of the F frames by input animation, in order
     Eigen::Matrix3Xi triangles;        // 3 x T; indices into the columns of rest (may be empty)
@@ -107,6 +109,8 @@ struct Skinning {
     Eigen::SparseMatrix<double> weights;  // B x V; column i has <= K non-zeros, all >= 0, sum 1
     Eigen::MatrixXd transforms;           // 3F x 4B; block<3, 4>(3 * k, 4 * j) = [A|t] of bone j
     bool rigid = false;                   // every A is a rotation (later transform refits keep it so)
+    Eigen::MatrixXd still;                // 3 x 4B: the bones' transforms for AnimatedMesh::still, the joints'
+                                          // pose when no clip plays (fitStillPose); empty: identity (the rest)
 };
 
 struct SolveProgress {
@@ -281,6 +285,12 @@ int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::
 // kept, the new frames' transforms fitted to them with the weights fixed (solveTransforms). mesh.rest is the rest
 // the file will store, as for quantizeSkin. Errors: a skinning or clips that do not belong to solved_at -> !ok.
 Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinning& skinning);
+
+// skinning.still: the bones' transforms that show mesh.still (the pose without animation, where the default morph
+// weights are not zero) with the weights fixed, fitted like a key (solveTransforms, from the transforms of the
+// nearest frame, or the identity if the rest is nearer); cleared where mesh.still is empty. mesh.rest is the rest
+// the file will store, as for quantizeSkin.
+void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------
 // Report

@@ -1918,6 +1918,13 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                     .cast<float>();
         if (!am.rest.allFinite())
             return Status::error(file + ": " + inst.label + ": rest positions are not finite in single precision");
+        // What a viewer shows without animation: the default morph weights (and, skinned, the joints' rest).
+        ev.morphWeights(-1, 0.0, inst.node, w);
+        evaluatePositions(inst, ev, w, P);
+        const Eigen::Matrix3Xf still = P.cast<float>();
+        if (still.allFinite() && V > 0 &&
+            (still - am.rest).cwiseAbs().maxCoeff() > 1e-7 * boundingDiagonal(am.rest))
+            am.still = still;
         int F = 0;
         for (const ClipPlan& plan : plans[k]) F += int(plan.times.size());
         am.frames.resize(3 * Eigen::Index(F), V);

@@ -147,4 +147,26 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
     return {};
 }
 
+void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
+    skinning.still.resize(0, 0);
+    const Eigen::Index B = skinning.transforms.cols() / 4;
+    if (mesh.still.cols() == 0 || mesh.still.cols() != mesh.rest.cols() || B == 0) return;
+    AnimatedMesh pose;
+    pose.rest = mesh.rest;
+    pose.frames = mesh.still;
+    // From the key nearest that pose (it often is one), else the identity; a rigid fit needs a near start.
+    Eigen::MatrixXd transforms(3, 4 * B);
+    for (Eigen::Index j = 0; j < B; ++j) transforms.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
+    double nearest = (mesh.still - mesh.rest).squaredNorm();
+    for (Eigen::Index k = 0; k < std::min(mesh.frames.rows() / 3, skinning.transforms.rows() / 3); ++k) {
+        const double d = (mesh.frames.middleRows(3 * k, 3) - mesh.still).squaredNorm();
+        if (d < nearest) {
+            nearest = d;
+            transforms = skinning.transforms.middleRows(3 * k, 3);
+        }
+    }
+    solveTransforms(pose, skinning.weights, transforms, skinning.rigid);
+    skinning.still = std::move(transforms);
+}
+
 }  // namespace hyperskin

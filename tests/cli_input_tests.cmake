@@ -121,6 +121,12 @@ if(HYPERSKIN_WITH_DRACO)
   hyperskin_input_test(shared_mesh_draco ${INPUTS}/shared_mesh.glb 1e-4 --bones 3 --influences 3 --compress draco
     --quantize-mesh --quiet)
 endif()
+# default_weights.glb: mesh.weights [0.6, 0.3]; the joints' own TRS hold that blend, which engines show without
+# animation and in clip 'bob' (InputKinds.DefaultMorphWeightsAreTheStillPose checks the pose; here the validator).
+if(HYPERSKIN_WITH_MESHOPT)
+  hyperskin_input_test(default_weights_meshopt ${INPUTS}/default_weights.glb 1e-4 --bones 4 --compress meshopt
+    --quantize-mesh --quiet)
+endif()
 hyperskin_cli_test(input.shared_mesh_report
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-shared_mesh_quantized.glb.json meshes EQUAL 2 vertices EQUAL 144 max_error_relative LESS 1e-3

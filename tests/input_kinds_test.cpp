@@ -54,6 +54,7 @@ void convert(const std::string& input, const std::string& output, const SolveSet
         st = solveSkinning(mesh, solve, c.skinnings[m], nullptr, &c.warnings);
         ASSERT_TRUE(st.ok) << mesh.label << ": " << st.message;
         c.quantized[m] = quantizeSkin(mesh, solve.weight_bits, c.skinnings[m]);
+        fitStillPose(mesh, c.skinnings[m]);
     }
     ExportSettings export_settings;
     export_settings.binary = binary;
@@ -360,6 +361,36 @@ TEST(InputKinds, MirroredNodeKeepsItsWindingOrder) {
             ASSERT_GT(normal(a, in_det).dot(normal(b, out_det)), 0) << "frame " << k << " triangle " << t;
         }
     expectValid({inputPath("mirrored.glb"), output});
+}
+
+// Without animation, and in a clip that leaves it alone, the output shows what the input shows: its default blend.
+TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
+    // default_weights.glb: mesh.weights [0.6, 0.3]; clip 'grow' ramps them from 0 to there, clip 'bob' moves only
+    // another node. The joints' own TRS (what engines show where no channel animates them) hold that pose.
+    for (const bool rigid : {false, true}) {
+        const std::string output = outputPath(rigid ? "default_weights_rigid.glb" : "default_weights.glb");
+        SolveSettings settings = bones(4, 4);
+        settings.rigid = rigid;
+        Conversion c;
+        convert(inputPath("default_weights.glb"), output, settings, c);
+        ASSERT_FALSE(HasFatalFailure());
+        ASSERT_EQ(c.input.meshes.size(), 1u);
+        const AnimatedMesh& in = c.input.meshes[0];
+        const double diagonal = c.report.diagonal;
+        ASSERT_EQ(in.still.cols(), in.rest.cols());
+        ASSERT_GT((in.still - in.rest).colwise().norm().maxCoeff(), 0.05 * diagonal);  // the base would be far off
+        EXPECT_LT(c.report.max_error_relative, 0.01);
+        Scene written;  // at its own keys: the still pose does not depend on them
+        ImportSettings settings_out;
+        settings_out.include_static = true;
+        ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
+        ASSERT_EQ(written.meshes.size(), 1u);
+        const AnimatedMesh& out = written.meshes[0];
+        const Eigen::Matrix3Xf& shown = out.still.cols() ? out.still : out.rest;
+        ASSERT_EQ(shown.cols(), in.still.cols());
+        EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), 0.01 * diagonal) << (rigid ? "rigid" : "affine");
+        expectValid({output});
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

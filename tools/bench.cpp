@@ -93,6 +93,7 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
         row.timings.simplex += t.simplex;
         row.timings.refit += t.refit;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
+        fitStillPose(mesh, skinnings[m]);
     }
     if (solved == 0) {
         row.skipped = true;

@@ -434,6 +434,7 @@ int runCompress(const CompressOptions& o) {
         AnimatedMesh as_stored = mesh;
         as_stored.rest = storedRest(mesh, export_settings);
         quantized[m] = quantizeSkin(as_stored, o.weight_bits, skinnings[m]);
+        fitStillPose(as_stored, skinnings[m]);  // with the weights as stored
         const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);
         rounding_before += vertex_frames * quantized[m].rms_before_refit * quantized[m].rms_before_refit;
         rounding_after += vertex_frames * quantized[m].rms_after_refit * quantized[m].rms_after_refit;

@@ -11,7 +11,8 @@
 //     (position and morph-displacement bits); measured with `hyperskin report INPUT OUTPUT --match-vertices`
 //     (gltfpack reorders vertices), at the input's key times.
 // Prints one markdown row per run: bits per vertex per frame of the whole file, RMS and max vertex error in % of
-// the rest pose's bounding-box diagonal, seconds; then, per file, whether every gltfpack point is dominated (some
+// the rest pose's bounding-box diagonal at the input's keys, hyperskin's max error midway between keys and the keys
+// it added there (see --key-tolerance; not measured for gltfpack, whose report matches vertices), seconds; then, per file, whether every gltfpack point is dominated (some
 // hyperskin point with no more bits and no more RMS error).
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -60,8 +61,8 @@ const percent = (x) => (100 * x).toPrecision(3);
 const files = fs.readdirSync(folder).filter((f) => f.endsWith('.glb')).sort();
 console.log(`rate-distortion: ${files.length} files of ${folder}, outputs in ${out}`);
 console.log('');
-console.log('| file | method | setting | bpvf file | RMS % D | max % D | e_rms | seconds |');
-console.log('|---|---|---|---:|---:|---:|---:|---:|');
+console.log('| file | method | setting | bpvf file | RMS % D | max % D | max between keys % D | keys added | e_rms | seconds |');
+console.log('|---|---|---|---:|---:|---:|---:|---:|---:|---:|');
 const summary = [];
 for (const file of files) {
   const input = path.join(folder, file);
@@ -78,7 +79,8 @@ for (const file of files) {
         ours.push(r);
         console.log(`| ${name} | hyperskin | ${r.bones} bones, K ${r.influences}, meshopt + ${p}-bit mesh | ` +
           `${r.bpvf_file.toFixed(2)} | ${percent(r.rms_relative)} | ${percent(r.max_error_relative)} | ` +
-          `${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
+          `${r.max_error_between_keys == null ? 'none' : percent(r.max_error_between_keys_relative)} | ` +
+          `${r.keys_added} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
       }
   for (const vp of positionBits) {
     const output = path.join(out, `${name}-gltfpack-vp${vp}.glb`), json = path.join(out, `${name}-gltfpack-vp${vp}.json`);
@@ -87,7 +89,7 @@ for (const file of files) {
     const r = JSON.parse(fs.readFileSync(json, 'utf8'));
     theirs.push(r);
     console.log(`| ${name} | gltfpack | -cc -vp ${vp} | ${r.bpvf_file.toFixed(2)} | ${percent(r.rms_relative)} | ` +
-      `${percent(r.max_error_relative)} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
+      `${percent(r.max_error_relative)} | not measured | | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
   }
   const undominated = theirs.filter((g) => !ours.some((h) => h.bpvf_file <= g.bpvf_file && h.rms_relative <= g.rms_relative));
   summary.push(`${name}: ${undominated.length === 0 ? 'every gltfpack point dominated' :

@@ -515,6 +515,41 @@ def static_obj():
         write(os.path.join("static_obj", "frame-%d.obj" % frame), ("\n".join(lines) + "\n").encode())
 
 
+# ---------------------------------------------------------------------------------------------
+# default_weights.glb: a morph-target mesh whose default weights are not zero, and a clip that leaves it alone
+# ---------------------------------------------------------------------------------------------
+
+def default_weights():
+    g = Gltf("a morph-target tube (2 targets) with mesh.weights [0.6, 0.3]: clip 'grow' ramps both weights from 0 "
+             "to their defaults; clip 'bob' moves only node 'lamp', so there (and without animation) the tube shows "
+             "its default blend")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway, curl = [], []
+    for i in range(0, len(positions), 3):
+        y = positions[i + 1]
+        sway += [0.3 * y * y, 0.0, 0.0]
+        curl += [0.0, -0.05 * y * y, 0.08 * y * y * y]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+               {"POSITION": g.floats(curl, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": [0.6, 0.3], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("nodes", {"name": "lamp", "translation": [1, 2, 0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    times = [0.25 * k for k in range(5)]
+    grow = g.floats([w for s in times for w in (0.6 * s, 0.3 * s)], "SCALAR", 1)
+    bob = g.floats([c for s in times for c in (1.0, 2.0 + 0.5 * math.sin(math.pi * s), 0.0)], "VEC3", 3)
+    g.doc["animations"] = [
+        {"name": "grow", "samplers": [{"input": time_accessor(g, times), "output": grow}],
+         "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]},
+        {"name": "bob", "samplers": [{"input": time_accessor(g, times), "output": bob}],
+         "channels": [{"sampler": 0, "target": {"node": 1, "path": "translation"}}]}]
+    g.write_glb("default_weights.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -527,3 +562,4 @@ if __name__ == "__main__":
     sparse_keys()
     shared_mesh()
     mirrored()
+    default_weights()
