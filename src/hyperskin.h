@@ -58,6 +58,9 @@ struct AnimatedMesh {
     int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
 };
 
+// What a viewer shows of an instance without animation: its still pose, or its rest where that is empty.
+inline const Eigen::Matrix3Xf& stillPose(const AnimatedMesh& mesh) { return mesh.still.cols() ? mesh.still : mesh.rest; }
+
 // The parsed source document (tinygltf model and its folder), kept for pass-through on export.
 // Opaque outside src/; null for OBJ input.
 struct Document;
@@ -269,7 +272,7 @@ SampleTimes midpointTimes(const Scene& scene);
 
 // Largest vertex distance per frame between reference instance m and candidate instance m: per_mesh[m] has one
 // entry per reference frame (empty where the reference has no frames). A static candidate instance counts as its
-// rest pose. Errors: a missing candidate instance or shapes that differ -> !ok naming the mesh.
+// still pose (stillPose). Errors: a missing candidate instance or shapes that differ -> !ok naming the mesh.
 Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<Eigen::VectorXd>& per_mesh);
 
 // The key times of scene with midpoints added where the candidate strays between keys: the midpoint between keys

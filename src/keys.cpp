@@ -52,7 +52,7 @@ Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<E
         per_mesh[m].resize(F);
         for (Eigen::Index k = 0; k < F; ++k) {
             const Eigen::Matrix3Xd a = ref.frames.middleRows(3 * k, 3).cast<double>();
-            const Eigen::Matrix3Xd b = cand_static ? Eigen::Matrix3Xd(cand.rest.cast<double>())
+            const Eigen::Matrix3Xd b = cand_static ? Eigen::Matrix3Xd(stillPose(cand).cast<double>())
                                                    : Eigen::Matrix3Xd(cand.frames.middleRows(3 * k, 3).cast<double>());
             per_mesh[m][k] = V > 0 ? std::sqrt((a - b).colwise().squaredNorm().maxCoeff()) : 0.0;
         }

@@ -65,7 +65,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
         }
         for (int64_t k = 0; k < F; ++k) {
             const Eigen::MatrixXd a = ref.frames.middleRows(3 * k, 3).cast<double>();  // 3 x V
-            const Eigen::MatrixXd b = cand_static ? Eigen::MatrixXd(cand.rest.cast<double>())
+            const Eigen::MatrixXd b = cand_static ? Eigen::MatrixXd(stillPose(cand).cast<double>())
                                                   : Eigen::MatrixXd(cand.frames.middleRows(3 * k, 3).cast<double>());
             const Eigen::VectorXd distance2 = (a - b).colwise().squaredNorm().transpose();  // V
             squared_error += distance2.sum();

@@ -386,7 +386,7 @@ TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
         ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
         ASSERT_EQ(written.meshes.size(), 1u);
         const AnimatedMesh& out = written.meshes[0];
-        const Eigen::Matrix3Xf& shown = out.still.cols() ? out.still : out.rest;
+        const Eigen::Matrix3Xf& shown = stillPose(out);
         ASSERT_EQ(shown.cols(), in.still.cols());
         EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), 0.01 * diagonal) << (rigid ? "rigid" : "affine");
         expectValid({output});

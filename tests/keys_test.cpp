@@ -60,6 +60,27 @@ TEST(Keys, FrameErrorsAreTheLargestVertexDistancePerFrame) {
     EXPECT_NE(status.message.find("two-bone bar"), std::string::npos) << status.message;
 }
 
+// A static candidate instance counts as what a viewer shows of it: its still pose where it has one. The two-bone
+// bar's candidate keeps no frames and shows frame 2 without animation: frame 2 matches, the others do not.
+TEST(Keys, StaticCandidateCountsAsItsStillPose) {
+    const Scene reference = twoClipScene(4, 4, nullptr);
+    Scene candidate = reference;
+    AnimatedMesh& cand = candidate.meshes[0];
+    cand.still = cand.frames.middleRows(3 * 2, 3);
+    cand.frames.resize(0, cand.rest.cols());
+    std::vector<Eigen::VectorXd> errors;
+    ASSERT_TRUE(frameErrors(reference, candidate, errors).ok);
+    ASSERT_EQ(errors[0].size(), 4);
+    EXPECT_EQ(errors[0][2], 0);
+    EXPECT_GT(errors[0][0], 0.01);
+    Report report;
+    ASSERT_TRUE(compareScenes(reference, candidate, report).ok);
+    EXPECT_GT(report.max_error, 0.01);
+    cand.still.resize(3, 0);  // no still pose: the rest, frame 0 of the bar
+    ASSERT_TRUE(frameErrors(reference, candidate, errors).ok);
+    EXPECT_GT(errors[0][2], 0.01);
+}
+
 TEST(Keys, AddsOnlyTheMidpointsThatStray) {
     const Scene scene = twoClipScene(6, 4, nullptr);
     const SampleTimes mid = midpointTimes(scene);
