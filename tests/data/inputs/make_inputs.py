@@ -449,24 +449,30 @@ def sparse_keys():
     g.write_glb("sparse_keys.glb")
 
 
+def add_two_target_tube(g, sway, curl, weights):
+    """Mesh 0, 'stalk': a 9 x 8 tube of height 2 with two targets, a sway in x (sway * y^2) and a curl in y and z
+    (curl[0] * y^2, curl[1] * y^3), and default weights `weights`."""
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway_target, curl_target = [], []
+    for i in range(0, len(positions), 3):
+        y = positions[i + 1]
+        sway_target += [sway * y * y, 0.0, 0.0]
+        curl_target += [0.0, curl[0] * y * y, curl[1] * y * y * y]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway_target, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+               {"POSITION": g.floats(curl_target, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": weights, "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+
+
 # ---------------------------------------------------------------------------------------------
 # shared_mesh.glb: one morph-target mesh shown by two nodes, each with its own weights channel
 # ---------------------------------------------------------------------------------------------
 
 def shared_mesh():
     g = Gltf("one morph-target mesh (2 targets) shown by nodes 'left' and 'right', each morphed by its own channel")
-    positions, indices = tube(9, 8, 0.0, 2.0)
-    sway, curl = [], []
-    for i in range(0, len(positions), 3):
-        y = positions[i + 1]
-        sway += [0.1 * y * y, 0.0, 0.0]
-        curl += [0.0, -0.02 * y * y, 0.02 * y * y * y]
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
-    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
-               {"POSITION": g.floats(curl, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
-    g.add("meshes", {"name": "stalk", "weights": [0, 0], "primitives": [
-        {"attributes": attributes, "targets": targets,
-         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    add_two_target_tube(g, 0.1, (-0.02, 0.02), [0, 0])
     g.add("nodes", {"name": "left", "mesh": 0})
     g.add("nodes", {"name": "right", "mesh": 0, "translation": [1.5, 0, 0]})
     g.add("scenes", {"nodes": [0, 1]})
@@ -523,18 +529,7 @@ def default_weights():
     g = Gltf("a morph-target tube (2 targets) with mesh.weights [0.6, 0.3]: clip 'grow' ramps both weights from 0 "
              "to their defaults; clip 'bob' moves only node 'lamp', so there (and without animation) the tube shows "
              "its default blend")
-    positions, indices = tube(9, 8, 0.0, 2.0)
-    sway, curl = [], []
-    for i in range(0, len(positions), 3):
-        y = positions[i + 1]
-        sway += [0.3 * y * y, 0.0, 0.0]
-        curl += [0.0, -0.05 * y * y, 0.08 * y * y * y]
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
-    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
-               {"POSITION": g.floats(curl, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
-    g.add("meshes", {"name": "stalk", "weights": [0.6, 0.3], "primitives": [
-        {"attributes": attributes, "targets": targets,
-         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    add_two_target_tube(g, 0.3, (-0.05, 0.08), [0.6, 0.3])
     g.add("nodes", {"name": "stalk", "mesh": 0})
     g.add("nodes", {"name": "lamp", "translation": [1, 2, 0]})
     g.add("scenes", {"nodes": [0, 1]})
