@@ -411,6 +411,31 @@ Quaterniond toQuaternion(const Matrix3d& R, const Quaterniond* previous) {
     return q;
 }
 
+// One key of a bone (or its still pose) as its nodes store it: T = A c + t at the pivot c, R1, s and R2, each
+// continuous with `previous` (the bone's key before; null: none).
+struct BonePose {
+    Decomposition d;
+    Vector3d translation = Vector3d::Zero();
+    Quaterniond rotation = Quaterniond::Identity(), joint_rotation = Quaterniond::Identity();
+    bool finite() const {
+        return translation.allFinite() && d.s.allFinite() && rotation.coeffs().allFinite() &&
+               joint_rotation.coeffs().allFinite();
+    }
+};
+
+BonePose bonePose(const Eigen::Matrix<double, 3, 4>& T, const Vector3d& pivot, bool rigid, const BonePose* previous) {
+    BonePose pose;
+    const Matrix3d A = T.leftCols<3>();
+    if (rigid)
+        pose.d.R1 = projectToRotation(A);
+    else
+        pose.d = decomposeAffine(A, previous ? &previous->d : nullptr);
+    pose.translation = A * pivot + T.col(3);
+    pose.rotation = toQuaternion(pose.d.R1, previous ? &previous->rotation : nullptr);
+    pose.joint_rotation = toQuaternion(pose.d.R2, previous ? &previous->joint_rotation : nullptr);
+    return pose;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Images
 // ---------------------------------------------------------------------------------------------
@@ -879,48 +904,33 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             bone.rest_translation = bone.pivot;
             if (skinning.still.cols() == skinning.transforms.cols() && skinning.still.rows() == 3) {
                 // A mesh whose default morph weights are not zero: the joints rest where they show that pose.
-                const Eigen::Matrix<double, 3, 4> T = skinning.still.block<3, 4>(0, 4 * j);
-                const Matrix3d A = T.leftCols<3>();
-                Decomposition d;
-                if (settings.rigid)
-                    d.R1 = projectToRotation(A);
-                else
-                    d = decomposeAffine(A, nullptr);
-                bone.rest_translation = A * bone.pivot + T.col(3);
-                bone.rest_rotation = toQuaternion(d.R1, nullptr);
-                bone.rest_scale = d.s;
-                bone.rest_joint_rotation = toQuaternion(d.R2, nullptr);
-                if (!bone.rest_translation.allFinite() || !d.s.allFinite() ||
-                    !bone.rest_rotation.coeffs().allFinite() || !bone.rest_joint_rotation.coeffs().allFinite())
+                const BonePose still = bonePose(skinning.still.block<3, 4>(0, 4 * j), bone.pivot, settings.rigid, nullptr);
+                if (!still.finite())
                     return Status::error(am.label + ": bone " + std::to_string(j) + ": still pose is not finite");
+                bone.rest_translation = still.translation;
+                bone.rest_rotation = still.rotation;
+                bone.rest_scale = still.d.s;
+                bone.rest_joint_rotation = still.joint_rotation;
             }
-            Decomposition previous;
-            Quaterniond q1_prev, q2_prev;
+            BonePose previous;
             for (int k = 0; k < F; ++k) {
                 const Eigen::Matrix<double, 3, 4> T = skinning.transforms.block<3, 4>(3 * k, 4 * j);
-                const Matrix3d A = T.leftCols<3>();
-                Decomposition d;
+                const BonePose pose = bonePose(T, bone.pivot, settings.rigid, k > 0 ? &previous : nullptr);
                 if (settings.rigid) {
-                    d.R1 = projectToRotation(A);
-                    const double deviation = (A - d.R1).cwiseAbs().maxCoeff();
+                    const double deviation = (T.leftCols<3>() - pose.d.R1).cwiseAbs().maxCoeff();
                     if (!(deviation <= rigid_deviation)) {
                         rigid_deviation = deviation;
                         rigid_worst = "bone " + std::to_string(j) + " frame " + std::to_string(k);
                     }
-                } else {
-                    d = decomposeAffine(A, k > 0 ? &previous : nullptr);
                 }
-                previous = d;
-                bone.translation.push_back(A * bone.pivot + T.col(3));
-                bone.scale.push_back(d.s);
-                bone.rotation.push_back(toQuaternion(d.R1, k > 0 ? &q1_prev : nullptr));
-                bone.joint_rotation.push_back(toQuaternion(d.R2, k > 0 ? &q2_prev : nullptr));
-                q1_prev = bone.rotation.back();
-                q2_prev = bone.joint_rotation.back();
-                if (!bone.translation.back().allFinite() || !d.s.allFinite() || !q1_prev.coeffs().allFinite() ||
-                    !q2_prev.coeffs().allFinite())
+                if (!pose.finite())
                     return Status::error(am.label + ": bone " + std::to_string(j) + " frame " + std::to_string(k) +
                                          ": transform is not finite");
+                bone.translation.push_back(pose.translation);
+                bone.scale.push_back(pose.d.s);
+                bone.rotation.push_back(pose.rotation);
+                bone.joint_rotation.push_back(pose.joint_rotation);
+                previous = pose;
             }
             // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2); a rigid bone
             // is hs_bone_j alone (T R), which is also its joint.
