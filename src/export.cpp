@@ -1104,27 +1104,39 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                                 }),
                                  animation.channels.end());
 
-    // A skinned mesh ignores its node's transform; a node without children or TRS channels drops it,
-    // so that viewers and validators do not flag it (the joints carry the world pose). A mirroring one
-    // (negative determinant) stays: engines take the winding order of the triangles from the sign of the
-    // node's global determinant, skinned or not, and the skin mirrors the vertices as the node did, so
-    // without it every face would turn inside out.
+    // A skinned mesh ignores its node's transform (the joints carry the world pose), so a node whose transform
+    // places nothing else drops it and its translation and rotation channels, which viewers and validators would
+    // flag. It stays where something else depends on it: children, a camera, an extension (a light), a skin
+    // that has the node as a joint; and where it mirrors (negative determinant, or a scale channel, which may):
+    // engines take the winding order of the triangles from the sign of the node's global determinant, skinned
+    // or not, and the skin mirrors the vertices as the node did, so without it every face would turn inside out.
     {
         tinygltf::Node& node = model.nodes[size_t(node_index)];
-        bool trs_animated = false;
+        bool scale_animated = false;
         for (const tinygltf::Animation& animation : model.animations)
             for (const tinygltf::AnimationChannel& channel : animation.channels)
-                trs_animated |= channel.target_node == node_index && channel.target_path != "weights";
-        bool mirrors = false;
+                scale_animated |= channel.target_node == node_index && channel.target_path == "scale";
+        bool mirrors = scale_animated;
         if (node.matrix.size() == 16)
             mirrors = Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant() < 0;
         else if (node.scale.size() == 3)
-            mirrors = node.scale[0] * node.scale[1] * node.scale[2] < 0;
-        if (node.children.empty() && !trs_animated && !mirrors) {
+            mirrors |= node.scale[0] * node.scale[1] * node.scale[2] < 0;
+        bool joint = false;
+        for (const tinygltf::Skin& other : model.skins)
+            joint |= std::find(other.joints.begin(), other.joints.end(), node_index) != other.joints.end();
+        if (node.children.empty() && node.camera < 0 && node.extensions.empty() && !joint && !mirrors) {
             node.translation.clear();
             node.rotation.clear();
             node.scale.clear();
             node.matrix.clear();
+            for (tinygltf::Animation& animation : model.animations)
+                animation.channels.erase(
+                    std::remove_if(animation.channels.begin(), animation.channels.end(),
+                                   [&](const tinygltf::AnimationChannel& channel) {
+                                       return channel.target_node == node_index &&
+                                              (channel.target_path == "translation" || channel.target_path == "rotation");
+                                   }),
+                    animation.channels.end());
         }
     }
 
@@ -2204,8 +2216,8 @@ Status Exporter::run(std::string& file) {
         if (animation.channels.empty()) {
             if (scene.document)
                 warn("animation " + std::to_string(a) + " " + quote(animation.name) +
-                     " animated only what the skin replaced (morph weights, joints of the input skin) and is "
-                     "left out");
+                     " animated only what the skin replaced (morph weights, joints of the input skin, transforms of "
+                     "skinned nodes) and is left out");
             model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
         } else {
             ++a;

@@ -770,9 +770,11 @@ TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
     const Status status = writeGltf(scene, {c.skinning, skinning1}, {c.quantized, localQuantize(skinning1, 8)}, path,
                                     ExportSettings{}, nullptr, &warnings);
     ASSERT_TRUE(status.ok) << status.message;
-    // Node 1 has its own TRS animation ('idle'), which no longer moves its static quad.
-    ASSERT_EQ(warnings.size(), 1u);
+    // Node 1 has its own TRS animation ('idle'), which no longer moves its static quad: the skinned node drops
+    // the channel (nothing else hangs on node 1), and with it 'idle', which animated nothing else.
+    ASSERT_EQ(warnings.size(), 2u);
     EXPECT_NE(warnings[0].find("'Copy'"), std::string::npos) << warnings[0];
+    EXPECT_NE(warnings[1].find("'idle'"), std::string::npos) << warnings[1];
     tinygltf::Model model = loadModel(path, true);
     ASSERT_EQ(model.skins.size(), 2u);
     ASSERT_EQ(model.meshes.size(), 2u);
@@ -780,7 +782,7 @@ TEST(Export, TwoConvertedNodesSharingAMeshGetOneSkinEach) {
     EXPECT_NE(model.nodes[0].skin, model.nodes[1].skin);
     for (const tinygltf::Mesh& mesh : model.meshes)
         for (const tinygltf::Primitive& primitive : mesh.primitives) EXPECT_TRUE(primitive.targets.empty());
-    ASSERT_EQ(model.animations.size(), 2u);
+    ASSERT_EQ(model.animations.size(), 1u);
     for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) EXPECT_NE(channel.target_path, "weights");
     std::set<std::string> names;
     for (const tinygltf::Node& node : model.nodes) names.insert(node.name);

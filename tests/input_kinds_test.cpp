@@ -363,6 +363,49 @@ TEST(InputKinds, MirroredNodeKeepsItsWindingOrder) {
     expectValid({inputPath("mirrored.glb"), output});
 }
 
+// A skinned mesh ignores its node's transform: the converted node drops it and its channels where nothing else
+// uses them, and keeps them for a camera on the same node.
+TEST(InputKinds, ConvertedNodeKeepsItsTransformOnlyWhereSomethingUsesIt) {
+    // containers/wave.glb: node 'wave' (no children) at (0.5, 0, 0) with a rotation channel and a weights channel.
+    auto channelsOn = [](const tinygltf::Model& model, int node) {
+        int count = 0;
+        for (const tinygltf::Animation& animation : model.animations)
+            for (const tinygltf::AnimationChannel& channel : animation.channels) count += channel.target_node == node;
+        return count;
+    };
+    tinygltf::Model in = loadModel(inputPath("containers/wave.glb"));
+    ASSERT_EQ(nodeNamed(in, "wave"), 0);
+    ASSERT_EQ(in.nodes[0].translation.size(), 3u);
+    ASSERT_EQ(channelsOn(in, 0), 2);
+    for (const bool camera : {false, true}) {
+        std::string input = inputPath("containers/wave.glb");
+        if (camera) {  // the same file with a camera on node 'wave'
+            tinygltf::Camera lens;
+            lens.type = "perspective";
+            lens.perspective.yfov = 0.8;
+            lens.perspective.znear = 0.1;
+            in.cameras.push_back(lens);
+            in.nodes[0].camera = 0;
+            input = outputPath("wave_camera_input.glb");
+            tinygltf::TinyGLTF writer;
+            ASSERT_TRUE(writer.WriteGltfSceneToFile(&in, input, true, true, true, true));
+        }
+        const std::string output = outputPath(camera ? "wave_camera.glb" : "wave.glb");
+        Conversion c;
+        convert(input, output, bones(2, 2), c);
+        ASSERT_FALSE(HasFatalFailure());
+        EXPECT_LT(c.report.max_error_relative, 1e-4);
+        const tinygltf::Model out = loadModel(output);
+        const int n = nodeNamed(out, "wave");
+        ASSERT_GE(n, 0);
+        ASSERT_GE(out.nodes[size_t(n)].skin, 0);
+        EXPECT_EQ(out.nodes[size_t(n)].camera, camera ? 0 : -1);
+        EXPECT_EQ(out.nodes[size_t(n)].translation.size(), camera ? 3u : 0u);
+        EXPECT_EQ(channelsOn(out, n), camera ? 1 : 0) << "the rotation channel, which moves the camera";
+        expectValid({output});
+    }
+}
+
 // Without animation, and in a clip that leaves it alone, the output shows what the input shows: its default blend.
 TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
     // default_weights.glb: mesh.weights [0.6, 0.3]; clip 'grow' ramps them from 0 to there, clip 'bob' moves only
