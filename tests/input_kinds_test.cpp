@@ -373,24 +373,34 @@ TEST(InputKinds, ConvertedNodeKeepsItsTransformOnlyWhereSomethingUsesIt) {
             for (const tinygltf::AnimationChannel& channel : animation.channels) count += channel.target_node == node;
         return count;
     };
-    tinygltf::Model in = loadModel(inputPath("containers/wave.glb"));
+    const tinygltf::Model in = loadModel(inputPath("containers/wave.glb"));
     ASSERT_EQ(nodeNamed(in, "wave"), 0);
     ASSERT_EQ(in.nodes[0].translation.size(), 3u);
     ASSERT_EQ(channelsOn(in, 0), 2);
-    for (const bool camera : {false, true}) {
+    enum Variant { plain, camera_animated, camera_static };
+    for (const Variant variant : {plain, camera_animated, camera_static}) {
         std::string input = inputPath("containers/wave.glb");
-        if (camera) {  // the same file with a camera on node 'wave'
+        if (variant != plain) {  // the same file with a camera on node 'wave', and without its rotation channel
+            tinygltf::Model model = in;
             tinygltf::Camera lens;
             lens.type = "perspective";
             lens.perspective.yfov = 0.8;
             lens.perspective.znear = 0.1;
-            in.cameras.push_back(lens);
-            in.nodes[0].camera = 0;
-            input = outputPath("wave_camera_input.glb");
+            model.cameras.push_back(lens);
+            model.nodes[0].camera = 0;
+            if (variant == camera_static) {
+                std::vector<tinygltf::AnimationChannel>& channels = model.animations[0].channels;
+                channels.erase(std::remove_if(channels.begin(), channels.end(),
+                                              [](const tinygltf::AnimationChannel& channel) {
+                                                  return channel.target_path == "rotation";
+                                              }),
+                               channels.end());
+            }
+            input = outputPath("wave_camera_input_" + std::to_string(int(variant)) + ".glb");
             tinygltf::TinyGLTF writer;
-            ASSERT_TRUE(writer.WriteGltfSceneToFile(&in, input, true, true, true, true));
+            ASSERT_TRUE(writer.WriteGltfSceneToFile(&model, input, true, true, true, true));
         }
-        const std::string output = outputPath(camera ? "wave_camera.glb" : "wave.glb");
+        const std::string output = outputPath("wave_" + std::to_string(int(variant)) + ".glb");
         Conversion c;
         convert(input, output, bones(2, 2), c);
         ASSERT_FALSE(HasFatalFailure());
@@ -399,9 +409,9 @@ TEST(InputKinds, ConvertedNodeKeepsItsTransformOnlyWhereSomethingUsesIt) {
         const int n = nodeNamed(out, "wave");
         ASSERT_GE(n, 0);
         ASSERT_GE(out.nodes[size_t(n)].skin, 0);
-        EXPECT_EQ(out.nodes[size_t(n)].camera, camera ? 0 : -1);
-        EXPECT_EQ(out.nodes[size_t(n)].translation.size(), camera ? 3u : 0u);
-        EXPECT_EQ(channelsOn(out, n), camera ? 1 : 0) << "the rotation channel, which moves the camera";
+        EXPECT_EQ(out.nodes[size_t(n)].camera, variant == plain ? -1 : 0);
+        EXPECT_EQ(out.nodes[size_t(n)].translation.size(), variant == plain ? 0u : 3u) << "it places the camera";
+        EXPECT_EQ(channelsOn(out, n), variant == camera_animated ? 1 : 0) << "the rotation channel moves the camera";
         expectValid({output});
     }
 }
