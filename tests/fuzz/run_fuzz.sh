@@ -15,7 +15,9 @@ command -v "$cxx" > /dev/null || { echo "run_fuzz.sh: $cxx not found: sudo apt-g
 
 start=$(date +%s)
 mkdir -p "$build"
+# Line tables only (-gline-tables-only, not -g): reports keep file and line, and the build takes less time.
 cmake -S . -B "$build" -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
   -DHYPERSKIN_FUZZ=ON -DHYPERSKIN_BUILD_TESTS=OFF -DHYPERSKIN_BUILD_TOOLS=OFF \
   -DHYPERSKIN_WITH_DRACO=ON -DHYPERSKIN_WITH_MESHOPT=ON > "$build/configure.log" 2>&1 \
   || { cat "$build/configure.log" >&2; exit 2; }
