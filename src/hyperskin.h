@@ -55,6 +55,9 @@ struct AnimatedMesh {
     std::vector<ClipRange> clips;      // partition of the F frames by input animation, in order
     Eigen::Matrix3Xi triangles;        // 3 x T; indices into the columns of rest (may be empty)
     bool animated = true;              // false: no frame differs from rest (passed through)
+    bool instanced = false;            // its node has EXT_mesh_gpu_instancing: frames hold the node's own instance
+                                       // only, and engines do not instance a skinned mesh (three.js draws it
+                                       // unskinned), so callers leave it unsolved, as morph targets
     int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
 };
 

@@ -1908,6 +1908,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         am.primitive = inst.primitive;
         am.triangles = d.triangles;
         am.morph_target_bytes = d.morph_target_bytes;
+        am.instanced = m.nodes[size_t(inst.node)].extensions.count("EXT_mesh_gpu_instancing") > 0;
         ev.pose(-1, 0, inst.pose_nodes);
         am.bind = inst.skinned ? Eigen::Matrix4d::Identity() : ev.world(inst.node);
         if (am.bind.isIdentity(0))

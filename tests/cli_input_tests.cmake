@@ -77,6 +77,16 @@ hyperskin_cli_test(input.max_error_above_budget_in_file
   EXIT 0 STDERR "Warning: [^\n]*the written file's RMS error is 0\\.001[0-9]* of the diagonal, above --max-error 0\\.0005"
   REMOVE ${OUT}/input-max-error-8bit.glb ${OUT}/input-max-error-8bit.json
   JSON ${OUT}/input-max-error-8bit.json rms_relative GREATER 0.0005)
+# instanced.glb: node 'grove' draws the morph-target tube three times (EXT_mesh_gpu_instancing), node 'single' once.
+# Engines do not instance a skinned mesh, so 'grove' stays as morph targets, said on stderr; 'single' is solved
+# (InputKinds.InstancedNodeIsLeftAsMorphTargets checks the file).
+hyperskin_cli_test(input.instanced_left_as_morph_targets
+  ARGS compress ${INPUTS}/instanced.glb -o ${OUT}/input-instanced.glb --bones 3 --report ${OUT}/input-instanced.json
+  EXIT 0 STDERR "Warning: [^\n]*node 'grove' [^\n]*EXT_mesh_gpu_instancing[^\n]*left as morph targets"
+       "solve: node 'single'" STDERR_NOT "solve[^\n]*node 'grove'"
+  REMOVE ${OUT}/input-instanced.glb ${OUT}/input-instanced.json
+  JSON ${OUT}/input-instanced.json meshes EQUAL 2 max_error_relative LESS 1e-3)
+list(APPEND input_validated instanced_left_as_morph_targets ${OUT}/input-instanced.glb)
 hyperskin_input_test(sparse_keys_input_keys_only ${INPUTS}/sparse_keys.glb 0.001 --bones 4 --key-tolerance 0 --quiet)
 hyperskin_cli_test(input.sparse_keys_input_keys_only_between
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0

@@ -50,7 +50,7 @@ void convert(const std::string& input, const std::string& output, const SolveSet
     c.quantized.assign(c.input.meshes.size(), QuantizedSkin());
     for (size_t m = 0; m < c.input.meshes.size(); ++m) {
         const AnimatedMesh& mesh = c.input.meshes[m];
-        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        if (!mesh.animated || mesh.frames.rows() == 0 || mesh.instanced) continue;  // as `hyperskin compress`
         st = solveSkinning(mesh, solve, c.skinnings[m], nullptr, &c.warnings);
         ASSERT_TRUE(st.ok) << mesh.label << ": " << st.message;
         c.quantized[m] = quantizeSkin(mesh, solve.weight_bits, c.skinnings[m]);
@@ -361,6 +361,36 @@ TEST(InputKinds, MirroredNodeKeepsItsWindingOrder) {
             ASSERT_GT(normal(a, in_det).dot(normal(b, out_det)), 0) << "frame " << k << " triangle " << t;
         }
     expectValid({inputPath("mirrored.glb"), output});
+}
+
+// Engines do not instance a skinned mesh (three.js draws an EXT_mesh_gpu_instancing node as an InstancedMesh,
+// unskinned), so an instanced node stays as morph targets; another node showing the same mesh is solved.
+TEST(InputKinds, InstancedNodeIsLeftAsMorphTargets) {
+    const std::string output = outputPath("instanced.glb");
+    Conversion c;
+    convert(inputPath("instanced.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 2u);
+    EXPECT_FALSE(c.input.meshes[0].instanced);
+    EXPECT_TRUE(c.input.meshes[1].instanced);
+    EXPECT_EQ(c.report.meshes, 2);
+    EXPECT_LT(c.report.max_error_relative, 1e-3);
+    const tinygltf::Model out = loadModel(output);
+    const int single = nodeNamed(out, "single"), grove = nodeNamed(out, "grove");
+    ASSERT_GE(single, 0);
+    ASSERT_GE(grove, 0);
+    EXPECT_GE(out.nodes[size_t(single)].skin, 0);
+    EXPECT_LT(out.nodes[size_t(grove)].skin, 0);
+    EXPECT_EQ(out.nodes[size_t(grove)].extensions.count("EXT_mesh_gpu_instancing"), 1u);
+    const tinygltf::Mesh& kept = out.meshes[size_t(out.nodes[size_t(grove)].mesh)];
+    ASSERT_EQ(kept.primitives.size(), 1u);
+    EXPECT_EQ(kept.primitives[0].targets.size(), 1u);
+    EXPECT_NE(out.nodes[size_t(single)].mesh, out.nodes[size_t(grove)].mesh);
+    int weight_channels = 0;
+    for (const tinygltf::AnimationChannel& channel : out.animations.at(0).channels)
+        weight_channels += channel.target_node == grove && channel.target_path == "weights";
+    EXPECT_EQ(weight_channels, 1);
+    expectValid({output});
 }
 
 // A skinned mesh ignores its node's transform: the converted node drops it and its channels where nothing else

@@ -368,13 +368,21 @@ int runCompress(const CompressOptions& o) {
     double quantize_seconds = 0;
     int bones_used = 0, influences_used = 0, solved = 0;
     double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
-    const int animated = animatedCount(scene);
+    int to_solve = 0;  // for the "solve 2/3" prefix
+    for (const AnimatedMesh& mesh : scene.meshes)
+        to_solve += mesh.animated && mesh.frames.rows() > 0 && mesh.rest.cols() > 0 && !mesh.instanced;
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
         if (!mesh.animated || mesh.frames.rows() == 0) continue;
         const int V = int(mesh.rest.cols());
         if (V < 1) {
             warnings.push_back(mesh.label + ": no vertices, passed through");
+            warn.print(o.input, warnings);
+            continue;
+        }
+        if (mesh.instanced) {
+            warnings.push_back(mesh.label + ": its node has EXT_mesh_gpu_instancing, and engines do not instance a "
+                               "skinned mesh (three.js would draw it unskinned); left as morph targets");
             warn.print(o.input, warnings);
             continue;
         }
@@ -395,7 +403,7 @@ int runCompress(const CompressOptions& o) {
                                std::to_string(V) + " vertices; using " + std::to_string(V) + " bones");
             warn.print(o.input, warnings);
         }
-        const std::string which = animated > 1 ? " " + std::to_string(solved) + "/" + std::to_string(animated) : "";
+        const std::string which = to_solve > 1 ? " " + std::to_string(solved) + "/" + std::to_string(to_solve) : "";
         if (!o.quiet)
             std::cerr << "solve" << which << ": " << mesh.label << ", " << V << " vertices, " << mesh.frames.rows() / 3
                       << " frames, "
@@ -452,7 +460,9 @@ int runCompress(const CompressOptions& o) {
     // Nothing to skin (no animation moves a mesh): the file is written through unsolved, as a build step
     // over many files expects, rather than refused.
     if (solved == 0) {
-        warnings.push_back("no animation moves a mesh: nothing to skin; written through unsolved");
+        warnings.push_back(animatedCount(scene) == 0
+                               ? "no animation moves a mesh: nothing to skin; written through unsolved"
+                               : "no animated mesh can be skinned: nothing to skin; written through unsolved");
         warn.print(o.input, warnings);
     }
 

@@ -512,6 +512,32 @@ def mirrored():
     g.write_glb("mirrored.glb")
 
 
+def instanced():
+    g = Gltf("a morph-target tube shown by node 'single' and by node 'grove', which draws it three times "
+             "(EXT_mesh_gpu_instancing); clip 'sway' (keys 0 0.5 1) morphs both")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
+    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
+    g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
+        {"attributes": attributes, "targets": targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    offsets = g.floats([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0], "VEC3", 3)
+    g.add("nodes", {"name": "single", "mesh": 0, "translation": [-1.5, 0, 0]})
+    g.add("nodes", {"name": "grove", "mesh": 0,
+                    "extensions": {"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": offsets}}}})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    g.doc["extensionsUsed"] = ["EXT_mesh_gpu_instancing"]
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+    g.doc["animations"] = [{"name": "sway",
+                            "samplers": [{"input": times, "output": g.floats([0.0, 1.0, 0.0], "SCALAR", 1)},
+                                         {"input": times, "output": g.floats([0.0, 0.5, 1.0], "SCALAR", 1)}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                                         {"sampler": 1, "target": {"node": 1, "path": "weights"}}]}]
+    g.write_glb("instanced.glb")
+
+
 def static_obj():
     """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
     positions, indices = tube(3, 6, 0.0, 1.0)
@@ -557,4 +583,5 @@ if __name__ == "__main__":
     sparse_keys()
     shared_mesh()
     mirrored()
+    instanced()
     default_weights()
