@@ -492,8 +492,8 @@ def shared_mesh():
 # mirrored.glb: a morph-target mesh whose node mirrors it (scale -1 in x), so engines reverse its winding
 # ---------------------------------------------------------------------------------------------
 
-def mirrored():
-    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order")
+def add_one_target_tube(g):
+    """Mesh 'stalk': a 9 x 8 tube along +y with one target that bends it in x (0.1 y^2), default weight 0."""
     positions, indices = tube(9, 8, 0.0, 2.0)
     sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
     attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
@@ -501,6 +501,11 @@ def mirrored():
     g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
         {"attributes": attributes, "targets": targets,
          "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+
+
+def mirrored():
+    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order")
+    add_one_target_tube(g)
     g.add("nodes", {"name": "mirrored", "mesh": 0, "translation": [0.5, 0, 0], "scale": [-1, 1, 1]})
     g.add("scenes", {"nodes": [0]})
     g.doc["scene"] = 0
@@ -515,13 +520,7 @@ def mirrored():
 def instanced():
     g = Gltf("a morph-target tube shown by node 'single' and by node 'grove', which draws it three times "
              "(EXT_mesh_gpu_instancing); clip 'sway' (keys 0 0.5 1) morphs both")
-    positions, indices = tube(9, 8, 0.0, 2.0)
-    sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
-    targets = [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
-    g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
-        {"attributes": attributes, "targets": targets,
-         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    add_one_target_tube(g)
     offsets = g.floats([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0], "VEC3", 3)
     g.add("nodes", {"name": "single", "mesh": 0, "translation": [-1.5, 0, 0]})
     g.add("nodes", {"name": "grove", "mesh": 0,
