@@ -11,6 +11,25 @@
 
 namespace hyperskin {
 
+namespace {
+
+// Rigid bones' transforms for a few frames with the weights fixed: Procrustes sweeps until a sweep gains less
+// than 1e-6 (at most this many), not the refit's 20. Block coordinate descent moves slowly, and these fits
+// start from another pose (the nearest key, or the identity): tests/data/inputs/armature.glb's still pose, 16
+// rigid bones, was 1.45e-2 of D off after 20 sweeps from the nearest key, 9.4e-4 converged.
+constexpr int kRigidFitSweeps = 2000;
+
+void fitFrames(const AnimatedMesh& frames, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms,
+               bool rigid) {
+    if (rigid)
+        solveRigidTransformsFromColumns(frames, weightColumns(weights), int(weights.rows()), transforms,
+                                        kRigidFitSweeps);
+    else
+        solveTransforms(frames, weights, transforms, false);
+}
+
+}  // namespace
+
 SampleTimes midpointTimes(const Scene& scene) {
     SampleTimes midpoints;
     for (const AnimatedMesh& mesh : scene.meshes) {
@@ -136,7 +155,7 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
             }
         fresh_transforms.middleRows(3 * Eigen::Index(n), 3) = skinning.transforms.middleRows(3 * start, 3);
     }
-    if (!added.empty()) solveTransforms(fresh, skinning.weights, fresh_transforms, skinning.rigid);
+    if (!added.empty()) fitFrames(fresh, skinning.weights, fresh_transforms, skinning.rigid);
     Eigen::MatrixXd transforms(3 * F, skinning.transforms.cols());
     size_t n = 0;
     for (Eigen::Index k = 0; k < F; ++k)
@@ -165,7 +184,7 @@ void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
             transforms = skinning.transforms.middleRows(3 * k, 3);
         }
     }
-    solveTransforms(pose, skinning.weights, transforms, skinning.rigid);
+    fitFrames(pose, skinning.weights, transforms, skinning.rigid);
     skinning.still = std::move(transforms);
 }
 

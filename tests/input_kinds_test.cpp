@@ -393,6 +393,34 @@ TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
     }
 }
 
+// The still pose of a skinned input far from every key: armature.glb's joints at rest below node 'armature'
+// (turned 0.7 rad, scale 1.3; the clips turn the joints or the armature). Rigid bones fit it from the nearest
+// key; with the refit's 20 Procrustes sweeps three.js showed it 1.45e-2 of D off without animation, 7 times the
+// largest error at a key (1.99e-3), although clip 'turn' at 0 s is that pose turned (9.6e-4 of D off there).
+TEST(InputKinds, RigidStillPoseOfASkinFarFromItsKeys) {
+    const std::string output = outputPath("armature_rigid.glb");
+    SolveSettings settings = bones(16, 4);
+    settings.rigid = true;
+    Conversion c;
+    convert(inputPath("armature.glb"), output, settings, c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& in = c.input.meshes[0];
+    ASSERT_EQ(in.still.cols(), in.rest.cols());
+    EXPECT_LT(c.report.max_error_relative, 0.003);
+    Scene written;
+    ImportSettings settings_out;
+    settings_out.include_static = true;
+    ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
+    ASSERT_EQ(written.meshes.size(), 1u);
+    const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
+    ASSERT_EQ(shown.cols(), in.still.cols());
+    const double still_error = (shown - in.still).colwise().norm().maxCoeff() / c.report.diagonal;
+    EXPECT_LT(still_error, 0.0015);
+    EXPECT_LT(still_error, c.report.max_error_relative);
+    expectValid({output});
+}
+
 // ---------------------------------------------------------------------------------------------
 // Containers: GLB, .gltf with external .bin files, .gltf with data: URIs
 // ---------------------------------------------------------------------------------------------

@@ -545,6 +545,39 @@ def default_weights():
     g.write_glb("default_weights.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# armature.glb: a skinned tube whose joints hang below a turned, scaled node, without inverse bind matrices
+# ---------------------------------------------------------------------------------------------
+
+def armature():
+    g = Gltf("a tube skinned to a 3-joint chain below node 'armature' (turned 0.7 rad about x, scale 1.3), skin "
+             "without inverseBindMatrices (identity): clip 'bend' turns the joints, clip 'turn' only the armature")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    joint_values, weight_values = chain_weights(positions, 1.0, 3)
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    g.add("meshes", {"name": "tube", "primitives": [
+        {"attributes": attributes, "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    chain = add_chain(g, 3, 1.0, "joint")
+    rig = g.add("nodes", {"name": "armature", "children": [chain[0]], "translation": [1, 0.5, 0],
+                          "rotation": quat_axis_angle([1, 0, 0], 0.7), "scale": [1.3, 1.3, 1.3]})
+    body = g.add("nodes", {"name": "tube", "mesh": 0, "skin": 0})
+    g.add("skins", {"name": "chain", "joints": chain})
+    g.add("scenes", {"nodes": [rig, body]})
+    g.doc["scene"] = 0
+    times = [0.1 * k for k in range(11)]
+    bend = {"name": "bend", "samplers": [], "channels": []}
+    t_bend = time_accessor(g, times)
+    for j in range(3):
+        quats = [quat_axis_angle([0, 0, 1], 0.5 * math.sin(3 * t + j)) for t in times]
+        rotation_channel(g, bend, chain[j], t_bend, quats)
+    turn = {"name": "turn", "samplers": [], "channels": []}
+    rotation_channel(g, turn, rig, time_accessor(g, times), [quat_axis_angle([0, 1, 0], t) for t in times])
+    g.doc["animations"] = [bend, turn]
+    g.write_glb("armature.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -558,3 +591,4 @@ if __name__ == "__main__":
     shared_mesh()
     mirrored()
     default_weights()
+    armature()
