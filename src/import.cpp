@@ -1676,14 +1676,30 @@ ClipPlan planClip(const Instance& inst, const AnimationData& a, int animation) {
     ClipPlan plan;
     plan.clip.animation = animation;
     plan.clip.name = a.name;
+    auto drives = [&](const ChannelData& ch) {
+        return ch.path == Path::kWeights ? ch.node == inst.node : inst.drives_trs[size_t(ch.node)] != 0;
+    };
     bool step = true;
     for (const ChannelData& ch : a.channels) {
-        const bool drives = ch.path == Path::kWeights ? ch.node == inst.node : inst.drives_trs[size_t(ch.node)] != 0;
-        if (!drives) continue;
+        if (!drives(ch)) continue;
         const SamplerData& s = a.samplers[size_t(ch.sampler)];
         plan.times.insert(plan.times.end(), s.times.begin(), s.times.end());
         if (s.interpolation != Interpolation::kStep) step = false;
     }
+    // A STEP channel among interpolated ones jumps at its keys, where the written joints (LINEAR) would blend
+    // from the key before: a frame at the float just below each key that changes the value holds the value
+    // before the jump (tests/data/inputs/step_mix.glb, compress: three.js showed 80 % of D off 10 us before a
+    // jump, in the last 6 ms that the between-keys rounds leave; now 7.5e-4 of D there).
+    if (!step)
+        for (const ChannelData& ch : a.channels) {
+            const SamplerData& s = a.samplers[size_t(ch.sampler)];
+            if (!drives(ch) || s.interpolation != Interpolation::kStep) continue;
+            const size_t width = size_t(ch.width);
+            for (size_t k = 1; k < s.times.size(); ++k)
+                if (!std::equal(s.values.begin() + (k - 1) * width, s.values.begin() + k * width,
+                                s.values.begin() + k * width))
+                    plan.times.push_back(std::nextafter(s.times[k], -std::numeric_limits<float>::infinity()));
+        }
     std::sort(plan.times.begin(), plan.times.end());
     plan.times.erase(std::unique(plan.times.begin(), plan.times.end()), plan.times.end());
     plan.clip.frame_count = int(plan.times.size());

@@ -277,6 +277,57 @@ TEST(InputKinds, ClipsWithDifferentKeyTimesKeepTheirKeys) {
     }
 }
 
+// A STEP channel in a clip with LINEAR ones: the clip's written joints are LINEAR, so they jump only where a frame
+// just below each STEP key holds the value before it. step_mix.glb, clip 'hop': STEP weights jump at 0.7 and 1.1 s
+// while the node turns (keys every 0.1 s). Before, the joints blended over [0.6, 0.7] (73 % of D off at 0.69 s);
+// the between-keys rounds of `compress` narrow that to [0.69375, 0.7], where three.js still showed 80 % at 0.69999 s.
+TEST(InputKinds, StepChannelAmongLinearOnesJumpsAtItsKeys) {
+    const std::string output = outputPath("step_mix.glb");
+    Conversion c;
+    convert(inputPath("step_mix.glb"), output, bones(8, 4), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& mesh = c.input.meshes[0];
+    ASSERT_EQ(mesh.clips.size(), 1u);
+    EXPECT_FALSE(mesh.clips[0].step);
+    const std::vector<float> times = clipTimes(mesh, 0);
+    for (const float jump : {0.7f, 1.1f}) {
+        const auto at = std::find(times.begin(), times.end(), std::nextafter(jump, 0.0f));
+        ASSERT_NE(at, times.end()) << "no frame just below " << jump;
+        ASSERT_EQ(*(at + 1), jump);
+        const Eigen::Index k = mesh.clips[0].first_frame + (at - times.begin());
+        EXPECT_GT((mesh.frames.middleRows(3 * k, 3) - mesh.frames.middleRows(3 * k + 3, 3)).colwise().norm().maxCoeff(),
+                  0.05 * c.report.diagonal);
+    }
+    EXPECT_EQ(std::count_if(times.begin(), times.end(), [](float t) { return t != std::round(10 * t) / 10; }), 2);
+    EXPECT_LT(c.report.max_error_relative, 0.002);
+
+    // Input and output between the keys, just before each jump and elsewhere.
+    SampleTimes sample;
+    ClipRange clip = mesh.clips[0];
+    const std::vector<float> between = {0.05f, 0.45f, 0.65f, 0.69f, 0.6999f, 1.05f, 1.09f, 1.0999f};
+    clip.first_frame = 0;
+    clip.frame_count = int(between.size());
+    sample.times_per_mesh.push_back(Eigen::Map<const Eigen::VectorXf>(between.data(), Eigen::Index(between.size())));
+    sample.clips_per_mesh.push_back({clip});
+    ImportSettings at;
+    at.sample = &sample;
+    Scene input, written;
+    ASSERT_TRUE(importGltf(inputPath("step_mix.glb"), at, input, nullptr).ok);
+    ASSERT_TRUE(importGltf(output, at, written, nullptr).ok);
+    ASSERT_EQ(input.meshes.size(), 1u);
+    ASSERT_EQ(written.meshes.size(), 1u);
+    for (size_t k = 0; k < between.size(); ++k) {
+        const Eigen::Index r = 3 * Eigen::Index(k);
+        const double error = (input.meshes[0].frames.middleRows(r, 3) - written.meshes[0].frames.middleRows(r, 3))
+                                 .colwise()
+                                 .norm()
+                                 .maxCoeff();
+        EXPECT_LT(error, 0.01 * c.report.diagonal) << "at " << between[k] << " s";
+    }
+    expectValid({output});
+}
+
 // ---------------------------------------------------------------------------------------------
 // Several primitives sharing one skeleton
 // ---------------------------------------------------------------------------------------------

@@ -546,6 +546,30 @@ def default_weights():
 
 
 # ---------------------------------------------------------------------------------------------
+# step_mix.glb: a STEP weights channel and a LINEAR rotation channel moving one mesh in one clip
+# ---------------------------------------------------------------------------------------------
+
+def step_mix():
+    g = Gltf("a morph-target tube (2 targets) whose clip 'hop' has STEP weights (keys 0.2 0.7 1.1) and a LINEAR "
+             "rotation of its node about z (keys 0 0.1 .. 1): the weights jump at their keys while the node turns")
+    add_two_target_tube(g, 0.4, (-0.1, 0.1), [0, 0])
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    step_times = [0.2, 0.7, 1.1]
+    turn_times = [0.1 * k for k in range(11)]
+    weights = g.floats([0.0, 0.0, 1.0, 0.5, 0.3, 1.0], "SCALAR", 1)
+    turn = g.floats([c for t in turn_times for c in quat_axis_angle([0, 0, 1], 0.8 * t)], "VEC4", 4)
+    g.doc["animations"] = [
+        {"name": "hop",
+         "samplers": [{"input": time_accessor(g, step_times), "output": weights, "interpolation": "STEP"},
+                      {"input": time_accessor(g, turn_times), "output": turn}],
+         "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                      {"sampler": 1, "target": {"node": 0, "path": "rotation"}}]}]
+    g.write_glb("step_mix.glb")
+
+
+# ---------------------------------------------------------------------------------------------
 # armature.glb: a skinned tube whose joints hang below a turned, scaled node, without inverse bind matrices
 # ---------------------------------------------------------------------------------------------
 
@@ -592,3 +616,4 @@ if __name__ == "__main__":
     mirrored()
     default_weights()
     armature()
+    step_mix()
