@@ -113,7 +113,8 @@ struct Skinning {
     Eigen::MatrixXd transforms;           // 3F x 4B; block<3, 4>(3 * k, 4 * j) = [A|t] of bone j
     bool rigid = false;                   // every A is a rotation (later transform refits keep it so)
     Eigen::MatrixXd still;                // 3 x 4B: the bones' transforms for AnimatedMesh::still, the joints'
-                                          // pose when no clip plays (fitStillPose); empty: identity (the rest)
+                                          // pose when no clip plays (solveSkinning, which fits that pose as one
+                                          // more frame; fitStillPose); empty: identity (the rest)
 };
 
 struct SolveProgress {

@@ -167,16 +167,19 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
 }
 
 void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
+    const Eigen::MatrixXd solved = std::move(skinning.still);
     skinning.still.resize(0, 0);
     const Eigen::Index B = skinning.transforms.cols() / 4;
     if (mesh.still.cols() == 0 || mesh.still.cols() != mesh.rest.cols() || B == 0) return;
     AnimatedMesh pose;
     pose.rest = mesh.rest;
     pose.frames = mesh.still;
-    // From the key nearest that pose (it often is one), else the identity; a rigid fit needs a near start.
+    // From the solve's transforms for that pose (solveSkinning fits it as a frame), else the key nearest it (it
+    // often is one), else the identity; a rigid fit needs a near start.
     Eigen::MatrixXd transforms(3, 4 * B);
     for (Eigen::Index j = 0; j < B; ++j) transforms.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
-    double nearest = (mesh.still - mesh.rest).squaredNorm();
+    double nearest = solved.rows() == 3 && solved.cols() == 4 * B ? 0.0 : (mesh.still - mesh.rest).squaredNorm();
+    if (nearest == 0.0) transforms = solved;
     for (Eigen::Index k = 0; k < std::min(mesh.frames.rows() / 3, skinning.transforms.rows() / 3); ++k) {
         const double d = (mesh.frames.middleRows(3 * k, 3) - mesh.still).squaredNorm();
         if (d < nearest) {

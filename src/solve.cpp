@@ -397,6 +397,24 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         return Status::error(input.label + ": positions are not finite");
     if (settings.bones < 1) return Status::error(input.label + ": bone count must be at least 1");
     if (!(settings.max_error >= 0)) return Status::error(input.label + ": the error budget must be >= 0");
+    // The still pose (what engines show without animation) is solved as one more frame, whose transforms
+    // become skinning.still (fitStillPose refits them to the stored weights): a pose that no key shows may lie
+    // outside what the weights blend (node weights that use a target no clip animates: three.js showed it
+    // 1.45e-3 of D off, 100 times the largest error at a key).
+    if (input.still.cols() == V && input.still.allFinite()) {
+        AnimatedMesh with_still = input;
+        with_still.still.resize(3, 0);
+        with_still.frames.conservativeResize(3 * (F + 1), Eigen::NoChange);
+        with_still.frames.bottomRows<3>() = input.still;
+        with_still.times.conservativeResize(F + 1);
+        with_still.times(F) = 0;
+        Status st = solveSkinning(with_still, settings, skinning, timings, warnings);
+        if (st.ok) {
+            skinning.still = skinning.transforms.bottomRows<3>();
+            skinning.transforms.conservativeResize(3 * F, Eigen::NoChange);
+        }
+        return st;
+    }
     const int B = std::min(settings.bones, V);
     if (B < settings.bones && warnings && settings.max_error <= 0)
         warnings->push_back(input.label + ": " + std::to_string(settings.bones) + " bones requested but it has only " +
@@ -543,6 +561,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
 
     skinning.weights = fit.weights;
     skinning.transforms = denormalised(fit.transforms, norm);
+    skinning.still.resize(0, 0);
     skinning.rigid = settings.rigid;
     if (!skinning.transforms.allFinite())
         return Status::error(input.label + ": the solve produced non-finite transforms");

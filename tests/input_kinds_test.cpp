@@ -444,6 +444,36 @@ TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
     }
 }
 
+// A still pose that no key shows: node_weights.glb's node weights [0, 0.8] use the target that clip 'sway' leaves
+// at 0. Fitted after the solve, with weights solved for the keys only, it was 1.29e-2 of D off in three.js (4
+// affine bones; rigid 9.9e-3), 100 times the largest error at a key; the solve now fits it as one more frame.
+TEST(InputKinds, StillPoseThatNoKeyShows) {
+    for (const bool rigid : {false, true}) {
+        SCOPED_TRACE(rigid ? "rigid" : "affine");
+        const std::string output = outputPath(rigid ? "node_weights_rigid.glb" : "node_weights.glb");
+        SolveSettings settings = bones(4, 4);
+        settings.rigid = rigid;
+        Conversion c;
+        convert(inputPath("node_weights.glb"), output, settings, c);
+        ASSERT_FALSE(HasFatalFailure());
+        ASSERT_EQ(c.input.meshes.size(), 1u);
+        const AnimatedMesh& in = c.input.meshes[0];
+        ASSERT_EQ(in.still.cols(), in.rest.cols());
+        for (Eigen::Index k = 0; k < in.frames.rows() / 3; ++k)  // the still pose is far from every key
+            ASSERT_GT((in.frames.middleRows(3 * k, 3) - in.still).colwise().norm().maxCoeff(), 0.05 * c.report.diagonal);
+        EXPECT_LT(c.report.max_error_relative, 0.002);
+        Scene written;
+        ImportSettings settings_out;
+        settings_out.include_static = true;
+        ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
+        ASSERT_EQ(written.meshes.size(), 1u);
+        const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
+        ASSERT_EQ(shown.cols(), in.still.cols());
+        EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), (rigid ? 0.004 : 0.002) * c.report.diagonal);
+        expectValid({output});
+    }
+}
+
 // The still pose of a skinned input far from every key: armature.glb's joints at rest below node 'armature'
 // (turned 0.7 rad, scale 1.3; the clips turn the joints or the armature). Rigid bones fit it from the nearest
 // key; with the refit's 20 Procrustes sweeps three.js showed it 1.45e-2 of D off without animation, 7 times the

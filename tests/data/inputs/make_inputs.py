@@ -570,6 +570,24 @@ def step_mix():
 
 
 # ---------------------------------------------------------------------------------------------
+# node_weights.glb: node.weights use a morph target that no clip animates
+# ---------------------------------------------------------------------------------------------
+
+def node_weights():
+    g = Gltf("a morph-target tube (2 targets, mesh.weights [0, 0]) on node 'stalk' with node.weights [0, 0.8]: "
+             "clip 'sway' animates only the first target, so the pose shown without animation is in no key")
+    add_two_target_tube(g, 0.3, (-0.1, 0.15), [0, 0])
+    g.add("nodes", {"name": "stalk", "mesh": 0, "weights": [0, 0.8]})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    times = [0.25 * k for k in range(5)]
+    sway = g.floats([w for t in times for w in (math.sin(math.pi * t), 0.0)], "SCALAR", 1)
+    g.doc["animations"] = [{"name": "sway", "samplers": [{"input": time_accessor(g, times), "output": sway}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
+    g.write_glb("node_weights.glb")
+
+
+# ---------------------------------------------------------------------------------------------
 # armature.glb: a skinned tube whose joints hang below a turned, scaled node, without inverse bind matrices
 # ---------------------------------------------------------------------------------------------
 
@@ -617,3 +635,4 @@ if __name__ == "__main__":
     default_weights()
     armature()
     step_mix()
+    node_weights()
