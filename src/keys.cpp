@@ -11,6 +11,25 @@
 
 namespace hyperskin {
 
+namespace {
+
+// Rigid bones' transforms for a few frames with the weights fixed: Procrustes sweeps until a sweep gains less
+// than 1e-6 (at most this many), not the refit's 20. Block coordinate descent moves slowly, and these fits
+// start from another pose (the nearest key, or the identity): tests/data/inputs/armature.glb's still pose, 16
+// rigid bones, was 1.45e-2 of D off after 20 sweeps from the nearest key, 9.4e-4 converged.
+constexpr int kRigidFitSweeps = 2000;
+
+void fitFrames(const AnimatedMesh& frames, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms,
+               bool rigid) {
+    if (rigid)
+        solveRigidTransformsFromColumns(frames, weightColumns(weights), int(weights.rows()), transforms,
+                                        kRigidFitSweeps);
+    else
+        solveTransforms(frames, weights, transforms, false);
+}
+
+}  // namespace
+
 SampleTimes midpointTimes(const Scene& scene) {
     SampleTimes midpoints;
     for (const AnimatedMesh& mesh : scene.meshes) {
@@ -136,7 +155,7 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
             }
         fresh_transforms.middleRows(3 * Eigen::Index(n), 3) = skinning.transforms.middleRows(3 * start, 3);
     }
-    if (!added.empty()) solveTransforms(fresh, skinning.weights, fresh_transforms, skinning.rigid);
+    if (!added.empty()) fitFrames(fresh, skinning.weights, fresh_transforms, skinning.rigid);
     Eigen::MatrixXd transforms(3 * F, skinning.transforms.cols());
     size_t n = 0;
     for (Eigen::Index k = 0; k < F; ++k)
@@ -148,16 +167,19 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
 }
 
 void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
+    const Eigen::MatrixXd solved = std::move(skinning.still);
     skinning.still.resize(0, 0);
     const Eigen::Index B = skinning.transforms.cols() / 4;
     if (mesh.still.cols() == 0 || mesh.still.cols() != mesh.rest.cols() || B == 0) return;
     AnimatedMesh pose;
     pose.rest = mesh.rest;
     pose.frames = mesh.still;
-    // From the key nearest that pose (it often is one), else the identity; a rigid fit needs a near start.
+    // From the solve's transforms for that pose (solveSkinning fits it as a frame), else the key nearest it (it
+    // often is one), else the identity; a rigid fit needs a near start.
     Eigen::MatrixXd transforms(3, 4 * B);
     for (Eigen::Index j = 0; j < B; ++j) transforms.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
-    double nearest = (mesh.still - mesh.rest).squaredNorm();
+    double nearest = solved.rows() == 3 && solved.cols() == 4 * B ? 0.0 : (mesh.still - mesh.rest).squaredNorm();
+    if (nearest == 0.0) transforms = solved;
     for (Eigen::Index k = 0; k < std::min(mesh.frames.rows() / 3, skinning.transforms.rows() / 3); ++k) {
         const double d = (mesh.frames.middleRows(3 * k, 3) - mesh.still).squaredNorm();
         if (d < nearest) {
@@ -165,7 +187,7 @@ void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
             transforms = skinning.transforms.middleRows(3 * k, 3);
         }
     }
-    solveTransforms(pose, skinning.weights, transforms, skinning.rigid);
+    fitFrames(pose, skinning.weights, transforms, skinning.rigid);
     skinning.still = std::move(transforms);
 }
 

@@ -277,6 +277,57 @@ TEST(InputKinds, ClipsWithDifferentKeyTimesKeepTheirKeys) {
     }
 }
 
+// A STEP channel in a clip with LINEAR ones: the clip's written joints are LINEAR, so they jump only where a frame
+// just below each STEP key holds the value before it. step_mix.glb, clip 'hop': STEP weights jump at 0.7 and 1.1 s
+// while the node turns (keys every 0.1 s). Before, the joints blended over [0.6, 0.7] (73 % of D off at 0.69 s);
+// the between-keys rounds of `compress` narrow that to [0.69375, 0.7], where three.js still showed 80 % at 0.69999 s.
+TEST(InputKinds, StepChannelAmongLinearOnesJumpsAtItsKeys) {
+    const std::string output = outputPath("step_mix.glb");
+    Conversion c;
+    convert(inputPath("step_mix.glb"), output, bones(8, 4), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& mesh = c.input.meshes[0];
+    ASSERT_EQ(mesh.clips.size(), 1u);
+    EXPECT_FALSE(mesh.clips[0].step);
+    const std::vector<float> times = clipTimes(mesh, 0);
+    for (const float jump : {0.7f, 1.1f}) {
+        const auto at = std::find(times.begin(), times.end(), std::nextafter(jump, 0.0f));
+        ASSERT_NE(at, times.end()) << "no frame just below " << jump;
+        ASSERT_EQ(*(at + 1), jump);
+        const Eigen::Index k = mesh.clips[0].first_frame + (at - times.begin());
+        EXPECT_GT((mesh.frames.middleRows(3 * k, 3) - mesh.frames.middleRows(3 * k + 3, 3)).colwise().norm().maxCoeff(),
+                  0.05 * c.report.diagonal);
+    }
+    EXPECT_EQ(std::count_if(times.begin(), times.end(), [](float t) { return t != std::round(10 * t) / 10; }), 2);
+    EXPECT_LT(c.report.max_error_relative, 0.002);
+
+    // Input and output between the keys, just before each jump and elsewhere.
+    SampleTimes sample;
+    ClipRange clip = mesh.clips[0];
+    const std::vector<float> between = {0.05f, 0.45f, 0.65f, 0.69f, 0.6999f, 1.05f, 1.09f, 1.0999f};
+    clip.first_frame = 0;
+    clip.frame_count = int(between.size());
+    sample.times_per_mesh.push_back(Eigen::Map<const Eigen::VectorXf>(between.data(), Eigen::Index(between.size())));
+    sample.clips_per_mesh.push_back({clip});
+    ImportSettings at;
+    at.sample = &sample;
+    Scene input, written;
+    ASSERT_TRUE(importGltf(inputPath("step_mix.glb"), at, input, nullptr).ok);
+    ASSERT_TRUE(importGltf(output, at, written, nullptr).ok);
+    ASSERT_EQ(input.meshes.size(), 1u);
+    ASSERT_EQ(written.meshes.size(), 1u);
+    for (size_t k = 0; k < between.size(); ++k) {
+        const Eigen::Index r = 3 * Eigen::Index(k);
+        const double error = (input.meshes[0].frames.middleRows(r, 3) - written.meshes[0].frames.middleRows(r, 3))
+                                 .colwise()
+                                 .norm()
+                                 .maxCoeff();
+        EXPECT_LT(error, 0.01 * c.report.diagonal) << "at " << between[k] << " s";
+    }
+    expectValid({output});
+}
+
 // ---------------------------------------------------------------------------------------------
 // Several primitives sharing one skeleton
 // ---------------------------------------------------------------------------------------------
@@ -474,6 +525,64 @@ TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
         EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), 0.01 * diagonal) << (rigid ? "rigid" : "affine");
         expectValid({output});
     }
+}
+
+// A still pose that no key shows: node_weights.glb's node weights [0, 0.8] use the target that clip 'sway' leaves
+// at 0. Fitted after the solve, with weights solved for the keys only, it was 1.29e-2 of D off in three.js (4
+// affine bones; rigid 9.9e-3), 100 times the largest error at a key; the solve now fits it as one more frame.
+TEST(InputKinds, StillPoseThatNoKeyShows) {
+    for (const bool rigid : {false, true}) {
+        SCOPED_TRACE(rigid ? "rigid" : "affine");
+        const std::string output = outputPath(rigid ? "node_weights_rigid.glb" : "node_weights.glb");
+        SolveSettings settings = bones(4, 4);
+        settings.rigid = rigid;
+        Conversion c;
+        convert(inputPath("node_weights.glb"), output, settings, c);
+        ASSERT_FALSE(HasFatalFailure());
+        ASSERT_EQ(c.input.meshes.size(), 1u);
+        const AnimatedMesh& in = c.input.meshes[0];
+        ASSERT_EQ(in.still.cols(), in.rest.cols());
+        for (Eigen::Index k = 0; k < in.frames.rows() / 3; ++k)  // the still pose is far from every key
+            ASSERT_GT((in.frames.middleRows(3 * k, 3) - in.still).colwise().norm().maxCoeff(), 0.05 * c.report.diagonal);
+        EXPECT_LT(c.report.max_error_relative, 0.002);
+        Scene written;
+        ImportSettings settings_out;
+        settings_out.include_static = true;
+        ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
+        ASSERT_EQ(written.meshes.size(), 1u);
+        const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
+        ASSERT_EQ(shown.cols(), in.still.cols());
+        EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), (rigid ? 0.004 : 0.002) * c.report.diagonal);
+        expectValid({output});
+    }
+}
+
+// The still pose of a skinned input far from every key: armature.glb's joints at rest below node 'armature'
+// (turned 0.7 rad, scale 1.3; the clips turn the joints or the armature). Rigid bones fit it from the nearest
+// key; with the refit's 20 Procrustes sweeps three.js showed it 1.45e-2 of D off without animation, 7 times the
+// largest error at a key (1.99e-3), although clip 'turn' at 0 s is that pose turned (9.6e-4 of D off there).
+TEST(InputKinds, RigidStillPoseOfASkinFarFromItsKeys) {
+    const std::string output = outputPath("armature_rigid.glb");
+    SolveSettings settings = bones(16, 4);
+    settings.rigid = true;
+    Conversion c;
+    convert(inputPath("armature.glb"), output, settings, c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 1u);
+    const AnimatedMesh& in = c.input.meshes[0];
+    ASSERT_EQ(in.still.cols(), in.rest.cols());
+    EXPECT_LT(c.report.max_error_relative, 0.003);
+    Scene written;
+    ImportSettings settings_out;
+    settings_out.include_static = true;
+    ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
+    ASSERT_EQ(written.meshes.size(), 1u);
+    const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
+    ASSERT_EQ(shown.cols(), in.still.cols());
+    const double still_error = (shown - in.still).colwise().norm().maxCoeff() / c.report.diagonal;
+    EXPECT_LT(still_error, 0.0015);
+    EXPECT_LT(still_error, c.report.max_error_relative);
+    expectValid({output});
 }
 
 // ---------------------------------------------------------------------------------------------

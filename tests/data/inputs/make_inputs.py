@@ -570,6 +570,81 @@ def default_weights():
     g.write_glb("default_weights.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# step_mix.glb: a STEP weights channel and a LINEAR rotation channel moving one mesh in one clip
+# ---------------------------------------------------------------------------------------------
+
+def step_mix():
+    g = Gltf("a morph-target tube (2 targets) whose clip 'hop' has STEP weights (keys 0.2 0.7 1.1) and a LINEAR "
+             "rotation of its node about z (keys 0 0.1 .. 1): the weights jump at their keys while the node turns")
+    add_two_target_tube(g, 0.4, (-0.1, 0.1), [0, 0])
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    step_times = [0.2, 0.7, 1.1]
+    turn_times = [0.1 * k for k in range(11)]
+    weights = g.floats([0.0, 0.0, 1.0, 0.5, 0.3, 1.0], "SCALAR", 1)
+    turn = g.floats([c for t in turn_times for c in quat_axis_angle([0, 0, 1], 0.8 * t)], "VEC4", 4)
+    g.doc["animations"] = [
+        {"name": "hop",
+         "samplers": [{"input": time_accessor(g, step_times), "output": weights, "interpolation": "STEP"},
+                      {"input": time_accessor(g, turn_times), "output": turn}],
+         "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                      {"sampler": 1, "target": {"node": 0, "path": "rotation"}}]}]
+    g.write_glb("step_mix.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# node_weights.glb: node.weights use a morph target that no clip animates
+# ---------------------------------------------------------------------------------------------
+
+def node_weights():
+    g = Gltf("a morph-target tube (2 targets, mesh.weights [0, 0]) on node 'stalk' with node.weights [0, 0.8]: "
+             "clip 'sway' animates only the first target, so the pose shown without animation is in no key")
+    add_two_target_tube(g, 0.3, (-0.1, 0.15), [0, 0])
+    g.add("nodes", {"name": "stalk", "mesh": 0, "weights": [0, 0.8]})
+    g.add("scenes", {"nodes": [0]})
+    g.doc["scene"] = 0
+    times = [0.25 * k for k in range(5)]
+    sway = g.floats([w for t in times for w in (math.sin(math.pi * t), 0.0)], "SCALAR", 1)
+    g.doc["animations"] = [{"name": "sway", "samplers": [{"input": time_accessor(g, times), "output": sway}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
+    g.write_glb("node_weights.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# armature.glb: a skinned tube whose joints hang below a turned, scaled node, without inverse bind matrices
+# ---------------------------------------------------------------------------------------------
+
+def armature():
+    g = Gltf("a tube skinned to a 3-joint chain below node 'armature' (turned 0.7 rad about x, scale 1.3), skin "
+             "without inverseBindMatrices (identity): clip 'bend' turns the joints, clip 'turn' only the armature")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    joint_values, weight_values = chain_weights(positions, 1.0, 3)
+    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    g.add("meshes", {"name": "tube", "primitives": [
+        {"attributes": attributes, "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    chain = add_chain(g, 3, 1.0, "joint")
+    rig = g.add("nodes", {"name": "armature", "children": [chain[0]], "translation": [1, 0.5, 0],
+                          "rotation": quat_axis_angle([1, 0, 0], 0.7), "scale": [1.3, 1.3, 1.3]})
+    body = g.add("nodes", {"name": "tube", "mesh": 0, "skin": 0})
+    g.add("skins", {"name": "chain", "joints": chain})
+    g.add("scenes", {"nodes": [rig, body]})
+    g.doc["scene"] = 0
+    times = [0.1 * k for k in range(11)]
+    bend = {"name": "bend", "samplers": [], "channels": []}
+    t_bend = time_accessor(g, times)
+    for j in range(3):
+        quats = [quat_axis_angle([0, 0, 1], 0.5 * math.sin(3 * t + j)) for t in times]
+        rotation_channel(g, bend, chain[j], t_bend, quats)
+    turn = {"name": "turn", "samplers": [], "channels": []}
+    rotation_channel(g, turn, rig, time_accessor(g, times), [quat_axis_angle([0, 1, 0], t) for t in times])
+    g.doc["animations"] = [bend, turn]
+    g.write_glb("armature.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -584,3 +659,6 @@ if __name__ == "__main__":
     mirrored()
     instanced()
     default_weights()
+    armature()
+    step_mix()
+    node_weights()
