@@ -583,8 +583,8 @@ struct JsonPath {
 };
 
 std::string jsonValueText(const nlohmann::json& v) {
-    if (v.is_object()) return "an object";
-    if (v.is_array()) return "an array";
+    if (v.is_object()) return v.empty() ? "an empty object" : "an object";
+    if (v.is_array()) return v.empty() ? "an empty array" : "an array";
     const std::string text = v.dump();
     return text.size() > 40 ? text.substr(0, 40) + "..." : text;
 }
@@ -657,6 +657,157 @@ Status checkJsonIntegers(const std::string& file, const nlohmann::json& value, c
     return {};
 }
 
+// tinygltf takes a required property that is missing or of the wrong JSON type as absent or empty: a skin
+// without joints fails with no message, an odd byteStride with tinygltf's own text, and an animation without
+// channels, a channel without a target or a mesh without primitives load and are written back invalid. Checks,
+// in the JSON, the properties glTF requires of the objects hyperskin reads or carries over, and the numbers of
+// a camera (which export writes back).
+Status checkJsonShape(const std::string& file, const nlohmann::json& root) {
+    auto fail = [&](const std::string& at, const nlohmann::json* v, const std::string& expected) {
+        if (!v) return Status::error(file + ": " + at + " is missing (glTF requires it)");
+        return Status::error(file + ": " + at + " is " + jsonValueText(*v) + ", expected " + expected);
+    };
+    // Property `key` of `object` (at `at`): 'a' array (non-empty where `nonempty`), 'o' object (non-empty
+    // where `nonempty`), 's' string, 'n' number. Absent is fine unless `required`.
+    auto need = [&](const nlohmann::json& object, const std::string& at, const char* key, char kind, bool required,
+                    bool nonempty) -> Status {
+        const std::string where = at + "." + key;
+        auto it = object.find(key);
+        if (it == object.end()) return required ? fail(where, nullptr, "") : Status{};
+        const nlohmann::json& v = *it;
+        const bool ok = kind == 'a'   ? v.is_array() && !(nonempty && v.empty())
+                        : kind == 'o' ? v.is_object() && !(nonempty && v.empty())
+                        : kind == 's' ? v.is_string()
+                                      : v.is_number();
+        if (ok) return {};
+        const char* what = kind == 'a'   ? (nonempty ? "a non-empty array" : "an array")
+                           : kind == 'o' ? (nonempty ? "a non-empty object" : "an object")
+                           : kind == 's' ? "a string"
+                                         : "a number";
+        return fail(where, &v, what);
+    };
+    auto number = [&](const nlohmann::json& object, const std::string& at, const char* key, bool required,
+                      double above, bool or_equal, const char* expected) -> Status {
+        Status st = need(object, at, key, 'n', required, false);
+        if (!st.ok || !object.contains(key)) return st;
+        const double x = object[key].get<double>();
+        if (x > above || (or_equal && x == above)) return {};
+        return fail(at + "." + key, &object[key], expected);
+    };
+    static const char* const kArrays[] = {"accessors", "animations", "buffers",  "bufferViews", "cameras",
+                                          "images",    "materials",  "meshes",   "nodes",       "samplers",
+                                          "scenes",    "skins",      "textures"};
+    for (const char* key : kArrays) {
+        auto it = root.find(key);
+        if (it == root.end()) continue;
+        if (!it->is_array()) return fail(key, &*it, "an array");
+        for (size_t i = 0; i < it->size(); ++i)
+            if (!(*it)[i].is_object()) return fail(std::string(key) + "[" + std::to_string(i) + "]", &(*it)[i], "an object");
+    }
+    auto each = [&](const char* key, const std::function<Status(const nlohmann::json&, const std::string&)>& f) {
+        auto it = root.find(key);
+        if (it == root.end()) return Status{};
+        for (size_t i = 0; i < it->size(); ++i) {
+            Status st = f((*it)[i], std::string(key) + "[" + std::to_string(i) + "]");
+            if (!st.ok) return st;
+        }
+        return Status{};
+    };
+    Status st = need(root, "glTF", "asset", 'o', true, false);
+    if (st.ok) st = need(root["asset"], "asset", "version", 's', true, false);
+    if (st.ok) st = each("accessors", [&](const nlohmann::json& a, const std::string& at) {
+        Status s = need(a, at, "componentType", 'n', true, false);
+        if (s.ok) s = need(a, at, "count", 'n', true, false);
+        if (s.ok) s = need(a, at, "type", 's', true, false);
+        for (const char* bound : {"min", "max"}) {
+            if (s.ok) s = need(a, at, bound, 'a', false, true);
+            if (!s.ok || !a.contains(bound)) continue;
+            for (size_t c = 0; c < a[bound].size() && s.ok; ++c)
+                if (!a[bound][c].is_number())
+                    s = fail(at + "." + bound + "[" + std::to_string(c) + "]", &a[bound][c], "a number");
+        }
+        return s;
+    });
+    if (st.ok) st = each("animations", [&](const nlohmann::json& a, const std::string& at) {
+        Status s = need(a, at, "channels", 'a', true, true);
+        if (s.ok) s = need(a, at, "samplers", 'a', true, true);
+        for (size_t c = 0; s.ok && c < a["channels"].size(); ++c) {
+            const nlohmann::json& ch = a["channels"][c];
+            const std::string cat = at + ".channels[" + std::to_string(c) + "]";
+            if (!ch.is_object()) return fail(cat, &ch, "an object");
+            s = need(ch, cat, "sampler", 'n', true, false);
+            if (s.ok) s = need(ch, cat, "target", 'o', true, false);
+            if (s.ok) s = need(ch["target"], cat + ".target", "path", 's', true, false);
+        }
+        for (size_t k = 0; s.ok && k < a["samplers"].size(); ++k) {
+            const nlohmann::json& sampler = a["samplers"][k];
+            const std::string sat = at + ".samplers[" + std::to_string(k) + "]";
+            if (!sampler.is_object()) return fail(sat, &sampler, "an object");
+            s = need(sampler, sat, "input", 'n', true, false);
+            if (s.ok) s = need(sampler, sat, "output", 'n', true, false);
+        }
+        return s;
+    });
+    if (st.ok) st = each("buffers", [&](const nlohmann::json& b, const std::string& at) {
+        return need(b, at, "byteLength", 'n', true, false);
+    });
+    if (st.ok) st = each("bufferViews", [&](const nlohmann::json& v, const std::string& at) {
+        Status s = need(v, at, "buffer", 'n', true, false);
+        if (s.ok) s = need(v, at, "byteLength", 'n', true, false);
+        auto stride = v.find("byteStride");  // an integer, checked above
+        if (s.ok && stride != v.end() && stride->is_number_unsigned()) {
+            const uint64_t x = stride->get<uint64_t>();
+            if (x < 4 || x > 252 || x % 4 != 0) s = fail(at + ".byteStride", &*stride, "a multiple of 4 in 4..252");
+        }
+        return s;
+    });
+    if (st.ok) st = each("meshes", [&](const nlohmann::json& mesh, const std::string& at) {
+        Status s = need(mesh, at, "primitives", 'a', true, true);
+        for (size_t p = 0; s.ok && p < mesh["primitives"].size(); ++p) {
+            const nlohmann::json& prim = mesh["primitives"][p];
+            const std::string pat = at + ".primitives[" + std::to_string(p) + "]";
+            if (!prim.is_object()) return fail(pat, &prim, "an object");
+            s = need(prim, pat, "attributes", 'o', true, true);
+            if (s.ok && prim.contains("targets"))
+                for (size_t t = 0; s.ok && t < prim["targets"].size(); ++t)
+                    if (prim["targets"][t].empty())
+                        s = fail(pat + ".targets[" + std::to_string(t) + "]", &prim["targets"][t],
+                                 "a non-empty object");
+        }
+        return s;
+    });
+    if (st.ok) st = each("skins", [&](const nlohmann::json& skin, const std::string& at) {
+        return need(skin, at, "joints", 'a', true, true);
+    });
+    if (st.ok) st = each("cameras", [&](const nlohmann::json& camera, const std::string& at) {
+        Status s = need(camera, at, "type", 's', true, false);
+        if (!s.ok) return s;
+        const std::string type = camera["type"].get<std::string>();
+        if (type != "perspective" && type != "orthographic")
+            return fail(at + ".type", &camera["type"], "\"perspective\" or \"orthographic\"");
+        s = need(camera, at, type.c_str(), 'o', true, false);
+        if (!s.ok) return s;
+        const nlohmann::json& c = camera[type];
+        const std::string cat = at + "." + type;
+        if (type == "perspective") {
+            s = number(c, cat, "yfov", true, 0, false, "a number above 0");
+            if (s.ok) s = number(c, cat, "znear", true, 0, false, "a number above 0");
+            if (s.ok) s = number(c, cat, "aspectRatio", false, 0, false, "a number above 0");
+        } else {
+            s = number(c, cat, "znear", true, 0, true, "a number of at least 0");
+            for (const char* mag : {"xmag", "ymag"}) {
+                if (s.ok) s = need(c, cat, mag, 'n', true, false);
+                if (s.ok && c[mag].get<double>() == 0) s = fail(cat + "." + mag, &c[mag], "a number other than 0");
+            }
+        }
+        if (s.ok) s = number(c, cat, "zfar", type == "orthographic", 0, false, "a number above 0");
+        if (s.ok && c.contains("zfar") && c.contains("znear") && c["zfar"].get<double>() <= c["znear"].get<double>())
+            s = fail(cat + ".zfar", &c["zfar"], "a number above znear");
+        return s;
+    });
+    return st;
+}
+
 Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
                  int64_t& input_bytes, CompressedInput& compressed, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
@@ -683,10 +834,15 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     try {
         root = nlohmann::json::parse(json_text);
     } catch (const std::exception& e) {
-        return Status::error(file + ": invalid JSON: " + e.what());
+        std::string what = e.what();  // "[json.exception.parse_error.101] parse error at line 1, column 9: ..."
+        if (what.rfind("[json.exception.", 0) == 0 && what.find("] ") != std::string::npos)
+            what = what.substr(what.find("] ") + 2);
+        return Status::error(file + ": invalid JSON: " + what);
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
     st = checkJsonIntegers(file, root, nullptr, false);
+    if (!st.ok) return st;
+    st = checkJsonShape(file, root);
     if (!st.ok) return st;
     // Compressed data is decoded after loading (import_compressed.cpp) where this build can; any other
     // required extension must be one that hyperskin reads or carries over correctly.

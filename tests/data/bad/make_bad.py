@@ -191,6 +191,29 @@ def main():
     glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
         extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
 
+    # Properties glTF requires, or requires of a type, that tinygltf read as absent (a skin without joints failed
+    # with no message, an odd byteStride with tinygltf's text, and the others loaded and were written back invalid)
+    glb("skin_without_joints.glb", *variant(lambda g, p: g.update(skins=[{}])))
+    glb("channel_without_target.glb", *variant(lambda g, p: g["animations"][0]["channels"][0].pop("target")))
+    glb("channel_target_number.glb", *variant(lambda g, p: g["animations"][0]["channels"][0].update(target=1)))
+    glb("animation_without_channels.glb", *variant(lambda g, p: g["animations"][0].update(channels=[])))
+    glb("mesh_without_primitives.glb", *variant(lambda g, p: g["meshes"][0].update(primitives=[])))
+    glb("primitive_without_attributes.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0].pop("attributes")))
+    glb("target_empty.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0]["targets"].__setitem__(1, {})))
+    glb("stride_odd.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 13}])))
+    glb("stride_zero.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 0}])))
+    glb("accessor_max_string.glb", *variant(lambda g, p: g["accessors"][0].update(min=[0, 0, 0], max=[1, "x", 0])))
+
+    def camera(perspective):
+        def edit(g, p):
+            g["cameras"] = [{"type": "perspective", "perspective": perspective}]
+            g["nodes"].append({"camera": 0})
+            g["scenes"][0]["nodes"].append(1)
+        return edit
+    glb("camera_znear_zero.glb", *variant(camera({"yfov": 0.8, "znear": 0})))
+    glb("camera_yfov_zero.glb", *variant(camera({"yfov": 0, "znear": 0.1})))
+    glb("camera_zfar_below_znear.glb", *variant(camera({"yfov": 0.8, "znear": 1, "zfar": 0.5})))
+
     # Nesting deeper than the importer's limit of 256 (tinygltf's recursive parse overflowed the stack)
     def deep(g, p):
         g["nodes"][0]["extras"] = json.loads("[" * 300 + "]" * 300)
