@@ -692,6 +692,20 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
                                                     (a.normalized ? " normalized" : "") + ")");
                     }
                 }
+                // Draco quantizes float weights: their sums stray from 1 (Fox.gltf-transform-draco.glb: 1.00012),
+                // which glTF forbids and export would write through. With one weight set, each vertex's are
+                // rescaled to sum 1.
+                if (t.what == "WEIGHTS_0" && comps <= 4 && a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT &&
+                    !prim.attributes.count("WEIGHTS_1"))
+                    for (uint64_t i = 0; i < points; ++i) {
+                        float w[4] = {0, 0, 0, 0};
+                        std::memcpy(w, &bytes[size_t(i) * stride], size_t(comps) * sizeof(float));
+                        double sum = 0;
+                        for (int c = 0; c < comps; ++c) sum += double(w[c]);
+                        if (!(sum > 0)) continue;
+                        for (int c = 0; c < comps; ++c) w[c] = float(double(w[c]) / sum);
+                        std::memcpy(&bytes[size_t(i) * stride], w, size_t(comps) * sizeof(float));
+                    }
                 if (taken.count(accessor)) {
                     model.accessors.push_back(a);
                     accessor = int(model.accessors.size()) - 1;

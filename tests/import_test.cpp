@@ -1159,6 +1159,30 @@ TEST(ImportCompressed, DracoSkinsDecodeJointsAndWeights) {
     }
 }
 
+TEST(ImportCompressed, DracoFloatWeightsSumToOne) {
+    if (!kWithDraco) GTEST_SKIP() << "built without HYPERSKIN_WITH_DRACO";
+    // Draco's quantization left the Fox's float weights summing to up to 1.00012, and export writes an
+    // unsolved primitive's decoded weights through: with its animations removed, the output had 30
+    // validator errors (ACCESSOR_WEIGHTS_NON_NORMALIZED). The decoded weights now sum to 1.
+    Scene scene;
+    ImportSettings settings;
+    settings.include_static = true;
+    const Status st = importGltf(compressedPath("Fox.gltf-transform-draco.glb"), settings, scene, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    const tinygltf::Model& m = scene.document->model;
+    const auto& prim = m.meshes.at(0).primitives.at(0);
+    const auto& a = m.accessors.at(size_t(prim.attributes.at("WEIGHTS_0")));
+    ASSERT_EQ(a.componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
+    const auto& view = m.bufferViews.at(size_t(a.bufferView));
+    const size_t stride = view.byteStride ? view.byteStride : 16;
+    const unsigned char* data = m.buffers.at(size_t(view.buffer)).data.data() + view.byteOffset + a.byteOffset;
+    for (size_t i = 0; i < a.count; ++i) {
+        float w[4];
+        std::memcpy(w, data + i * stride, sizeof w);
+        EXPECT_NEAR(double(w[0]) + w[1] + w[2] + w[3], 1.0, 1e-6) << "vertex " << i;
+    }
+}
+
 TEST(ImportCompressed, DecodedDocumentReadsAsPlainGltf) {
     // What export carries over: no compression extension left, every accessor of the decoded primitives
     // in a plain buffer view with min/max of the decoded values (the file's describe the original);
