@@ -2185,7 +2185,11 @@ Status Exporter::run(std::string& file) {
             if (node.skin >= 0) node.skin = skin_map.at(node.skin);
     }
 
-    // Samplers no channel uses any more (the removed weight channels) go; so do empty animations.
+    // Samplers no channel uses any more (the removed weight channels) go; so do empty animations, which
+    // renumbers the ones after them (stats.animation_index says how).
+    std::vector<int> original(model.animations.size());
+    for (size_t a = 0; a < original.size(); ++a) original[a] = int(a);
+    stats.animation_index = original;
     for (size_t a = 0; a < model.animations.size();) {
         tinygltf::Animation& animation = model.animations[a];
         std::map<int, int> sampler_map;
@@ -2207,6 +2211,9 @@ Status Exporter::run(std::string& file) {
                      " animated only what the skin replaced (morph weights, joints of the input skin) and is "
                      "left out");
             model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
+            stats.animation_index[size_t(original[a])] = -1;
+            for (size_t b = a + 1; b < original.size(); ++b) --stats.animation_index[size_t(original[b])];
+            original.erase(original.begin() + std::ptrdiff_t(a));
         } else {
             ++a;
         }

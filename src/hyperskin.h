@@ -247,7 +247,20 @@ struct ExportStats {
     // Per scene mesh m: the input vertex of each written vertex (empty: the input's order). Re-imported
     // output is compared with the input after restoreVertexOrder.
     std::vector<std::vector<uint32_t>> vertex_order;
+    // Per input animation: its index in the output, or -1 where it was left out (nothing in it stayed); the
+    // ones after a left-out animation move down. Re-imported output is sampled with inOutput(sample, this).
+    std::vector<int> animation_index;
 };
+
+// `sample` (clips numbered as in the input) with each clip's animation renumbered by animation_index
+// (ExportStats); an index outside it stays.
+inline SampleTimes inOutput(SampleTimes sample, const std::vector<int>& animation_index) {
+    for (auto& clips : sample.clips_per_mesh)
+        for (ClipRange& clip : clips)
+            if (clip.animation >= 0 && size_t(clip.animation) < animation_index.size())
+                clip.animation = animation_index[size_t(clip.animation)];
+    return sample;
+}
 
 // Writes the skinned result: scene.document with each solved instance's morph targets and weight
 // channels replaced by a skin (joints animated by TRS at the mesh's key times, one animation per

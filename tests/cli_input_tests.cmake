@@ -102,6 +102,9 @@ hyperskin_input_test(multi_clip ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --infl
 set(OUTPUT_EXTENSION gltf)
 hyperskin_input_test(multi_clip_gltf ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
 hyperskin_input_test(shared_skeleton ${INPUTS}/shared_skeleton.glb 0.0005 --bones 3 --influences 3 --quiet)
+# Clip 'late' animates nothing (its channel has no node): the output leaves it out, so 'snap' is its animation 1;
+# compress compares it with the input's animation 2 (before: exit 4, "reference clip needs animation 2").
+hyperskin_input_test(nodeless_clip ${INPUTS}/nodeless_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
 hyperskin_cli_test(input.shared_skeleton_report
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-shared_skeleton.glb.json meshes EQUAL 3 vertices EQUAL 136

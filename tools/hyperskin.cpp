@@ -268,7 +268,8 @@ std::string percent(double fraction) {
 // The largest vertex distance, per instance and midpoint, between INPUT and the written OUTPUT at `midpoints`
 // (midpointTimes of the input's scene); vertex_order undoes the writer's reordering. Empty when there are none.
 Status betweenKeys(const std::string& input, const std::string& output, const SampleTimes& midpoints,
-                   const std::vector<std::vector<uint32_t>>& vertex_order, std::vector<Eigen::VectorXd>& errors) {
+                   const std::vector<std::vector<uint32_t>>& vertex_order, const std::vector<int>& animation_index,
+                   std::vector<Eigen::VectorXd>& errors) {
     errors.clear();
     bool any = false;
     for (const Eigen::VectorXf& times : midpoints.times_per_mesh) any = any || times.size() > 0;
@@ -279,6 +280,8 @@ Status betweenKeys(const std::string& input, const std::string& output, const Sa
     Scene reference, written;
     std::vector<std::string> notes;  // both files' import notes were given (or do not concern the user) at the keys
     Status status = importGltf(input, settings, reference, &notes);
+    const SampleTimes in_output = inOutput(midpoints, animation_index);
+    settings.sample = &in_output;
     if (status.ok) status = importGltf(output, settings, written, &notes);
     if (status.ok) status = restoreVertexOrder(vertex_order, written);
     if (status.ok) status = frameErrors(reference, written, errors);
@@ -476,7 +479,7 @@ int runCompress(const CompressOptions& o) {
         // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would. An output that does not read
         // back is not a result: it is removed (exit 4) rather than left half-right.
         t = Clock::now();
-        const SampleTimes sample = sampleTimesOf(scene);
+        const SampleTimes sample = inOutput(sampleTimesOf(scene), stats.animation_index);
         Scene written;
         std::vector<Eigen::VectorXd> key_errors;  // per instance and key: the largest vertex distance
         ImportSettings reimport;
@@ -520,7 +523,7 @@ int runCompress(const CompressOptions& o) {
         t = Clock::now();
         const SampleTimes midpoints = midpointTimes(scene);
         std::vector<Eigen::VectorXd> midpoint_errors;
-        status = betweenKeys(o.input, o.output, midpoints, stats.vertex_order, midpoint_errors);
+        status = betweenKeys(o.input, o.output, midpoints, stats.vertex_order, stats.animation_index, midpoint_errors);
         if (!status.ok)
             return failRemoving(true, kExitOutput, o.output,
                                 "the written file does not read back between its keys (removed): " + status.message);
@@ -558,7 +561,7 @@ int runCompress(const CompressOptions& o) {
     // The report measures at the input's key times, as `hyperskin report INPUT OUTPUT` does.
     if (report.keys_added > 0) {
         t = Clock::now();
-        const SampleTimes sample = sampleTimesOf(input_keys);
+        const SampleTimes sample = inOutput(sampleTimesOf(input_keys), stats.animation_index);
         Scene written;
         ImportSettings reimport;
         reimport.include_static = true;
@@ -661,7 +664,7 @@ int runReport(const ReportOptions& o) {
     // time between them, nor for a candidate whose vertices were matched: its order holds at the keys only).
     if (!o.match_vertices && !fs::is_directory(o.reference) && !fs::is_directory(o.candidate)) {
         std::vector<Eigen::VectorXd> midpoint_errors;
-        status = betweenKeys(o.reference, o.candidate, midpointTimes(reference), {}, midpoint_errors);
+        status = betweenKeys(o.reference, o.candidate, midpointTimes(reference), {}, {}, midpoint_errors);
         if (!status.ok) return fail(kExitInput, o.candidate, "between the keys: " + status.message);
         measureBetweenKeys(midpoint_errors, report);
     }

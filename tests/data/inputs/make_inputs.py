@@ -257,9 +257,11 @@ def skinned_morph():
 # multi_clip.glb: a morph-target tube with three clips: uniform keys, keys that start late, and STEP keys
 # ---------------------------------------------------------------------------------------------
 
-def multi_clip():
+def multi_clip(name="multi_clip.glb", nodeless_late=False):
+    """nodeless_late: clip 'late' has only a channel without a target node (valid glTF: nothing to animate),
+    so the output leaves it out and 'snap' moves up to animation 1."""
     g = Gltf("a morph-target tube (2 targets) with clips 'swing' (11 keys 0..1), 'late' (keys 1 1.25 2) "
-             "and 'snap' (STEP, keys 0 0.4)")
+             "and 'snap' (STEP, keys 0 0.4)" + ("; 'late' targets no node" if nodeless_late else ""))
     positions, indices = tube(11, 8, 0.0, 2.0)
     sway, curl = [], []
     for i in range(0, len(positions), 3):
@@ -280,13 +282,14 @@ def multi_clip():
              ("late", [1.0, 1.25, 2.0], "LINEAR", lambda t: [0.0, t - 1.0]),
              ("snap", [0.0, 0.4], "STEP", lambda t: [1.0 - 2.5 * t, 2.5 * t])]
     g.doc["animations"] = []
-    for name, times, interpolation, weights in clips:
+    for clip, times, interpolation, weights in clips:
         output = g.floats([w for t in times for w in weights(t)], "SCALAR", 1)
+        target = {"path": "weights"} if nodeless_late and clip == "late" else {"node": 0, "path": "weights"}
         g.doc["animations"].append({
-            "name": name,
+            "name": clip,
             "samplers": [{"input": time_accessor(g, times), "output": output, "interpolation": interpolation}],
-            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]})
-    g.write_glb("multi_clip.glb")
+            "channels": [{"sampler": 0, "target": target}]})
+    g.write_glb(name)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -549,6 +552,7 @@ if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
     multi_clip()
+    multi_clip("nodeless_clip.glb", nodeless_late=True)
     shared_skeleton()
     containers()
     passthrough(False)
