@@ -1270,6 +1270,15 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         if (!allFinite(node.matrix) || !allFinite(node.translation) || !allFinite(node.rotation) ||
             !allFinite(node.scale) || !allFinite(node.weights))
             return val.error(name, "transform or weights are not finite");
+        if (node.rotation.size() == 4) {  // the Khronos validator's tolerance (ROTATION_NON_UNIT)
+            const double length = std::sqrt(node.rotation[0] * node.rotation[0] + node.rotation[1] * node.rotation[1] +
+                                            node.rotation[2] * node.rotation[2] + node.rotation[3] * node.rotation[3]);
+            if (std::abs(length - 1) > 0.00769) {
+                char text[32];
+                std::snprintf(text, sizeof text, "%.6g", length);
+                return val.error(name, std::string("rotation has length ") + text + ", expected a unit quaternion");
+            }
+        }
         const size_t targets = meshTargetCount(m, node.mesh);
         if (!node.weights.empty() && node.weights.size() != targets)
             return val.error(name, std::to_string(node.weights.size()) + " morph weights, expected " +
@@ -1299,10 +1308,18 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         const auto& children = m.nodes[size_t(n)].children;
         for (auto it = children.rbegin(); it != children.rend(); ++it) stack.push_back(*it);
     }
-    for (size_t s = 0; s < m.scenes.size(); ++s)
-        for (int n : m.scenes[s].nodes)
-            if (n < 0 || n >= N)
-                return val.error("scene " + std::to_string(s), "node " + std::to_string(n) + " does not exist");
+    // glTF: a scene lists root nodes, each once (export writes the list back).
+    for (size_t s = 0; s < m.scenes.size(); ++s) {
+        std::set<int> listed;
+        for (int n : m.scenes[s].nodes) {
+            const std::string sname = "scene " + std::to_string(s);
+            if (n < 0 || n >= N) return val.error(sname, "node " + std::to_string(n) + " does not exist");
+            if (parent[size_t(n)] >= 0)
+                return val.error(sname, "lists " + nodeName(m, n) + ", a child of " + nodeName(m, parent[size_t(n)]) +
+                                            " (expected root nodes only)");
+            if (!listed.insert(n).second) return val.error(sname, "lists " + nodeName(m, n) + " twice");
+        }
+    }
     return {};
 }
 

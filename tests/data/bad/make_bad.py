@@ -176,6 +176,10 @@ def main():
     glb("node_cycle.glb", *variant(lambda g, p: g.update(nodes=[{"name": "n", "mesh": 0, "children": [1]}, {"children": [0]}])))
     glb("two_parents.glb", *variant(lambda g, p: g.update(
         nodes=[{"name": "n", "mesh": 0, "children": [2]}, {"children": [2]}, {}], scenes=[{"nodes": [0, 1]}])))
+    glb("scene_lists_child.glb", *variant(lambda g, p: g.update(
+        nodes=[{"name": "n", "mesh": 0, "children": [1]}, {"name": "c"}], scenes=[{"nodes": [0, 1]}])))
+    glb("scene_lists_twice.glb", *variant(lambda g, p: g.update(scenes=[{"nodes": [0, 0]}])))
+    glb("rotation_not_unit.glb", *variant(lambda g, p: g["nodes"][0].update(rotation=[0, 0, 0, 2])))
     glb("child_missing.glb", *variant(lambda g, p: g["nodes"][0].update(children=[9])))
 
     def weights_on_empty_node(g, p):
