@@ -1373,6 +1373,22 @@ Status validateReferences(const Validator& val, const Model& m) {
         }
         Status st = expectExtensionIndices(val, name, mat.extensions, "*Texture", m.textures.size(), "textures");
         if (!st.ok) return st;
+        // Factors glTF bounds to 0..1 (export writes them back).
+        std::vector<std::pair<std::string, double>> factors = {
+            {"metallicFactor", mat.pbrMetallicRoughness.metallicFactor},
+            {"roughnessFactor", mat.pbrMetallicRoughness.roughnessFactor},
+            {"occlusionTexture strength", mat.occlusionTexture.strength}};
+        for (size_t c = 0; c < mat.pbrMetallicRoughness.baseColorFactor.size(); ++c)
+            factors.push_back({"baseColorFactor[" + std::to_string(c) + "]", mat.pbrMetallicRoughness.baseColorFactor[c]});
+        for (size_t c = 0; c < mat.emissiveFactor.size(); ++c)
+            factors.push_back({"emissiveFactor[" + std::to_string(c) + "]", mat.emissiveFactor[c]});
+        for (const auto& [what, x] : factors)
+            if (!(x >= 0 && x <= 1)) {
+                char text[32];
+                std::snprintf(text, sizeof text, "%.10g", x);
+                return val.error(name, what + " is " + text + ", expected 0..1");
+            }
+        if (!(mat.alphaCutoff >= 0)) return val.error(name, "alphaCutoff is negative, expected at least 0");
     }
     for (size_t i = 0; i < m.textures.size(); ++i) {
         const auto& texture = m.textures[i];

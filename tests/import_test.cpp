@@ -1556,6 +1556,7 @@ INSTANTIATE_TEST_SUITE_P(
                 "material 0: KHR_materials_clearcoat clearcoatTexture 6 does not exist (the file has 1 textures)"},
         BadFile{"texture_extension_source_missing.glb",
                 "texture 0: EXT_texture_webp source 3 does not exist (the file has 0 images)"},
+        BadFile{"material_factor_range.glb", "material 0: baseColorFactor[2] is 2, expected 0..1"},
         BadFile{"camera_missing.glb", "node 'n': camera 3 does not exist (the file has 0 cameras)"},
         BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
         BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},

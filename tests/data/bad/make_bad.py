@@ -249,6 +249,8 @@ def main():
         textured(0, {"extensions": {"EXT_texture_webp": {"source": 3}}})(g, p)
         g["extensionsUsed"] = ["EXT_texture_webp"]
     glb("texture_extension_source_missing.glb", *variant(extension_source_missing))
+    glb("material_factor_range.glb", *variant(lambda g, p: (g.update(materials=[{"pbrMetallicRoughness": {
+        "baseColorFactor": [1, 0.5, 2, 1]}}]), prim(g).update(material=0))))
     glb("camera_missing.glb", *variant(lambda g, p: g["nodes"][0].update(camera=3)))
     glb("normal_missing.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=99)))
     glb("normal_scalar.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=5)))
