@@ -1930,6 +1930,40 @@ void refreshDecodedBounds(Model& m, const std::vector<char>& decoded) {
     }
 }
 
+// Export carries every accessor it does not replace over as it is (those of static meshes, texture
+// coordinates, other animations): glTF forbids NaN and infinity in any float accessor and wants each
+// vertex normal of unit length (the Khronos validator's tolerance: 0.00674). Checked last, so that the
+// data hyperskin reads itself gets its more specific message first.
+Status validateCarriedValues(const Validator& val, const Model& m) {
+    std::vector<double> values;
+    for (size_t i = 0; i < m.accessors.size(); ++i) {
+        if (m.accessors[i].componentType != kFloat) continue;
+        decodeAccessor(m, int(i), values, true);
+        for (size_t k = 0; k < values.size(); ++k)
+            if (!std::isfinite(values[k]))
+                return val.error("accessor " + std::to_string(i),
+                                 "value " + std::to_string(k) + " is not finite (glTF forbids NaN and infinity)");
+    }
+    for (size_t mi = 0; mi < m.meshes.size(); ++mi)
+        for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
+            const int normal = attribute(m.meshes[mi].primitives[pi].attributes, "NORMAL");
+            if (normal < 0) continue;
+            decodeAccessor(m, normal, values);
+            for (size_t v = 0; v + 2 < values.size(); v += 3) {
+                const double length =
+                    std::sqrt(values[v] * values[v] + values[v + 1] * values[v + 1] + values[v + 2] * values[v + 2]);
+                if (std::abs(length - 1) > 0.00674) {
+                    char text[32];
+                    std::snprintf(text, sizeof text, "%.6g", length);
+                    return val.error(primitiveName(m, int(mi), int(pi)), "NORMAL of vertex " + std::to_string(v / 3) +
+                                                                            " has length " + text +
+                                                                            ", expected unit length");
+                }
+            }
+        }
+    return {};
+}
+
 Status importGltfImpl(const std::string& path, const ImportSettings& settings, Scene& result,
                       std::vector<std::string>* warnings) {
     const std::string file = baseName(path);
@@ -2154,6 +2188,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     }
 
     result = Scene();
+    st = validateCarriedValues(val, m);
+    if (!st.ok) return st;
     result.path = path;
     result.input_bytes = input_bytes;
     result.meshes = std::move(meshes);

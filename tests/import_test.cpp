@@ -1561,6 +1561,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
         BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},
         BadFile{"normal_count_mismatch.glb", "NORMAL has 2 elements, expected 3 (one per vertex)"},
+        BadFile{"nan_texcoord.glb", "accessor 6: value 2 is not finite (glTF forbids NaN and infinity)"},
+        BadFile{"normal_zero_length.glb", "NORMAL of vertex 1 has length 0, expected unit length"},
         BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
         BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
         BadFile{"image_uri_folder.gltf", "image 0: uri '.' is a folder, expected a file"},

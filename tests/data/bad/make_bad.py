@@ -259,6 +259,14 @@ def main():
         g["accessors"].append({"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"})
         prim(g)["attributes"]["NORMAL"] = 6
     glb("normal_count_mismatch.glb", *variant(normal_count))
+    def extra_attribute(name, data, type_):
+        def edit(g, p):
+            p.append(data)  # view 6
+            g["accessors"].append({"bufferView": 6, "componentType": 5126, "count": 3, "type": type_})
+            prim(g)["attributes"][name] = 6
+        return edit
+    glb("nan_texcoord.glb", *variant(extra_attribute("TEXCOORD_0", f32(0, 0, math.nan, 0, 1, 1), "VEC2")))
+    glb("normal_zero_length.glb", *variant(extra_attribute("NORMAL", f32(0, 0, 1, 0, 0, 0, 0, 0, 1), "VEC3")))
     glb("texcoord_vec3.glb", *variant(lambda g, p: prim(g)["attributes"].update(TEXCOORD_0=1)))
     glb("target_normal_missing.glb", *variant(lambda g, p: prim(g)["targets"][1].update(NORMAL=42)))
 
