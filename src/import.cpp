@@ -1937,12 +1937,37 @@ void refreshDecodedBounds(Model& m, const std::vector<char>& decoded) {
 Status validateCarriedValues(const Validator& val, const Model& m) {
     std::vector<double> values;
     for (size_t i = 0; i < m.accessors.size(); ++i) {
-        if (m.accessors[i].componentType != kFloat) continue;
+        const Accessor& a = m.accessors[i];
+        const std::string name = "accessor " + std::to_string(i);
+        const bool is_float = a.componentType == kFloat;
+        if (!is_float && a.minValues.empty() && a.maxValues.empty()) continue;
         decodeAccessor(m, int(i), values, true);
-        for (size_t k = 0; k < values.size(); ++k)
-            if (!std::isfinite(values[k]))
-                return val.error("accessor " + std::to_string(i),
-                                 "value " + std::to_string(k) + " is not finite (glTF forbids NaN and infinity)");
+        if (is_float)
+            for (size_t k = 0; k < values.size(); ++k)
+                if (!std::isfinite(values[k]))
+                    return val.error(name, "value " + std::to_string(k) + " is not finite (glTF forbids NaN and infinity)");
+        // Declared bounds must be the data's (compared as the data's type; floats in single precision).
+        const size_t comps = size_t(componentCount(a.type));
+        for (const bool is_max : {false, true}) {
+            const std::vector<double>& declared = is_max ? a.maxValues : a.minValues;
+            const char* what = is_max ? "max" : "min";
+            if (declared.empty()) continue;
+            if (declared.size() != comps)
+                return val.error(name, std::string(what) + " has " + std::to_string(declared.size()) +
+                                           " numbers, expected " + std::to_string(comps) + " (" + typeName(a.type) + ")");
+            for (size_t c = 0; c < comps && a.count > 0; ++c) {
+                double bound = values[c];
+                for (size_t k = c; k < values.size(); k += comps)
+                    bound = is_max ? std::max(bound, values[k]) : std::min(bound, values[k]);
+                const bool same = is_float ? float(declared[c]) == float(bound) : declared[c] == bound;
+                if (!same) {
+                    char text[64];
+                    std::snprintf(text, sizeof text, "%s[%zu] is %.9g, but the data's %s is %.9g", what, c,
+                                  declared[c], is_max ? "largest value" : "smallest value", bound);
+                    return val.error(name, std::string(text) + " (glTF requires min and max to be the data's bounds)");
+                }
+            }
+        }
     }
     for (size_t mi = 0; mi < m.meshes.size(); ++mi)
         for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {

@@ -1495,6 +1495,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"bad_json.gltf", "invalid JSON"},
         BadFile{"buffer_view_past_buffer.glb", "buffer view 0: byte range 0..4096 exceeds buffer 0 length"},
         BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},
+        BadFile{"bounds_mismatch.glb", "accessor 0: max[1] is 0, but the data's largest value is 1 (glTF requires"},
         BadFile{"stride_too_small.glb", "is smaller than the element size 12"},
         BadFile{"sparse_past_view.glb", "sparse values byte range"},
         BadFile{"image_view_past_buffer.glb",

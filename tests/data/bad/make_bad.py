@@ -136,6 +136,7 @@ def main():
     # Data layer
     glb("buffer_view_past_buffer.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteLength": 4096}])))
     glb("accessor_past_view.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=24)))
+    glb("bounds_mismatch.glb", *variant(lambda g, p: g["accessors"][0].update(min=[0, 0, 0], max=[1, 0, 0])))
     glb("stride_too_small.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 8}])))
 
     def sparse(index, values_offset):
