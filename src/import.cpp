@@ -713,6 +713,18 @@ Status checkJsonShape(const std::string& file, const nlohmann::json& root) {
         }
         return Status{};
     };
+    for (const char* key : {"extensionsUsed", "extensionsRequired"}) {  // names, each once
+        auto it = root.find(key);
+        if (it == root.end()) continue;
+        if (!it->is_array()) return fail(key, &*it, "an array of extension names");
+        std::set<std::string> seen;
+        for (size_t i = 0; i < it->size(); ++i) {
+            const std::string at = std::string(key) + "[" + std::to_string(i) + "]";
+            if (!(*it)[i].is_string()) return fail(at, &(*it)[i], "an extension name");
+            if (!seen.insert((*it)[i].get<std::string>()).second)
+                return fail(at, &(*it)[i], "each extension once (it is listed before)");
+        }
+    }
     Status st = need(root, "glTF", "asset", 'o', true, false);
     if (st.ok) st = need(root["asset"], "asset", "version", 's', true, false);
     if (st.ok) st = each("accessors", [&](const nlohmann::json& a, const std::string& at) {
@@ -1932,9 +1944,31 @@ void refreshDecodedBounds(Model& m, const std::vector<char>& decoded) {
 
 // Export carries every accessor it does not replace over as it is (those of static meshes, texture
 // coordinates, other animations): glTF forbids NaN and infinity in any float accessor and wants each
-// vertex normal of unit length (the Khronos validator's tolerance: 0.00674). Checked last, so that the
+// vertex normal of unit length (the Khronos validator's tolerance: 0.00674), and a material's textures read
+// texture coordinates the primitive has. Checked last, so that the
 // data hyperskin reads itself gets its more specific message first.
 Status validateCarriedValues(const Validator& val, const Model& m) {
+    for (size_t mi = 0; mi < m.meshes.size(); ++mi)
+        for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
+            const auto& prim = m.meshes[mi].primitives[pi];
+            const std::string pname = primitiveName(m, int(mi), int(pi));
+            if (prim.material >= 0) {  // each texture of its material reads a TEXCOORD_n the primitive has
+                const auto& mat = m.materials[size_t(prim.material)];
+                const std::pair<const char*, std::pair<int, int>> textures[] = {
+                    {"baseColorTexture", {mat.pbrMetallicRoughness.baseColorTexture.index,
+                                          mat.pbrMetallicRoughness.baseColorTexture.texCoord}},
+                    {"metallicRoughnessTexture", {mat.pbrMetallicRoughness.metallicRoughnessTexture.index,
+                                                  mat.pbrMetallicRoughness.metallicRoughnessTexture.texCoord}},
+                    {"normalTexture", {mat.normalTexture.index, mat.normalTexture.texCoord}},
+                    {"occlusionTexture", {mat.occlusionTexture.index, mat.occlusionTexture.texCoord}},
+                    {"emissiveTexture", {mat.emissiveTexture.index, mat.emissiveTexture.texCoord}}};
+                for (const auto& [what, texture] : textures)
+                    if (texture.first >= 0 && !prim.attributes.count("TEXCOORD_" + std::to_string(texture.second)))
+                        return val.error(pname, "its material " + std::to_string(prim.material) + "'s " + what +
+                                                    " reads TEXCOORD_" + std::to_string(texture.second) +
+                                                    ", which the primitive does not have");
+            }
+        }
     std::vector<double> values;
     for (size_t i = 0; i < m.accessors.size(); ++i) {
         const Accessor& a = m.accessors[i];

@@ -1528,6 +1528,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"channel_node_huge.glb", "animations[0].channels[0].target.node is 8589934592, expected an index"},
         BadFile{"accessor_offset_negative.glb", "accessors[0].byteOffset is -12, expected a non-negative integer"},
         BadFile{"stride_negative.glb", "bufferViews[0].byteStride is -12, expected a non-negative integer"},
+        BadFile{"extension_used_twice.glb", "extensionsUsed[1] is \"KHR_materials_emissive_strength\", expected "
+                                            "each extension once"},
         BadFile{"extension_required_unknown.glb",
                 "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
         // Properties glTF requires (or requires of a type), checked in the JSON
@@ -1550,6 +1552,8 @@ INSTANTIATE_TEST_SUITE_P(
         // References the output carries over
         BadFile{"material_missing.glb",
                 "mesh 'tri' primitive 0: material 9 does not exist (the file has 0 materials)"},
+        BadFile{"texcoord_missing.glb",
+                "primitive 0: its material 0's baseColorTexture reads TEXCOORD_0, which the primitive does not have"},
         BadFile{"texture_missing.glb", "material 0: baseColorTexture 7 does not exist (the file has 1 textures)"},
         BadFile{"texture_source_missing.glb", "texture 0: source image 9 does not exist (the file has 0 images)"},
         BadFile{"texture_sampler_missing.glb", "texture 0: sampler 4 does not exist (the file has 0 samplers)"},

@@ -193,6 +193,8 @@ def main():
     glb("channel_node_huge.glb", *variant(lambda g, p: g["animations"][0]["channels"][0]["target"].update(node=2 ** 33)))
     glb("accessor_offset_negative.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=-12)))
     glb("stride_negative.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": -12}])))
+    glb("extension_used_twice.glb", *variant(lambda g, p: g.update(
+        extensionsUsed=["KHR_materials_emissive_strength", "KHR_materials_emissive_strength"])))
     glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
         extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
 
@@ -236,6 +238,7 @@ def main():
             prim(g)["material"] = 0
         return edit
     glb("material_missing.glb", *variant(lambda g, p: prim(g).update(material=9)))
+    glb("texcoord_missing.glb", *variant(textured(0, {})))
     glb("texture_missing.glb", *variant(textured(7, {})))
     glb("texture_source_missing.glb", *variant(textured(0, {"source": 9})))
     glb("texture_sampler_missing.glb", *variant(textured(0, {"sampler": 4})))
