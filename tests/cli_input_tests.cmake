@@ -102,6 +102,14 @@ hyperskin_input_test(multi_clip ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --infl
 set(OUTPUT_EXTENSION gltf)
 hyperskin_input_test(multi_clip_gltf ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
 hyperskin_input_test(shared_skeleton ${INPUTS}/shared_skeleton.glb 0.0005 --bones 3 --influences 3 --quiet)
+# A node scale of 0 (flattened.glb): solved and written as it is; --quantize-mesh (positions stored in the mesh's
+# own space, through the inverse of that transform) is refused with exit 2 naming the input (before: exit 4,
+# "bone transforms are not finite", naming the output).
+hyperskin_input_test(flattened ${INPUTS}/flattened.glb 0.001 --bones 3 --quiet)
+hyperskin_cli_test(input.flattened_quantized
+  ARGS compress ${INPUTS}/flattened.glb -o ${OUT}/input-flattened-q.glb --quantize-mesh --bones 3 --quiet
+  EXIT 2 STDERR "^Error: [^\n]*flattened\\.glb: [^\n]*world transform is singular"
+  REMOVE ${OUT}/input-flattened-q.glb ABSENT ${OUT}/input-flattened-q.glb)
 # Clip 'late' animates nothing (its channel has no node): the output leaves it out, so 'snap' is its animation 1;
 # compress compares it with the input's animation 2 (before: exit 4, "reference clip needs animation 2").
 hyperskin_input_test(nodeless_clip ${INPUTS}/nodeless_clip.glb 0.0005 --bones 3 --influences 3 --quiet)

@@ -436,6 +436,13 @@ int runCompress(const CompressOptions& o) {
         // The weight rounding's transform refit sees the rest positions the file will store.
         AnimatedMesh as_stored = mesh;
         as_stored.rest = storedRest(mesh, export_settings);
+        // The stored positions are the rest taken back through the node's world transform: a singular one (a
+        // scale of 0) gives none (before: exit 4, "bone transforms are not finite", naming the output).
+        if (!as_stored.rest.allFinite())
+            return fail(kExitInput, o.input,
+                        aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so its positions "
+                                              "cannot be stored in the mesh's own space, as --quantize-mesh and "
+                                              "--compress draco need"));
         quantized[m] = quantizeSkin(as_stored, o.weight_bits, skinnings[m]);
         fitStillPose(as_stored, skinnings[m]);  // with the weights as stored
         const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);

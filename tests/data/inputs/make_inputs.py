@@ -495,8 +495,10 @@ def shared_mesh():
 # mirrored.glb: a morph-target mesh whose node mirrors it (scale -1 in x), so engines reverse its winding
 # ---------------------------------------------------------------------------------------------
 
-def mirrored():
-    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order")
+def mirrored(name="mirrored.glb", scale=(-1, 1, 1)):
+    """flattened.glb: scale (1, 0, 1), a singular node transform (valid glTF): the mesh is flat in the world."""
+    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order"
+             if name == "mirrored.glb" else "a morph-target tube on a node with scale (1, 0, 1): flattened")
     positions, indices = tube(9, 8, 0.0, 2.0)
     sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
     attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}
@@ -504,7 +506,7 @@ def mirrored():
     g.add("meshes", {"name": "stalk", "weights": [0], "primitives": [
         {"attributes": attributes, "targets": targets,
          "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
-    g.add("nodes", {"name": "mirrored", "mesh": 0, "translation": [0.5, 0, 0], "scale": [-1, 1, 1]})
+    g.add("nodes", {"name": name[:-4], "mesh": 0, "translation": [0.5, 0, 0], "scale": list(scale)})
     g.add("scenes", {"nodes": [0]})
     g.doc["scene"] = 0
     times = [0.0, 0.5, 1.0]
@@ -512,7 +514,7 @@ def mirrored():
                             "samplers": [{"input": time_accessor(g, times),
                                           "output": g.floats([0.0, 1.0, 0.0], "SCALAR", 1)}],
                             "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
-    g.write_glb("mirrored.glb")
+    g.write_glb(name)
 
 
 def static_obj():
@@ -561,4 +563,5 @@ if __name__ == "__main__":
     sparse_keys()
     shared_mesh()
     mirrored()
+    mirrored("flattened.glb", (1, 0, 1))
     default_weights()
