@@ -731,6 +731,23 @@ Status checkJsonShape(const std::string& file, const nlohmann::json& root) {
         Status s = need(a, at, "componentType", 'n', true, false);
         if (s.ok) s = need(a, at, "count", 'n', true, false);
         if (s.ok) s = need(a, at, "type", 's', true, false);
+        static const std::set<std::string> kTypes = {"SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"};
+        if (s.ok && !kTypes.count(a["type"].get<std::string>()))
+            s = fail(at + ".type", &a["type"], "SCALAR, VEC2, VEC3, VEC4, MAT2, MAT3 or MAT4");
+        static const std::set<int64_t> kComponents = {5120, 5121, 5122, 5123, 5125, 5126};
+        if (s.ok && !(a["componentType"].is_number_integer() && kComponents.count(a["componentType"].get<int64_t>())))
+            s = fail(at + ".componentType", &a["componentType"], "5120, 5121, 5122, 5123, 5125 or 5126");
+        if (s.ok) s = need(a, at, "sparse", 'o', false, false);
+        if (s.ok && a.contains("sparse")) {
+            const nlohmann::json& sparse = a["sparse"];
+            const std::string sat = at + ".sparse";
+            s = need(sparse, sat, "count", 'n', true, false);
+            for (const char* part : {"indices", "values"}) {
+                if (s.ok) s = need(sparse, sat, part, 'o', true, false);
+                if (s.ok) s = need(sparse[part], sat + "." + part, "bufferView", 'n', true, false);
+            }
+            if (s.ok) s = need(sparse["indices"], sat + ".indices", "componentType", 'n', true, false);
+        }
         for (const char* bound : {"min", "max"}) {
             if (s.ok) s = need(a, at, bound, 'a', false, true);
             if (!s.ok || !a.contains(bound)) continue;
@@ -786,6 +803,26 @@ Status checkJsonShape(const std::string& file, const nlohmann::json& root) {
                         s = fail(pat + ".targets[" + std::to_string(t) + "]", &prim["targets"][t],
                                  "a non-empty object");
         }
+        return s;
+    });
+    if (st.ok) st = each("images", [&](const nlohmann::json& image, const std::string& at) {
+        Status s = need(image, at, "uri", 's', false, false);
+        if (s.ok && !image.contains("uri") && !image.contains("bufferView"))
+            s = Status::error(file + ": " + at + " has neither uri nor bufferView (glTF requires one)");
+        return s;
+    });
+    if (st.ok) st = each("materials", [&](const nlohmann::json& material, const std::string& at) {
+        auto factor = [&](const nlohmann::json& object, const std::string& where, const char* key, size_t n) {
+            auto it = object.find(key);
+            if (it == object.end()) return Status{};
+            bool ok = it->is_array() && it->size() == n;
+            for (size_t c = 0; ok && c < n; ++c) ok = (*it)[c].is_number();
+            return ok ? Status{} : fail(where + "." + key, &*it, "an array of " + std::to_string(n) + " numbers");
+        };
+        Status s = factor(material, at, "emissiveFactor", 3);
+        if (s.ok) s = need(material, at, "pbrMetallicRoughness", 'o', false, false);
+        if (s.ok && material.contains("pbrMetallicRoughness"))
+            s = factor(material["pbrMetallicRoughness"], at + ".pbrMetallicRoughness", "baseColorFactor", 4);
         return s;
     });
     if (st.ok) st = each("skins", [&](const nlohmann::json& skin, const std::string& at) {

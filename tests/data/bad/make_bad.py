@@ -207,6 +207,11 @@ def main():
     glb("mesh_without_primitives.glb", *variant(lambda g, p: g["meshes"][0].update(primitives=[])))
     glb("primitive_without_attributes.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0].pop("attributes")))
     glb("target_empty.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0]["targets"].__setitem__(1, {})))
+    glb("accessor_type_unknown.glb", *variant(lambda g, p: g["accessors"][0].update(type="vec3")))
+    glb("sparse_without_indices.glb", *variant(lambda g, p: g["accessors"][2].update(
+        sparse={"count": 1, "values": {"bufferView": 0}})))
+    glb("image_without_source.glb", *variant(lambda g, p: g.update(images=[{"name": "lost"}])))
+    glb("emissive_factor_short.glb", *variant(lambda g, p: g.update(materials=[{"emissiveFactor": [0, 0]}])))
     glb("stride_odd.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 13}])))
     glb("stride_zero.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 0}])))
     glb("accessor_max_string.glb", *variant(lambda g, p: g["accessors"][0].update(min=[0, 0, 0], max=[1, "x", 0])))
