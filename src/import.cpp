@@ -893,6 +893,18 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     if (!st.ok) return st;
     st = checkJsonShape(file, root);
     if (!st.ok) return st;
+    if (glb && root.contains("buffers") && !root["buffers"].empty() && !root["buffers"][0].contains("uri")) {
+        // Buffer 0 without a uri is the BIN chunk (tinygltf: "Invalid binary data in `Buffer', or GLB with empty
+        // BIN chunk", naming no buffer).
+        const uint64_t pos = 20 + uint64_t(readU32(&bytes[12]));
+        const bool has_bin = pos + 8 <= glb_length && readU32(&bytes[size_t(pos) + 4]) == 0x004E4942u;
+        const uint64_t bin = has_bin ? readU32(&bytes[size_t(pos)]) : 0;
+        const nlohmann::json& declared = root["buffers"][0]["byteLength"];
+        if (!has_bin) return Status::error(file + ": buffers[0] has no uri, and the GLB has no BIN chunk to be it");
+        if (declared.is_number_unsigned() && declared.get<uint64_t>() > bin)
+            return Status::error(file + ": buffers[0].byteLength is " + std::to_string(declared.get<uint64_t>()) +
+                                 ", but the GLB's BIN chunk holds " + std::to_string(bin) + " bytes");
+    }
     // Compressed data is decoded after loading (import_compressed.cpp) where this build can; any other
     // required extension must be one that hyperskin reads or carries over correctly.
     auto required = root.find("extensionsRequired");

@@ -1492,6 +1492,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"tiny.glb", "truncated GLB"}, BadFile{"bad_magic.glb", "expected the GLB magic 'glTF'"},
         BadFile{"bad_version.glb", "GLB version 1, expected 2"},
         BadFile{"json_chunk_past_end.glb", "JSON chunk length"}, BadFile{"bin_chunk_past_end.glb", "chunk 1 length"},
+        BadFile{"bin_chunk_missing.glb", "buffers[0] has no uri, and the GLB has no BIN chunk to be it"},
+        BadFile{"bin_chunk_short.glb", "buffers[0].byteLength is 152, but the GLB's BIN chunk holds 40 bytes"},
         BadFile{"bad_json.gltf", "invalid JSON"},
         BadFile{"buffer_view_past_buffer.glb", "buffer view 0: byte range 0..4096 exceeds buffer 0 length"},
         BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},

@@ -131,6 +131,8 @@ def main():
     write("bad_version.glb", glb_bytes(good_g, good_blob, version=1))
     write("json_chunk_past_end.glb", glb_bytes(good_g, good_blob, json_length_delta=4096))
     write("bin_chunk_past_end.glb", glb_bytes(good_g, good_blob, bin_length_delta=64))
+    write("bin_chunk_missing.glb", glb_bytes(good_g, b""))
+    write("bin_chunk_short.glb", glb_bytes(good_g, good_blob[:40]))
     write("bad_json.gltf", b'{"asset": {"version": "2.0"}, "nodes": [')
 
     # Data layer
