@@ -583,8 +583,8 @@ struct JsonPath {
 };
 
 std::string jsonValueText(const nlohmann::json& v) {
-    if (v.is_object()) return "an object";
-    if (v.is_array()) return "an array";
+    if (v.is_object()) return v.empty() ? "an empty object" : "an object";
+    if (v.is_array()) return v.empty() ? "an empty array" : "an array";
     const std::string text = v.dump();
     return text.size() > 40 ? text.substr(0, 40) + "..." : text;
 }
@@ -657,6 +657,206 @@ Status checkJsonIntegers(const std::string& file, const nlohmann::json& value, c
     return {};
 }
 
+// tinygltf takes a required property that is missing or of the wrong JSON type as absent or empty: a skin
+// without joints fails with no message, an odd byteStride with tinygltf's own text, and an animation without
+// channels, a channel without a target or a mesh without primitives load and are written back invalid. Checks,
+// in the JSON, the properties glTF requires of the objects hyperskin reads or carries over, and the numbers of
+// a camera (which export writes back).
+Status checkJsonShape(const std::string& file, const nlohmann::json& root) {
+    auto fail = [&](const std::string& at, const nlohmann::json* v, const std::string& expected) {
+        if (!v) return Status::error(file + ": " + at + " is missing (glTF requires it)");
+        return Status::error(file + ": " + at + " is " + jsonValueText(*v) + ", expected " + expected);
+    };
+    // Property `key` of `object` (at `at`): 'a' array (non-empty where `nonempty`), 'o' object (non-empty
+    // where `nonempty`), 's' string, 'n' number. Absent is fine unless `required`.
+    auto need = [&](const nlohmann::json& object, const std::string& at, const char* key, char kind, bool required,
+                    bool nonempty) -> Status {
+        const std::string where = at + "." + key;
+        auto it = object.find(key);
+        if (it == object.end()) return required ? fail(where, nullptr, "") : Status{};
+        const nlohmann::json& v = *it;
+        const bool ok = kind == 'a'   ? v.is_array() && !(nonempty && v.empty())
+                        : kind == 'o' ? v.is_object() && !(nonempty && v.empty())
+                        : kind == 's' ? v.is_string()
+                                      : v.is_number();
+        if (ok) return {};
+        const char* what = kind == 'a'   ? (nonempty ? "a non-empty array" : "an array")
+                           : kind == 'o' ? (nonempty ? "a non-empty object" : "an object")
+                           : kind == 's' ? "a string"
+                                         : "a number";
+        return fail(where, &v, what);
+    };
+    auto number = [&](const nlohmann::json& object, const std::string& at, const char* key, bool required,
+                      double above, bool or_equal, const char* expected) -> Status {
+        Status st = need(object, at, key, 'n', required, false);
+        if (!st.ok || !object.contains(key)) return st;
+        const double x = object[key].get<double>();
+        if (x > above || (or_equal && x == above)) return {};
+        return fail(at + "." + key, &object[key], expected);
+    };
+    static const char* const kArrays[] = {"accessors", "animations", "buffers",  "bufferViews", "cameras",
+                                          "images",    "materials",  "meshes",   "nodes",       "samplers",
+                                          "scenes",    "skins",      "textures"};
+    for (const char* key : kArrays) {
+        auto it = root.find(key);
+        if (it == root.end()) continue;
+        if (!it->is_array()) return fail(key, &*it, "an array");
+        for (size_t i = 0; i < it->size(); ++i)
+            if (!(*it)[i].is_object()) return fail(std::string(key) + "[" + std::to_string(i) + "]", &(*it)[i], "an object");
+    }
+    auto each = [&](const char* key, const std::function<Status(const nlohmann::json&, const std::string&)>& f) {
+        auto it = root.find(key);
+        if (it == root.end()) return Status{};
+        for (size_t i = 0; i < it->size(); ++i) {
+            Status st = f((*it)[i], std::string(key) + "[" + std::to_string(i) + "]");
+            if (!st.ok) return st;
+        }
+        return Status{};
+    };
+    for (const char* key : {"extensionsUsed", "extensionsRequired"}) {  // names, each once
+        auto it = root.find(key);
+        if (it == root.end()) continue;
+        if (!it->is_array()) return fail(key, &*it, "an array of extension names");
+        std::set<std::string> seen;
+        for (size_t i = 0; i < it->size(); ++i) {
+            const std::string at = std::string(key) + "[" + std::to_string(i) + "]";
+            if (!(*it)[i].is_string()) return fail(at, &(*it)[i], "an extension name");
+            if (!seen.insert((*it)[i].get<std::string>()).second)
+                return fail(at, &(*it)[i], "each extension once (it is listed before)");
+        }
+    }
+    Status st = need(root, "glTF", "asset", 'o', true, false);
+    if (st.ok) st = need(root["asset"], "asset", "version", 's', true, false);
+    if (st.ok) st = each("accessors", [&](const nlohmann::json& a, const std::string& at) {
+        Status s = need(a, at, "componentType", 'n', true, false);
+        if (s.ok) s = need(a, at, "count", 'n', true, false);
+        if (s.ok) s = need(a, at, "type", 's', true, false);
+        static const std::set<std::string> kTypes = {"SCALAR", "VEC2", "VEC3", "VEC4", "MAT2", "MAT3", "MAT4"};
+        if (s.ok && !kTypes.count(a["type"].get<std::string>()))
+            s = fail(at + ".type", &a["type"], "SCALAR, VEC2, VEC3, VEC4, MAT2, MAT3 or MAT4");
+        static const std::set<int64_t> kComponents = {5120, 5121, 5122, 5123, 5125, 5126};
+        if (s.ok && !(a["componentType"].is_number_integer() && kComponents.count(a["componentType"].get<int64_t>())))
+            s = fail(at + ".componentType", &a["componentType"], "5120, 5121, 5122, 5123, 5125 or 5126");
+        if (s.ok) s = need(a, at, "sparse", 'o', false, false);
+        if (s.ok && a.contains("sparse")) {
+            const nlohmann::json& sparse = a["sparse"];
+            const std::string sat = at + ".sparse";
+            s = need(sparse, sat, "count", 'n', true, false);
+            for (const char* part : {"indices", "values"}) {
+                if (s.ok) s = need(sparse, sat, part, 'o', true, false);
+                if (s.ok) s = need(sparse[part], sat + "." + part, "bufferView", 'n', true, false);
+            }
+            if (s.ok) s = need(sparse["indices"], sat + ".indices", "componentType", 'n', true, false);
+        }
+        for (const char* bound : {"min", "max"}) {
+            if (s.ok) s = need(a, at, bound, 'a', false, true);
+            if (!s.ok || !a.contains(bound)) continue;
+            for (size_t c = 0; c < a[bound].size() && s.ok; ++c)
+                if (!a[bound][c].is_number())
+                    s = fail(at + "." + bound + "[" + std::to_string(c) + "]", &a[bound][c], "a number");
+        }
+        return s;
+    });
+    if (st.ok) st = each("animations", [&](const nlohmann::json& a, const std::string& at) {
+        Status s = need(a, at, "channels", 'a', true, true);
+        if (s.ok) s = need(a, at, "samplers", 'a', true, true);
+        for (size_t c = 0; s.ok && c < a["channels"].size(); ++c) {
+            const nlohmann::json& ch = a["channels"][c];
+            const std::string cat = at + ".channels[" + std::to_string(c) + "]";
+            if (!ch.is_object()) return fail(cat, &ch, "an object");
+            s = need(ch, cat, "sampler", 'n', true, false);
+            if (s.ok) s = need(ch, cat, "target", 'o', true, false);
+            if (s.ok) s = need(ch["target"], cat + ".target", "path", 's', true, false);
+        }
+        for (size_t k = 0; s.ok && k < a["samplers"].size(); ++k) {
+            const nlohmann::json& sampler = a["samplers"][k];
+            const std::string sat = at + ".samplers[" + std::to_string(k) + "]";
+            if (!sampler.is_object()) return fail(sat, &sampler, "an object");
+            s = need(sampler, sat, "input", 'n', true, false);
+            if (s.ok) s = need(sampler, sat, "output", 'n', true, false);
+        }
+        return s;
+    });
+    if (st.ok) st = each("buffers", [&](const nlohmann::json& b, const std::string& at) {
+        return need(b, at, "byteLength", 'n', true, false);
+    });
+    if (st.ok) st = each("bufferViews", [&](const nlohmann::json& v, const std::string& at) {
+        Status s = need(v, at, "buffer", 'n', true, false);
+        if (s.ok) s = need(v, at, "byteLength", 'n', true, false);
+        auto stride = v.find("byteStride");  // an integer, checked above
+        if (s.ok && stride != v.end() && stride->is_number_unsigned()) {
+            const uint64_t x = stride->get<uint64_t>();
+            if (x < 4 || x > 252 || x % 4 != 0) s = fail(at + ".byteStride", &*stride, "a multiple of 4 in 4..252");
+        }
+        return s;
+    });
+    if (st.ok) st = each("meshes", [&](const nlohmann::json& mesh, const std::string& at) {
+        Status s = need(mesh, at, "primitives", 'a', true, true);
+        for (size_t p = 0; s.ok && p < mesh["primitives"].size(); ++p) {
+            const nlohmann::json& prim = mesh["primitives"][p];
+            const std::string pat = at + ".primitives[" + std::to_string(p) + "]";
+            if (!prim.is_object()) return fail(pat, &prim, "an object");
+            s = need(prim, pat, "attributes", 'o', true, true);
+            if (s.ok && prim.contains("targets"))
+                for (size_t t = 0; s.ok && t < prim["targets"].size(); ++t)
+                    if (prim["targets"][t].empty())
+                        s = fail(pat + ".targets[" + std::to_string(t) + "]", &prim["targets"][t],
+                                 "a non-empty object");
+        }
+        return s;
+    });
+    if (st.ok) st = each("images", [&](const nlohmann::json& image, const std::string& at) {
+        Status s = need(image, at, "uri", 's', false, false);
+        if (s.ok && !image.contains("uri") && !image.contains("bufferView"))
+            s = Status::error(file + ": " + at + " has neither uri nor bufferView (glTF requires one)");
+        return s;
+    });
+    if (st.ok) st = each("materials", [&](const nlohmann::json& material, const std::string& at) {
+        auto factor = [&](const nlohmann::json& object, const std::string& where, const char* key, size_t n) {
+            auto it = object.find(key);
+            if (it == object.end()) return Status{};
+            bool ok = it->is_array() && it->size() == n;
+            for (size_t c = 0; ok && c < n; ++c) ok = (*it)[c].is_number();
+            return ok ? Status{} : fail(where + "." + key, &*it, "an array of " + std::to_string(n) + " numbers");
+        };
+        Status s = factor(material, at, "emissiveFactor", 3);
+        if (s.ok) s = need(material, at, "pbrMetallicRoughness", 'o', false, false);
+        if (s.ok && material.contains("pbrMetallicRoughness"))
+            s = factor(material["pbrMetallicRoughness"], at + ".pbrMetallicRoughness", "baseColorFactor", 4);
+        return s;
+    });
+    if (st.ok) st = each("skins", [&](const nlohmann::json& skin, const std::string& at) {
+        return need(skin, at, "joints", 'a', true, true);
+    });
+    if (st.ok) st = each("cameras", [&](const nlohmann::json& camera, const std::string& at) {
+        Status s = need(camera, at, "type", 's', true, false);
+        if (!s.ok) return s;
+        const std::string type = camera["type"].get<std::string>();
+        if (type != "perspective" && type != "orthographic")
+            return fail(at + ".type", &camera["type"], "\"perspective\" or \"orthographic\"");
+        s = need(camera, at, type.c_str(), 'o', true, false);
+        if (!s.ok) return s;
+        const nlohmann::json& c = camera[type];
+        const std::string cat = at + "." + type;
+        if (type == "perspective") {
+            s = number(c, cat, "yfov", true, 0, false, "a number above 0");
+            if (s.ok) s = number(c, cat, "znear", true, 0, false, "a number above 0");
+            if (s.ok) s = number(c, cat, "aspectRatio", false, 0, false, "a number above 0");
+        } else {
+            s = number(c, cat, "znear", true, 0, true, "a number of at least 0");
+            for (const char* mag : {"xmag", "ymag"}) {
+                if (s.ok) s = need(c, cat, mag, 'n', true, false);
+                if (s.ok && c[mag].get<double>() == 0) s = fail(cat + "." + mag, &c[mag], "a number other than 0");
+            }
+        }
+        if (s.ok) s = number(c, cat, "zfar", type == "orthographic", 0, false, "a number above 0");
+        if (s.ok && c.contains("zfar") && c.contains("znear") && c["zfar"].get<double>() <= c["znear"].get<double>())
+            s = fail(cat + ".zfar", &c["zfar"], "a number above znear");
+        return s;
+    });
+    return st;
+}
+
 Status loadModel(const std::string& path, const std::string& file, int64_t max_bytes, Document& doc,
                  int64_t& input_bytes, CompressedInput& compressed, std::vector<std::string>* warnings) {
     std::vector<unsigned char> bytes;
@@ -683,11 +883,28 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     try {
         root = nlohmann::json::parse(json_text);
     } catch (const std::exception& e) {
-        return Status::error(file + ": invalid JSON: " + e.what());
+        std::string what = e.what();  // "[json.exception.parse_error.101] parse error at line 1, column 9: ..."
+        if (what.rfind("[json.exception.", 0) == 0 && what.find("] ") != std::string::npos)
+            what = what.substr(what.find("] ") + 2);
+        return Status::error(file + ": invalid JSON: " + what);
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
     st = checkJsonIntegers(file, root, nullptr, false);
     if (!st.ok) return st;
+    st = checkJsonShape(file, root);
+    if (!st.ok) return st;
+    if (glb && root.contains("buffers") && !root["buffers"].empty() && !root["buffers"][0].contains("uri")) {
+        // Buffer 0 without a uri is the BIN chunk (tinygltf: "Invalid binary data in `Buffer', or GLB with empty
+        // BIN chunk", naming no buffer).
+        const uint64_t pos = 20 + uint64_t(readU32(&bytes[12]));
+        const bool has_bin = pos + 8 <= glb_length && readU32(&bytes[size_t(pos) + 4]) == 0x004E4942u;
+        const uint64_t bin = has_bin ? readU32(&bytes[size_t(pos)]) : 0;
+        const nlohmann::json& declared = root["buffers"][0]["byteLength"];
+        if (!has_bin) return Status::error(file + ": buffers[0] has no uri, and the GLB has no BIN chunk to be it");
+        if (declared.is_number_unsigned() && declared.get<uint64_t>() > bin)
+            return Status::error(file + ": buffers[0].byteLength is " + std::to_string(declared.get<uint64_t>()) +
+                                 ", but the GLB's BIN chunk holds " + std::to_string(bin) + " bytes");
+    }
     // Compressed data is decoded after loading (import_compressed.cpp) where this build can; any other
     // required extension must be one that hyperskin reads or carries over correctly.
     auto required = root.find("extensionsRequired");
@@ -1114,6 +1331,15 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         if (!allFinite(node.matrix) || !allFinite(node.translation) || !allFinite(node.rotation) ||
             !allFinite(node.scale) || !allFinite(node.weights))
             return val.error(name, "transform or weights are not finite");
+        if (node.rotation.size() == 4) {  // the Khronos validator's tolerance (ROTATION_NON_UNIT)
+            const double length = std::sqrt(node.rotation[0] * node.rotation[0] + node.rotation[1] * node.rotation[1] +
+                                            node.rotation[2] * node.rotation[2] + node.rotation[3] * node.rotation[3]);
+            if (std::abs(length - 1) > 0.00769) {
+                char text[32];
+                std::snprintf(text, sizeof text, "%.6g", length);
+                return val.error(name, std::string("rotation has length ") + text + ", expected a unit quaternion");
+            }
+        }
         const size_t targets = meshTargetCount(m, node.mesh);
         if (!node.weights.empty() && node.weights.size() != targets)
             return val.error(name, std::to_string(node.weights.size()) + " morph weights, expected " +
@@ -1143,10 +1369,18 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         const auto& children = m.nodes[size_t(n)].children;
         for (auto it = children.rbegin(); it != children.rend(); ++it) stack.push_back(*it);
     }
-    for (size_t s = 0; s < m.scenes.size(); ++s)
-        for (int n : m.scenes[s].nodes)
-            if (n < 0 || n >= N)
-                return val.error("scene " + std::to_string(s), "node " + std::to_string(n) + " does not exist");
+    // glTF: a scene lists root nodes, each once (export writes the list back).
+    for (size_t s = 0; s < m.scenes.size(); ++s) {
+        std::set<int> listed;
+        for (int n : m.scenes[s].nodes) {
+            const std::string sname = "scene " + std::to_string(s);
+            if (n < 0 || n >= N) return val.error(sname, "node " + std::to_string(n) + " does not exist");
+            if (parent[size_t(n)] >= 0)
+                return val.error(sname, "lists " + nodeName(m, n) + ", a child of " + nodeName(m, parent[size_t(n)]) +
+                                            " (expected root nodes only)");
+            if (!listed.insert(n).second) return val.error(sname, "lists " + nodeName(m, n) + " twice");
+        }
+    }
     return {};
 }
 
@@ -1200,6 +1434,22 @@ Status validateReferences(const Validator& val, const Model& m) {
         }
         Status st = expectExtensionIndices(val, name, mat.extensions, "*Texture", m.textures.size(), "textures");
         if (!st.ok) return st;
+        // Factors glTF bounds to 0..1 (export writes them back).
+        std::vector<std::pair<std::string, double>> factors = {
+            {"metallicFactor", mat.pbrMetallicRoughness.metallicFactor},
+            {"roughnessFactor", mat.pbrMetallicRoughness.roughnessFactor},
+            {"occlusionTexture strength", mat.occlusionTexture.strength}};
+        for (size_t c = 0; c < mat.pbrMetallicRoughness.baseColorFactor.size(); ++c)
+            factors.push_back({"baseColorFactor[" + std::to_string(c) + "]", mat.pbrMetallicRoughness.baseColorFactor[c]});
+        for (size_t c = 0; c < mat.emissiveFactor.size(); ++c)
+            factors.push_back({"emissiveFactor[" + std::to_string(c) + "]", mat.emissiveFactor[c]});
+        for (const auto& [what, x] : factors)
+            if (!(x >= 0 && x <= 1)) {
+                char text[32];
+                std::snprintf(text, sizeof text, "%.10g", x);
+                return val.error(name, what + " is " + text + ", expected 0..1");
+            }
+        if (!(mat.alphaCutoff >= 0)) return val.error(name, "alphaCutoff is negative, expected at least 0");
     }
     for (size_t i = 0; i < m.textures.size(); ++i) {
         const auto& texture = m.textures[i];
@@ -1757,6 +2007,87 @@ void refreshDecodedBounds(Model& m, const std::vector<char>& decoded) {
     }
 }
 
+// Export carries every accessor it does not replace over as it is (those of static meshes, texture
+// coordinates, other animations): glTF forbids NaN and infinity in any float accessor and wants each
+// vertex normal of unit length (the Khronos validator's tolerance: 0.00674), and a material's textures read
+// texture coordinates the primitive has. Checked last, so that the
+// data hyperskin reads itself gets its more specific message first.
+Status validateCarriedValues(const Validator& val, const Model& m) {
+    for (size_t mi = 0; mi < m.meshes.size(); ++mi)
+        for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
+            const auto& prim = m.meshes[mi].primitives[pi];
+            const std::string pname = primitiveName(m, int(mi), int(pi));
+            if (prim.material >= 0) {  // each texture of its material reads a TEXCOORD_n the primitive has
+                const auto& mat = m.materials[size_t(prim.material)];
+                const std::pair<const char*, std::pair<int, int>> textures[] = {
+                    {"baseColorTexture", {mat.pbrMetallicRoughness.baseColorTexture.index,
+                                          mat.pbrMetallicRoughness.baseColorTexture.texCoord}},
+                    {"metallicRoughnessTexture", {mat.pbrMetallicRoughness.metallicRoughnessTexture.index,
+                                                  mat.pbrMetallicRoughness.metallicRoughnessTexture.texCoord}},
+                    {"normalTexture", {mat.normalTexture.index, mat.normalTexture.texCoord}},
+                    {"occlusionTexture", {mat.occlusionTexture.index, mat.occlusionTexture.texCoord}},
+                    {"emissiveTexture", {mat.emissiveTexture.index, mat.emissiveTexture.texCoord}}};
+                for (const auto& [what, texture] : textures)
+                    if (texture.first >= 0 && !prim.attributes.count("TEXCOORD_" + std::to_string(texture.second)))
+                        return val.error(pname, "its material " + std::to_string(prim.material) + "'s " + what +
+                                                    " reads TEXCOORD_" + std::to_string(texture.second) +
+                                                    ", which the primitive does not have");
+            }
+        }
+    std::vector<double> values;
+    for (size_t i = 0; i < m.accessors.size(); ++i) {
+        const Accessor& a = m.accessors[i];
+        const std::string name = "accessor " + std::to_string(i);
+        const bool is_float = a.componentType == kFloat;
+        if (!is_float && a.minValues.empty() && a.maxValues.empty()) continue;
+        decodeAccessor(m, int(i), values, true);
+        if (is_float)
+            for (size_t k = 0; k < values.size(); ++k)
+                if (!std::isfinite(values[k]))
+                    return val.error(name, "value " + std::to_string(k) + " is not finite (glTF forbids NaN and infinity)");
+        // Declared bounds must be the data's (compared as the data's type; floats in single precision).
+        const size_t comps = size_t(componentCount(a.type));
+        for (const bool is_max : {false, true}) {
+            const std::vector<double>& declared = is_max ? a.maxValues : a.minValues;
+            const char* what = is_max ? "max" : "min";
+            if (declared.empty()) continue;
+            if (declared.size() != comps)
+                return val.error(name, std::string(what) + " has " + std::to_string(declared.size()) +
+                                           " numbers, expected " + std::to_string(comps) + " (" + typeName(a.type) + ")");
+            for (size_t c = 0; c < comps && a.count > 0; ++c) {
+                double bound = values[c];
+                for (size_t k = c; k < values.size(); k += comps)
+                    bound = is_max ? std::max(bound, values[k]) : std::min(bound, values[k]);
+                const bool same = is_float ? float(declared[c]) == float(bound) : declared[c] == bound;
+                if (!same) {
+                    char text[64];
+                    std::snprintf(text, sizeof text, "%s[%zu] is %.9g, but the data's %s is %.9g", what, c,
+                                  declared[c], is_max ? "largest value" : "smallest value", bound);
+                    return val.error(name, std::string(text) + " (glTF requires min and max to be the data's bounds)");
+                }
+            }
+        }
+    }
+    for (size_t mi = 0; mi < m.meshes.size(); ++mi)
+        for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
+            const int normal = attribute(m.meshes[mi].primitives[pi].attributes, "NORMAL");
+            if (normal < 0) continue;
+            decodeAccessor(m, normal, values);
+            for (size_t v = 0; v + 2 < values.size(); v += 3) {
+                const double length =
+                    std::sqrt(values[v] * values[v] + values[v + 1] * values[v + 1] + values[v + 2] * values[v + 2]);
+                if (std::abs(length - 1) > 0.00674) {
+                    char text[32];
+                    std::snprintf(text, sizeof text, "%.6g", length);
+                    return val.error(primitiveName(m, int(mi), int(pi)), "NORMAL of vertex " + std::to_string(v / 3) +
+                                                                            " has length " + text +
+                                                                            ", expected unit length");
+                }
+            }
+        }
+    return {};
+}
+
 Status importGltfImpl(const std::string& path, const ImportSettings& settings, Scene& result,
                       std::vector<std::string>* warnings) {
     const std::string file = baseName(path);
@@ -1982,6 +2313,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
     }
 
     result = Scene();
+    st = validateCarriedValues(val, m);
+    if (!st.ok) return st;
     result.path = path;
     result.input_bytes = input_bytes;
     result.meshes = std::move(meshes);

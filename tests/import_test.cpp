@@ -1159,6 +1159,30 @@ TEST(ImportCompressed, DracoSkinsDecodeJointsAndWeights) {
     }
 }
 
+TEST(ImportCompressed, DracoFloatWeightsSumToOne) {
+    if (!kWithDraco) GTEST_SKIP() << "built without HYPERSKIN_WITH_DRACO";
+    // Draco's quantization left the Fox's float weights summing to up to 1.00012, and export writes an
+    // unsolved primitive's decoded weights through: with its animations removed, the output had 30
+    // validator errors (ACCESSOR_WEIGHTS_NON_NORMALIZED). The decoded weights now sum to 1.
+    Scene scene;
+    ImportSettings settings;
+    settings.include_static = true;
+    const Status st = importGltf(compressedPath("Fox.gltf-transform-draco.glb"), settings, scene, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    const tinygltf::Model& m = scene.document->model;
+    const auto& prim = m.meshes.at(0).primitives.at(0);
+    const auto& a = m.accessors.at(size_t(prim.attributes.at("WEIGHTS_0")));
+    ASSERT_EQ(a.componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
+    const auto& view = m.bufferViews.at(size_t(a.bufferView));
+    const size_t stride = view.byteStride ? view.byteStride : 16;
+    const unsigned char* data = m.buffers.at(size_t(view.buffer)).data.data() + view.byteOffset + a.byteOffset;
+    for (size_t i = 0; i < a.count; ++i) {
+        float w[4];
+        std::memcpy(w, data + i * stride, sizeof w);
+        EXPECT_NEAR(double(w[0]) + w[1] + w[2] + w[3], 1.0, 1e-6) << "vertex " << i;
+    }
+}
+
 TEST(ImportCompressed, DecodedDocumentReadsAsPlainGltf) {
     // What export carries over: no compression extension left, every accessor of the decoded primitives
     // in a plain buffer view with min/max of the decoded values (the file's describe the original);
@@ -1468,9 +1492,12 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"tiny.glb", "truncated GLB"}, BadFile{"bad_magic.glb", "expected the GLB magic 'glTF'"},
         BadFile{"bad_version.glb", "GLB version 1, expected 2"},
         BadFile{"json_chunk_past_end.glb", "JSON chunk length"}, BadFile{"bin_chunk_past_end.glb", "chunk 1 length"},
+        BadFile{"bin_chunk_missing.glb", "buffers[0] has no uri, and the GLB has no BIN chunk to be it"},
+        BadFile{"bin_chunk_short.glb", "buffers[0].byteLength is 152, but the GLB's BIN chunk holds 40 bytes"},
         BadFile{"bad_json.gltf", "invalid JSON"},
         BadFile{"buffer_view_past_buffer.glb", "buffer view 0: byte range 0..4096 exceeds buffer 0 length"},
         BadFile{"accessor_past_view.glb", "accessor 0: byte range 24..60 exceeds buffer view 0 length 36"},
+        BadFile{"bounds_mismatch.glb", "accessor 0: max[1] is 0, but the data's largest value is 1 (glTF requires"},
         BadFile{"stride_too_small.glb", "is smaller than the element size 12"},
         BadFile{"sparse_past_view.glb", "sparse values byte range"},
         BadFile{"image_view_past_buffer.glb",
@@ -1490,6 +1517,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"input_not_float.glb", "input accessor 4 is SCALAR unsigned short"},
         BadFile{"bad_interpolation.glb", "interpolation 'SMOOTH'"}, BadFile{"node_cycle.glb", "cycle"},
         BadFile{"two_parents.glb", "has two parents"}, BadFile{"child_missing.glb", "child 9 does not exist"},
+        BadFile{"scene_lists_child.glb", "scene 0: lists node 'c', a child of node 'n' (expected root nodes only)"},
+        BadFile{"scene_lists_twice.glb", "scene 0: lists node 'n' twice"},
+        BadFile{"rotation_not_unit.glb", "node 'n': rotation has length 2, expected a unit quaternion"},
         BadFile{"weights_without_targets.glb", "which has no morph targets"},
         BadFile{"uri_parent.gltf", "buffer 0: uri '../x.bin' points outside the input's folder"},
         BadFile{"uri_absolute.gltf", "absolute path"},
@@ -1500,13 +1530,37 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"channel_node_huge.glb", "animations[0].channels[0].target.node is 8589934592, expected an index"},
         BadFile{"accessor_offset_negative.glb", "accessors[0].byteOffset is -12, expected a non-negative integer"},
         BadFile{"stride_negative.glb", "bufferViews[0].byteStride is -12, expected a non-negative integer"},
+        BadFile{"extension_used_twice.glb", "extensionsUsed[1] is \"KHR_materials_emissive_strength\", expected "
+                                            "each extension once"},
         BadFile{"extension_required_unknown.glb",
                 "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
+        // Properties glTF requires (or requires of a type), checked in the JSON
+        BadFile{"skin_without_joints.glb", "skins[0].joints is missing (glTF requires it)"},
+        BadFile{"channel_without_target.glb", "animations[0].channels[0].target is missing (glTF requires it)"},
+        BadFile{"channel_target_number.glb", "animations[0].channels[0].target is 1, expected an object"},
+        BadFile{"animation_without_channels.glb",
+                "animations[0].channels is an empty array, expected a non-empty array"},
+        BadFile{"mesh_without_primitives.glb", "meshes[0].primitives is an empty array, expected a non-empty array"},
+        BadFile{"primitive_without_attributes.glb", "meshes[0].primitives[0].attributes is missing"},
+        BadFile{"target_empty.glb", "meshes[0].primitives[0].targets[1] is an empty object, expected a non-empty"},
+        BadFile{"accessor_type_unknown.glb",
+                "accessors[0].type is \"vec3\", expected SCALAR, VEC2, VEC3, VEC4, MAT2, MAT3 or MAT4"},
+        BadFile{"sparse_without_indices.glb", "accessors[2].sparse.indices is missing (glTF requires it)"},
+        BadFile{"image_without_source.glb", "images[0] has neither uri nor bufferView (glTF requires one)"},
+        BadFile{"emissive_factor_short.glb", "materials[0].emissiveFactor is an array, expected an array of 3 numbers"},
+        BadFile{"stride_odd.glb", "bufferViews[0].byteStride is 13, expected a multiple of 4 in 4..252"},
+        BadFile{"stride_zero.glb", "bufferViews[0].byteStride is 0, expected a multiple of 4 in 4..252"},
+        BadFile{"accessor_max_string.glb", "accessors[0].max[1] is \"x\", expected a number"},
+        BadFile{"camera_znear_zero.glb", "cameras[0].perspective.znear is 0, expected a number above 0"},
+        BadFile{"camera_yfov_zero.glb", "cameras[0].perspective.yfov is 0, expected a number above 0"},
+        BadFile{"camera_zfar_below_znear.glb", "cameras[0].perspective.zfar is 0.5, expected a number above znear"},
         BadFile{"deep_extras.gltf", "JSON nests deeper than 256 arrays and objects"},
         BadFile{"deep_extras.glb", "JSON nests deeper than 256 arrays and objects"},
         // References the output carries over
         BadFile{"material_missing.glb",
                 "mesh 'tri' primitive 0: material 9 does not exist (the file has 0 materials)"},
+        BadFile{"texcoord_missing.glb",
+                "primitive 0: its material 0's baseColorTexture reads TEXCOORD_0, which the primitive does not have"},
         BadFile{"texture_missing.glb", "material 0: baseColorTexture 7 does not exist (the file has 1 textures)"},
         BadFile{"texture_source_missing.glb", "texture 0: source image 9 does not exist (the file has 0 images)"},
         BadFile{"texture_sampler_missing.glb", "texture 0: sampler 4 does not exist (the file has 0 samplers)"},
@@ -1514,10 +1568,13 @@ INSTANTIATE_TEST_SUITE_P(
                 "material 0: KHR_materials_clearcoat clearcoatTexture 6 does not exist (the file has 1 textures)"},
         BadFile{"texture_extension_source_missing.glb",
                 "texture 0: EXT_texture_webp source 3 does not exist (the file has 0 images)"},
+        BadFile{"material_factor_range.glb", "material 0: baseColorFactor[2] is 2, expected 0..1"},
         BadFile{"camera_missing.glb", "node 'n': camera 3 does not exist (the file has 0 cameras)"},
         BadFile{"normal_missing.glb", "mesh 'tri' primitive 0: NORMAL accessor 99 does not exist (6 accessors)"},
         BadFile{"normal_scalar.glb", "NORMAL accessor 5 is SCALAR float, expected VEC3 of float"},
         BadFile{"normal_count_mismatch.glb", "NORMAL has 2 elements, expected 3 (one per vertex)"},
+        BadFile{"nan_texcoord.glb", "accessor 6: value 2 is not finite (glTF forbids NaN and infinity)"},
+        BadFile{"normal_zero_length.glb", "NORMAL of vertex 1 has length 0, expected unit length"},
         BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
         BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
         BadFile{"image_uri_folder.gltf", "image 0: uri '.' is a folder, expected a file"},

@@ -131,11 +131,14 @@ def main():
     write("bad_version.glb", glb_bytes(good_g, good_blob, version=1))
     write("json_chunk_past_end.glb", glb_bytes(good_g, good_blob, json_length_delta=4096))
     write("bin_chunk_past_end.glb", glb_bytes(good_g, good_blob, bin_length_delta=64))
+    write("bin_chunk_missing.glb", glb_bytes(good_g, b""))
+    write("bin_chunk_short.glb", glb_bytes(good_g, good_blob[:40]))
     write("bad_json.gltf", b'{"asset": {"version": "2.0"}, "nodes": [')
 
     # Data layer
     glb("buffer_view_past_buffer.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteLength": 4096}])))
     glb("accessor_past_view.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=24)))
+    glb("bounds_mismatch.glb", *variant(lambda g, p: g["accessors"][0].update(min=[0, 0, 0], max=[1, 0, 0])))
     glb("stride_too_small.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 8}])))
 
     def sparse(index, values_offset):
@@ -176,6 +179,10 @@ def main():
     glb("node_cycle.glb", *variant(lambda g, p: g.update(nodes=[{"name": "n", "mesh": 0, "children": [1]}, {"children": [0]}])))
     glb("two_parents.glb", *variant(lambda g, p: g.update(
         nodes=[{"name": "n", "mesh": 0, "children": [2]}, {"children": [2]}, {}], scenes=[{"nodes": [0, 1]}])))
+    glb("scene_lists_child.glb", *variant(lambda g, p: g.update(
+        nodes=[{"name": "n", "mesh": 0, "children": [1]}, {"name": "c"}], scenes=[{"nodes": [0, 1]}])))
+    glb("scene_lists_twice.glb", *variant(lambda g, p: g.update(scenes=[{"nodes": [0, 0]}])))
+    glb("rotation_not_unit.glb", *variant(lambda g, p: g["nodes"][0].update(rotation=[0, 0, 0, 2])))
     glb("child_missing.glb", *variant(lambda g, p: g["nodes"][0].update(children=[9])))
 
     def weights_on_empty_node(g, p):
@@ -188,8 +195,38 @@ def main():
     glb("channel_node_huge.glb", *variant(lambda g, p: g["animations"][0]["channels"][0]["target"].update(node=2 ** 33)))
     glb("accessor_offset_negative.glb", *variant(lambda g, p: g["accessors"][0].update(byteOffset=-12)))
     glb("stride_negative.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": -12}])))
+    glb("extension_used_twice.glb", *variant(lambda g, p: g.update(
+        extensionsUsed=["KHR_materials_emissive_strength", "KHR_materials_emissive_strength"])))
     glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
         extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
+
+    # Properties glTF requires, or requires of a type, that tinygltf read as absent (a skin without joints failed
+    # with no message, an odd byteStride with tinygltf's text, and the others loaded and were written back invalid)
+    glb("skin_without_joints.glb", *variant(lambda g, p: g.update(skins=[{}])))
+    glb("channel_without_target.glb", *variant(lambda g, p: g["animations"][0]["channels"][0].pop("target")))
+    glb("channel_target_number.glb", *variant(lambda g, p: g["animations"][0]["channels"][0].update(target=1)))
+    glb("animation_without_channels.glb", *variant(lambda g, p: g["animations"][0].update(channels=[])))
+    glb("mesh_without_primitives.glb", *variant(lambda g, p: g["meshes"][0].update(primitives=[])))
+    glb("primitive_without_attributes.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0].pop("attributes")))
+    glb("target_empty.glb", *variant(lambda g, p: g["meshes"][0]["primitives"][0]["targets"].__setitem__(1, {})))
+    glb("accessor_type_unknown.glb", *variant(lambda g, p: g["accessors"][0].update(type="vec3")))
+    glb("sparse_without_indices.glb", *variant(lambda g, p: g["accessors"][2].update(
+        sparse={"count": 1, "values": {"bufferView": 0}})))
+    glb("image_without_source.glb", *variant(lambda g, p: g.update(images=[{"name": "lost"}])))
+    glb("emissive_factor_short.glb", *variant(lambda g, p: g.update(materials=[{"emissiveFactor": [0, 0]}])))
+    glb("stride_odd.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 13}])))
+    glb("stride_zero.glb", *variant(lambda g, p: g.update(bufferViews=[{"byteStride": 0}])))
+    glb("accessor_max_string.glb", *variant(lambda g, p: g["accessors"][0].update(min=[0, 0, 0], max=[1, "x", 0])))
+
+    def camera(perspective):
+        def edit(g, p):
+            g["cameras"] = [{"type": "perspective", "perspective": perspective}]
+            g["nodes"].append({"camera": 0})
+            g["scenes"][0]["nodes"].append(1)
+        return edit
+    glb("camera_znear_zero.glb", *variant(camera({"yfov": 0.8, "znear": 0})))
+    glb("camera_yfov_zero.glb", *variant(camera({"yfov": 0, "znear": 0.1})))
+    glb("camera_zfar_below_znear.glb", *variant(camera({"yfov": 0.8, "znear": 1, "zfar": 0.5})))
 
     # Nesting deeper than the importer's limit of 256 (tinygltf's recursive parse overflowed the stack)
     def deep(g, p):
@@ -208,6 +245,7 @@ def main():
             prim(g)["material"] = 0
         return edit
     glb("material_missing.glb", *variant(lambda g, p: prim(g).update(material=9)))
+    glb("texcoord_missing.glb", *variant(textured(0, {})))
     glb("texture_missing.glb", *variant(textured(7, {})))
     glb("texture_source_missing.glb", *variant(textured(0, {"source": 9})))
     glb("texture_sampler_missing.glb", *variant(textured(0, {"sampler": 4})))
@@ -222,6 +260,8 @@ def main():
         textured(0, {"extensions": {"EXT_texture_webp": {"source": 3}}})(g, p)
         g["extensionsUsed"] = ["EXT_texture_webp"]
     glb("texture_extension_source_missing.glb", *variant(extension_source_missing))
+    glb("material_factor_range.glb", *variant(lambda g, p: (g.update(materials=[{"pbrMetallicRoughness": {
+        "baseColorFactor": [1, 0.5, 2, 1]}}]), prim(g).update(material=0))))
     glb("camera_missing.glb", *variant(lambda g, p: g["nodes"][0].update(camera=3)))
     glb("normal_missing.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=99)))
     glb("normal_scalar.glb", *variant(lambda g, p: prim(g)["attributes"].update(NORMAL=5)))
@@ -230,6 +270,14 @@ def main():
         g["accessors"].append({"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"})
         prim(g)["attributes"]["NORMAL"] = 6
     glb("normal_count_mismatch.glb", *variant(normal_count))
+    def extra_attribute(name, data, type_):
+        def edit(g, p):
+            p.append(data)  # view 6
+            g["accessors"].append({"bufferView": 6, "componentType": 5126, "count": 3, "type": type_})
+            prim(g)["attributes"][name] = 6
+        return edit
+    glb("nan_texcoord.glb", *variant(extra_attribute("TEXCOORD_0", f32(0, 0, math.nan, 0, 1, 1), "VEC2")))
+    glb("normal_zero_length.glb", *variant(extra_attribute("NORMAL", f32(0, 0, 1, 0, 0, 0, 0, 0, 1), "VEC3")))
     glb("texcoord_vec3.glb", *variant(lambda g, p: prim(g)["attributes"].update(TEXCOORD_0=1)))
     glb("target_normal_missing.glb", *variant(lambda g, p: prim(g)["targets"][1].update(NORMAL=42)))
 

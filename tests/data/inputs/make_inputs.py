@@ -257,9 +257,11 @@ def skinned_morph():
 # multi_clip.glb: a morph-target tube with three clips: uniform keys, keys that start late, and STEP keys
 # ---------------------------------------------------------------------------------------------
 
-def multi_clip():
+def multi_clip(name="multi_clip.glb", nodeless_late=False):
+    """nodeless_late: clip 'late' has only a channel without a target node (valid glTF: nothing to animate),
+    so the output leaves it out and 'snap' moves up to animation 1."""
     g = Gltf("a morph-target tube (2 targets) with clips 'swing' (11 keys 0..1), 'late' (keys 1 1.25 2) "
-             "and 'snap' (STEP, keys 0 0.4)")
+             "and 'snap' (STEP, keys 0 0.4)" + ("; 'late' targets no node" if nodeless_late else ""))
     positions, indices = tube(11, 8, 0.0, 2.0)
     sway, curl = [], []
     for i in range(0, len(positions), 3):
@@ -280,13 +282,14 @@ def multi_clip():
              ("late", [1.0, 1.25, 2.0], "LINEAR", lambda t: [0.0, t - 1.0]),
              ("snap", [0.0, 0.4], "STEP", lambda t: [1.0 - 2.5 * t, 2.5 * t])]
     g.doc["animations"] = []
-    for name, times, interpolation, weights in clips:
+    for clip, times, interpolation, weights in clips:
         output = g.floats([w for t in times for w in weights(t)], "SCALAR", 1)
+        target = {"path": "weights"} if nodeless_late and clip == "late" else {"node": 0, "path": "weights"}
         g.doc["animations"].append({
-            "name": name,
+            "name": clip,
             "samplers": [{"input": time_accessor(g, times), "output": output, "interpolation": interpolation}],
-            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]})
-    g.write_glb("multi_clip.glb")
+            "channels": [{"sampler": 0, "target": target}]})
+    g.write_glb(name)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -503,10 +506,12 @@ def add_one_target_tube(g):
          "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
 
 
-def mirrored():
-    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order")
+def mirrored(name="mirrored.glb", scale=(-1, 1, 1)):
+    """flattened.glb: scale (1, 0, 1), a singular node transform (valid glTF): the mesh is flat in the world."""
+    g = Gltf("a morph-target tube on a node with scale (-1, 1, 1): a mirror, which reverses the winding order"
+             if name == "mirrored.glb" else "a morph-target tube on a node with scale (1, 0, 1): flattened")
     add_one_target_tube(g)
-    g.add("nodes", {"name": "mirrored", "mesh": 0, "translation": [0.5, 0, 0], "scale": [-1, 1, 1]})
+    g.add("nodes", {"name": name[:-4], "mesh": 0, "translation": [0.5, 0, 0], "scale": list(scale)})
     g.add("scenes", {"nodes": [0]})
     g.doc["scene"] = 0
     times = [0.0, 0.5, 1.0]
@@ -514,7 +519,7 @@ def mirrored():
                             "samplers": [{"input": time_accessor(g, times),
                                           "output": g.floats([0.0, 1.0, 0.0], "SCALAR", 1)}],
                             "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}]
-    g.write_glb("mirrored.glb")
+    g.write_glb(name)
 
 
 def instanced():
@@ -649,6 +654,7 @@ if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
     multi_clip()
+    multi_clip("nodeless_clip.glb", nodeless_late=True)
     shared_skeleton()
     containers()
     passthrough(False)
@@ -657,6 +663,7 @@ if __name__ == "__main__":
     sparse_keys()
     shared_mesh()
     mirrored()
+    mirrored("flattened.glb", (1, 0, 1))
     instanced()
     default_weights()
     armature()
