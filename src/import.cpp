@@ -2060,7 +2060,7 @@ Status validateCarriedValues(const Validator& val, const Model& m) {
                     bound = is_max ? std::max(bound, values[k]) : std::min(bound, values[k]);
                 const bool same = is_float ? float(declared[c]) == float(bound) : declared[c] == bound;
                 if (!same) {
-                    char text[64];
+                    char text[192];
                     std::snprintf(text, sizeof text, "%s[%zu] is %.9g, but the data's %s is %.9g", what, c,
                                   declared[c], is_max ? "largest value" : "smallest value", bound);
                     return val.error(name, std::string(text) + " (glTF requires min and max to be the data's bounds)");

@@ -467,6 +467,7 @@ TEST(InputKinds, ConvertedNodeKeepsItsTransformOnlyWhereSomethingUsesIt) {
             lens.type = "perspective";
             lens.perspective.yfov = 0.8;
             lens.perspective.znear = 0.1;
+            lens.perspective.zfar = 100;  // tinygltf writes 0 otherwise, which glTF forbids
             model.cameras.push_back(lens);
             model.nodes[0].camera = 0;
             if (variant == camera_static) {
