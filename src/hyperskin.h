@@ -326,6 +326,9 @@ struct Report {
     double rms_relative = 0;              // rms / D
     double max_error = 0;                 // max vertex distance, mesh units
     double max_error_relative = 0;        // max_error / D
+    double max_error_still = 0;           // max vertex distance between the poses shown without animation (stillPose:
+                                          // default morph weights, nodes and joints at rest), mesh units
+    double max_error_still_relative = 0;  // max_error_still / D
     double max_error_between_keys = -1;   // compress: max vertex distance at the midpoints of every two keys of the
                                           // input, mesh units (< 0: not measured: no two keys, OBJ input, report)
     double max_error_between_keys_relative = 0;  // max_error_between_keys / D

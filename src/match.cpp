@@ -99,9 +99,12 @@ Status matchVertices(const Scene& reference, Scene& candidate, double* max_dista
         matched.rest.resize(3, ref.rest.cols());
         if (cand.rest.cols() != cand_points.cols()) return Status::error(cand.label + ": inconsistent vertex counts");
         matched.frames.resize(cand.frames.rows(), ref.rest.cols());
+        const bool still = cand.still.cols() == cand.rest.cols() && cand.still.cols() > 0;
+        if (still) matched.still.resize(3, ref.rest.cols());
         for (int i = 0; i < ref.rest.cols(); ++i) {
             matched.rest.col(i) = cand.rest.col(source[i]);
             if (cand.frames.rows() > 0) matched.frames.col(i) = cand.frames.col(source[i]);
+            if (still) matched.still.col(i) = cand.still.col(source[i]);
         }
         matched.triangles = ref.triangles;
         cand = std::move(matched);
@@ -125,11 +128,12 @@ Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order
                 return Status::error(cand.label + ": vertex order is not a permutation");
             new_index[order[n]] = n;
         }
-        Eigen::Matrix3Xf rest(3, V);
+        Eigen::Matrix3Xf rest(3, V), still(3, cand.still.cols() == V ? V : 0);
         Eigen::MatrixXf frames(cand.frames.rows(), cand.frames.cols() == V ? V : cand.frames.cols());
         for (int n = 0; n < V; ++n) {
             rest.col(order[n]) = cand.rest.col(n);
             if (cand.frames.cols() == V) frames.col(order[n]) = cand.frames.col(n);
+            if (still.cols() == V) still.col(order[n]) = cand.still.col(n);
         }
         if (cand.frames.cols() != V) frames = cand.frames;
         for (int e = 0; e < cand.triangles.size(); ++e) {
@@ -138,6 +142,7 @@ Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order
         }
         cand.rest = std::move(rest);
         cand.frames = std::move(frames);
+        if (still.cols() == V) cand.still = std::move(still);
     }
     return Status{};
 }

@@ -30,6 +30,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     double squared_error = 0;    // ||A - A'||_F^2
     double squared_spread = 0;   // ||A - E(A)||_F^2
     double max_squared = 0;
+    double still_squared = 0;    // largest, between the poses shown without animation
     int64_t vertices = 0, frames = 0, vertex_frames = 0, morph_bytes = 0;
     double model_bits = 0;
     int meshes = 0;
@@ -73,6 +74,10 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
             const Eigen::Vector3d centroid = a.rowwise().mean();
             squared_spread += (a.colwise() - centroid).squaredNorm();
         }
+        if (stillPose(cand).cols() == V)
+            still_squared = std::max(
+                still_squared,
+                (stillPose(ref).cast<double>() - stillPose(cand).cast<double>()).colwise().squaredNorm().maxCoeff());
         // The paper's model per instance: 12 floats per bone per frame, one float per bone per vertex.
         const double B = double(std::min<int64_t>(report.bones, V));
         model_bits += 32.0 * 12.0 * B * double(F) + 32.0 * B * double(V);
@@ -98,6 +103,8 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     report.rms_relative = D > 0 ? report.rms / D : 0.0;
     report.max_error = std::sqrt(max_squared);
     report.max_error_relative = D > 0 ? report.max_error / D : 0.0;
+    report.max_error_still = std::sqrt(still_squared);
+    report.max_error_still_relative = D > 0 ? report.max_error_still / D : 0.0;
     // A reference with no spread (every frame one point) has no meaningful KG error: 0 when the
     // candidate matches, infinity (JSON null) when it does not.
     report.kg_error = squared_spread > 0 ? 100.0 * error_norm / std::sqrt(squared_spread)
@@ -165,6 +172,8 @@ std::string reportText(const Report& r) {
     out.add("e_rms", number(r.e_rms), "(paper's error: 1000 * RMS coordinate error * 2 / diagonal)");
     out.add("rms", number(r.rms), "mesh units (" + percent(r.rms_relative) + " of diagonal)");
     out.add("max error", number(r.max_error), "mesh units (" + percent(r.max_error_relative) + " of diagonal)");
+    out.add("max no clip", number(r.max_error_still),
+            "mesh units (" + percent(r.max_error_still_relative) + " of diagonal, as shown without animation)");
     if (r.max_error_between_keys >= 0)
         out.add("max between keys", number(r.max_error_between_keys),
                 "mesh units (" + percent(r.max_error_between_keys_relative) + " of diagonal, midway between keys)");
@@ -218,6 +227,8 @@ std::string reportJson(const Report& r) {
     j["rms_relative"] = r.rms_relative;
     j["max_error"] = r.max_error;
     j["max_error_relative"] = r.max_error_relative;
+    j["max_error_still"] = r.max_error_still;
+    j["max_error_still_relative"] = r.max_error_still_relative;
     if (r.max_error_between_keys >= 0)
         j["max_error_between_keys"] = r.max_error_between_keys;
     else

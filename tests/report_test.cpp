@@ -164,6 +164,39 @@ TEST(CompareScenes, StaticCandidateCountsAsItsRestPose) {
     EXPECT_NEAR(report.rms, std::sqrt(8.0 / 16.0), 1e-7);
 }
 
+TEST(CompareScenes, StillPosesAreCompared) {
+    // The reference shows vertex 2 moved by (0, 0.03, 0.04) without animation (its still pose); a candidate
+    // that shows its rest there is 0.05 off, one that shows the same still pose 0.
+    Scene reference = sceneOf({makeCube("cube")});
+    reference.meshes[0].still = reference.meshes[0].rest;
+    reference.meshes[0].still.col(2) += Eigen::Vector3f(0, 0.03f, 0.04f);
+    Scene candidate = reference;
+    candidate.meshes[0].still.resize(3, 0);
+    Report report;
+    ASSERT_TRUE(compareScenes(reference, candidate, report).ok);
+    EXPECT_NEAR(report.max_error_still, 0.05, 1e-7);
+    EXPECT_NEAR(report.max_error_still_relative, 0.05 / std::sqrt(3.0), 1e-7);
+    EXPECT_EQ(report.max_error, 0);  // the frames agree
+    ASSERT_TRUE(compareScenes(reference, reference, report).ok);
+    EXPECT_EQ(report.max_error_still, 0);
+    const nlohmann::json j = nlohmann::json::parse(reportJson(report));
+    ASSERT_TRUE(j.contains("max_error_still") && j["max_error_still"].is_number());
+    EXPECT_NE(reportText(report).find("\nmax no clip "), std::string::npos);
+}
+
+TEST(RestoreVertexOrder, MovesTheStillPoseWithTheVertices) {
+    Scene reference = sceneOf({makeCube("cube")});
+    reference.meshes[0].still = reference.meshes[0].rest.array() + 0.5f;
+    Scene candidate = reference;
+    AnimatedMesh& c = candidate.meshes[0];  // written in reverse order: vertex n is input vertex 7 - n
+    c.rest = Eigen::Matrix3Xf(c.rest.rowwise().reverse());
+    c.frames = Eigen::MatrixXf(c.frames.rowwise().reverse());
+    c.still = Eigen::Matrix3Xf(c.still.rowwise().reverse());
+    ASSERT_TRUE(restoreVertexOrder({{7, 6, 5, 4, 3, 2, 1, 0}}, candidate).ok);
+    EXPECT_EQ(candidate.meshes[0].still, reference.meshes[0].still);
+    EXPECT_EQ(candidate.meshes[0].frames, reference.meshes[0].frames);
+}
+
 TEST(CompareScenes, BitratesFromCallerCountsAndFileSizes) {
     // V = 8, F = 2, B = 4: model = 32 * 12 * 4 / 8 + 32 * 4 / 2 = 192 + 64 = 256.
     // animation + skin + inverse binds = 100 + 20 + 8 bytes -> 8 * 128 / 16 = 64.
@@ -257,10 +290,13 @@ TEST(MatchVertices, PairsEachReferenceVertexWithItsNearestCandidate) {
     const Eigen::MatrixXf frames = c.frames.rowwise().reverse();
     c.rest = rest.array() + 1e-4f;
     c.frames = frames.array() + 1e-4f;
+    c.still = c.rest.array() + 0.5f;  // its pose without animation moves with it
     double distance = 0;
     ASSERT_TRUE(matchVertices(reference, candidate, &distance).ok);
     EXPECT_NEAR(distance, 1e-4 * std::sqrt(3.0), 1e-6);
     EXPECT_LT((candidate.meshes[0].frames - reference.meshes[0].frames).cwiseAbs().maxCoeff(), 2e-4);
+    ASSERT_EQ(candidate.meshes[0].still.cols(), 8);
+    EXPECT_LT((candidate.meshes[0].still.array() - 0.5f - reference.meshes[0].rest.array()).abs().maxCoeff(), 2e-4);
 }
 
 TEST(MatchVertices, CoincidentOrFarCandidatesFinishWithTheNearest) {
