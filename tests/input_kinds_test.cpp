@@ -515,15 +515,8 @@ TEST(InputKinds, DefaultMorphWeightsAreTheStillPose) {
         ASSERT_EQ(in.still.cols(), in.rest.cols());
         ASSERT_GT((in.still - in.rest).colwise().norm().maxCoeff(), 0.05 * diagonal);  // the base would be far off
         EXPECT_LT(c.report.max_error_relative, 0.01);
-        Scene written;  // at its own keys: the still pose does not depend on them
-        ImportSettings settings_out;
-        settings_out.include_static = true;
-        ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
-        ASSERT_EQ(written.meshes.size(), 1u);
-        const AnimatedMesh& out = written.meshes[0];
-        const Eigen::Matrix3Xf& shown = stillPose(out);
-        ASSERT_EQ(shown.cols(), in.still.cols());
-        EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), 0.01 * diagonal) << (rigid ? "rigid" : "affine");
+        // The written file's still pose as the importer evaluates it, against the input's (compareScenes).
+        EXPECT_LT(c.report.max_error_still, 0.01 * diagonal) << (rigid ? "rigid" : "affine");
         expectValid({output});
     }
 }
@@ -546,14 +539,7 @@ TEST(InputKinds, StillPoseThatNoKeyShows) {
         for (Eigen::Index k = 0; k < in.frames.rows() / 3; ++k)  // the still pose is far from every key
             ASSERT_GT((in.frames.middleRows(3 * k, 3) - in.still).colwise().norm().maxCoeff(), 0.05 * c.report.diagonal);
         EXPECT_LT(c.report.max_error_relative, 0.002);
-        Scene written;
-        ImportSettings settings_out;
-        settings_out.include_static = true;
-        ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
-        ASSERT_EQ(written.meshes.size(), 1u);
-        const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
-        ASSERT_EQ(shown.cols(), in.still.cols());
-        EXPECT_LT((shown - in.still).colwise().norm().maxCoeff(), (rigid ? 0.004 : 0.002) * c.report.diagonal);
+        EXPECT_LT(c.report.max_error_still_relative, rigid ? 0.004 : 0.002);  // the written still pose (compareScenes)
         expectValid({output});
     }
 }
@@ -573,14 +559,7 @@ TEST(InputKinds, RigidStillPoseOfASkinFarFromItsKeys) {
     const AnimatedMesh& in = c.input.meshes[0];
     ASSERT_EQ(in.still.cols(), in.rest.cols());
     EXPECT_LT(c.report.max_error_relative, 0.003);
-    Scene written;
-    ImportSettings settings_out;
-    settings_out.include_static = true;
-    ASSERT_TRUE(importGltf(output, settings_out, written, nullptr).ok);
-    ASSERT_EQ(written.meshes.size(), 1u);
-    const Eigen::Matrix3Xf& shown = stillPose(written.meshes[0]);
-    ASSERT_EQ(shown.cols(), in.still.cols());
-    const double still_error = (shown - in.still).colwise().norm().maxCoeff() / c.report.diagonal;
+    const double still_error = c.report.max_error_still_relative;  // the written still pose (compareScenes)
     EXPECT_LT(still_error, 0.0015);
     EXPECT_LT(still_error, c.report.max_error_relative);
     expectValid({output});
