@@ -141,6 +141,14 @@ def chain_weights(positions, joint_spacing, joints):
     return joint_values, weight_values
 
 
+def skinned_attributes(g, positions, joint_spacing, joints):
+    """POSITION, JOINTS_0 and WEIGHTS_0 accessors (in that order) of a tube skinned by chain_weights."""
+    joint_values, weight_values = chain_weights(positions, joint_spacing, joints)
+    return {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
+            "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
+            "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+
+
 def inverse_translation(y):
     """Column-major 4x4 inverse bind matrix of a joint bound at (0, y, 0)."""
     return [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -y, 0, 1]
@@ -179,10 +187,7 @@ def skinned_chain():
     g = Gltf("an 8-joint skinned tube, clips 'bend' (9 uniform keys) and 'wave' (5 uneven keys)")
     joints, spacing = 8, 0.5
     positions, indices = tube(15, 8, 0.0, spacing * (joints - 1))
-    joint_values, weight_values = chain_weights(positions, spacing, joints)
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
-                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
-                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    attributes = skinned_attributes(g, positions, spacing, joints)
     g.add("meshes", {"name": "tube", "primitives": [
         {"attributes": attributes, "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
     chain = add_chain(g, joints, spacing, "joint")
@@ -220,16 +225,13 @@ def skinned_morph():
     g = Gltf("a tube skinned to 2 joints with 2 morph targets (bulge, lean); rotation keys 0 0.5 1 1.5, "
              "weight keys 0 0.75 1.5")
     positions, indices = tube(9, 8, 0.0, 2.0)
-    joint_values, weight_values = chain_weights(positions, 2.0, 2)
     bulge, lean = [], []
     for i in range(0, len(positions), 3):
         x, y, z = positions[i:i + 3]
         s = 0.5 * math.sin(math.pi * y / 2.0)  # most in the middle, none at the ends
         bulge += [x * s, 0.0, z * s]
         lean += [0.0, 0.0, 0.05 * y * y]
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
-                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
-                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    attributes = skinned_attributes(g, positions, 2.0, 2)
     targets = [{"POSITION": g.floats(bulge, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
                {"POSITION": g.floats(lean, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}]
     g.add("meshes", {"name": "flexer", "weights": [0, 0], "extras": {"targetNames": ["bulge", "lean"]},
@@ -304,11 +306,7 @@ def shared_skeleton():
 
     def skinned_primitive(rings, y0, y1, radius, material):
         positions, indices = tube(rings, 8, y0, y1, radius)
-        joint_values, weight_values = chain_weights(positions, spacing, joints)
-        return {"attributes": {
-                    "POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
-                    "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
-                    "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)},
+        return {"attributes": skinned_attributes(g, positions, spacing, joints),
                 "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER),
                 "material": material}
 
@@ -625,10 +623,7 @@ def armature():
     g = Gltf("a tube skinned to a 3-joint chain below node 'armature' (turned 0.7 rad about x, scale 1.3), skin "
              "without inverseBindMatrices (identity): clip 'bend' turns the joints, clip 'turn' only the armature")
     positions, indices = tube(9, 8, 0.0, 2.0)
-    joint_values, weight_values = chain_weights(positions, 1.0, 3)
-    attributes = {"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True),
-                  "JOINTS_0": g.ints(joint_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER),
-                  "WEIGHTS_0": g.ints(weight_values, UBYTE, "VEC4", 4, target=ARRAY_BUFFER, normalized=True)}
+    attributes = skinned_attributes(g, positions, 1.0, 3)
     g.add("meshes", {"name": "tube", "primitives": [
         {"attributes": attributes, "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
     chain = add_chain(g, 3, 1.0, "joint")
