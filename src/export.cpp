@@ -2198,11 +2198,10 @@ Status Exporter::run(std::string& file) {
     }
 
     // Samplers no channel uses any more (the removed weight channels) go; so do empty animations, which
-    // renumbers the ones after them (stats.animation_index says how).
-    std::vector<int> original(model.animations.size());
-    for (size_t a = 0; a < original.size(); ++a) original[a] = int(a);
-    stats.animation_index = original;
-    for (size_t a = 0; a < model.animations.size();) {
+    // renumbers the ones after them (stats.animation_index says how; a counts them as they are now, input as in the
+    // input).
+    stats.animation_index.assign(model.animations.size(), -1);
+    for (size_t a = 0, input = 0; a < model.animations.size(); ++input) {
         tinygltf::Animation& animation = model.animations[a];
         std::map<int, int> sampler_map;
         std::vector<tinygltf::AnimationSampler> samplers;
@@ -2219,15 +2218,12 @@ Status Exporter::run(std::string& file) {
         animation.samplers = std::move(samplers);
         if (animation.channels.empty()) {
             if (scene.document)
-                warn("animation " + std::to_string(a) + " " + quote(animation.name) +
+                warn("animation " + std::to_string(input) + " " + quote(animation.name) +
                      " animated only what the skin replaced (morph weights, joints of the input skin, transforms of "
                      "skinned nodes) and is left out");
             model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
-            stats.animation_index[size_t(original[a])] = -1;
-            for (size_t b = a + 1; b < original.size(); ++b) --stats.animation_index[size_t(original[b])];
-            original.erase(original.begin() + std::ptrdiff_t(a));
         } else {
-            ++a;
+            stats.animation_index[input] = int(a++);
         }
     }
 
