@@ -189,9 +189,10 @@ bool viewBytes(const tinygltf::Model& model, int view_index, size_t offset, size
     return true;
 }
 
-// Reads an accessor (dense part and sparse substitution) as doubles, count x components.
+// Reads an accessor (dense part and sparse substitution) as doubles, count x components; as_stored: integers
+// as stored, not normalized (what min/max hold).
 bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& out, int& components,
-                  std::string& error) {
+                  std::string& error, bool as_stored = false) {
     if (index < 0 || size_t(index) >= model.accessors.size()) {
         error = "accessor " + std::to_string(index) + " does not exist";
         return false;
@@ -215,7 +216,7 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
             for (int c = 0; c < components; ++c)
                 out[e * size_t(components) + size_t(c)] =
                     readComponent(p + e * stride + size_t(c) * component_size, accessor.componentType,
-                                  accessor.normalized);
+                                  accessor.normalized && !as_stored);
     }
     if (accessor.sparse.isSparse && accessor.sparse.count > 0) {
         const size_t count = size_t(accessor.sparse.count);
@@ -239,7 +240,7 @@ bool readAccessor(const tinygltf::Model& model, int index, std::vector<double>& 
             for (int c = 0; c < components; ++c)
                 out[e * size_t(components) + size_t(c)] =
                     readComponent(values + (s * size_t(components) + size_t(c)) * component_size,
-                                  accessor.componentType, accessor.normalized);
+                                  accessor.componentType, accessor.normalized && !as_stored);
         }
     }
     return true;
@@ -662,6 +663,7 @@ struct Exporter {
     void writeTriangles(tinygltf::Primitive& primitive, const std::vector<uint32_t>& indices);
     Status optimizeTriangles(tinygltf::Primitive& primitive, const std::string& what);
     Status reorderVertices(tinygltf::Primitive& primitive, const std::string& what, std::vector<uint32_t>& order);
+    Status boundPositions();
     Status compressDraco();
     Status rebuildBuffers();
     Status compressMeshopt();
@@ -1448,6 +1450,40 @@ Status Exporter::rebuildBuffers() {
     return Status{};
 }
 
+// POSITION accessors (of primitives and morph targets) must have min and max. An input may lack them (tinygltf
+// and three.js read it anyway); the output gets the bounds of its data, so that it passes the validator.
+Status Exporter::boundPositions() {
+    std::set<int> positions;
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            auto it = primitive.attributes.find("POSITION");
+            if (it != primitive.attributes.end()) positions.insert(it->second);
+            for (const auto& target : primitive.targets) {
+                auto t = target.find("POSITION");
+                if (t != target.end()) positions.insert(t->second);
+            }
+        }
+    for (int index : positions) {
+        if (index < 0 || size_t(index) >= model.accessors.size()) continue;
+        tinygltf::Accessor& accessor = model.accessors[size_t(index)];
+        const size_t components = size_t(tinygltf::GetNumComponentsInType(uint32_t(accessor.type)));
+        if (accessor.minValues.size() == components && accessor.maxValues.size() == components) continue;
+        std::vector<double> values;
+        int read_components = 0;
+        std::string error;
+        if (!readAccessor(model, index, values, read_components, error, true))
+            return Status::error("POSITION " + error);
+        accessor.minValues.assign(components, 0.0);
+        accessor.maxValues.assign(components, 0.0);
+        for (size_t e = 0; e < values.size(); ++e) {
+            const size_t c = e % components;
+            if (e < components || values[e] < accessor.minValues[c]) accessor.minValues[c] = values[e];
+            if (e < components || values[e] > accessor.maxValues[c]) accessor.maxValues[c] = values[e];
+        }
+    }
+    return Status{};
+}
+
 // ---------------------------------------------------------------------------------------------
 // KHR_mesh_quantization, triangle order, Draco
 // ---------------------------------------------------------------------------------------------
@@ -2227,6 +2263,8 @@ Status Exporter::run(std::string& file) {
         }
     }
 
+    status = boundPositions();
+    if (!status.ok) return status;
     if (settings.compression == Compression::draco) {
         status = compressDraco();
         if (!status.ok) return status;

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -683,6 +684,47 @@ TEST(InputKinds, MeshesThatNoAnimationMovesPassThroughUnchanged) {
     EXPECT_EQ(channels.count({"empty", "translation"}), 1u);
     EXPECT_EQ(channels.count({"moving", "weights"}), 0u);
     expectValid({input, output});
+}
+
+// glTF requires min and max on every POSITION accessor, but tinygltf and three.js read a file without them: the
+// output gets the bounds of its data (the validator rejects it otherwise, MESH_PRIMITIVE_POSITION_ACCESSOR_WITHOUT_BOUNDS).
+TEST(InputKinds, PositionsWithoutBoundsGetThem) {
+    tinygltf::Model model = loadModel(inputPath("passthrough.gltf"));
+    std::map<std::string, std::pair<std::vector<double>, std::vector<double>>> bounds;  // mesh name: static POSITION's
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            std::vector<int> positions = {primitive.attributes.at("POSITION")};
+            for (const auto& target : primitive.targets) positions.push_back(target.at("POSITION"));
+            tinygltf::Accessor& rest = model.accessors[size_t(positions[0])];
+            bounds[mesh.name] = {rest.minValues, rest.maxValues};
+            for (int a : positions) model.accessors[size_t(a)].minValues.clear(), model.accessors[size_t(a)].maxValues.clear();
+        }
+    const std::string input = outputPath("unbounded_input.gltf");
+    tinygltf::TinyGLTF writer;
+    ASSERT_TRUE(writer.WriteGltfSceneToFile(&model, input, true, true, true, false));
+    const std::string output = outputPath("unbounded.glb");
+    Conversion c;
+    convert(input, output, bones(2, 2), c);
+    ASSERT_FALSE(HasFatalFailure());
+    EXPECT_LT(c.report.rms_relative, 1e-6);
+    const tinygltf::Model out = loadModel(output);
+    int checked = 0;
+    for (const tinygltf::Mesh& mesh : out.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            std::vector<int> positions = {primitive.attributes.at("POSITION")};
+            for (const auto& target : primitive.targets) positions.push_back(target.at("POSITION"));
+            for (int a : positions) {
+                EXPECT_EQ(out.accessors[size_t(a)].minValues.size(), 3u) << mesh.name;
+                EXPECT_EQ(out.accessors[size_t(a)].maxValues.size(), 3u) << mesh.name;
+            }
+            if (mesh.name == "box") {
+                EXPECT_EQ(out.accessors[size_t(positions[0])].minValues, bounds.at("box").first);
+                EXPECT_EQ(out.accessors[size_t(positions[0])].maxValues, bounds.at("box").second);
+                ++checked;
+            }
+        }
+    EXPECT_GE(checked, 1) << "the static mesh 'box' is in the output";
+    expectValid({output});
 }
 
 TEST(InputKinds, FileWhoseAnimationMovesNoMeshIsWrittenThroughUnsolved) {
