@@ -441,17 +441,20 @@ BonePose bonePose(const Eigen::Matrix<double, 3, 4>& T, const Vector3d& pivot, b
 // Images
 // ---------------------------------------------------------------------------------------------
 
-std::string mimeFromBytes(const std::vector<unsigned char>& bytes, const std::string& uri) {
-    auto starts = [&](const char* magic, size_t n) {
-        return bytes.size() >= n && std::memcmp(bytes.data(), magic, n) == 0;
-    };
+// The image format its first bytes show ("" when they show none of these).
+std::string mimeOfBytes(const unsigned char* bytes, size_t size) {
+    auto starts = [&](const char* magic, size_t n) { return size >= n && std::memcmp(bytes, magic, n) == 0; };
     if (starts("\x89PNG", 4)) return "image/png";
     if (starts("\xFF\xD8\xFF", 3)) return "image/jpeg";
-    if (bytes.size() >= 12 && std::memcmp(bytes.data(), "RIFF", 4) == 0 &&
-        std::memcmp(bytes.data() + 8, "WEBP", 4) == 0)
-        return "image/webp";
+    if (size >= 12 && std::memcmp(bytes, "RIFF", 4) == 0 && std::memcmp(bytes + 8, "WEBP", 4) == 0) return "image/webp";
     if (starts("\xABKTX 20", 7)) return "image/ktx2";
     if (starts("DDS ", 4)) return "image/vnd-ms.dds";
+    return "";
+}
+
+std::string mimeFromBytes(const std::vector<unsigned char>& bytes, const std::string& uri) {
+    const std::string shown = mimeOfBytes(bytes.data(), bytes.size());
+    if (!shown.empty()) return shown;
     std::string ext = fs::path(uri).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
     if (ext == ".png") return "image/png";
@@ -641,6 +644,19 @@ struct Exporter {
 
     void warn(const std::string& text) {
         if (warnings) warnings->push_back(text);
+    }
+
+    // The image's mimeType is the format its bytes show (the validator rejects a declared one that differs);
+    // where they show none it stays as declared, or comes from the URI's extension.
+    void settleMimeType(tinygltf::Image& image, const std::vector<unsigned char>& bytes, const std::string& what) {
+        const std::string shown = mimeOfBytes(bytes.data(), bytes.size());
+        if (image.mimeType.empty()) {
+            image.mimeType = mimeFromBytes(bytes, image.uri);
+        } else if (!shown.empty() && shown != image.mimeType) {
+            warn(what + ": its mimeType is " + quote(image.mimeType) + " but its data is " + shown + "; written as " +
+                 shown);
+            image.mimeType = shown;
+        }
     }
 
     bool solved(size_t m) const {
@@ -1370,7 +1386,7 @@ Status Exporter::rebuildBuffers() {
                 Status status = viewRange(old_view, 0, size, p, what);
                 if (!status.ok) return status;
                 view_map[old_view] = appendView(out_data, 0, p, size, 0);
-                if (image.mimeType.empty()) image.mimeType = mimeFromBytes(std::vector<unsigned char>(p, p + std::min<size_t>(size, 16)), "");
+                settleMimeType(image, std::vector<unsigned char>(p, p + std::min<size_t>(size, 16)), what);
             }
             image.bufferView = view_map[old_view];
             image.uri.clear();
@@ -1396,7 +1412,7 @@ Status Exporter::rebuildBuffers() {
             warn(what + " has no data; it is written without a source");
             continue;
         }
-        if (image.mimeType.empty()) image.mimeType = mimeFromBytes(bytes, image.uri);
+        settleMimeType(image, bytes, what);
         if (settings.binary) {
             image.bufferView = appendView(out_data, 0, bytes.data(), bytes.size(), 0);
             image.uri.clear();

@@ -664,6 +664,30 @@ TEST(Export, MorphDocumentKeepsEverythingElse) {
     }
 }
 
+TEST(Export, ImageMimeTypeIsTheFormatOfItsBytes) {
+    // The PNG of the morph document declared as a JPEG: the validator rejects that (IMAGE_MIME_TYPE_INVALID), and
+    // engines that pick a decoder by it fail. The output says what the bytes are, with a warning.
+    BarCase c = makeBarCase(5);
+    MorphDocument d = makeMorphDocument(c);
+    d.document->model.images.at(0).mimeType = "image/jpeg";
+    const Scene scene = sceneOf(d);
+    for (bool binary : {true, false}) {
+        SCOPED_TRACE(binary ? "glb" : "gltf");
+        const std::string path = tempPath(binary ? "mime.glb" : "mime.gltf");
+        ExportSettings settings;
+        settings.binary = binary;
+        std::vector<std::string> warnings;
+        const Status status = writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, &warnings);
+        ASSERT_TRUE(status.ok) << status.message;
+        ASSERT_EQ(warnings.size(), 1u);
+        EXPECT_EQ(warnings[0], "image 0 'pixel': its mimeType is 'image/jpeg' but its data is image/png; written as image/png");
+        const tinygltf::Model model = loadModel(path, true);
+        ASSERT_EQ(model.images.size(), 1u);
+        EXPECT_EQ(model.images[0].mimeType, "image/png");
+        expectValid({path});
+    }
+}
+
 TEST(Export, EmptyObjectsAreWrittenAsObjectsNotNull) {
     // Debian's tinygltf 2.7 writes an object with only default fields as null (tinygltf issue #457): here an
     // empty node in the scene, an empty scene, an empty sampler and an empty KHR_materials_unlit. glTF
