@@ -2211,7 +2211,18 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         const Instance& inst = instances[k];
         if (sample) {
             const Eigen::VectorXf& times = sample->times_per_mesh[k];
-            for (const ClipRange& clip : sample->clips_per_mesh[k]) {
+            for (ClipRange clip : sample->clips_per_mesh[k]) {
+                // A candidate that left out or reordered animations (hyperskin leaves out those that animated
+                // only what the skin replaced): a clip whose index shows another name is found by its name,
+                // where exactly one animation has it.
+                const bool same_name = clip.animation >= 0 && clip.animation < int(animations.size()) &&
+                                       animations[size_t(clip.animation)].name == clip.name;
+                if (!same_name && !clip.name.empty()) {
+                    int found = -1, named = 0;
+                    for (size_t a = 0; a < animations.size(); ++a)
+                        if (animations[a].name == clip.name) found = int(a), ++named;
+                    if (named == 1) clip.animation = found;
+                }
                 if (clip.animation < 0 || clip.animation >= int(animations.size()))
                     return Status::error(file + ": candidate has " + std::to_string(animations.size()) +
                                          " animations, reference clip needs animation " +

@@ -123,6 +123,14 @@ hyperskin_cli_test(input.flattened_quantized
 # Clip 'late' animates nothing (its channel has no node): the output leaves it out, so 'snap' is its animation 1;
 # compress compares it with the input's animation 2 (before: exit 4, "reference clip needs animation 2").
 hyperskin_input_test(nodeless_clip ${INPUTS}/nodeless_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
+# `report INPUT OUTPUT` finds 'snap' by its name (before: exit 1, "reference clip needs animation 2") and
+# reproduces what compress printed, between the keys too.
+hyperskin_cli_test(input.nodeless_clip_reproduced
+  ARGS report ${INPUTS}/nodeless_clip.glb ${OUT}/input-nodeless_clip.glb --json ${OUT}/input-nodeless_clip-report.json
+  EXIT 0 STDOUT "\ne_rms +[0-9]" REMOVE ${OUT}/input-nodeless_clip-report.json
+  JSON_SAME ${OUT}/input-nodeless_clip.glb.json ${OUT}/input-nodeless_clip-report.json
+            e_rms rms max_error max_error_between_keys vertices frames
+  REQUIRES input.nodeless_clip)
 hyperskin_cli_test(input.shared_skeleton_report
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-shared_skeleton.glb.json meshes EQUAL 3 vertices EQUAL 136
