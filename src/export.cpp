@@ -515,7 +515,7 @@ bool isJointsOrWeights(const std::string& name) {
     return name.rfind("JOINTS_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0;
 }
 
-std::string quote(const std::string& name) { return "'" + name + "'"; }
+std::string quote(const std::string& name) { return "'" + clippedName(name) + "'"; }
 
 // Remaps an accessor index stored in an extension value; returns the rebuilt value.
 tinygltf::Value remapIndexValue(const tinygltf::Value& value, const std::function<int(int)>& remap) {

@@ -60,7 +60,9 @@ std::string baseName(const std::string& path) {
 }
 
 std::string quoted(const char* kind, const std::string& name, int index) {
-    return name.empty() ? std::string(kind) + " " + std::to_string(index) : std::string(kind) + " '" + name + "'";
+    if (name.empty()) return std::string(kind) + " " + std::to_string(index);
+    const std::string shown = clippedName(name);
+    return std::string(kind) + " '" + shown + "'" + (shown.size() < name.size() ? " (" + std::to_string(index) + ")" : "");
 }
 
 std::string nodeName(const Model& m, int n) { return quoted("node", m.nodes[size_t(n)].name, n); }
@@ -578,7 +580,7 @@ struct JsonPath {
     std::string text() const {
         std::string head = parent ? parent->text() : std::string();
         if (!key) return head + "[" + std::to_string(index) + "]";
-        return head.empty() ? *key : head + "." + *key;
+        return head.empty() ? clippedName(*key) : head + "." + clippedName(*key);
     }
 };
 
@@ -916,9 +918,9 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
                                      ", expected extension names");
             const std::string name = ext.get<std::string>();
             if (isCompressionExtension(name) && !canDecodeExtension(name, why))
-                return Status::error(file + ": requires " + name + ", which this build cannot decode (" + why + ")");
+                return Status::error(file + ": requires " + clippedName(name) + ", which this build cannot decode (" + why + ")");
             if (!isCompressionExtension(name) && !knownExtension(name))
-                return Status::error(file + ": requires " + name +
+                return Status::error(file + ": requires " + clippedName(name) +
                                      " (extensionsRequired), an extension hyperskin does not support");
         }
     st = prepareCompressed(file, root, glb, compressed);

@@ -24,6 +24,15 @@ struct Document {
 // carries them over unchanged, and import accepts a file that requires them (import.cpp).
 bool knownExtension(const std::string& name);
 
+// A name from the input as messages show it: whole up to `limit` bytes, else its start (cut at a UTF-8 character
+// boundary) and "...", so that a megabyte-long name cannot flood the terminal.
+inline std::string clippedName(const std::string& name, size_t limit = 80) {
+    if (name.size() <= limit) return name;
+    size_t end = limit - 3;
+    while (end > 0 && (static_cast<unsigned char>(name[end]) & 0xC0) == 0x80) --end;
+    return name.substr(0, end) + "...";
+}
+
 // Number of worker threads for a `threads` setting (0 = all cores).
 int threadCount(int threads);
 

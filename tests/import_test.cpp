@@ -1534,6 +1534,8 @@ INSTANTIATE_TEST_SUITE_P(
                                             "each extension once"},
         BadFile{"extension_required_unknown.glb",
                 "requires KHR_bogus (extensionsRequired), an extension hyperskin does not support"},
+        BadFile{"extension_required_long.glb", "requires KHR_xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx... "
+                                               "(extensionsRequired)"},
         // Properties glTF requires (or requires of a type), checked in the JSON
         BadFile{"skin_without_joints.glb", "skins[0].joints is missing (glTF requires it)"},
         BadFile{"channel_without_target.glb", "animations[0].channels[0].target is missing (glTF requires it)"},

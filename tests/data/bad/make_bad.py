@@ -199,6 +199,9 @@ def main():
         extensionsUsed=["KHR_materials_emissive_strength", "KHR_materials_emissive_strength"])))
     glb("extension_required_unknown.glb", *variant(lambda g, p: g.update(
         extensionsUsed=["KHR_bogus"], extensionsRequired=["KHR_bogus"])))
+    # A 5000-character name: the message shows its first 77 characters and "...".
+    glb("extension_required_long.glb", *variant(lambda g, p: g.update(
+        extensionsUsed=["KHR_" + "x" * 4996], extensionsRequired=["KHR_" + "x" * 4996])))
 
     # Properties glTF requires, or requires of a type, that tinygltf read as absent (a skin without joints failed
     # with no message, an odd byteStride with tinygltf's text, and the others loaded and were written back invalid)
