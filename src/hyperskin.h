@@ -58,6 +58,7 @@ struct AnimatedMesh {
     bool instanced = false;            // its node has EXT_mesh_gpu_instancing: frames hold the node's own instance
                                        // only, and engines do not instance a skinned mesh (three.js draws it
                                        // unskinned), so callers leave it unsolved, as morph targets
+    bool points_or_lines = false;      // mode POINTS or LINES/LINE_LOOP/LINE_STRIP: three.js draws those unskinned
     int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
 };
 
@@ -74,6 +75,12 @@ struct Scene {
     std::vector<AnimatedMesh> meshes;           // every animated primitive instance (see ImportSettings)
     std::shared_ptr<const Document> document;   // null for OBJ input
 };
+
+// Why animated instance m is left as morph targets rather than solved ("": it is solved), as `hyperskin compress`
+// decides: engines would not play it skinned. An instanced node (EXT_mesh_gpu_instancing: three.js replaces a
+// skinned mesh by an unskinned InstancedMesh); points and lines (three.js draws Points and LineSegments
+// unskinned), unless another primitive of the same node is solved: the node is skinned then, and they follow.
+std::string leftAsMorphTargets(const Scene& scene, size_t m);
 
 // Sample times to evaluate a file at, instead of its own key times (used by `report` to evaluate a
 // candidate at the reference's keys). times_per_mesh[m] and clips_per_mesh[m] give, for the m-th

@@ -2269,6 +2269,10 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         am.triangles = d.triangles;
         am.morph_target_bytes = d.morph_target_bytes;
         am.instanced = m.nodes[size_t(inst.node)].extensions.count("EXT_mesh_gpu_instancing") > 0;
+        {
+            const int mode = m.meshes[size_t(inst.mesh)].primitives[size_t(inst.primitive)].mode;
+            am.points_or_lines = mode >= TINYGLTF_MODE_POINTS && mode <= TINYGLTF_MODE_LINE_STRIP;
+        }
         ev.pose(-1, 0, inst.pose_nodes);
         am.bind = inst.skinned ? Eigen::Matrix4d::Identity() : ev.world(inst.node);
         if (am.bind.isIdentity(0))
@@ -2523,6 +2527,21 @@ Status importObjSequence(const std::string& folder, const std::string& rest_obj,
     } catch (...) {
         return Status::error(baseName(folder) + ": unexpected error while importing");
     }
+}
+
+std::string leftAsMorphTargets(const Scene& scene, size_t m) {
+    const AnimatedMesh& mesh = scene.meshes.at(m);
+    if (mesh.instanced)
+        return "its node has EXT_mesh_gpu_instancing, and engines do not instance a skinned mesh (three.js would draw "
+               "it unskinned)";
+    if (!mesh.points_or_lines) return "";
+    for (size_t n = 0; n < scene.meshes.size(); ++n) {
+        const AnimatedMesh& other = scene.meshes[n];
+        if (n != m && mesh.node >= 0 && other.node == mesh.node && other.animated && other.frames.rows() > 0 &&
+            other.rest.cols() > 0 && !other.points_or_lines)
+            return "";  // its node is skinned for the other primitives, and it follows (see the header)
+    }
+    return "it draws points or lines, which engines do not skin (three.js draws Points and LineSegments unskinned)";
 }
 
 Status importAnimation(const std::string& path, const std::string& rest_obj, const ImportSettings& settings,

@@ -87,6 +87,16 @@ hyperskin_cli_test(input.instanced_left_as_morph_targets
   REMOVE ${OUT}/input-instanced.glb ${OUT}/input-instanced.json
   JSON ${OUT}/input-instanced.json meshes EQUAL 2 max_error_relative LESS 1e-3)
 list(APPEND input_validated instanced_left_as_morph_targets ${OUT}/input-instanced.glb)
+# points_lines.glb: node 'cloud' draws points (three.js draws Points unskinned): left as morph targets, said on
+# stderr; node 'tufted' (triangles and lines) is solved, both primitives (the lines with a warning).
+hyperskin_cli_test(input.points_left_as_morph_targets
+  ARGS compress ${INPUTS}/points_lines.glb -o ${OUT}/input-points_lines.glb --bones 3 --report ${OUT}/input-points_lines.json
+  EXIT 0 STDERR "node 'cloud' mesh 'cloud' primitive 0: it draws points or lines, [^\n]*; left as morph targets"
+         "node 'tufted' mesh 'tufted' primitive 1: it draws points or lines and is skinned"
+         "\nsolve 2/2: node 'tufted'" STDERR_NOT "solve[^\n]*node 'cloud'"
+  REMOVE ${OUT}/input-points_lines.glb ${OUT}/input-points_lines.json
+  JSON ${OUT}/input-points_lines.json meshes EQUAL 3 max_error_relative LESS 1e-3)
+list(APPEND input_validated points_left_as_morph_targets ${OUT}/input-points_lines.glb)
 hyperskin_input_test(sparse_keys_input_keys_only ${INPUTS}/sparse_keys.glb 0.001 --bones 4 --key-tolerance 0 --quiet)
 hyperskin_cli_test(input.sparse_keys_input_keys_only_between
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0

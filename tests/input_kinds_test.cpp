@@ -51,7 +51,7 @@ void convert(const std::string& input, const std::string& output, const SolveSet
     c.quantized.assign(c.input.meshes.size(), QuantizedSkin());
     for (size_t m = 0; m < c.input.meshes.size(); ++m) {
         const AnimatedMesh& mesh = c.input.meshes[m];
-        if (!mesh.animated || mesh.frames.rows() == 0 || mesh.instanced) continue;  // as `hyperskin compress`
+        if (!mesh.animated || mesh.frames.rows() == 0 || !leftAsMorphTargets(c.input, m).empty()) continue;  // as `hyperskin compress`
         st = solveSkinning(mesh, solve, c.skinnings[m], nullptr, &c.warnings);
         ASSERT_TRUE(st.ok) << mesh.label << ": " << st.message;
         c.quantized[m] = quantizeSkin(mesh, solve.weight_bits, c.skinnings[m]);
@@ -441,6 +441,44 @@ TEST(InputKinds, InstancedNodeIsLeftAsMorphTargets) {
     int weight_channels = 0;
     for (const tinygltf::AnimationChannel& channel : out.animations.at(0).channels)
         weight_channels += channel.target_node == grove && channel.target_path == "weights";
+    EXPECT_EQ(weight_channels, 1);
+    expectValid({output});
+}
+
+// three.js draws Points and LineSegments unskinned: node 'cloud' (points only) stays as morph targets; node
+// 'tufted' (a tube of triangles and lines) is skinned, the lines with it.
+TEST(InputKinds, PointsAndLinesAreLeftAsMorphTargetsUnlessTheirNodeIsSkinned) {
+    const std::string output = outputPath("points_lines.glb");
+    Conversion c;
+    convert(inputPath("points_lines.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    ASSERT_EQ(c.input.meshes.size(), 3u);
+    EXPECT_TRUE(c.input.meshes[0].points_or_lines);
+    EXPECT_FALSE(c.input.meshes[1].points_or_lines);
+    EXPECT_TRUE(c.input.meshes[2].points_or_lines);
+    EXPECT_NE(leftAsMorphTargets(c.input, 0), "");
+    EXPECT_EQ(leftAsMorphTargets(c.input, 1), "");
+    EXPECT_EQ(leftAsMorphTargets(c.input, 2), "");
+    EXPECT_EQ(c.report.meshes, 3);
+    EXPECT_LT(c.report.max_error_relative, 1e-4);
+    const tinygltf::Model out = loadModel(output);
+    const int cloud = nodeNamed(out, "cloud"), tufted = nodeNamed(out, "tufted");
+    ASSERT_GE(cloud, 0);
+    ASSERT_GE(tufted, 0);
+    EXPECT_LT(out.nodes[size_t(cloud)].skin, 0);
+    const tinygltf::Mesh& points = out.meshes[size_t(out.nodes[size_t(cloud)].mesh)];
+    EXPECT_EQ(points.primitives.at(0).mode, TINYGLTF_MODE_POINTS);
+    EXPECT_EQ(points.primitives.at(0).targets.size(), 1u);
+    EXPECT_GE(out.nodes[size_t(tufted)].skin, 0);
+    for (const tinygltf::Primitive& primitive : out.meshes[size_t(out.nodes[size_t(tufted)].mesh)].primitives) {
+        EXPECT_TRUE(primitive.targets.empty());
+        EXPECT_EQ(primitive.attributes.count("JOINTS_0"), 1u);
+    }
+    int weight_channels = 0;
+    for (const tinygltf::AnimationChannel& channel : out.animations.at(0).channels) {
+        EXPECT_NE(channel.target_node, tufted) << channel.target_path;
+        weight_channels += channel.target_node == cloud && channel.target_path == "weights";
+    }
     EXPECT_EQ(weight_channels, 1);
     expectValid({output});
 }

@@ -77,7 +77,7 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
         const AnimatedMesh& mesh = scene.meshes[m];
         if (!mesh.animated || mesh.frames.rows() == 0) continue;
         const int V = int(mesh.rest.cols());
-        if (V < 1 || mesh.instanced) continue;  // as `hyperskin compress`: passed through
+        if (V < 1 || !leftAsMorphTargets(scene, m).empty()) continue;  // as `hyperskin compress`: passed through
         ++solved;
         SolveSettings settings;
         settings.bones = std::min(bones, V);

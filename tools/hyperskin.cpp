@@ -372,8 +372,10 @@ int runCompress(const CompressOptions& o) {
     int bones_used = 0, influences_used = 0, solved = 0;
     double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
     int to_solve = 0;  // for the "solve 2/3" prefix
-    for (const AnimatedMesh& mesh : scene.meshes)
-        to_solve += mesh.animated && mesh.frames.rows() > 0 && mesh.rest.cols() > 0 && !mesh.instanced;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        to_solve += mesh.animated && mesh.frames.rows() > 0 && mesh.rest.cols() > 0 && leftAsMorphTargets(scene, m).empty();
+    }
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
         if (!mesh.animated || mesh.frames.rows() == 0) continue;
@@ -383,11 +385,16 @@ int runCompress(const CompressOptions& o) {
             warn.print(o.input, warnings);
             continue;
         }
-        if (mesh.instanced) {
-            warnings.push_back(mesh.label + ": its node has EXT_mesh_gpu_instancing, and engines do not instance a "
-                               "skinned mesh (three.js would draw it unskinned); left as morph targets");
+        const std::string unskinned = leftAsMorphTargets(scene, m);
+        if (!unskinned.empty()) {
+            warnings.push_back(mesh.label + ": " + unskinned + "; left as morph targets");
             warn.print(o.input, warnings);
             continue;
+        }
+        if (mesh.points_or_lines) {
+            warnings.push_back(mesh.label + ": it draws points or lines and is skinned with the other primitives of its "
+                               "node; engines that skin them (Blender) play it, three.js draws it unskinned");
+            warn.print(o.input, warnings);
         }
         ++solved;
         SolveSettings settings;

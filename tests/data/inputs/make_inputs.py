@@ -540,6 +540,41 @@ def instanced():
     g.write_glb("instanced.glb")
 
 
+def points_lines():
+    """Node 'cloud': a POINTS primitive (the tube's vertices) with one target; node 'tufted': a tube of triangles
+    and a LINES primitive (its 8 vertical seams), each with one target. Clip 'sway' (keys 0 0.5 1) morphs both."""
+    g = Gltf("node 'cloud' draws a morphed point cloud, node 'tufted' a morphed tube (triangles) with morphed "
+             "lines; clip 'sway' (keys 0 0.5 1)")
+    positions, indices = tube(9, 8, 0.0, 2.0)
+    sway = [v for i in range(0, len(positions), 3) for v in (0.1 * positions[i + 1] ** 2, 0.0, 0.0)]
+
+    def attributes():
+        return ({"POSITION": g.floats(positions, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)},
+                [{"POSITION": g.floats(sway, "VEC3", 3, target=ARRAY_BUFFER, bounds=True)}])
+    cloud, cloud_targets = attributes()
+    g.add("meshes", {"name": "cloud", "weights": [0], "primitives": [
+        {"attributes": cloud, "targets": cloud_targets, "mode": 0}]})
+    skin, skin_targets = attributes()
+    hair, hair_targets = attributes()
+    seams = [v for s in range(8) for r in range(8) for v in (r * 8 + s, (r + 1) * 8 + s)]
+    g.add("meshes", {"name": "tufted", "weights": [0], "primitives": [
+        {"attributes": skin, "targets": skin_targets,
+         "indices": g.ints(indices, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)},
+        {"attributes": hair, "targets": hair_targets, "mode": 1,
+         "indices": g.ints(seams, USHORT, "SCALAR", 1, target=ELEMENT_ARRAY_BUFFER)}]})
+    g.add("nodes", {"name": "cloud", "mesh": 0, "translation": [-1, 0, 0]})
+    g.add("nodes", {"name": "tufted", "mesh": 1, "translation": [1, 0, 0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+    weights = g.floats([0.0, 1.0, 0.0], "SCALAR", 1)
+    g.doc["animations"] = [{"name": "sway",
+                            "samplers": [{"input": times, "output": weights}],
+                            "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                                         {"sampler": 0, "target": {"node": 1, "path": "weights"}}]}]
+    g.write_glb("points_lines.glb")
+
+
 def static_obj():
     """Three identical OBJ frames of a tube: an OBJ sequence in which nothing moves."""
     positions, indices = tube(3, 6, 0.0, 1.0)
@@ -660,6 +695,7 @@ if __name__ == "__main__":
     mirrored()
     mirrored("flattened.glb", (1, 0, 1))
     instanced()
+    points_lines()
     default_weights()
     armature()
     step_mix()
