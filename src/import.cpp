@@ -228,6 +228,26 @@ void decodeAccessor(const Model& model, int index, std::vector<T>& out, bool raw
     }
 }
 
+// The values of a validated accessor without a buffer view, as far as they differ: its sparse values, and one
+// element of zeros where some element is not substituted (glTF: the others are zeros). Their bounds and
+// finiteness are the accessor's, without decoding `count` elements (a 2 KB file can declare 2e8 of them).
+template <typename T>
+void decodeViewless(const Model& model, int index, std::vector<T>& out, bool raw = false) {
+    const Accessor& a = model.accessors[size_t(index)];
+    const size_t comps = size_t(componentCount(a.type));
+    const size_t substituted = a.sparse.isSparse ? size_t(a.sparse.count) : 0;
+    out.assign((substituted + (a.count > substituted ? 1 : 0)) * comps, T(0));
+    if (!a.sparse.isSparse) return;
+    const auto& sv = a.sparse.values;
+    const tinygltf::BufferView& vview = model.bufferViews[size_t(sv.bufferView)];
+    const unsigned char* vp = model.buffers[size_t(vview.buffer)].data.data() + vview.byteOffset + size_t(sv.byteOffset);
+    const uint64_t esize = elementSize(a.type, a.componentType);
+    for (size_t k = 0; k < substituted; ++k)
+        for (size_t c = 0; c < comps; ++c)
+            out[k * comps + c] = T(readComponent(vp + k * esize + componentOffset(a.type, a.componentType, int(c)),
+                                                 a.componentType, a.normalized && !raw));
+}
+
 // end = offset + (count - 1) * stride + element, false on overflow. count 0 gives end = offset.
 bool byteRangeEnd(uint64_t offset, uint64_t count, uint64_t stride, uint64_t element, uint64_t& end) {
     const uint64_t kMax = std::numeric_limits<uint64_t>::max() / 4;
@@ -2042,7 +2062,12 @@ Status validateCarriedValues(const Validator& val, const Model& m) {
         const std::string name = "accessor " + std::to_string(i);
         const bool is_float = a.componentType == kFloat;
         if (!is_float && a.minValues.empty() && a.maxValues.empty()) continue;
-        decodeAccessor(m, int(i), values, true);
+        // Without a buffer view: the sparse values and zeros (before: decoded whole, 2e8 elements of an unused
+        // accessor took the memory and minutes).
+        if (a.bufferView < 0)
+            decodeViewless(m, int(i), values, true);
+        else
+            decodeAccessor(m, int(i), values, true);
         if (is_float)
             for (size_t k = 0; k < values.size(); ++k)
                 if (!std::isfinite(values[k]))

@@ -8,6 +8,7 @@
 #include <tiny_gltf.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -763,6 +764,29 @@ TEST(InputKinds, PositionsWithoutBoundsGetThem) {
         }
     EXPECT_GE(checked, 1) << "the static mesh 'box' is in the output";
     expectValid({output});
+}
+
+TEST(InputKinds, AccessorOfZerosIsNotDecodedWhole) {
+    // An accessor without a buffer view is zeros (valid glTF): here 16 unused ones of 2.5e8 VEC4 floats each (4 GB as
+    // floats, each under the 4 GiB limit) in a file of 8 KB. Their bounds and finiteness are checked from what they
+    // store; before, each was decoded whole (8 GB of doubles), in the input and again in the written file: about
+    // 1.5 s per accessor and import (compress was killed at 60 s).
+    tinygltf::Model model = loadModel(inputPath("multi_clip.glb"));
+    tinygltf::Accessor zeros;
+    zeros.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+    zeros.type = TINYGLTF_TYPE_VEC4;
+    zeros.count = 250000000;
+    for (int k = 0; k < 16; ++k) model.accessors.push_back(zeros);
+    const std::string input = outputPath("zeros_input.glb");
+    tinygltf::TinyGLTF writer;
+    ASSERT_TRUE(writer.WriteGltfSceneToFile(&model, input, true, true, true, true));
+    const auto start = std::chrono::steady_clock::now();
+    Conversion c;
+    convert(input, outputPath("zeros.glb"), bones(2, 2), c);
+    ASSERT_FALSE(HasFatalFailure());
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_LT(seconds, 5.0) << "about 0.05 s; decoding the zeros took 50 s";
+    EXPECT_LT(c.report.rms_relative, 1e-2);
 }
 
 TEST(InputKinds, FileWhoseAnimationMovesNoMeshIsWrittenThroughUnsolved) {

@@ -287,6 +287,7 @@ def main():
     # An image uri naming a folder (the input's own)
     gltf_file("image_uri_folder.gltf", *variant(lambda g, p: g.update(images=[{"uri": "."}])))
 
+
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
         g, blob = read_glb(os.path.join(HERE, "..", "compressed", source))
