@@ -1641,6 +1641,12 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
                 for (size_t k = 0; k < sd.times.size(); ++k) {
                     if (!std::isfinite(sd.times[k]))
                         return val.error(sname, "key time " + std::to_string(k) + " is not finite");
+                    if (sd.times[k] < 0) {  // before: carried over into an output the validator rejects
+                        std::ostringstream s;
+                        s.precision(9);
+                        s << "key time " << k << " is " << sd.times[k] << ", expected 0 or later (glTF animation times)";
+                        return val.error(sname, s.str());
+                    }
                     if (k > 0 && !(sd.times[k] > sd.times[k - 1])) {
                         std::ostringstream s;
                         s.precision(9);

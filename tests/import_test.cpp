@@ -1580,6 +1580,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"texcoord_vec3.glb", "TEXCOORD_0 accessor 1 is VEC3 float, expected VEC2 of"},
         BadFile{"target_normal_missing.glb", "morph target 1 NORMAL accessor 42 does not exist"},
         BadFile{"image_uri_folder.gltf", "image 0: uri '.' is a folder, expected a file"},
+        // Schema-valid but inconsistent (the Khronos validator's errors beyond the schema)
+        BadFile{"key_time_negative.glb", "animation 'a' sampler 0: key time 0 is -1, expected 0 or later"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

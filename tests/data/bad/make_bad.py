@@ -287,6 +287,20 @@ def main():
     # An image uri naming a folder (the input's own)
     gltf_file("image_uri_folder.gltf", *variant(lambda g, p: g.update(images=[{"uri": "."}])))
 
+    # Schema-valid but inconsistent: what glTF requires beyond the schema (the Khronos validator's errors), which
+    # the output would otherwise carry over or which the evaluation would take as given
+    def rotation_channel(quaternions):
+        def edit(g, p):
+            p.append(f32(0, 1))                   # view 6: key times
+            p.append(f32(*quaternions))           # view 7: rotations
+            g["accessors"] += [{"bufferView": 6, "componentType": 5126, "count": 2, "type": "SCALAR"},
+                               {"bufferView": 7, "componentType": 5126, "count": 2, "type": "VEC4"}]
+            g["animations"][0]["samplers"].append({"input": 6, "output": 7})
+            g["animations"][0]["channels"].append({"sampler": 1, "target": {"node": 0, "path": "rotation"}})
+        return edit
+    glb("key_time_negative.glb", *variant(lambda g, p: p.__setitem__(4, f32(-1, 0, 1))))
+
+
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
