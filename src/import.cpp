@@ -1555,6 +1555,7 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
         data.channels_of_node.resize(m.nodes.size());
         data.samplers.resize(anim.samplers.size());
         std::vector<int> sampler_checked(anim.samplers.size(), 0);
+        std::map<std::pair<int, std::string>, size_t> channel_of_target;  // (node, path) -> first channel
         for (size_t ci = 0; ci < anim.channels.size(); ++ci) {
             const auto& ch = anim.channels[ci];
             const std::string cname = aname + " channel " + std::to_string(ci);
@@ -1581,6 +1582,13 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             }
             if (ch.target_node >= int(m.nodes.size()))
                 return val.error(cname, "target node " + std::to_string(ch.target_node) + " does not exist");
+            // glTF: one channel per node and path in an animation (before: the last one was played, and a
+            // duplicate on a node that is not replaced was carried into an output the validator rejects).
+            const auto first = channel_of_target.emplace(std::make_pair(ch.target_node, ch.target_path), ci);
+            if (!first.second)
+                return val.error(cname, "animates the " + ch.target_path + " of " + nodeName(m, ch.target_node) +
+                                            ", as channel " + std::to_string(first.first->second) +
+                                            " does, expected one channel per node and path");
             const auto& node = m.nodes[size_t(c.node)];
             c.width = c.path == Path::kRotation ? 4 : 3;
             if (c.path == Path::kWeights) {

@@ -299,6 +299,8 @@ def main():
             g["animations"][0]["channels"].append({"sampler": 1, "target": {"node": 0, "path": "rotation"}})
         return edit
     glb("key_time_negative.glb", *variant(lambda g, p: p.__setitem__(4, f32(-1, 0, 1))))
+    glb("channel_target_twice.glb", *variant(lambda g, p: g["animations"][0]["channels"].append(
+        {"sampler": 0, "target": {"node": 0, "path": "weights"}})))
 
 
 
