@@ -1668,6 +1668,21 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
                 if (!allFinite(sd.values, &where))
                     return val.error(sname, "output value " + std::to_string(where) + " is not finite");
             }
+            // Rotation keys are unit quaternions (the Khronos validator's tolerance; CUBICSPLINE tangents are not);
+            // before, others were normalized here and carried over as they were where their node is kept.
+            if (c.path == Path::kRotation)
+                for (size_t k = 0; k < N; ++k) {
+                    const size_t at = (sd.interpolation == Interpolation::kCubic ? 3 * k + 1 : k) * 4;
+                    double length = 0;
+                    for (size_t q = 0; q < 4; ++q) length += double(sd.values[at + q]) * double(sd.values[at + q]);
+                    length = std::sqrt(length);
+                    if (std::abs(length - 1) > 0.00769) {
+                        char text[32];
+                        std::snprintf(text, sizeof text, "%.6g", length);
+                        return val.error(cname, "output key " + std::to_string(k) + " is a rotation of length " + text +
+                                                    ", expected a unit quaternion");
+                    }
+                }
             data.channels_of_node[size_t(c.node)].push_back(int(data.channels.size()));
             data.channels.push_back(c);
         }

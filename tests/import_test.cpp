@@ -1584,6 +1584,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"key_time_negative.glb", "animation 'a' sampler 0: key time 0 is -1, expected 0 or later"},
         BadFile{"channel_target_twice.glb", "animation 'a' channel 1: animates the weights of node 'n', as channel 0 "
                                             "does, expected one channel per node and path"},
+        BadFile{"rotation_output_not_unit.glb",
+                "animation 'a' channel 1: output key 0 is a rotation of length 2, expected a unit quaternion"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

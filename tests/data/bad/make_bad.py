@@ -301,6 +301,7 @@ def main():
     glb("key_time_negative.glb", *variant(lambda g, p: p.__setitem__(4, f32(-1, 0, 1))))
     glb("channel_target_twice.glb", *variant(lambda g, p: g["animations"][0]["channels"].append(
         {"sampler": 0, "target": {"node": 0, "path": "weights"}})))
+    glb("rotation_output_not_unit.glb", *variant(rotation_channel([0, 0, 0, 2, 0, 0, 0, 1])))
 
 
 
