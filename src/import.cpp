@@ -1322,6 +1322,35 @@ size_t meshTargetCount(const Model& m, int mesh) {
     return m.meshes[size_t(mesh)].primitives[0].targets.size();
 }
 
+// Why a node matrix (column-major) is not translation x rotation x scale, "" if it is, as the Khronos validator
+// decides (NODE_MATRIX_NON_TRS): last row (0, 0, 0, 1), not singular, and recomposed from its translation, the
+// rotation of its normalized columns and their lengths it keeps its norm to 5e-5. Before, a projective or zero
+// matrix was evaluated as given and carried into the output (a last row of 0.5 gave a skin 35 % of the diagonal off
+// and inverse bind matrices the validator rejects).
+std::string matrixNotTrs(const std::vector<double>& matrix) {
+    Eigen::Matrix4d M;
+    for (int i = 0; i < 16; ++i) M(i % 4, i / 4) = matrix[size_t(i)];
+    if (M(3, 0) != 0 || M(3, 1) != 0 || M(3, 2) != 0 || M(3, 3) != 1) {
+        std::ostringstream s;
+        s.precision(6);
+        s << "has the last row (" << M(3, 0) << ", " << M(3, 1) << ", " << M(3, 2) << ", " << M(3, 3)
+          << "), not (0, 0, 0, 1)";
+        return s.str();
+    }
+    const Eigen::Matrix3d A = M.topLeftCorner<3, 3>();
+    const double det = A.determinant();
+    if (det == 0) return "is singular";
+    Eigen::Vector3d scale = A.colwise().norm().transpose();
+    if (det < 0) scale.x() = -scale.x();
+    const Eigen::Matrix3d rotation = A * scale.cwiseInverse().asDiagonal();
+    Eigen::Matrix4d composed = Eigen::Matrix4d::Identity();
+    composed.topLeftCorner<3, 3>() = Eigen::Quaterniond(rotation).toRotationMatrix() * scale.asDiagonal();
+    composed.topRightCorner<3, 1>() = M.topRightCorner<3, 1>();
+    auto norm = [](const Eigen::Matrix4d& X) { return X.cwiseAbs().colwise().sum().maxCoeff(); };
+    if (!(std::abs(norm(composed) - norm(M)) < 5e-5)) return "shears (its columns are not orthogonal)";
+    return "";
+}
+
 // Node graph: indices, one parent per node, no cycles, transform property sizes. Out: parent per node
 // and an order in which every parent comes before its children.
 Status validateNodes(const Validator& val, const Model& m, std::vector<int>& parent, std::vector<int>& order) {
@@ -1353,6 +1382,12 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
         if (!allFinite(node.matrix) || !allFinite(node.translation) || !allFinite(node.rotation) ||
             !allFinite(node.scale) || !allFinite(node.weights))
             return val.error(name, "transform or weights are not finite");
+        if (node.matrix.size() == 16) {
+            const std::string problem = matrixNotTrs(node.matrix);
+            if (!problem.empty())
+                return val.error(name, "matrix " + problem +
+                                           ", expected one decomposable to translation, rotation and scale (glTF)");
+        }
         if (node.rotation.size() == 4) {  // the Khronos validator's tolerance (ROTATION_NON_UNIT)
             const double length = std::sqrt(node.rotation[0] * node.rotation[0] + node.rotation[1] * node.rotation[1] +
                                             node.rotation[2] * node.rotation[2] + node.rotation[3] * node.rotation[3]);

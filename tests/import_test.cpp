@@ -1586,6 +1586,9 @@ INSTANTIATE_TEST_SUITE_P(
                                             "does, expected one channel per node and path"},
         BadFile{"rotation_output_not_unit.glb",
                 "animation 'a' channel 1: output key 0 is a rotation of length 2, expected a unit quaternion"},
+        BadFile{"matrix_projective.glb", "node 'n': matrix has the last row (0.5, 0, 0, 1), not (0, 0, 0, 1), "
+                                         "expected one decomposable to translation, rotation and scale"},
+        BadFile{"matrix_shear.glb", "node 'n': matrix shears (its columns are not orthogonal), expected one"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

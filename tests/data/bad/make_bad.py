@@ -302,6 +302,10 @@ def main():
     glb("channel_target_twice.glb", *variant(lambda g, p: g["animations"][0]["channels"].append(
         {"sampler": 0, "target": {"node": 0, "path": "weights"}})))
     glb("rotation_output_not_unit.glb", *variant(rotation_channel([0, 0, 0, 2, 0, 0, 0, 1])))
+    glb("matrix_projective.glb", *variant(lambda g, p: g["nodes"][0].update(
+        matrix=[1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])))
+    glb("matrix_shear.glb", *variant(lambda g, p: g["nodes"][0].update(
+        matrix=[1, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])))
 
 
 
