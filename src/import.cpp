@@ -1363,6 +1363,15 @@ Status validateNodes(const Validator& val, const Model& m, std::vector<int>& par
             return val.error(name, "mesh " + std::to_string(node.mesh) + " does not exist");
         if (node.skin < -1 || node.skin >= int(m.skins.size()))
             return val.error(name, "skin " + std::to_string(node.skin) + " does not exist");
+        // glTF (the validator's NODE_SKIN_WITH_NON_SKINNED_MESH): a skin's mesh has joints; before, the skin was
+        // carried over onto the unskinned mesh.
+        if (node.skin >= 0 && node.mesh >= 0) {
+            const auto& primitives = m.meshes[size_t(node.mesh)].primitives;
+            if (std::none_of(primitives.begin(), primitives.end(),
+                             [](const tinygltf::Primitive& p) { return p.attributes.count("JOINTS_0") > 0; }))
+                return val.error(name, "has skin " + std::to_string(node.skin) + ", but no primitive of " +
+                                           meshName(m, node.mesh) + " has JOINTS_0, expected a skinned mesh");
+        }
         for (int c : node.children) {
             if (c < 0 || c >= N) return val.error(name, "child " + std::to_string(c) + " does not exist");
             if (c == n) return val.error(name, "is its own child (node graph cycle)");

@@ -1589,6 +1589,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"matrix_projective.glb", "node 'n': matrix has the last row (0.5, 0, 0, 1), not (0, 0, 0, 1), "
                                          "expected one decomposable to translation, rotation and scale"},
         BadFile{"matrix_shear.glb", "node 'n': matrix shears (its columns are not orthogonal), expected one"},
+        BadFile{"skin_mesh_without_joints.glb",
+                "node 'n': has skin 0, but no primitive of mesh 'tri' has JOINTS_0, expected a skinned mesh"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

@@ -306,6 +306,8 @@ def main():
         matrix=[1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])))
     glb("matrix_shear.glb", *variant(lambda g, p: g["nodes"][0].update(
         matrix=[1, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1])))
+    glb("skin_mesh_without_joints.glb", *variant(lambda g, p: (g.update(skins=[{"joints": [0]}]),
+                                                               g["nodes"][0].update(skin=0))))
 
 
 
