@@ -2168,6 +2168,20 @@ Status validateCarriedValues(const Validator& val, const Model& m) {
             }
         }
     }
+    // TANGENT's w is the bitangent's sign, 1 or -1 (the validator's ACCESSOR_INVALID_SIGN; before, carried over).
+    for (size_t mi = 0; mi < m.meshes.size(); ++mi)
+        for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
+            const int tangent = attribute(m.meshes[mi].primitives[pi].attributes, "TANGENT");
+            if (tangent < 0) continue;
+            decodeAccessor(m, tangent, values);
+            for (size_t v = 3; v < values.size(); v += 4)
+                if (values[v] != 1 && values[v] != -1) {
+                    char text[32];
+                    std::snprintf(text, sizeof text, "%.6g", values[v]);
+                    return val.error(primitiveName(m, int(mi), int(pi)), "TANGENT of vertex " + std::to_string(v / 4) +
+                                                                            " has w " + text + ", expected 1 or -1");
+                }
+        }
     for (size_t mi = 0; mi < m.meshes.size(); ++mi)
         for (size_t pi = 0; pi < m.meshes[mi].primitives.size(); ++pi) {
             const int normal = attribute(m.meshes[mi].primitives[pi].attributes, "NORMAL");

@@ -309,6 +309,13 @@ def main():
     glb("skin_mesh_without_joints.glb", *variant(lambda g, p: (g.update(skins=[{"joints": [0]}]),
                                                                g["nodes"][0].update(skin=0))))
 
+    def tangent_w(g, p):
+        p.append(f32(0, 0, 1, 0, 0, 1, 0, 0, 1))             # view 6: NORMAL
+        p.append(f32(1, 0, 0, 1, 1, 0, 0, 0.5, 1, 0, 0, 1))  # view 7: TANGENT, w 0.5 at vertex 1
+        g["accessors"] += [{"bufferView": 6, "componentType": 5126, "count": 3, "type": "VEC3"},
+                           {"bufferView": 7, "componentType": 5126, "count": 3, "type": "VEC4"}]
+        prim(g)["attributes"].update(NORMAL=6, TANGENT=7)
+    glb("tangent_w_not_sign.glb", *variant(tangent_w))
 
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
