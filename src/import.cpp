@@ -1252,6 +1252,21 @@ Status validateMeshes(const Validator& val, const Model& m) {
             auto joints_or_weights = [](const std::string& name) {
                 return name.rfind("JOINTS_", 0) == 0 || name.rfind("WEIGHTS_", 0) == 0;
             };
+            // Numbered sets start at 0 and have no gaps (the validator's MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY;
+            // before, TEXCOORD_1 without TEXCOORD_0 was carried over).
+            for (const auto& [name, index] : prim.attributes) {
+                const size_t underscore = name.rfind('_');
+                if (name[0] == '_' || underscore == std::string::npos || underscore + 1 >= name.size()) continue;
+                const std::string semantic = name.substr(0, underscore + 1), number = name.substr(underscore + 1);
+                if (semantic != "TEXCOORD_" && semantic != "COLOR_" && semantic != "JOINTS_" && semantic != "WEIGHTS_")
+                    continue;
+                if (number.find_first_not_of("0123456789") != std::string::npos) continue;
+                if (number.size() > 9) return val.error(pname, name + ", expected sets numbered from 0 without gaps");
+                const int set = std::atoi(number.c_str());
+                if (set > 0 && !prim.attributes.count(semantic + std::to_string(set - 1)))
+                    return val.error(pname, name + " without " + semantic + std::to_string(set - 1) +
+                                                ", expected sets numbered from 0 without gaps");
+            }
             for (const auto& [name, index] : prim.attributes) {
                 if (name == "POSITION" || joints_or_weights(name)) continue;
                 st = expectAttribute(val, m, pname, name, name, index, vertices, false);

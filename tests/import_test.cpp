@@ -1592,6 +1592,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"skin_mesh_without_joints.glb",
                 "node 'n': has skin 0, but no primitive of mesh 'tri' has JOINTS_0, expected a skinned mesh"},
         BadFile{"tangent_w_not_sign.glb", "primitive 0: TANGENT of vertex 1 has w 0.5, expected 1 or -1"},
+        BadFile{"texcoord_set_gap.glb",
+                "primitive 0: TEXCOORD_1 without TEXCOORD_0, expected sets numbered from 0 without gaps"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

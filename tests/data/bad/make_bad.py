@@ -316,6 +316,7 @@ def main():
                            {"bufferView": 7, "componentType": 5126, "count": 3, "type": "VEC4"}]
         prim(g)["attributes"].update(NORMAL=6, TANGENT=7)
     glb("tangent_w_not_sign.glb", *variant(tangent_w))
+    glb("texcoord_set_gap.glb", *variant(extra_attribute("TEXCOORD_1", f32(0, 0, 1, 0, 0, 1), "VEC2")))
 
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
