@@ -1569,6 +1569,20 @@ Status validateSkins(const Validator& val, const Model& m) {
             if (count < skin.joints.size())
                 return val.error(name, std::to_string(count) + " inverse bind matrices, expected " +
                                            std::to_string(skin.joints.size()) + " (one per joint)");
+            // Affine: the last row is (0, 0, 0, 1) (the validator's ACCESSOR_INVALID_IBM). Before, others were
+            // used as given (an all-zero matrix collapsed its joint's vertices) and carried over where kept.
+            std::vector<double> ibm;
+            decodeAccessor(m, skin.inverseBindMatrices, ibm);
+            for (size_t j = 0; j < count; ++j) {
+                const double* row = ibm.data() + 16 * j;
+                if (row[3] != 0 || row[7] != 0 || row[11] != 0 || row[15] != 1) {
+                    std::ostringstream text;
+                    text.precision(6);
+                    text << "inverse bind matrix " << j << " has the last row (" << row[3] << ", " << row[7] << ", "
+                         << row[11] << ", " << row[15] << "), expected (0, 0, 0, 1)";
+                    return val.error(name, text.str());
+                }
+            }
         }
     }
     return {};

@@ -1594,6 +1594,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadFile{"tangent_w_not_sign.glb", "primitive 0: TANGENT of vertex 1 has w 0.5, expected 1 or -1"},
         BadFile{"texcoord_set_gap.glb",
                 "primitive 0: TEXCOORD_1 without TEXCOORD_0, expected sets numbered from 0 without gaps"},
+        BadFile{"ibm_last_row.glb", "skin 0: inverse bind matrix 0 has the last row (0, 0, 0.25, 1), expected (0, 0, 0, 1)"},
         // Variants of tests/data/compressed files; a build without the decoder refuses them as such.
         BadFile{"meshopt_truncated.glb", kWithMeshopt ? "buffer view 0: EXT_meshopt_compression ATTRIBUTES data does "
                                                         "not decode (meshopt_decodeVertexBuffer returned -2)"

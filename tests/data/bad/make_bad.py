@@ -318,6 +318,17 @@ def main():
     glb("tangent_w_not_sign.glb", *variant(tangent_w))
     glb("texcoord_set_gap.glb", *variant(extra_attribute("TEXCOORD_1", f32(0, 0, 1, 0, 0, 1), "VEC2")))
 
+    def ibm_last_row(g, p):
+        p.append(struct.pack("<12B", *([0] * 12)))           # view 6: JOINTS_0
+        p.append(f32(*([1, 0, 0, 0] * 3)))                    # view 7: WEIGHTS_0
+        p.append(f32(1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0.25, 0, 0, 0, 1))  # view 8: IBM, m[3][2] = 0.25
+        g["accessors"] += [{"bufferView": 6, "componentType": 5121, "count": 3, "type": "VEC4"},
+                           {"bufferView": 7, "componentType": 5126, "count": 3, "type": "VEC4"},
+                           {"bufferView": 8, "componentType": 5126, "count": 1, "type": "MAT4"}]
+        prim(g)["attributes"].update(JOINTS_0=6, WEIGHTS_0=7)
+        g["skins"] = [{"joints": [0], "inverseBindMatrices": 8}]
+        g["nodes"][0]["skin"] = 0
+    glb("ibm_last_row.glb", *variant(ibm_last_row))
 
     # Compressed data: variants of two files of ../compressed (see its README.md)
     def compressed(name, source, edit):
