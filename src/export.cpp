@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -518,6 +519,27 @@ bool isJointsOrWeights(const std::string& name) {
 std::string quote(const std::string& name) { return "'" + clippedName(name) + "'"; }
 
 // Remaps an accessor index stored in an extension value; returns the rebuilt value.
+// The JSON pointer of a KHR_animation_pointer channel ("" for any other channel).
+std::string animationPointer(const tinygltf::AnimationChannel& channel) {
+    auto it = channel.target_extensions.find("KHR_animation_pointer");
+    if (channel.target_path != "pointer" || it == channel.target_extensions.end() || !it->second.IsObject() ||
+        !it->second.Has("pointer") || !it->second.Get("pointer").IsString())
+        return "";
+    return it->second.Get("pointer").Get<std::string>();
+}
+
+// Whether pointer is prefix + a decimal index + suffix (or suffix + "/..."), e.g. "/nodes/3/weights"; the index.
+bool pointerIndex(const std::string& pointer, const std::string& prefix, const std::string& suffix, int& index) {
+    if (pointer.compare(0, prefix.size(), prefix) != 0) return false;
+    size_t end = prefix.size();
+    while (end < pointer.size() && std::isdigit(static_cast<unsigned char>(pointer[end]))) ++end;
+    if (end == prefix.size() || end - prefix.size() > 9 || pointer.compare(end, suffix.size(), suffix) != 0) return false;
+    const size_t rest = end + suffix.size();
+    if (rest != pointer.size() && pointer[rest] != '/') return false;
+    index = std::stoi(pointer.substr(prefix.size(), end - prefix.size()));
+    return true;
+}
+
 tinygltf::Value remapIndexValue(const tinygltf::Value& value, const std::function<int(int)>& remap) {
     if (value.IsInt()) return tinygltf::Value(remap(value.Get<int>()));
     if (value.IsNumber()) return tinygltf::Value(remap(int(value.GetNumberAsInt())));
@@ -2026,6 +2048,15 @@ Status patchJson(std::string& file, bool binary, const tinygltf::Model& model,
                 for (nlohmann::json& sampler : animation["samplers"])
                     if (sampler.is_object() && sampler.value("interpolation", std::string()) == "LINEAR")
                         sampler.erase("interpolation");
+    // tinygltf writes target.node -1 for a channel that names no node (KHR_animation_pointer); glTF leaves it out.
+    if (root.contains("animations") && root["animations"].is_array())
+        for (nlohmann::json& animation : root["animations"])
+            if (animation.contains("channels") && animation["channels"].is_array())
+                for (nlohmann::json& channel : animation["channels"])
+                    if (channel.is_object() && channel.contains("target") && channel["target"].is_object() &&
+                        channel["target"].contains("node") && channel["target"]["node"].is_number_integer() &&
+                        channel["target"]["node"].get<int64_t>() < 0)
+                        channel["target"].erase("node");
     // tinygltf writes a perspective camera's zfar as 0 where the input had none (an infinite projection); glTF
     // forbids 0, so it is left out again.
     if (root.contains("cameras") && root["cameras"].is_array())
@@ -2200,6 +2231,37 @@ Status Exporter::run(std::string& file) {
                                  " does not show mesh " + std::to_string(inst_mesh[entry.second.front()]));
         status = convertNode(entry.first, entry.second, converted_nodes, claimed_meshes);
         if (!status.ok) return status;
+    }
+
+    // KHR_animation_pointer channels are carried over as they are (node, material, camera and light indices do not
+    // change), except those that animate the morph weights of a mesh that no longer has targets ("/nodes/N/weights"
+    // of a converted node, "/meshes/M/weights" of its mesh): they would point at nothing.
+    auto hasTargets = [&](int mesh) {
+        if (mesh < 0 || size_t(mesh) >= model.meshes.size()) return false;
+        for (const tinygltf::Primitive& primitive : model.meshes[size_t(mesh)].primitives)
+            if (!primitive.targets.empty()) return true;
+        return false;
+    };
+    for (size_t a = 0; a < model.animations.size(); ++a) {
+        tinygltf::Animation& animation = model.animations[a];
+        for (size_t c = 0; c < animation.channels.size();) {
+            const tinygltf::AnimationChannel& channel = animation.channels[c];
+            const std::string pointer = animationPointer(channel);
+            int index = -1;
+            const bool weights_of_node = pointerIndex(pointer, "/nodes/", "/weights", index);
+            const bool dangling = weights_of_node
+                                      ? size_t(index) < model.nodes.size() && !hasTargets(model.nodes[size_t(index)].mesh)
+                                      : pointerIndex(pointer, "/meshes/", "/weights", index) &&
+                                            size_t(index) < model.meshes.size() && !hasTargets(index);
+            if (!dangling) {
+                ++c;
+                continue;
+            }
+            warn("animation " + std::to_string(a) + " " + quote(animation.name) + ": KHR_animation_pointer channel " +
+                 quote(pointer) + " animates morph weights of a mesh that has none left (the skin replaced its "
+                 "targets; hyperskin does not evaluate pointer channels, so that motion is not in the skin); it is left out");
+            animation.channels.erase(animation.channels.begin() + std::ptrdiff_t(c));
+        }
     }
 
     // Skins that only the converted nodes used (skinned input baked into frames) go, and so do the channels

@@ -591,6 +591,78 @@ std::string jsonValueText(const nlohmann::json& v) {
     return text.size() > 40 ? text.substr(0, 40) + "..." : text;
 }
 
+// JSON (an extension object, extras) as a tinygltf value, as tinygltf would have read it.
+tinygltf::Value tinygltfValue(const nlohmann::json& v) {
+    if (v.is_boolean()) return tinygltf::Value(v.get<bool>());
+    if (v.is_number_integer() && v.get<int64_t>() >= std::numeric_limits<int>::min() &&
+        v.get<int64_t>() <= std::numeric_limits<int>::max())
+        return tinygltf::Value(int(v.get<int64_t>()));
+    if (v.is_number()) return tinygltf::Value(v.get<double>());
+    if (v.is_string()) return tinygltf::Value(v.get<std::string>());
+    if (v.is_array()) {
+        tinygltf::Value::Array array;
+        for (const nlohmann::json& element : v) array.push_back(tinygltfValue(element));
+        return tinygltf::Value(std::move(array));
+    }
+    if (v.is_object()) {
+        tinygltf::Value::Object object;
+        for (auto it = v.begin(); it != v.end(); ++it) object[it.key()] = tinygltfValue(it.value());
+        return tinygltf::Value(std::move(object));
+    }
+    return tinygltf::Value();
+}
+
+// Animation channels whose target names no node but has extensions (KHR_animation_pointer: the pointer says what
+// it animates). tinygltf (2.x) requires target.node and leaves such a channel out; per animation, the channel's
+// index among the channels the model holds and the channel as tinygltf would have read it, so that restoreExtensionChannels can put it back
+// (export carries it over). A channel with neither node nor extensions animates nothing and stays out.
+using ExtensionChannels = std::vector<std::vector<std::pair<size_t, tinygltf::AnimationChannel>>>;
+
+ExtensionChannels extensionChannels(const nlohmann::json& root) {
+    ExtensionChannels found;
+    if (!root.contains("animations") || !root["animations"].is_array()) return found;
+    for (const nlohmann::json& animation : root["animations"]) {
+        found.emplace_back();
+        if (!animation.is_object() || !animation.contains("channels") || !animation["channels"].is_array()) continue;
+        const nlohmann::json& channels = animation["channels"];
+        size_t kept = 0;  // channels before this one that the model will hold
+        for (size_t c = 0; c < channels.size(); ++c) {
+            const nlohmann::json& channel = channels[c];
+            if (!channel.is_object() || !channel.contains("target") || !channel["target"].is_object()) continue;
+            const nlohmann::json& target = channel["target"];
+            if (target.contains("node")) {
+                ++kept;
+                continue;
+            }
+            if (!target.contains("extensions") || !target["extensions"].is_object() ||
+                target["extensions"].empty() || !target.contains("path") || !target["path"].is_string() ||
+                !channel.contains("sampler") || !channel["sampler"].is_number_integer())
+                continue;
+            tinygltf::AnimationChannel parsed;
+            parsed.sampler = int(channel["sampler"].get<int64_t>());
+            parsed.target_node = -1;
+            parsed.target_path = target["path"].get<std::string>();
+            for (auto it = target["extensions"].begin(); it != target["extensions"].end(); ++it)
+                parsed.target_extensions[it.key()] = tinygltfValue(it.value());
+            if (channel.contains("extras")) parsed.extras = tinygltfValue(channel["extras"]);
+            if (channel.contains("extensions") && channel["extensions"].is_object())
+                for (auto it = channel["extensions"].begin(); it != channel["extensions"].end(); ++it)
+                    parsed.extensions[it.key()] = tinygltfValue(it.value());
+            found.back().emplace_back(kept++, std::move(parsed));
+        }
+    }
+    return found;
+}
+
+// Puts the channels of extensionChannels back where the file has them (tinygltf kept the others in file order).
+void restoreExtensionChannels(ExtensionChannels& found, tinygltf::Model& model) {
+    for (size_t a = 0; a < found.size() && a < model.animations.size(); ++a)
+        for (auto& [index, channel] : found[a]) {
+            std::vector<tinygltf::AnimationChannel>& channels = model.animations[a].channels;
+            channels.insert(channels.begin() + std::ptrdiff_t(std::min(index, channels.size())), std::move(channel));
+        }
+}
+
 Status checkJsonIntegers(const std::string& file, const nlohmann::json& value, const JsonPath* path, bool sparse) {
     constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
     auto integer = [&](const nlohmann::json& v, const JsonPath& at, bool index, bool in_sparse) -> Status {
@@ -954,6 +1026,7 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
     doc.base_dir = fs::path(path).parent_path().string();
     st = checkUris(file, root, fs::path(doc.base_dir), warnings);
     if (!st.ok) return st;
+    ExtensionChannels extension_channels = extensionChannels(root);
     root = nlohmann::json();
 
     FsContext ctx;
@@ -976,6 +1049,7 @@ Status loadModel(const std::string& path, const std::string& file, int64_t max_b
         return Status::error(file + ": " +
                              (err.empty() ? std::string("tinygltf could not parse it (a property has the wrong type?)")
                                           : joinLines(err)));
+    restoreExtensionChannels(extension_channels, doc.model);
     input_bytes = int64_t(bytes.size()) + ctx.external_bytes;
     return {};
 }
@@ -1552,7 +1626,12 @@ Status loadAnimations(const Validator& val, const Model& m, std::vector<Animatio
             else if (ch.target_path == "weights")
                 c.path = Path::kWeights;
             else {
-                if (warnings) warnings->push_back(cname + ": ignoring path '" + ch.target_path + "'");
+                if (warnings && ch.target_node < 0 && !ch.target_extensions.empty())
+                    warnings->push_back(cname + ": path '" + clippedName(ch.target_path) + "' of extension " +
+                                        clippedName(ch.target_extensions.begin()->first) +
+                                        " is carried over as it is; it does not enter the solve");
+                else if (warnings)
+                    warnings->push_back(cname + ": ignoring path '" + ch.target_path + "'");
                 continue;
             }
             if (ch.target_node < 0) {

@@ -2,6 +2,7 @@
 // API and license in src/hyperskin.h. Inputs: tests/data/inputs (made by make_inputs.py there; its README says
 // what each holds). Each test imports, solves and quantizes every animated instance, writes the result, imports
 // it again at the input's key times and compares, as `hyperskin compress` does.
+#include "compressed_output.h"
 #include "gltf_files.h"
 #include "helpers.h"
 
@@ -802,6 +803,39 @@ TEST(InputKinds, FileWhoseAnimationMovesNoMeshIsWrittenThroughUnsolved) {
     const tinygltf::AnimationChannel& channel = out.animations[0].channels[0];
     EXPECT_EQ(out.nodes.at(size_t(channel.target_node)).name, "empty");
     EXPECT_EQ(channel.target_path, "translation");
+    expectValid({output});
+}
+
+// KHR_animation_pointer channels name no node; tinygltf drops such channels on reading, so the output lost them
+// (the material colour and the light of animation_pointer.glb stood still). They are carried over as they are,
+// except one that animates morph weights the skin replaced: clip 'fade' (only that) is left out, with a warning.
+TEST(InputKinds, AnimationPointerChannelsAreCarriedOver) {
+    const std::string output = outputPath("animation_pointer.glb");
+    Conversion c;
+    convert(inputPath("animation_pointer.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    EXPECT_LT(c.report.max_error_relative, 1e-3);
+    const nlohmann::json out = readGltfFile(output).json;
+    ASSERT_EQ(out["animations"].size(), 1u);
+    const nlohmann::json& sway = out["animations"][0];
+    EXPECT_EQ(sway["name"], "sway");
+    std::vector<std::string> pointers;
+    for (const nlohmann::json& channel : sway["channels"]) {
+        const nlohmann::json& target = channel["target"];
+        if (target["path"] != "pointer") continue;
+        EXPECT_FALSE(target.contains("node"));
+        pointers.push_back(target["extensions"]["KHR_animation_pointer"]["pointer"].get<std::string>());
+        const nlohmann::json& sampler = sway["samplers"][channel["sampler"].get<size_t>()];
+        const nlohmann::json& values = out["accessors"][sampler["output"].get<size_t>()];
+        EXPECT_EQ(values["count"], 3);
+        EXPECT_EQ(values["type"], pointers.back() == "/nodes/1/translation" ? "VEC3" : "VEC4");
+    }
+    EXPECT_EQ(pointers, (std::vector<std::string>{"/materials/0/pbrMetallicRoughness/baseColorFactor",
+                                                  "/nodes/1/translation"}));
+    EXPECT_EQ(out["nodes"][1]["name"], "lamp");
+    bool told = false;
+    for (const std::string& w : c.warnings) told |= w.find("'/nodes/0/weights'") != std::string::npos;
+    EXPECT_TRUE(told);
     expectValid({output});
 }
 

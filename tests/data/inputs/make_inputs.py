@@ -680,6 +680,42 @@ def armature():
     g.write_glb("armature.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# animation_pointer.glb: KHR_animation_pointer channels (a material colour, a light's node) beside a morph
+# ---------------------------------------------------------------------------------------------
+
+def animation_pointer():
+    g = Gltf("a morph-target tube; clip 'sway' morphs it (weights channel) and animates, by KHR_animation_pointer, "
+             "its material's baseColorFactor and node 'lamp' (a point light); clip 'fade' animates only the tube's "
+             "weights, by pointer")
+    add_two_target_tube(g, 0.3, (-0.1, 0.15), [0, 0])
+    g.doc["meshes"][0]["primitives"][0]["material"] = 0
+    g.doc["materials"] = [{"name": "glow", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}}]
+    g.doc["extensions"] = {"KHR_lights_punctual": {"lights": [{"type": "point", "intensity": 2}]}}
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("nodes", {"name": "lamp", "translation": [0, 3, 0], "extensions": {"KHR_lights_punctual": {"light": 0}}})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    g.doc["extensionsUsed"] = ["KHR_animation_pointer", "KHR_lights_punctual"]
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+
+    def pointer(sampler, path):
+        return {"sampler": sampler, "target": {"path": "pointer",
+                                               "extensions": {"KHR_animation_pointer": {"pointer": path}}}}
+    g.doc["animations"] = [
+        {"name": "sway",
+         "samplers": [{"input": times, "output": g.floats([0, 0, 1, 0.5, 0, 1], "SCALAR", 1)},
+                      {"input": times, "output": g.floats([1, 1, 1, 1, 1, 0, 0, 1, 0, 0, 1, 1], "VEC4", 4)},
+                      {"input": times, "output": g.floats([0, 3, 0, 1, 3, 0, 0, 3, 1], "VEC3", 3)}],
+         "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                      pointer(1, "/materials/0/pbrMetallicRoughness/baseColorFactor"),
+                      pointer(2, "/nodes/1/translation")]},
+        {"name": "fade",
+         "samplers": [{"input": times, "output": g.floats([0, 0, 0.5, 0.5, 1, 0], "SCALAR", 1)}],
+         "channels": [pointer(0, "/nodes/0/weights")]}]
+    g.write_glb("animation_pointer.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -700,3 +736,4 @@ if __name__ == "__main__":
     armature()
     step_mix()
     node_weights()
+    animation_pointer()
