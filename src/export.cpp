@@ -1016,6 +1016,30 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         SkinStreams streams;
         Status status = buildStreams(am, skinning, m < quantized.size() ? &quantized[m] : nullptr, joint_offset[o], streams);
         if (!status.ok) return status;
+        // Weights past the first four (JOINTS_1/WEIGHTS_1, ...) are glTF, but three.js reads four influences per
+        // vertex and drops the rest without renormalising, so those vertices are pulled off: said, with how much.
+        if (streams.joints.size() > 1) {
+            int beyond = 0;
+            double largest = 0;
+            const double full = streams.weight_bits ? double((1u << streams.weight_bits) - 1) : 1.0;
+            for (int i = 0; i < V; ++i) {
+                double rest = 0;
+                for (size_t s = 1; s < streams.joints.size(); ++s)
+                    for (int c = 0; c < 4; ++c)
+                        rest += streams.weight_bits ? streams.weights_int[s][size_t(4 * i + c)] / full
+                                                    : double(streams.weights_float[s][size_t(4 * i + c)]);
+                beyond += rest > 0;
+                largest = std::max(largest, rest);
+            }
+            if (beyond > 0) {
+                char share[32];
+                std::snprintf(share, sizeof share, "%.3g", 100 * largest);
+                warn(am.label + ": " + std::to_string(beyond) + " of " + std::to_string(V) +
+                     " vertices have more than 4 influences (JOINTS_1/WEIGHTS_1, up to " + share +
+                     "% of a vertex's weight); three.js and other engines that read 4 per vertex ignore them and "
+                     "show those vertices off (--influences 4 avoids it)");
+            }
+        }
         for (auto it = primitive.attributes.begin(); it != primitive.attributes.end();)
             it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);
         for (size_t s = 0; s < streams.joints.size(); ++s) {

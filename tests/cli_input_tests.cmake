@@ -122,6 +122,13 @@ hyperskin_input_test(multi_clip ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --infl
 set(OUTPUT_EXTENSION gltf)
 hyperskin_input_test(multi_clip_gltf ${INPUTS}/multi_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
 hyperskin_input_test(shared_skeleton ${INPUTS}/shared_skeleton.glb 0.0005 --bones 3 --influences 3 --quiet)
+# More than 4 influences are written as JOINTS_1/WEIGHTS_1, which three.js ignores (it reads 4 per vertex and does
+# not renormalise): multi_clip.glb at --bones 8 --influences 8 played in three.js 2.5 % of D off at a key against
+# 0.004 % in the report. Compress says so, with the share of weight past the first four.
+hyperskin_cli_test(input.more_than_4_influences_warned
+  ARGS compress ${INPUTS}/multi_clip.glb -o ${OUT}/input-influences8.glb --bones 8 --influences 8
+  EXIT 0 STDERR "Warning: [^\n]*node 'stalk' mesh 'stalk' primitive 0: [0-9]+ of 88 vertices have more than 4 influences \\(JOINTS_1/WEIGHTS_1, up to [0-9.]+% of a vertex's weight\\)[^\n]*three.js and other engines that read 4 per vertex ignore them"
+  REMOVE ${OUT}/input-influences8.glb PRESENT ${OUT}/input-influences8.glb)
 # A node scale of 0 (flattened.glb): solved and written as it is; --quantize-mesh (positions stored in the mesh's
 # own space, through the inverse of that transform) is refused with exit 2 naming the input (before: exit 4,
 # "bone transforms are not finite", naming the output).
