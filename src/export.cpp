@@ -1169,18 +1169,32 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                  animation.channels.end());
 
     // A skinned mesh ignores its node's transform (the joints carry the world pose), so a node whose transform
-    // places nothing else drops it and its translation and rotation channels, which viewers and validators would
-    // flag. It stays where something else depends on it: children, a camera, an extension (a light), a skin
-    // that has the node as a joint; and where it mirrors (negative determinant, or a scale channel, which may):
+    // places nothing else drops it and its translation, rotation and scale channels, which viewers and validators
+    // would flag. It stays where something else depends on it: children, a camera, an extension (a light), a skin
+    // that has the node as a joint; and where it mirrors (negative determinant, or a scale channel that may):
     // engines take the winding order of the triangles from the sign of the node's global determinant, skinned
     // or not, and the skin mirrors the vertices as the node did, so without it every face would turn inside out.
     {
         tinygltf::Node& node = model.nodes[size_t(node_index)];
-        bool scale_animated = false;
+        // A scale channel may mirror, unless it is LINEAR or STEP with every key component above 0: then no
+        // component changes sign between keys (a CUBICSPLINE tangent may overshoot through 0).
+        bool scale_may_mirror = false;
         for (const tinygltf::Animation& animation : model.animations)
-            for (const tinygltf::AnimationChannel& channel : animation.channels)
-                scale_animated |= channel.target_node == node_index && channel.target_path == "scale";
-        bool mirrors = scale_animated;
+            for (const tinygltf::AnimationChannel& channel : animation.channels) {
+                if (channel.target_node != node_index || channel.target_path != "scale") continue;
+                if (channel.sampler < 0 || size_t(channel.sampler) >= animation.samplers.size()) {
+                    scale_may_mirror = true;
+                    continue;
+                }
+                const tinygltf::AnimationSampler& sampler = animation.samplers[size_t(channel.sampler)];
+                std::vector<double> keys;
+                int components = 0;
+                std::string error;
+                scale_may_mirror |= sampler.interpolation == "CUBICSPLINE" ||
+                                    !readAccessor(model, sampler.output, keys, components, error) ||
+                                    !std::all_of(keys.begin(), keys.end(), [](double v) { return v > 0; });
+            }
+        bool mirrors = scale_may_mirror;
         if (node.matrix.size() == 16)
             mirrors = Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant() < 0;
         else if (node.scale.size() == 3)
@@ -1198,7 +1212,8 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                     std::remove_if(animation.channels.begin(), animation.channels.end(),
                                    [&](const tinygltf::AnimationChannel& channel) {
                                        return channel.target_node == node_index &&
-                                              (channel.target_path == "translation" || channel.target_path == "rotation");
+                                              (channel.target_path == "translation" || channel.target_path == "rotation" ||
+                                               channel.target_path == "scale");
                                    }),
                     animation.channels.end());
         }

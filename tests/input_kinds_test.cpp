@@ -839,5 +839,34 @@ TEST(InputKinds, AnimationPointerChannelsAreCarriedOver) {
     expectValid({output});
 }
 
+// A scale channel kept the converted node's transform and its channels, as it might mirror: scale_channels.glb's
+// 'stretched' (keys all above 0) was written with its translation and 3 channels that a skinned mesh ignores (the
+// validator's ANIMATION_CHANNEL_TARGET_NODE_SKIN and NODE_SKINNED_MESH_LOCAL_TRANSFORMS warnings). Only a scale channel
+// that may change sign keeps them: 'flipper' (x from 1 to -1) mirrors, and the winding order follows its determinant.
+TEST(InputKinds, ScaleChannelKeepsTheNodeTransformOnlyWhereItMayMirror) {
+    const std::string output = outputPath("scale_channels.glb");
+    Conversion c;
+    convert(inputPath("scale_channels.glb"), output, bones(3, 3), c);
+    ASSERT_FALSE(HasFatalFailure());
+    EXPECT_LT(c.report.max_error_relative, 1e-4);
+    const tinygltf::Model out = loadModel(output);
+    auto channelsOn = [&](int node) {
+        std::set<std::string> paths;
+        for (const tinygltf::Animation& animation : out.animations)
+            for (const tinygltf::AnimationChannel& channel : animation.channels)
+                if (channel.target_node == node) paths.insert(channel.target_path);
+        return paths;
+    };
+    const int stretched = nodeNamed(out, "stretched"), flipper = nodeNamed(out, "flipper");
+    ASSERT_GE(stretched, 0);
+    ASSERT_GE(flipper, 0);
+    EXPECT_GE(out.nodes[size_t(stretched)].skin, 0);
+    EXPECT_TRUE(out.nodes[size_t(stretched)].translation.empty());
+    EXPECT_TRUE(channelsOn(stretched).empty());
+    EXPECT_EQ(out.nodes[size_t(flipper)].translation.size(), 3u);
+    EXPECT_EQ(channelsOn(flipper), (std::set<std::string>{"rotation", "scale"}));
+    expectValid({output});
+}
+
 }  // namespace
 }  // namespace hyperskin::test

@@ -716,6 +716,34 @@ def animation_pointer():
     g.write_glb("animation_pointer.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# scale_channels.glb: two morph-target nodes with scale channels, one that stays positive and one that mirrors
+# ---------------------------------------------------------------------------------------------
+
+def scale_channels():
+    g = Gltf("mesh 'stalk' (one target) on node 'stretched', whose scale channel stays positive, and on node "
+             "'flipper', whose scale channel turns x from 1 to -1 (it mirrors midway); clip 'pulse' (keys 0 0.5 1) also "
+             "morphs and turns both")
+    add_one_target_tube(g)
+    g.add("nodes", {"name": "stretched", "mesh": 0, "translation": [-1, 0, 0]})
+    g.add("nodes", {"name": "flipper", "mesh": 0, "translation": [1, 0, 0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+    turn = g.floats([c for a in (0.0, 0.3, 0.6) for c in quat_axis_angle([0, 0, 1], a)], "VEC4", 4)
+    weights = g.floats([0.0, 1.0, 0.0], "SCALAR", 1)
+    samplers = [{"input": times, "output": weights}, {"input": times, "output": turn},
+                {"input": times, "output": g.floats([1, 1, 1, 1.3, 0.8, 1.1, 0.9, 1.2, 1], "VEC3", 3)},
+                {"input": times, "output": g.floats([1, 1, 1, 0.2, 1, 1, -1, 1, 1], "VEC3", 3)}]
+    channels = []
+    for node, scale in ((0, 2), (1, 3)):
+        channels += [{"sampler": 0, "target": {"node": node, "path": "weights"}},
+                     {"sampler": 1, "target": {"node": node, "path": "rotation"}},
+                     {"sampler": scale, "target": {"node": node, "path": "scale"}}]
+    g.doc["animations"] = [{"name": "pulse", "samplers": samplers, "channels": channels}]
+    g.write_glb("scale_channels.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -737,3 +765,4 @@ if __name__ == "__main__":
     step_mix()
     node_weights()
     animation_pointer()
+    scale_channels()
