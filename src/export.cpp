@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -518,6 +519,27 @@ bool isJointsOrWeights(const std::string& name) {
 std::string quote(const std::string& name) { return "'" + clippedName(name) + "'"; }
 
 // Remaps an accessor index stored in an extension value; returns the rebuilt value.
+// The JSON pointer of a KHR_animation_pointer channel ("" for any other channel).
+std::string animationPointer(const tinygltf::AnimationChannel& channel) {
+    auto it = channel.target_extensions.find("KHR_animation_pointer");
+    if (channel.target_path != "pointer" || it == channel.target_extensions.end() || !it->second.IsObject() ||
+        !it->second.Has("pointer") || !it->second.Get("pointer").IsString())
+        return "";
+    return it->second.Get("pointer").Get<std::string>();
+}
+
+// Whether pointer is prefix + a decimal index + suffix (or suffix + "/..."), e.g. "/nodes/3/weights"; the index.
+bool pointerIndex(const std::string& pointer, const std::string& prefix, const std::string& suffix, int& index) {
+    if (pointer.compare(0, prefix.size(), prefix) != 0) return false;
+    size_t end = prefix.size();
+    while (end < pointer.size() && std::isdigit(static_cast<unsigned char>(pointer[end]))) ++end;
+    if (end == prefix.size() || end - prefix.size() > 9 || pointer.compare(end, suffix.size(), suffix) != 0) return false;
+    const size_t rest = end + suffix.size();
+    if (rest != pointer.size() && pointer[rest] != '/') return false;
+    index = std::stoi(pointer.substr(prefix.size(), end - prefix.size()));
+    return true;
+}
+
 tinygltf::Value remapIndexValue(const tinygltf::Value& value, const std::function<int(int)>& remap) {
     if (value.IsInt()) return tinygltf::Value(remap(value.Get<int>()));
     if (value.IsNumber()) return tinygltf::Value(remap(int(value.GetNumberAsInt())));
@@ -994,6 +1016,30 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         SkinStreams streams;
         Status status = buildStreams(am, skinning, m < quantized.size() ? &quantized[m] : nullptr, joint_offset[o], streams);
         if (!status.ok) return status;
+        // Weights past the first four (JOINTS_1/WEIGHTS_1, ...) are glTF, but three.js reads four influences per
+        // vertex and drops the rest without renormalising, so those vertices are pulled off: said, with how much.
+        if (streams.joints.size() > 1) {
+            int beyond = 0;
+            double largest = 0;
+            const double full = streams.weight_bits ? double((1u << streams.weight_bits) - 1) : 1.0;
+            for (int i = 0; i < V; ++i) {
+                double rest = 0;
+                for (size_t s = 1; s < streams.joints.size(); ++s)
+                    for (int c = 0; c < 4; ++c)
+                        rest += streams.weight_bits ? streams.weights_int[s][size_t(4 * i + c)] / full
+                                                    : double(streams.weights_float[s][size_t(4 * i + c)]);
+                beyond += rest > 0;
+                largest = std::max(largest, rest);
+            }
+            if (beyond > 0) {
+                char share[32];
+                std::snprintf(share, sizeof share, "%.3g", 100 * largest);
+                warn(am.label + ": " + std::to_string(beyond) + " of " + std::to_string(V) +
+                     " vertices have more than 4 influences (JOINTS_1/WEIGHTS_1, up to " + share +
+                     "% of a vertex's weight); three.js and other engines that read 4 per vertex ignore them and "
+                     "show those vertices off (--influences 4 avoids it)");
+            }
+        }
         for (auto it = primitive.attributes.begin(); it != primitive.attributes.end();)
             it = isJointsOrWeights(it->first) ? primitive.attributes.erase(it) : std::next(it);
         for (size_t s = 0; s < streams.joints.size(); ++s) {
@@ -1123,18 +1169,32 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                  animation.channels.end());
 
     // A skinned mesh ignores its node's transform (the joints carry the world pose), so a node whose transform
-    // places nothing else drops it and its translation and rotation channels, which viewers and validators would
-    // flag. It stays where something else depends on it: children, a camera, an extension (a light), a skin
-    // that has the node as a joint; and where it mirrors (negative determinant, or a scale channel, which may):
+    // places nothing else drops it and its translation, rotation and scale channels, which viewers and validators
+    // would flag. It stays where something else depends on it: children, a camera, an extension (a light), a skin
+    // that has the node as a joint; and where it mirrors (negative determinant, or a scale channel that may):
     // engines take the winding order of the triangles from the sign of the node's global determinant, skinned
     // or not, and the skin mirrors the vertices as the node did, so without it every face would turn inside out.
     {
         tinygltf::Node& node = model.nodes[size_t(node_index)];
-        bool scale_animated = false;
+        // A scale channel may mirror, unless it is LINEAR or STEP with every key component above 0: then no
+        // component changes sign between keys (a CUBICSPLINE tangent may overshoot through 0).
+        bool scale_may_mirror = false;
         for (const tinygltf::Animation& animation : model.animations)
-            for (const tinygltf::AnimationChannel& channel : animation.channels)
-                scale_animated |= channel.target_node == node_index && channel.target_path == "scale";
-        bool mirrors = scale_animated;
+            for (const tinygltf::AnimationChannel& channel : animation.channels) {
+                if (channel.target_node != node_index || channel.target_path != "scale") continue;
+                if (channel.sampler < 0 || size_t(channel.sampler) >= animation.samplers.size()) {
+                    scale_may_mirror = true;
+                    continue;
+                }
+                const tinygltf::AnimationSampler& sampler = animation.samplers[size_t(channel.sampler)];
+                std::vector<double> keys;
+                int components = 0;
+                std::string error;
+                scale_may_mirror |= sampler.interpolation == "CUBICSPLINE" ||
+                                    !readAccessor(model, sampler.output, keys, components, error) ||
+                                    !std::all_of(keys.begin(), keys.end(), [](double v) { return v > 0; });
+            }
+        bool mirrors = scale_may_mirror;
         if (node.matrix.size() == 16)
             mirrors = Eigen::Map<const Eigen::Matrix4d>(node.matrix.data()).topLeftCorner<3, 3>().determinant() < 0;
         else if (node.scale.size() == 3)
@@ -1152,7 +1212,8 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                     std::remove_if(animation.channels.begin(), animation.channels.end(),
                                    [&](const tinygltf::AnimationChannel& channel) {
                                        return channel.target_node == node_index &&
-                                              (channel.target_path == "translation" || channel.target_path == "rotation");
+                                              (channel.target_path == "translation" || channel.target_path == "rotation" ||
+                                               channel.target_path == "scale");
                                    }),
                     animation.channels.end());
         }
@@ -2026,6 +2087,15 @@ Status patchJson(std::string& file, bool binary, const tinygltf::Model& model,
                 for (nlohmann::json& sampler : animation["samplers"])
                     if (sampler.is_object() && sampler.value("interpolation", std::string()) == "LINEAR")
                         sampler.erase("interpolation");
+    // tinygltf writes target.node -1 for a channel that names no node (KHR_animation_pointer); glTF leaves it out.
+    if (root.contains("animations") && root["animations"].is_array())
+        for (nlohmann::json& animation : root["animations"])
+            if (animation.contains("channels") && animation["channels"].is_array())
+                for (nlohmann::json& channel : animation["channels"])
+                    if (channel.is_object() && channel.contains("target") && channel["target"].is_object() &&
+                        channel["target"].contains("node") && channel["target"]["node"].is_number_integer() &&
+                        channel["target"]["node"].get<int64_t>() < 0)
+                        channel["target"].erase("node");
     // tinygltf writes a perspective camera's zfar as 0 where the input had none (an infinite projection); glTF
     // forbids 0, so it is left out again.
     if (root.contains("cameras") && root["cameras"].is_array())
@@ -2200,6 +2270,37 @@ Status Exporter::run(std::string& file) {
                                  " does not show mesh " + std::to_string(inst_mesh[entry.second.front()]));
         status = convertNode(entry.first, entry.second, converted_nodes, claimed_meshes);
         if (!status.ok) return status;
+    }
+
+    // KHR_animation_pointer channels are carried over as they are (node, material, camera and light indices do not
+    // change), except those that animate the morph weights of a mesh that no longer has targets ("/nodes/N/weights"
+    // of a converted node, "/meshes/M/weights" of its mesh): they would point at nothing.
+    auto hasTargets = [&](int mesh) {
+        if (mesh < 0 || size_t(mesh) >= model.meshes.size()) return false;
+        for (const tinygltf::Primitive& primitive : model.meshes[size_t(mesh)].primitives)
+            if (!primitive.targets.empty()) return true;
+        return false;
+    };
+    for (size_t a = 0; a < model.animations.size(); ++a) {
+        tinygltf::Animation& animation = model.animations[a];
+        for (size_t c = 0; c < animation.channels.size();) {
+            const tinygltf::AnimationChannel& channel = animation.channels[c];
+            const std::string pointer = animationPointer(channel);
+            int index = -1;
+            const bool weights_of_node = pointerIndex(pointer, "/nodes/", "/weights", index);
+            const bool dangling = weights_of_node
+                                      ? size_t(index) < model.nodes.size() && !hasTargets(model.nodes[size_t(index)].mesh)
+                                      : pointerIndex(pointer, "/meshes/", "/weights", index) &&
+                                            size_t(index) < model.meshes.size() && !hasTargets(index);
+            if (!dangling) {
+                ++c;
+                continue;
+            }
+            warn("animation " + std::to_string(a) + " " + quote(animation.name) + ": KHR_animation_pointer channel " +
+                 quote(pointer) + " animates morph weights of a mesh that has none left (the skin replaced its "
+                 "targets; hyperskin does not evaluate pointer channels, so that motion is not in the skin); it is left out");
+            animation.channels.erase(animation.channels.begin() + std::ptrdiff_t(c));
+        }
     }
 
     // Skins that only the converted nodes used (skinned input baked into frames) go, and so do the channels

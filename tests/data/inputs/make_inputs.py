@@ -680,6 +680,70 @@ def armature():
     g.write_glb("armature.glb")
 
 
+# ---------------------------------------------------------------------------------------------
+# animation_pointer.glb: KHR_animation_pointer channels (a material colour, a light's node) beside a morph
+# ---------------------------------------------------------------------------------------------
+
+def animation_pointer():
+    g = Gltf("a morph-target tube; clip 'sway' morphs it (weights channel) and animates, by KHR_animation_pointer, "
+             "its material's baseColorFactor and node 'lamp' (a point light); clip 'fade' animates only the tube's "
+             "weights, by pointer")
+    add_two_target_tube(g, 0.3, (-0.1, 0.15), [0, 0])
+    g.doc["meshes"][0]["primitives"][0]["material"] = 0
+    g.doc["materials"] = [{"name": "glow", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1]}}]
+    g.doc["extensions"] = {"KHR_lights_punctual": {"lights": [{"type": "point", "intensity": 2}]}}
+    g.add("nodes", {"name": "stalk", "mesh": 0})
+    g.add("nodes", {"name": "lamp", "translation": [0, 3, 0], "extensions": {"KHR_lights_punctual": {"light": 0}}})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    g.doc["extensionsUsed"] = ["KHR_animation_pointer", "KHR_lights_punctual"]
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+
+    def pointer(sampler, path):
+        return {"sampler": sampler, "target": {"path": "pointer",
+                                               "extensions": {"KHR_animation_pointer": {"pointer": path}}}}
+    g.doc["animations"] = [
+        {"name": "sway",
+         "samplers": [{"input": times, "output": g.floats([0, 0, 1, 0.5, 0, 1], "SCALAR", 1)},
+                      {"input": times, "output": g.floats([1, 1, 1, 1, 1, 0, 0, 1, 0, 0, 1, 1], "VEC4", 4)},
+                      {"input": times, "output": g.floats([0, 3, 0, 1, 3, 0, 0, 3, 1], "VEC3", 3)}],
+         "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}},
+                      pointer(1, "/materials/0/pbrMetallicRoughness/baseColorFactor"),
+                      pointer(2, "/nodes/1/translation")]},
+        {"name": "fade",
+         "samplers": [{"input": times, "output": g.floats([0, 0, 0.5, 0.5, 1, 0], "SCALAR", 1)}],
+         "channels": [pointer(0, "/nodes/0/weights")]}]
+    g.write_glb("animation_pointer.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# scale_channels.glb: two morph-target nodes with scale channels, one that stays positive and one that mirrors
+# ---------------------------------------------------------------------------------------------
+
+def scale_channels():
+    g = Gltf("mesh 'stalk' (one target) on node 'stretched', whose scale channel stays positive, and on node "
+             "'flipper', whose scale channel turns x from 1 to -1 (it mirrors midway); clip 'pulse' (keys 0 0.5 1) also "
+             "morphs and turns both")
+    add_one_target_tube(g)
+    g.add("nodes", {"name": "stretched", "mesh": 0, "translation": [-1, 0, 0]})
+    g.add("nodes", {"name": "flipper", "mesh": 0, "translation": [1, 0, 0]})
+    g.add("scenes", {"nodes": [0, 1]})
+    g.doc["scene"] = 0
+    times = time_accessor(g, [0.0, 0.5, 1.0])
+    turn = g.floats([c for a in (0.0, 0.3, 0.6) for c in quat_axis_angle([0, 0, 1], a)], "VEC4", 4)
+    weights = g.floats([0.0, 1.0, 0.0], "SCALAR", 1)
+    samplers = [{"input": times, "output": weights}, {"input": times, "output": turn},
+                {"input": times, "output": g.floats([1, 1, 1, 1.3, 0.8, 1.1, 0.9, 1.2, 1], "VEC3", 3)},
+                {"input": times, "output": g.floats([1, 1, 1, 0.2, 1, 1, -1, 1, 1], "VEC3", 3)}]
+    channels = []
+    for node, scale in ((0, 2), (1, 3)):
+        channels += [{"sampler": 0, "target": {"node": node, "path": "weights"}},
+                     {"sampler": 1, "target": {"node": node, "path": "rotation"}},
+                     {"sampler": scale, "target": {"node": node, "path": "scale"}}]
+    g.doc["animations"] = [{"name": "pulse", "samplers": samplers, "channels": channels}]
+    g.write_glb("scale_channels.glb")
+
+
 if __name__ == "__main__":
     skinned_chain()
     skinned_morph()
@@ -700,3 +764,5 @@ if __name__ == "__main__":
     armature()
     step_mix()
     node_weights()
+    animation_pointer()
+    scale_channels()
