@@ -139,9 +139,23 @@ VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixX
 // Normal equations of the transform solve for weights given per vertex as (bone, weight) pairs:
 // solves the 4B x 4B system shared by all 3F right-hand sides (ALGORITHM.md section 2, global step).
 // Bones with no weight keep `transforms` (ridge towards it).
+// Unit vertex normals of the surface (area-weighted triangle normals; zero where a vertex is on no triangle or
+// the triangles around it have no area), at rest (3 x V) and at every frame (3F x V).
+struct SurfaceNormals {
+    Eigen::Matrix3Xf rest;
+    Eigen::MatrixXf frames;
+    double weight = 1e-8;  // of a normal's squared error against a position's (the normalised mesh, unit diagonal)
+};
+SurfaceNormals surfaceNormals(const AnimatedMesh& mesh);
+
+// With `normals`, each vertex also asks that its bones turn its rest normal into its frame normal, as engines
+// skin normals (the blended 3x3 part times the rest normal), weighted normals->weight against positions: a
+// bone whose vertices are coplanar, collinear or one leaves part of its 3x3 block free in positions alone, and
+// whatever fills it there turns the normals (the Khronos AnimatedMorphCube: skinned normals up to 144 degrees
+// off in three.js).
 void solveTransformsFromColumns(const AnimatedMesh& mesh,
                                 const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
-                                Eigen::MatrixXd& transforms);
+                                Eigen::MatrixXd& transforms, const SurfaceNormals* normals = nullptr);
 
 // The same for rigid bones: up to `sweeps` rounds of per-bone weighted Procrustes (the other bones
 // fixed), per frame, until a round improves that frame by less than 1e-6 relative; starts from

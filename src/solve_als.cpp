@@ -5,6 +5,7 @@
 #include "internal.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
@@ -77,13 +78,49 @@ Eigen::SparseMatrix<double> weightMatrix(const std::vector<std::vector<std::pair
     return W;
 }
 
+SurfaceNormals surfaceNormals(const AnimatedMesh& mesh) {
+    const int V = int(mesh.rest.cols());
+    const int F = int(mesh.frames.rows() / 3);
+    SurfaceNormals n;
+    auto normalsOf = [&](auto&& position, Eigen::Ref<Eigen::MatrixXf> out) {
+        Eigen::Matrix3Xd sum = Eigen::Matrix3Xd::Zero(3, V);
+        for (int t = 0; t < mesh.triangles.cols(); ++t) {
+            const int a = mesh.triangles(0, t), b = mesh.triangles(1, t), c = mesh.triangles(2, t);
+            const Eigen::Vector3d pa = position(a), ab = position(b) - pa, ac = position(c) - pa;
+            const Eigen::Vector3d face = ab.cross(ac);
+            sum.col(a) += face, sum.col(b) += face, sum.col(c) += face;
+        }
+        for (int i = 0; i < V; ++i) {
+            const double length = sum.col(i).norm();
+            const Eigen::Vector3d unit = length > 0 ? Eigen::Vector3d(sum.col(i) / length) : Eigen::Vector3d::Zero();
+            out.col(i) = unit.cast<float>();
+        }
+    };
+    n.rest.resize(3, V);
+    normalsOf([&](int i) { return Eigen::Vector3d(mesh.rest.col(i).cast<double>()); }, n.rest);
+    n.frames.resize(3 * F, V);
+    parallelChunks(F, 1, [&](int, int k, int) {
+        normalsOf([&](int i) { return Eigen::Vector3d(mesh.frames.block<3, 1>(3 * k, i).cast<double>()); },
+                  n.frames.middleRows(3 * k, 3));
+    });
+    return n;
+}
+
 void solveTransformsFromColumns(const AnimatedMesh& mesh,
                                 const std::vector<std::vector<std::pair<int, double>>>& columns, int bones,
-                                Eigen::MatrixXd& transforms) {
+                                Eigen::MatrixXd& transforms, const SurfaceNormals* normals) {
     const int V = int(mesh.rest.cols());
     const int F = int(mesh.frames.rows() / 3);
     const int nb = 4 * bones;
     const RestFrame rf = restFrame(mesh.rest);
+    if (normals && (normals->rest.cols() != V || normals->frames.rows() != 3 * F)) normals = nullptr;
+    // A normal n is a direction: in the rest frame's coordinates u = ((v - c) / s, 1) it is (n / s, 0).
+    const double normal_root = normals ? std::sqrt(normals->weight) : 0.0;
+    auto direction = [&](int i) {
+        Eigen::Vector4d d;
+        d << normal_root * normals->rest.col(i).cast<double>() / rf.scale, 0.0;
+        return d;
+    };
     const int chunks = (V + kChunk - 1) / kChunk;
     std::vector<Eigen::MatrixXd> M_parts(chunks), R_parts(chunks);
     std::vector<std::vector<int>> chunk_bones(chunks);  // sparse path: the bones of chunk c, in local order
@@ -111,6 +148,18 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
                 }
             }
             R_parts[c].noalias() = mesh.frames.middleCols(begin, end - begin).cast<double>() * Zt;
+            if (normals) {
+                Zt.setZero();
+                for (int i = begin; i < end; ++i) {
+                    const Eigen::Vector4d d = direction(i);
+                    const Eigen::Matrix4d dd = d * d.transpose();
+                    for (auto [j, w] : columns[i]) {
+                        for (auto [l, v] : columns[i]) M.block<4, 4>(4 * local[j], 4 * local[l]) += (w * v) * dd;
+                        Zt.block<1, 4>(i - begin, 4 * local[j]) = (w * d).transpose();
+                    }
+                }
+                R_parts[c].noalias() += normal_root * normals->frames.middleCols(begin, end - begin).cast<double>() * Zt;
+            }
             return;
         }
         // Z = w_i (x) u_i for the chunk's vertices, dense; M = Z Z^T and R = Z A^T are then two GEMMs.
@@ -121,6 +170,16 @@ void solveTransformsFromColumns(const AnimatedMesh& mesh,
         }
         M_parts[c].noalias() = Z * Z.transpose();
         R_parts[c].noalias() = Z * mesh.frames.middleCols(begin, end - begin).cast<double>().transpose();
+        if (normals) {
+            Z.setZero();
+            for (int i = begin; i < end; ++i) {
+                const Eigen::Vector4d d = direction(i);
+                for (auto [j, w] : columns[i]) Z.block<4, 1>(4 * j, i - begin) = w * d;
+            }
+            M_parts[c].noalias() += Z * Z.transpose();
+            R_parts[c].noalias() +=
+                normal_root * (Z * normals->frames.middleCols(begin, end - begin).cast<double>().transpose());
+        }
     });
     Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nb, nb), R = Eigen::MatrixXd::Zero(nb, 3 * F);
     for (int c = 0; c < chunks; ++c) {

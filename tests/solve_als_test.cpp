@@ -3,6 +3,10 @@
 #include "helpers.h"
 #include "internal.h"
 
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 
 namespace hyperskin::test {
@@ -213,6 +217,90 @@ TEST(SolveTransforms, SparseAndDensePathsAgree) {
     EXPECT_GT(squaredError(mesh, columns, moved), 1e3 * (dense_error + 1e-20));
     EXPECT_NEAR(squaredError(mesh, columns, moved_sixteen), squaredError(mesh, columns, moved),
                 1e-9 * squaredError(mesh, columns, moved));
+}
+
+// Largest angle (degrees) between the normals engines skin (the blended 3x3 part times the rest normal, normalised)
+// and the surface's own normals at every frame, over the vertices that have both.
+double largestNormalAngle(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const SurfaceNormals surface = surfaceNormals(mesh);
+    const int F = int(mesh.frames.rows() / 3);
+    double worst = 0;
+    for (int i = 0; i < skinning.weights.outerSize(); ++i) {
+        const Eigen::Vector3d rest = surface.rest.col(i).cast<double>();
+        if (rest.squaredNorm() == 0) continue;
+        for (int k = 0; k < F; ++k) {
+            Eigen::Vector3d skinned = Eigen::Vector3d::Zero();
+            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+                skinned += it.value() * (skinning.transforms.block<3, 3>(3 * k, 4 * int(it.row())) * rest);
+            const Eigen::Vector3d want = surface.frames.block<3, 1>(3 * k, i).cast<double>();
+            if (want.squaredNorm() == 0 || skinned.squaredNorm() == 0) continue;
+            const double cosine = std::clamp(skinned.normalized().dot(want), -1.0, 1.0);
+            worst = std::max(worst, std::acos(cosine) * 180 / M_PI);
+        }
+    }
+    return worst;
+}
+
+// A flat grid that turns about an axis in its plane: its positions fix the bone's 3x3 part only in the plane, and
+// the normal rows set the rest as the surface turns, so the skinned normal is the turned one (before: the
+// part along the normal stayed as the start left it, and the normals did not turn). Measured 0.015 degrees
+// (bound 0.1); without the normal rows 74.5, about the largest turn (75).
+TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
+    const int n = 6, F = 6;
+    AnimatedMesh mesh;
+    mesh.rest.resize(3, n * n);
+    for (int y = 0; y < n; ++y)
+        for (int x = 0; x < n; ++x) mesh.rest.col(y * n + x) = Eigen::Vector3f(0.2f * x, 0.2f * y, 0.0f);
+    mesh.triangles.resize(3, 2 * (n - 1) * (n - 1));
+    for (int y = 0, t = 0; y + 1 < n; ++y)
+        for (int x = 0; x + 1 < n; ++x) {
+            const int a = y * n + x;
+            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + 1, a + n + 1);
+            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + n + 1, a + n);
+        }
+    mesh.frames.resize(3 * F, n * n);
+    mesh.times.resize(F);
+    for (int k = 0; k < F; ++k) {
+        const Eigen::Matrix3f turn = Eigen::AngleAxisf(0.26f * float(k), Eigen::Vector3f::UnitX()).toRotationMatrix();
+        mesh.frames.middleRows<3>(3 * k) = (turn * mesh.rest).colwise() + Eigen::Vector3f(0.1f * float(k), 0, 0);
+        mesh.times(k) = float(k) / 30;
+    }
+    mesh.clips = {ClipRange{0, "turn", 0, F, false}};
+    SolveSettings settings;
+    settings.bones = 1;
+    Skinning skinning;
+    const Status st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    EXPECT_LT(std::sqrt(squaredError(mesh, weightColumns(skinning.weights), skinning.transforms) / (n * n * F)),
+              1e-5 * diagonal(mesh));
+    const double angle = largestNormalAngle(mesh, skinning);
+    std::printf("[ normals  ] flat grid turning 75 degrees, 1 bone: largest angle %.3g degrees\n", angle);
+    EXPECT_LT(angle, 0.1);
+}
+
+// The Khronos AnimatedMorphCube (24 vertices, four per flat face): before the normal rows, what positions left
+// free turned the skinned normals up to 176 degrees from the surface's (three.js showed 144). Now 47.6 degrees,
+// also after the 8-bit weight rounding and its refit (bound 60). What remains is LBS itself: engines turn a
+// normal by the blended 3x3 part, not by its inverse transpose, so a face that the bones shear tilts its normal.
+TEST(TransformSolve, SkinnedNormalsOfTheMorphCube) {
+    Scene scene;
+    Status st = importGltf(dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", ImportSettings{}, scene,
+                           nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    SolveSettings settings;
+    settings.bones = 4;
+    Skinning skinning;
+    st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    const double solved = largestNormalAngle(mesh, skinning);
+    quantizeSkin(mesh, 8, skinning);
+    const double rounded = largestNormalAngle(mesh, skinning);
+    std::printf("[ normals  ] AnimatedMorphCube, 4 bones: largest angle %.3g degrees solved, %.3g after rounding\n",
+                solved, rounded);
+    EXPECT_LT(solved, 60.0);
+    EXPECT_LT(rounded, 60.0);
 }
 
 }  // namespace
