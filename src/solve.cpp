@@ -565,13 +565,17 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     // frame's (SurfaceNormals): what positions leave free in a bone's 3x3 part is set as the surface turns, not
     // by whatever the iterations left there. Only here: in the refit the normal rows would trade position error
     // for normals at every iteration and stop it early. Kept where the position error grows by at most 0.1 %
-    // or float round-off (1e-7 of the unit diagonal per vertex), else tried with a hundredth of the weight (the
-    // cost falls with its square). Tentacle (16 bones): RMS 4.0805e-5 -> 4.0807e-5 D; horse-gallop (30 bones,
+    // and a floor below (RMS), else tried with a hundredth of the weight (the cost falls with its square). Tentacle (16 bones): RMS 4.0805e-5 -> 4.0807e-5 D; horse-gallop (30 bones,
     // K = 4) E_RMS 0.8749 as before; a flat grid turning 75 degrees: normals 74.5 -> 0.015 degrees off; the
     // exact ground-truth set cube-poses-2 (one pose, 3e-6 D) would rise to 1.6e-4 D at 1e-8 and takes 1e-10.
     if (!settings.rigid && solver.normals.rest.cols() > 0 && solver.keep_going) {
         const Columns columns = weightColumns(fit.weights);
-        const double allowed = squaredError(mesh, columns, fit.transforms) * (1 + 1e-3) + 1e-14 * count;
+        // Allowed on top: float round-off, or with rounded weights a tenth of what their rounding adds anyway (an
+        // 8-bit weight step of 1/255 moves a vertex by about 1/255 of its bones' spread; 2^-(bits + 9) of the unit
+        // diagonal is 7.6e-6 for 8 bits: the helper's rich.glb, exact in positions at 16 bones, needs 6.2e-6).
+        const double floor_rms = settings.weight_bits > 0 ? std::ldexp(1.0, -(settings.weight_bits + 9)) : 1e-7;
+        const double allowed =
+            squaredError(mesh, columns, fit.transforms) * (1 + 1e-3) + floor_rms * floor_rms * count;
         for (const double weight : {1e-8, 1e-10}) {
             solver.normals.weight = weight;
             Eigen::MatrixXd turned = fit.transforms;
