@@ -136,9 +136,6 @@ struct VertexQuadratics {
 };
 VertexQuadratics vertexQuadratics(const AnimatedMesh& mesh, const Eigen::MatrixXd& transforms);
 
-// Normal equations of the transform solve for weights given per vertex as (bone, weight) pairs:
-// solves the 4B x 4B system shared by all 3F right-hand sides (ALGORITHM.md section 2, global step).
-// Bones with no weight keep `transforms` (ridge towards it).
 // Unit vertex normals of the surface (area-weighted triangle normals; zero where a vertex is on no triangle or
 // the triangles around it have no area), at rest (3 x V) and at every frame (3F x V).
 struct SurfaceNormals {
@@ -148,6 +145,9 @@ struct SurfaceNormals {
 };
 SurfaceNormals surfaceNormals(const AnimatedMesh& mesh);
 
+// Normal equations of the transform solve for weights given per vertex as (bone, weight) pairs:
+// solves the 4B x 4B system shared by all 3F right-hand sides (ALGORITHM.md section 2, global step).
+// Bones with no weight keep `transforms` (ridge towards it).
 // With `normals`, each vertex also asks that its bones turn its rest normal into its frame normal, as engines
 // skin normals (the blended 3x3 part times the rest normal), weighted normals->weight against positions: a
 // bone whose vertices are coplanar, collinear or one leaves part of its 3x3 block free in positions alone, and

@@ -157,7 +157,6 @@ struct Solver {
     std::function<bool(const char*, int, double)> report;  // false: stop
     const VertexTransformFits& fits;  // step 1, a vertex at a time
     Eigen::VectorXd fit_error;
-    SurfaceNormals normals;  // of the normalised mesh; empty without triangles
     mutable bool keep_going = true;  // false once the progress callback asked to stop
     int refit_iterations = settings.refit_iterations;  // the cap of wholeRefit (lower while searching)
 
@@ -446,8 +445,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     const double count = double(V) * F;
     auto stage_start = Clock::now();
     const VertexTransformFits fits(mesh);
-    Solver solver{mesh, settings, input.label, warnings, nullptr, fits, {}, {}};
-    if (mesh.triangles.cols() > 0) solver.normals = surfaceNormals(mesh);
+    Solver solver{mesh, settings, input.label, warnings, nullptr, fits, {}};
     solver.report = [&](const char* stage, int iteration, double squared_error) {
         if (!settings.progress) return true;
         SolveProgress p;
@@ -562,13 +560,15 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     }
 
     // Affine bones: the transforms for the final weights once more, now also turning each rest normal into its
-    // frame's (SurfaceNormals): what positions leave free in a bone's 3x3 part is set as the surface turns, not
-    // by whatever the iterations left there. Only here: in the refit the normal rows would trade position error
-    // for normals at every iteration and stop it early. Kept where the position error grows by at most 0.1 %
-    // and a floor below (RMS), else tried with a hundredth of the weight (the cost falls with its square). Tentacle (16 bones): RMS 4.0805e-5 -> 4.0807e-5 D; horse-gallop (30 bones,
-    // K = 4) E_RMS 0.8749 as before; a flat grid turning 75 degrees: normals 74.5 -> 0.015 degrees off; the
-    // exact ground-truth set cube-poses-2 (one pose, 3e-6 D) would rise to 1.6e-4 D at 1e-8 and takes 1e-10.
-    if (!settings.rigid && solver.normals.rest.cols() > 0 && solver.keep_going) {
+    // frame's (SurfaceNormals, computed only here): what positions leave free in a bone's 3x3 part is set as the
+    // surface turns, not by whatever the iterations left there. Only here: in the refit the normal rows would
+    // trade position error for normals at every iteration and stop it early. Kept where the position error grows
+    // by at most 0.1 % and a floor below (RMS), else tried with a hundredth of the weight (the cost falls with
+    // its square). Tentacle (16 bones): RMS 4.0805e-5 -> 4.0807e-5 D; horse-gallop (30 bones, K = 4) E_RMS
+    // 0.8749 as before; a flat grid turning 75 degrees: normals 74.5 -> 0.015 degrees off; the exact
+    // ground-truth set cube-poses-2 (one pose, 3e-6 D) would rise to 1.6e-4 D at 1e-8 and takes 1e-10.
+    if (!settings.rigid && mesh.triangles.cols() > 0 && solver.keep_going) {
+        SurfaceNormals normals = surfaceNormals(mesh);
         const Columns columns = weightColumns(fit.weights);
         // Allowed on top: float round-off, or with rounded weights a tenth of what their rounding adds anyway (an
         // 8-bit weight step of 1/255 moves a vertex by about 1/255 of its bones' spread; 2^-(bits + 9) of the unit
@@ -577,9 +577,9 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         const double allowed =
             squaredError(mesh, columns, fit.transforms) * (1 + 1e-3) + floor_rms * floor_rms * count;
         for (const double weight : {1e-8, 1e-10}) {
-            solver.normals.weight = weight;
+            normals.weight = weight;
             Eigen::MatrixXd turned = fit.transforms;
-            solveTransformsFromColumns(mesh, columns, fit.bones(), turned, &solver.normals);
+            solveTransformsFromColumns(mesh, columns, fit.bones(), turned, &normals);
             if (squaredError(mesh, columns, turned) <= allowed) {
                 fit.transforms = std::move(turned);
                 break;
