@@ -54,6 +54,12 @@ struct AnimatedMesh {
     Eigen::VectorXf times;             // F; key time of frame k in seconds, within its clip
     std::vector<ClipRange> clips;      // partition of the F frames by input animation, in order
     Eigen::Matrix3Xi triangles;        // 3 x T; indices into the columns of rest (may be empty)
+    // The input's own normals, where ImportSettings::normals asked for them and the input has NORMAL that its
+    // animation moves as it moves the surface (not where morph targets move POSITION without NORMAL: engines
+    // then show the rest normals on the moved surface). Empty otherwise; the solve fits the surface's then.
+    Eigen::Matrix3Xf rest_normals;     // 3 x V; unit NORMAL as `rest` places it (zero where it has no direction)
+    Eigen::MatrixXf frame_normals;     // 3F x V; unit normal of vertex i at frame k as engines show it: morphed
+                                       // NORMAL turned by its node (inverse transpose) or skin (blended 3x3)
     bool animated = true;              // false: no frame differs from rest (passed through)
     bool instanced = false;            // its node has EXT_mesh_gpu_instancing: frames hold the node's own instance
                                        // only, and engines do not instance a skinned mesh (three.js draws it
@@ -61,6 +67,12 @@ struct AnimatedMesh {
     bool points_or_lines = false;      // mode POINTS or LINES/LINE_LOOP/LINE_STRIP: three.js draws those unskinned
     int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
 };
+
+// Whether the mesh carries the input's normals at rest and at every frame.
+inline bool hasFrameNormals(const AnimatedMesh& mesh) {
+    return mesh.rest_normals.cols() == mesh.rest.cols() && mesh.frame_normals.cols() == mesh.rest.cols() &&
+           mesh.frame_normals.rows() == mesh.frames.rows() && mesh.frames.rows() > 0;
+}
 
 // What a viewer shows of an instance without animation: its still pose, or its rest where that is empty.
 inline const Eigen::Matrix3Xf& stillPose(const AnimatedMesh& mesh) { return mesh.still.cols() ? mesh.still : mesh.rest; }
@@ -94,6 +106,7 @@ struct ImportSettings {
     bool include_static = false;           // also return instances that no animation moves
     const SampleTimes* sample = nullptr;   // evaluate at these times instead of the key times
     int64_t max_bytes = int64_t(4) << 30;  // refuse inputs that would need more memory than this
+    bool normals = false;                  // also evaluate the input's normals (AnimatedMesh::frame_normals)
 };
 
 // Reads a .glb/.gltf file (morph-target, skinned, or node-animated meshes) and evaluates every

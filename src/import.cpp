@@ -1983,6 +1983,9 @@ private:
 struct PrimitiveData {
     Eigen::Matrix3Xf base;                  // 3 x V, decoded POSITION
     std::vector<Eigen::Matrix3Xf> targets;  // per target 3 x V displacement (empty: no POSITION)
+    Eigen::Matrix3Xf normals;                      // 3 x V decoded NORMAL; empty: none, or not asked for, or
+                                                   // a target moves POSITION without NORMAL (normalsMove)
+    std::vector<Eigen::Matrix3Xf> normal_targets;  // per target 3 x V NORMAL displacement (empty: none)
     Eigen::Matrix3Xi triangles;             // 3 x T
     int64_t morph_target_bytes = 0;
     int sets = 0;                  // JOINTS_n / WEIGHTS_n sets
@@ -2041,15 +2044,27 @@ int64_t accessorBytes(const Accessor& a, const std::vector<double>& ratio) {
     return bytes;
 }
 
-// `decoded_bytes` counts what the primitives decoded so far hold (POSITION and the targets, as float), so that
-// a file of accessors without buffer views (zeros, no bytes in the file) is refused before it fills the memory.
+// Whether the primitive's animation moves its NORMAL as it moves the surface: it has NORMAL, and every morph
+// target with POSITION has NORMAL too (else engines show the rest normals on the moved surface).
+bool normalsMove(const tinygltf::Primitive& prim) {
+    if (attribute(prim.attributes, "NORMAL") < 0) return false;
+    for (const auto& target : prim.targets)
+        if (attribute(target, "POSITION") >= 0 && attribute(target, "NORMAL") < 0) return false;
+    return true;
+}
+
+// `decoded_bytes` counts what the primitives decoded so far hold (POSITION, NORMAL with `normals`, and their
+// targets, as float), so that a file of accessors without buffer views (zeros, no bytes in the file) is refused
+// before it fills the memory.
 Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primitive, int64_t max_bytes,
-                       const std::vector<double>& storage_ratio, double& decoded_bytes, PrimitiveData& out) {
+                       const std::vector<double>& storage_ratio, bool normals, double& decoded_bytes,
+                       PrimitiveData& out) {
     const auto& prim = m.meshes[size_t(mesh)].primitives[size_t(primitive)];
     const std::string pname = primitiveName(m, mesh, primitive);
     const int position = attribute(prim.attributes, "POSITION");
     const size_t V = m.accessors[size_t(position)].count;
-    const double bytes = double(prim.targets.size() + 1) * double(V) * 12.0;
+    normals = normals && normalsMove(prim);
+    const double bytes = double(prim.targets.size() + 1) * double(V) * 12.0 * (normals ? 2 : 1);
     decoded_bytes += bytes;
     if (bytes + double(V) * 12.0 > double(max_bytes) || decoded_bytes > double(max_bytes))
         return val.error(pname, "POSITION and " + std::to_string(prim.targets.size()) + " morph targets of " +
@@ -2074,6 +2089,21 @@ Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primi
                                         std::to_string(where / 3) + " is not finite");
         out.targets[t] = Eigen::Map<const Eigen::Matrix3Xf>(values.data(), 3, Eigen::Index(V));
         out.morph_target_bytes += accessorBytes(m.accessors[size_t(tp)], storage_ratio);
+    }
+    // Normals (the solve fits them): non-finite ones are left to validateCarriedValues, which names them.
+    if (normals) {
+        decodeAccessor(m, attribute(prim.attributes, "NORMAL"), values);
+        bool finite = allFinite(values, &where);
+        if (finite) out.normals = Eigen::Map<const Eigen::Matrix3Xf>(values.data(), 3, Eigen::Index(V));
+        out.normal_targets.resize(prim.targets.size());
+        for (size_t t = 0; t < prim.targets.size() && finite; ++t) {
+            const int tn = attribute(prim.targets[t], "NORMAL");
+            if (tn < 0) continue;
+            decodeAccessor(m, tn, values);
+            finite = allFinite(values, &where);
+            if (finite) out.normal_targets[t] = Eigen::Map<const Eigen::Matrix3Xf>(values.data(), 3, Eigen::Index(V));
+        }
+        if (!finite) out.normals.resize(3, 0), out.normal_targets.clear();
     }
     std::vector<uint32_t> indices;
     if (prim.indices >= 0) {
@@ -2160,15 +2190,41 @@ ClipPlan planClip(const Instance& inst, const AnimationData& a, int animation) {
     return plan;
 }
 
-// World-space positions of the instance at the evaluator's current pose with morph weights w.
-void evaluatePositions(const Instance& inst, const Evaluator& ev, const std::vector<double>& w, Eigen::Matrix3Xd& P) {
+// Columns of N scaled to unit length; zero where they have no direction.
+void normalizeColumns(Eigen::Matrix3Xd& N) {
+    for (Eigen::Index i = 0; i < N.cols(); ++i) {
+        const double length = N.col(i).norm();
+        N.col(i) = length > 0 && std::isfinite(length) ? Eigen::Vector3d(N.col(i) / length) : Eigen::Vector3d::Zero();
+    }
+}
+
+// World-space positions of the instance at the evaluator's current pose with morph weights w; with N and
+// normals in the data, its unit normals there too, as engines turn them: by the inverse transpose of the node's
+// 3x3 part (glTF), or by the blended 3x3 part of the skin (three.js, skinnormal_vertex.glsl).
+void evaluatePositions(const Instance& inst, const Evaluator& ev, const std::vector<double>& w, Eigen::Matrix3Xd& P,
+                       Eigen::Matrix3Xd* N = nullptr) {
     const PrimitiveData& d = *inst.data;
     P = d.base.cast<double>();
     for (size_t t = 0; t < d.targets.size() && t < w.size(); ++t)
         if (w[t] != 0 && d.targets[t].cols() > 0) P += w[t] * d.targets[t].cast<double>();
+    if (N && d.normals.cols() != P.cols()) N = nullptr;
+    if (N) {
+        *N = d.normals.cast<double>();
+        for (size_t t = 0; t < d.normal_targets.size() && t < w.size(); ++t)
+            if (w[t] != 0 && d.normal_targets[t].cols() > 0) *N += w[t] * d.normal_targets[t].cast<double>();
+    }
     if (!inst.skinned) {
         const Eigen::Matrix4d& W = ev.world(inst.node);
         if (!W.isIdentity(0)) P = (W.topLeftCorner<3, 3>() * P).colwise() + W.topRightCorner<3, 1>();
+        if (N && !W.isIdentity(0)) {
+            const Eigen::Matrix3d A = W.topLeftCorner<3, 3>();
+            const double det = A.determinant();
+            if (det != 0 && std::isfinite(det))
+                *N = A.inverse().transpose() * *N;
+            else
+                N->setZero();  // a node scaled to nothing: no direction
+        }
+        if (N) normalizeColumns(*N);
         return;
     }
     std::vector<Eigen::Matrix<double, 3, 4>> J(inst.joint_nodes.size());
@@ -2182,7 +2238,9 @@ void evaluatePositions(const Instance& inst, const Evaluator& ev, const std::vec
             if (weight != 0 && joint < J.size()) M += weight * J[joint];
         }
         P.col(i) = M.leftCols<3>() * P.col(i) + M.col(3);
+        if (N) N->col(i) = M.leftCols<3>() * N->col(i);
     }
+    if (N) normalizeColumns(*N);
 }
 
 // min/max of the accessors that read decoded data (after validation): the file's bounds describe the
@@ -2298,7 +2356,7 @@ Status validateCarriedValues(const Validator& val, const Model& m) {
             for (size_t v = 0; v + 2 < values.size(); v += 3) {
                 const double length =
                     std::sqrt(values[v] * values[v] + values[v + 1] * values[v + 1] + values[v + 2] * values[v + 2]);
-                if (std::abs(length - 1) > 0.00674) {
+                if (!(std::abs(length - 1) <= 0.00674)) {  // NaN too
                     char text[32];
                     std::snprintf(text, sizeof text, "%.6g", length);
                     return val.error(primitiveName(m, int(mi), int(pi)), "NORMAL of vertex " + std::to_string(v / 3) +
@@ -2376,8 +2434,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             auto& data = decoded[{inst.mesh, inst.primitive}];
             if (!data) {
                 data = std::make_shared<PrimitiveData>();
-                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, storage_ratio, decoded_bytes,
-                                     *data);
+                st = decodePrimitive(val, m, inst.mesh, inst.primitive, settings.max_bytes, storage_ratio,
+                                     settings.normals, decoded_bytes, *data);
                 if (!st.ok) return st;
             }
             inst.data = data;
@@ -2425,10 +2483,11 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
                                  std::to_string(sample->times_per_mesh.size()));
     }
     std::vector<std::vector<ClipPlan>> plans(instances.size());
-    // Memory for the evaluation: the dense morph targets plus every instance's frames.
+    // Memory for the evaluation: the dense morph targets plus every instance's frames (and their normals).
     double total_bytes = 0;
     for (const auto& entry : decoded)
-        total_bytes += double(entry.second->targets.size()) * double(entry.second->base.cols()) * 12.0;
+        total_bytes += double(entry.second->targets.size() + entry.second->normal_targets.size()) *
+                       double(entry.second->base.cols()) * 12.0;
     for (size_t k = 0; k < instances.size(); ++k) {
         const Instance& inst = instances[k];
         if (sample) {
@@ -2467,7 +2526,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         }
         size_t F = 0;
         for (const ClipPlan& plan : plans[k]) F += plan.times.size();
-        total_bytes += double(F) * double(inst.data->base.cols()) * 12.0;
+        total_bytes += double(F) * double(inst.data->base.cols()) * 12.0 * (inst.data->normals.cols() ? 2 : 1);
     }
     if (total_bytes > double(settings.max_bytes))
         return Status::error(file + ": evaluating the frames needs " + formatBytes(int64_t(total_bytes)) +
@@ -2512,9 +2571,19 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             am.still = still;
         int F = 0;
         for (const ClipPlan& plan : plans[k]) F += int(plan.times.size());
+        const bool normals = d.normals.cols() == V && V > 0 && F > 0;
+        if (normals) {
+            Eigen::Matrix3Xd rest_normals = d.normals.cast<double>();
+            if (!am.bind.isIdentity(0))
+                rest_normals = am.bind.topLeftCorner<3, 3>().inverse().transpose() * rest_normals;
+            normalizeColumns(rest_normals);
+            am.rest_normals = rest_normals.cast<float>();
+            am.frame_normals.resize(3 * Eigen::Index(F), V);
+        }
         am.frames.resize(3 * Eigen::Index(F), V);
         am.times.resize(F);
         int f = 0;
+        Eigen::Matrix3Xd N;
         for (const ClipPlan& plan : plans[k]) {
             ClipRange clip = plan.clip;
             clip.first_frame = f;
@@ -2522,7 +2591,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             for (float t : plan.times) {
                 ev.pose(clip.animation, double(t), inst.pose_nodes);
                 ev.morphWeights(clip.animation, double(t), inst.node, w);
-                evaluatePositions(inst, ev, w, P);
+                evaluatePositions(inst, ev, w, P, normals ? &N : nullptr);
+                if (normals) am.frame_normals.middleRows(3 * Eigen::Index(f), 3) = N.cast<float>();
                 // Checked after the cast: a finite double beyond the float range becomes infinite.
                 am.frames.middleRows(3 * Eigen::Index(f), 3) = P.cast<float>();
                 if (!am.frames.middleRows(3 * Eigen::Index(f), 3).allFinite())

@@ -568,7 +568,13 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     // 0.8749 as before; a flat grid turning 75 degrees: normals 74.5 -> 0.015 degrees off; the exact
     // ground-truth set cube-poses-2 (one pose, 3e-6 D) would rise to 1.6e-4 D at 1e-8 and takes 1e-10.
     if (!settings.rigid && mesh.triangles.cols() > 0 && solver.keep_going) {
-        SurfaceNormals normals = surfaceNormals(mesh);
+        // The input's own normals where its animation moves them (a NORMAL target's normals need not be the
+        // surface's: the Khronos AnimatedMorphCube's are not), else the surface's.
+        SurfaceNormals normals;
+        if (hasFrameNormals(input))
+            normals.rest = input.rest_normals, normals.frames = input.frame_normals;
+        else
+            normals = surfaceNormals(mesh);
         const Columns columns = weightColumns(fit.weights);
         // Allowed on top: float round-off, or with rounded weights a tenth of what their rounding adds anyway (an
         // 8-bit weight step of 1/255 moves a vertex by about 1/255 of its bones' spread; 2^-(bits + 9) of the unit

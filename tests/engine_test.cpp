@@ -27,7 +27,8 @@ struct ThreeMesh {
 };
 struct ThreeClip {
     std::vector<float> times;                           // key times, sorted
-    std::vector<std::vector<Eigen::Matrix3Xf>> frames;  // [key][mesh]: 3 x V world positions
+    std::vector<std::vector<Eigen::Matrix3Xf>> frames;   // [key][mesh]: 3 x V world positions
+    std::vector<std::vector<Eigen::Matrix3Xf>> normals;  // [key][mesh]: 3 x V world unit normals (0: no NORMAL)
 };
 struct ThreePlayback {
     std::vector<ThreeMesh> meshes;  // scene traversal order
@@ -56,11 +57,14 @@ bool readPlayback(const std::string& path, ThreePlayback& playback, std::string&
         clip.times.resize(keys);
         if (!read(clip.times.data(), 4 * size_t(keys))) return error = path + ": key times cut short", false;
         clip.frames.resize(keys);
-        for (auto& frame : clip.frames)
+        clip.normals.resize(keys);
+        for (uint32_t k = 0; k < keys; ++k)
             for (const ThreeMesh& mesh : playback.meshes) {
-                frame.emplace_back(3, mesh.vertices);
-                if (!read(frame.back().data(), 12 * size_t(mesh.vertices)))
-                    return error = path + ": positions cut short", false;
+                clip.frames[k].emplace_back(3, mesh.vertices);
+                clip.normals[k].emplace_back(3, mesh.vertices);
+                if (!read(clip.frames[k].back().data(), 12 * size_t(mesh.vertices)) ||
+                    !read(clip.normals[k].back().data(), 12 * size_t(mesh.vertices)))
+                    return error = path + ": positions or normals cut short", false;
             }
     }
     if (in.peek() != std::ifstream::traits_type::eof()) return error = path + ": bytes after the last clip", false;
@@ -128,7 +132,24 @@ struct EngineCase {
     int bones = 16, influences = 4;
     bool rigid = false;                              // solve and write rigid bones
     std::vector<EngineOutput> outputs = {EngineOutput{}};
+    double max_normal_degrees = 0;                   // > 0: bound on three's normals against the input's
 };
+
+// Largest angle in degrees between the columns of a and b, over the columns where both have a direction.
+double largestAngle(const Eigen::Matrix3Xf& a, const Eigen::Matrix3Xf& b, Eigen::Index* where = nullptr) {
+    double worst = 0;
+    for (Eigen::Index i = 0; i < a.cols(); ++i) {
+        const Eigen::Vector3d u = a.col(i).cast<double>(), v = b.col(i).cast<double>();
+        if (u.squaredNorm() == 0 || v.squaredNorm() == 0) continue;
+        // atan2 of |u x v| and u . v: exact for small angles, where acos of a rounded cosine is not.
+        const double angle = std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
+        if (angle > worst) {
+            worst = angle;
+            if (where) *where = i;
+        }
+    }
+    return worst;
+}
 
 // importGltf of a written file; where the importer cannot read it (a compression it does not decode yet),
 // the test-side decoding of it (compressed_output.h: the same decoders), with a note for the summary.
@@ -162,6 +183,7 @@ void checkAgreement(const EngineCase& c) {
     Scene input;
     ImportSettings import_settings;
     import_settings.include_static = true;
+    import_settings.normals = true;  // as `hyperskin compress`: the solve fits them
     Status status = importGltf(c.input, import_settings, input, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
     std::vector<Skinning> skinnings(input.meshes.size());
@@ -257,13 +279,15 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     ImportSettings at_three_settings;
     at_three_settings.include_static = true;
     at_three_settings.sample = &at_three;
+    at_three_settings.normals = true;
     status = importWritten(glb, at_three_settings, ours, note);
     ASSERT_TRUE(status.ok) << status.message;
 
-    // 1. three.js vs hyperskin on the written file: every mesh three shows, every clip, key and vertex.
-    double worst = 0;
-    std::string worst_at = "nowhere";
-    int64_t compared = 0;
+    // 1. three.js vs hyperskin on the written file: every mesh three shows, every clip, key and vertex; normals
+    // too where it has them.
+    double worst = 0, worst_normal = 0;
+    std::string worst_at = "nowhere", worst_normal_at = "nowhere";
+    int64_t compared = 0, normals_compared = 0;
     for (size_t t = 0; t < three.meshes.size(); ++t) {
         const ThreeMesh& tm = three.meshes[t];
         const AnimatedMesh* mesh = findInstance(ours, tm.node, tm.primitive);
@@ -285,21 +309,38 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
                     worst_at = mesh->label + " animation " + std::to_string(clip.animation) + " t " +
                                std::to_string(tc.times[size_t(k)]) + " vertex " + std::to_string(i);
                 }
+                if (!hasFrameNormals(*mesh)) continue;
+                const double angle = largestAngle(mesh->frame_normals.middleRows(3 * (clip.first_frame + k), 3),
+                                                  tc.normals[size_t(k)][t], &i);
+                normals_compared += mesh->rest.cols();
+                if (angle > worst_normal) {
+                    worst_normal = angle;
+                    worst_normal_at = mesh->label + " animation " + std::to_string(clip.animation) + " t " +
+                                      std::to_string(tc.times[size_t(k)]) + " vertex " + std::to_string(i);
+                }
             }
         }
     }
     EXPECT_GT(compared, 0);
+    // Both turn the file's NORMAL by the same blended 3x3 parts, three in double from its float data, importGltf
+    // in double too: they agree to float rounding, and with short rotations to their length (below). Measured,
+    // morph cube: 6.1e-6 degrees; short rotations 7.9e-4. Bounds 1e-4 and 5e-3 degrees.
+    EXPECT_LE(worst_normal, o.settings.short_rotations ? 5e-3 : 1e-4) << "worst at " << worst_normal_at;
+    if (c.max_normal_degrees > 0) {
+        EXPECT_GT(normals_compared, 0) << "no normals compared";
+    }
     // Float data plays to float rounding, and so do meshopt's default rotations (unit length to ~1e-7 on the
     // 2^-22 grid). With short_rotations meshopt stores 16-bit normalized quaternions, whose length is 1 only
     // to about 1e-5 even as meshoptQuaternionFilter picks them; three.js composes them as stored, importGltf
     // normalizes them (as Blender and the Khronos sample viewer do), and a quaternion of length l turns into
     // l^2 R + (1 - l^2) I. Measured, tentacle: float and grid rotations 6.4e-8 D; short rotations 8.3e-7 D
-    // (affine), 2.7e-7 D (rigid); meshopt's own encoding gave 8.3e-6 D and 1.9e-6 D. Bounds 4e-6 D (short),
-    // 4e-7 D (float precision: a float32 coordinate near D rounds by up to 6e-8 D, and skinning adds a few).
-    EXPECT_LE(worst, (o.settings.short_rotations ? 4e-6 : 4e-7) * D) << "worst at " << worst_at;
+    // (affine), 2.7e-7 D (rigid); meshopt's own encoding gave 8.3e-6 D and 1.9e-6 D; AnimatedMorphCube (affine,
+    // 4 bones) 7.8e-6 D. Bounds 2e-5 D (short), 4e-7 D (float precision: a float32 coordinate near D rounds by
+    // up to 6e-8 D, and skinning adds a few).
+    EXPECT_LE(worst, (o.settings.short_rotations ? 2e-5 : 4e-7) * D) << "worst at " << worst_at;
 
     // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
-    double squared = 0, max_squared = 0;
+    double squared = 0, max_squared = 0, input_normal_angle = 0;
     int64_t vertex_frames = 0;
     for (size_t m = 0; m < input.meshes.size(); ++m) {
         const AnimatedMesh& ref = input.meshes[m];
@@ -323,6 +364,15 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
                     const Eigen::MatrixXd as_written = played;
                     for (size_t n = 0; n < order.size(); ++n) played.col(order[n]) = as_written.col(Eigen::Index(n));
                 }
+                if (hasFrameNormals(ref)) {
+                    Eigen::Matrix3Xf shown = tc.normals[size_t(key - tc.times.begin())][t];
+                    if (!order.empty()) {
+                        const Eigen::Matrix3Xf as_written = shown;
+                        for (size_t n = 0; n < order.size(); ++n) shown.col(order[n]) = as_written.col(Eigen::Index(n));
+                    }
+                    input_normal_angle =
+                        std::max(input_normal_angle, largestAngle(ref.frame_normals.middleRows(3 * f, 3), shown));
+                }
                 const Eigen::MatrixXd diff = ref.frames.middleRows(3 * f, 3).cast<double>() - played;
                 const Eigen::VectorXd distance2 = diff.colwise().squaredNorm().transpose();
                 squared += distance2.sum();
@@ -335,10 +385,20 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     const double three_rms = std::sqrt(squared / double(vertex_frames));
     EXPECT_LE(std::abs(three_rms - report.rms), 1e-6 * D);
 
-    std::printf("[ engine   ] %s %s: three.js vs hyperskin max %.3g D (%lld vertex-frames, worst at %s); error vs "
+    // What a user sees of the normals: three's against the input's own (LBS turns a normal by the blended 3x3
+    // part, so this is the solve's figure, not float rounding).
+    if (c.max_normal_degrees > 0) {
+        EXPECT_LE(input_normal_angle, c.max_normal_degrees);
+    }
+
+    char normals[120] = "no normals";
+    if (normals_compared > 0)
+        std::snprintf(normals, sizeof normals, "normals max %.2g degrees apart, %.3g from the input's", worst_normal,
+                      input_normal_angle);
+    std::printf("[ engine   ] %s %s: three.js vs hyperskin max %.3g D (%lld vertex-frames, worst at %s), %s; error vs "
                 "input: three.js rms %.6g D max %.6g D, report rms %.6g D max %.6g D, |rms difference| %.2g D "
                 "(D = %.6g, %lld bytes)%s\n",
-                c.name.c_str(), o.name.c_str(), worst / D, static_cast<long long>(compared), worst_at.c_str(),
+                c.name.c_str(), o.name.c_str(), worst / D, static_cast<long long>(compared), worst_at.c_str(), normals,
                 three_rms / D, std::sqrt(max_squared) / D, report.rms_relative, report.max_error_relative,
                 std::abs(three_rms - report.rms) / D, D, static_cast<long long>(fs::file_size(glb)), note.c_str());
 }
@@ -378,8 +438,13 @@ TEST(EngineAgreement, TentacleRigidCompressed) {
     checkAgreement(c);
 }
 
+// NORMAL and NORMAL targets: three's normals of the output against the input's (the solve's figure is 47.6 degrees,
+// TransformSolve.SkinnedNormalsOfTheMorphCube), in every output option (quantized: NORMAL as normalised BYTE).
 TEST(EngineAgreement, AnimatedMorphCube) {
-    checkAgreement({"morphcube", dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", 4, 4});
+    EngineCase c{"morphcube", dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", 4, 4};
+    c.max_normal_degrees = 60;
+    for (const EngineOutput& o : compressedOutputs()) c.outputs.push_back(o);
+    checkAgreement(c);
 }
 
 // Affine bones with strong scale and shear (pivoted T R1 S R2 joints).

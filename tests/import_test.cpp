@@ -238,6 +238,40 @@ TEST(Import, AnimatedMorphCubeFramesAreWorldTimesMorphBlend) {
               int64_t(fs::file_size(path) + fs::file_size(samplePath("AnimatedMorphCube/AnimatedMorphCube.bin"))));
 }
 
+// ImportSettings::normals: the normals engines show, morphed NORMAL turned by the node's inverse transpose (here a
+// rotation and scale 100, so the rotation alone) and made unit; not evaluated unless asked for.
+TEST(Import, AnimatedMorphCubeNormalsAreWorldTimesMorphBlendMadeUnit) {
+    const std::string path = samplePath("AnimatedMorphCube/AnimatedMorphCube.gltf");
+    Scene plain;
+    ASSERT_TRUE(importGltf(path, ImportSettings{}, plain, nullptr).ok);
+    ASSERT_EQ(plain.meshes.size(), 1u);
+    EXPECT_FALSE(hasFrameNormals(plain.meshes[0]));
+    Scene scene;
+    ImportSettings settings;
+    settings.normals = true;
+    Status st = importGltf(path, settings, scene, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    ASSERT_TRUE(hasFrameNormals(mesh));
+
+    tinygltf::Model model = loadModel(path);
+    const auto& prim = model.meshes[0].primitives[0];
+    const Eigen::Matrix3Xf base = readPositions(model, prim.attributes.at("NORMAL"));
+    const Eigen::Matrix3Xf t0 = readPositions(model, prim.targets[0].at("NORMAL"));
+    const Eigen::Matrix3Xf t1 = readPositions(model, prim.targets[1].at("NORMAL"));
+    const Eigen::Matrix3f turn = nodeMatrix(model.nodes[0]).topLeftCorner<3, 3>().cast<float>() / 100.0f;
+    const std::vector<float> weights = readFloats(model, model.animations[0].samplers[0].output);
+    auto unit = [](Eigen::Matrix3Xf n) { return Eigen::Matrix3Xf(n.colwise().normalized()); };
+    expectMatrixNear(mesh.rest_normals, unit(turn * base), 1e-6, "rest normals");
+    ASSERT_EQ(mesh.frame_normals.rows(), 3 * Eigen::Index(weights.size() / 2));
+    for (Eigen::Index k = 0; k < mesh.times.size(); ++k) {
+        const Eigen::Matrix3Xf morphed = base + weights[2 * k] * t0 + weights[2 * k + 1] * t1;
+        expectMatrixNear(mesh.frame_normals.middleRows(3 * k, 3), unit(turn * morphed), 1e-6,
+                         "frame " + std::to_string(k));
+    }
+}
+
 TEST(Import, SimpleMorphFramesMatchHandBlend) {
     const std::string path = samplePath("SimpleMorph/SimpleMorph.gltf");
     Scene scene;

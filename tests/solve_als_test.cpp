@@ -221,8 +221,14 @@ TEST(SolveTransforms, SparseAndDensePathsAgree) {
 
 // Largest angle (degrees) between the normals engines skin (the blended 3x3 part times the rest normal, normalised)
 // and the surface's own normals at every frame, over the vertices that have both.
+// Largest angle between a skinned normal (the blended 3x3 part times the rest normal, as engines skin normals) and
+// the input's own normal at that frame where the mesh has them (hasFrameNormals), else the surface's.
 double largestNormalAngle(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const SurfaceNormals surface = surfaceNormals(mesh);
+    SurfaceNormals surface;
+    if (hasFrameNormals(mesh))
+        surface.rest = mesh.rest_normals, surface.frames = mesh.frame_normals;
+    else
+        surface = surfaceNormals(mesh);
     const int F = int(mesh.frames.rows() / 3);
     double worst = 0;
     for (int i = 0; i < skinning.weights.outerSize(); ++i) {
@@ -278,13 +284,58 @@ TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
     EXPECT_LT(angle, 0.1);
 }
 
+// The input's own normals where it has them (NORMAL targets): a flat grid that slides while its normals tilt, as an
+// artist's normal targets may. Positions leave the bone's 3x3 part free along the normal, and the normal solve sets
+// it to turn the rest NORMAL into the input's: measured 0.0105 degrees (bound 0.1); fitting the surface's normals
+// instead (they do not turn), 28.6, the largest tilt.
+TEST(TransformSolve, SkinnedNormalsFollowTheInputsNormals) {
+    const int n = 6, F = 6;
+    AnimatedMesh mesh;
+    mesh.rest.resize(3, n * n);
+    for (int y = 0; y < n; ++y)
+        for (int x = 0; x < n; ++x) mesh.rest.col(y * n + x) = Eigen::Vector3f(0.2f * x, 0.2f * y, 0.0f);
+    mesh.triangles.resize(3, 2 * (n - 1) * (n - 1));
+    for (int y = 0, t = 0; y + 1 < n; ++y)
+        for (int x = 0; x + 1 < n; ++x) {
+            const int a = y * n + x;
+            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + 1, a + n + 1);
+            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + n + 1, a + n);
+        }
+    mesh.rest_normals = Eigen::Matrix3Xf::Zero(3, n * n);
+    mesh.rest_normals.row(2).setOnes();
+    mesh.frames.resize(3 * F, n * n);
+    mesh.frame_normals.resize(3 * F, n * n);
+    mesh.times.resize(F);
+    for (int k = 0; k < F; ++k) {
+        const Eigen::Matrix3f tilt = Eigen::AngleAxisf(0.1f * float(k), Eigen::Vector3f::UnitX()).toRotationMatrix();
+        mesh.frames.middleRows<3>(3 * k) = mesh.rest.colwise() + Eigen::Vector3f(0.1f * float(k), 0, 0);
+        mesh.frame_normals.middleRows<3>(3 * k) = tilt * mesh.rest_normals;
+        mesh.times(k) = float(k) / 30;
+    }
+    mesh.clips = {ClipRange{0, "slide", 0, F, false}};
+    ASSERT_TRUE(hasFrameNormals(mesh));
+    SolveSettings settings;
+    settings.bones = 1;
+    Skinning skinning;
+    const Status st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    EXPECT_LT(std::sqrt(squaredError(mesh, weightColumns(skinning.weights), skinning.transforms) / (n * n * F)),
+              1e-5 * diagonal(mesh));
+    const double angle = largestNormalAngle(mesh, skinning);
+    std::printf("[ normals  ] flat grid sliding, its NORMAL tilting 28.6 degrees, 1 bone: largest angle %.3g degrees\n",
+                angle);
+    EXPECT_LT(angle, 0.1);
+}
+
 // The Khronos AnimatedMorphCube (24 vertices, four per flat face): before the normal rows, what positions left
 // free turned the skinned normals up to 176 degrees from the surface's (three.js showed 144). Now 47.6 degrees,
 // also after the 8-bit weight rounding and its refit (bound 60). What remains is LBS itself: engines turn a
 // normal by the blended 3x3 part, not by its inverse transpose, so a face that the bones shear tilts its normal.
 TEST(TransformSolve, SkinnedNormalsOfTheMorphCube) {
     Scene scene;
-    Status st = importGltf(dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", ImportSettings{}, scene,
+    ImportSettings import_settings;
+    import_settings.normals = true;
+    Status st = importGltf(dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", import_settings, scene,
                            nullptr);
     ASSERT_TRUE(st.ok) << st.message;
     ASSERT_EQ(scene.meshes.size(), 1u);

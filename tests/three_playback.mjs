@@ -39,7 +39,12 @@
 //   uint32 mesh_count; per mesh: int32 node, int32 mesh, int32 primitive (glTF indices; -1 if unknown),
 //                                uint32 vertex_count
 //   uint32 clip_count; per clip: uint32 key_count; float32 times[key_count];
-//                                then per key, per mesh: float32 xyz[vertex_count][3] (world space)
+//                                then per key, per mesh: float32 xyz[vertex_count][3] (world space),
+//                                float32 normal[vertex_count][3] (world space, unit; zero without NORMAL)
+// A normal is computed as three's vertex shader computes it (morphnormal_vertex, skinnormal_vertex,
+// defaultnormal_vertex.glsl): the NORMAL attribute plus its morph targets times their influences; for a
+// SkinnedMesh, times bindMatrixInverse * sum_j w_j boneMatrix_j * bindMatrix as a direction (w = 0); then the
+// normal matrix (inverse transpose) of matrixWorld, made unit length.
 import fs from 'node:fs';
 import path from 'node:path';
 import { resolveObjectURL } from 'node:buffer';
@@ -165,6 +170,36 @@ for (const mesh of meshes) {
 
 const mixer = new THREE.AnimationMixer(scene);
 const vertex = new THREE.Vector3();
+const normal = new THREE.Vector3(), morphNormal = new THREE.Vector3(), direction = new THREE.Vector4();
+const normalMatrix = new THREE.Matrix3(), skinMatrix = new THREE.Matrix4(), boneMatrix = new THREE.Matrix4();
+const skinIndex = new THREE.Vector4(), skinWeight = new THREE.Vector4();
+
+// Vertex i's normal as three's shaders turn it (see the header), into `out`; false where the mesh has no NORMAL.
+function vertexNormal(mesh, i, out) {
+    const geometry = mesh.geometry;
+    if (!geometry.attributes.normal) return false;
+    out.fromBufferAttribute(geometry.attributes.normal, i);
+    const targets = geometry.morphAttributes.normal, influences = mesh.morphTargetInfluences;
+    if (targets && influences)
+        for (let t = 0; t < targets.length; ++t)
+            if (influences[t] !== 0) out.addScaledVector(morphNormal.fromBufferAttribute(targets[t], i), influences[t]);
+    if (mesh.isSkinnedMesh) {
+        skinIndex.fromBufferAttribute(geometry.attributes.skinIndex, i);
+        skinWeight.fromBufferAttribute(geometry.attributes.skinWeight, i);
+        skinMatrix.set(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0);
+        for (let c = 0; c < 4; ++c) {
+            const weight = skinWeight.getComponent(c);
+            if (weight === 0) continue;
+            const j = skinIndex.getComponent(c);
+            boneMatrix.multiplyMatrices(mesh.skeleton.bones[j].matrixWorld, mesh.skeleton.boneInverses[j]);
+            for (let e = 0; e < 16; ++e) skinMatrix.elements[e] += weight * boneMatrix.elements[e];
+        }
+        skinMatrix.premultiply(mesh.bindMatrixInverse).multiply(mesh.bindMatrix);
+        direction.set(out.x, out.y, out.z, 0).applyMatrix4(skinMatrix);
+        out.set(direction.x, direction.y, direction.z);
+    }
+    return out.applyMatrix3(normalMatrix.getNormalMatrix(mesh.matrixWorld)).normalize(), true;
+}
 uint32(gltf.animations.length);
 for (const clip of gltf.animations) {
     const union = new Set();
@@ -194,6 +229,14 @@ for (const clip of gltf.animations) {
                 xyz[3 * i + 2] = vertex.z;
             }
             chunks.push(xyz);
+            const normals = new Float32Array(3 * V);
+            for (let i = 0; i < V; ++i)
+                if (vertexNormal(mesh, i, normal)) {
+                    normals[3 * i] = normal.x;
+                    normals[3 * i + 1] = normal.y;
+                    normals[3 * i + 2] = normal.z;
+                }
+            chunks.push(normals);
         }
     }
 }

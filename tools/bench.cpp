@@ -67,6 +67,7 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
     Scene scene;
     ImportSettings import_settings;
     import_settings.include_static = true;
+    import_settings.normals = true;  // the solve fits them
     Status status = importAnimation(input.string(), "", import_settings, scene, &warnings);
     if (!status.ok) return "import: " + status.message;
 

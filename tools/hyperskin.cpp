@@ -355,6 +355,7 @@ int runCompress(const CompressOptions& o) {
     Scene scene;
     ImportSettings import_settings;
     import_settings.include_static = true;
+    import_settings.normals = true;  // the solve fits them
     Status status = importAnimation(o.input, o.rest, import_settings, scene, &warnings);
     warn.print(o.input, warnings);
     if (!status.ok) return fail(kExitInput, o.input, status.message);
