@@ -353,6 +353,9 @@ struct Report {
                                           // input, mesh units (< 0: not measured: no two keys, OBJ input, report)
     double max_error_between_keys_relative = 0;  // max_error_between_keys / D
     int keys_added = 0;                   // compress: midpoints added as keys where the skin strayed (src/keys.cpp)
+    double normal_max_degrees = -1;       // largest angle between a reference and a candidate normal, over the
+    double normal_mean_degrees = -1;      // instances where both have normals (hasFrameNormals), and their mean
+                                          // over vertex-frames (< 0: not measured)
     double kg_error = 0;                  // 100 * ||A - A'|| / ||A - E(A)||
     double diagonal = 0;                  // D: rest-pose bounding-box diagonal
     double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)

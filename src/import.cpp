@@ -2583,7 +2583,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         am.frames.resize(3 * Eigen::Index(F), V);
         am.times.resize(F);
         int f = 0;
-        Eigen::Matrix3Xd N;
+        Eigen::Matrix3Xd shown_normals;
         for (const ClipPlan& plan : plans[k]) {
             ClipRange clip = plan.clip;
             clip.first_frame = f;
@@ -2591,8 +2591,8 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
             for (float t : plan.times) {
                 ev.pose(clip.animation, double(t), inst.pose_nodes);
                 ev.morphWeights(clip.animation, double(t), inst.node, w);
-                evaluatePositions(inst, ev, w, P, normals ? &N : nullptr);
-                if (normals) am.frame_normals.middleRows(3 * Eigen::Index(f), 3) = N.cast<float>();
+                evaluatePositions(inst, ev, w, P, normals ? &shown_normals : nullptr);
+                if (normals) am.frame_normals.middleRows(3 * Eigen::Index(f), 3) = shown_normals.cast<float>();
                 // Checked after the cast: a finite double beyond the float range becomes infinite.
                 am.frames.middleRows(3 * Eigen::Index(f), 3) = P.cast<float>();
                 if (!am.frames.middleRows(3 * Eigen::Index(f), 3).allFinite())

@@ -101,10 +101,17 @@ Status matchVertices(const Scene& reference, Scene& candidate, double* max_dista
         matched.frames.resize(cand.frames.rows(), ref.rest.cols());
         const bool still = cand.still.cols() == cand.rest.cols() && cand.still.cols() > 0;
         if (still) matched.still.resize(3, ref.rest.cols());
+        const bool normals = hasFrameNormals(cand);
+        matched.rest_normals.resize(3, normals ? ref.rest.cols() : 0);
+        matched.frame_normals.resize(normals ? cand.frame_normals.rows() : 0, normals ? ref.rest.cols() : 0);
         for (int i = 0; i < ref.rest.cols(); ++i) {
             matched.rest.col(i) = cand.rest.col(source[i]);
             if (cand.frames.rows() > 0) matched.frames.col(i) = cand.frames.col(source[i]);
             if (still) matched.still.col(i) = cand.still.col(source[i]);
+            if (normals) {
+                matched.rest_normals.col(i) = cand.rest_normals.col(source[i]);
+                matched.frame_normals.col(i) = cand.frame_normals.col(source[i]);
+            }
         }
         matched.triangles = ref.triangles;
         cand = std::move(matched);
@@ -130,11 +137,20 @@ Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order
         }
         Eigen::Matrix3Xf rest(3, V), still(3, cand.still.cols() == V ? V : 0);
         Eigen::MatrixXf frames(cand.frames.rows(), cand.frames.cols() == V ? V : cand.frames.cols());
+        const bool normals = hasFrameNormals(cand);
+        Eigen::Matrix3Xf rest_normals(3, normals ? V : 0);
+        Eigen::MatrixXf frame_normals(normals ? cand.frame_normals.rows() : 0, normals ? V : 0);
         for (int n = 0; n < V; ++n) {
             rest.col(order[n]) = cand.rest.col(n);
             if (cand.frames.cols() == V) frames.col(order[n]) = cand.frames.col(n);
             if (still.cols() == V) still.col(order[n]) = cand.still.col(n);
+            if (normals) {
+                rest_normals.col(order[n]) = cand.rest_normals.col(n);
+                frame_normals.col(order[n]) = cand.frame_normals.col(n);
+            }
         }
+        cand.rest_normals = std::move(rest_normals);
+        cand.frame_normals = std::move(frame_normals);
         if (cand.frames.cols() != V) frames = cand.frames;
         for (int e = 0; e < cand.triangles.size(); ++e) {
             int& index = cand.triangles.data()[e];

@@ -2,6 +2,7 @@
 // Metrics: ALGORITHM.md section 5 (E_RMS after Kavan et al. 2010, KG error after Karni & Gotsman 2004).
 #include "hyperskin.h"
 
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -32,6 +33,8 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     double max_squared = 0;
     double still_squared = 0;    // largest, between the poses shown without animation
     int64_t vertices = 0, frames = 0, vertex_frames = 0, morph_bytes = 0;
+    double normal_max = -1, normal_sum = 0;  // degrees
+    int64_t normal_count = 0;
     double model_bits = 0;
     int meshes = 0;
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
@@ -73,6 +76,17 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
             max_squared = std::max(max_squared, distance2.maxCoeff());
             const Eigen::Vector3d centroid = a.rowwise().mean();
             squared_spread += (a.colwise() - centroid).squaredNorm();
+            if (cand_static || !hasFrameNormals(ref) || !hasFrameNormals(cand)) continue;
+            for (int64_t i = 0; i < V; ++i) {
+                const Eigen::Vector3d n = ref.frame_normals.block<3, 1>(3 * k, i).cast<double>();
+                const Eigen::Vector3d c = cand.frame_normals.block<3, 1>(3 * k, i).cast<double>();
+                if (n.squaredNorm() == 0 || c.squaredNorm() == 0) continue;  // no direction
+                // atan2 of |n x c| and n . c: exact for small angles, where acos of a rounded cosine is not.
+                const double angle = std::atan2(n.cross(c).norm(), n.dot(c)) * 180 / M_PI;
+                normal_max = std::max(normal_max, angle);
+                normal_sum += angle;
+                ++normal_count;
+            }
         }
         if (stillPose(cand).cols() == V)
             still_squared = std::max(
@@ -105,6 +119,8 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     report.max_error_relative = D > 0 ? report.max_error / D : 0.0;
     report.max_error_still = std::sqrt(still_squared);
     report.max_error_still_relative = D > 0 ? report.max_error_still / D : 0.0;
+    report.normal_max_degrees = normal_count > 0 ? normal_max : -1;
+    report.normal_mean_degrees = normal_count > 0 ? normal_sum / double(normal_count) : -1;
     // A reference with no spread (every frame one point) has no meaningful KG error: 0 when the
     // candidate matches, infinity (JSON null) when it does not.
     report.kg_error = squared_spread > 0 ? 100.0 * error_norm / std::sqrt(squared_spread)
@@ -179,6 +195,9 @@ std::string reportText(const Report& r) {
                 "mesh units (" + percent(r.max_error_between_keys_relative) + " of diagonal, midway between keys)");
     if (r.keys_added > 0)
         out.add("keys added", std::to_string(r.keys_added), "midway between the input's, where the skin strayed");
+    if (r.normal_max_degrees >= 0)
+        out.add("normals", number(r.normal_mean_degrees) + " / " + number(r.normal_max_degrees),
+                "degrees mean / largest (the input's against the output's, as engines turn them)");
     out.add("kg error", number(r.kg_error), "% (Karni-Gotsman)");
     out.add("diagonal", number(r.diagonal), "mesh units (rest-pose bounding box)");
     if (r.rounding_rms_before > 0 || r.rounding_rms_after > 0)
@@ -237,6 +256,13 @@ std::string reportJson(const Report& r) {
     j["keys_added"] = r.keys_added;
     j["rounding_rms_before"] = r.rounding_rms_before;
     j["rounding_rms_after"] = r.rounding_rms_after;
+    if (r.normal_max_degrees >= 0) {
+        j["normal_max_degrees"] = r.normal_max_degrees;
+        j["normal_mean_degrees"] = r.normal_mean_degrees;
+    } else {
+        j["normal_max_degrees"] = nullptr;  // not measured: no instance with normals on both sides
+        j["normal_mean_degrees"] = nullptr;
+    }
     j["kg_error"] = r.kg_error;  // non-finite values are written as null
     j["diagonal"] = r.diagonal;
     j["bpvf_model"] = r.bpvf_model;

@@ -2,6 +2,7 @@
 // Expected values are worked out by hand in the comments from ALGORITHM.md section 5.
 #include "hyperskin.h"
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -195,6 +196,56 @@ TEST(RestoreVertexOrder, MovesTheStillPoseWithTheVertices) {
     ASSERT_TRUE(restoreVertexOrder({{7, 6, 5, 4, 3, 2, 1, 0}}, candidate).ok);
     EXPECT_EQ(candidate.meshes[0].still, reference.meshes[0].still);
     EXPECT_EQ(candidate.meshes[0].frames, reference.meshes[0].frames);
+}
+
+// The cube with normals: vertex i's normal points from the centre, at both frames (it only slides).
+AnimatedMesh withNormals(AnimatedMesh mesh) {
+    mesh.rest_normals = (mesh.rest.colwise() - Eigen::Vector3f::Constant(0.5f)).colwise().normalized();
+    mesh.frame_normals.resize(6, 8);
+    mesh.frame_normals << mesh.rest_normals, mesh.rest_normals;
+    return mesh;
+}
+
+// Normal angles: where both scenes have normals, the largest and the mean over vertex-frames; not measured (JSON
+// null, no text line) otherwise.
+TEST(CompareScenes, NormalAnglesWhereBothHaveNormals) {
+    Scene reference = sceneOf({withNormals(makeCube("cube"))});
+    Scene candidate = reference;
+    const Eigen::Vector3f n = candidate.meshes[0].frame_normals.block<3, 1>(3, 5);
+    const Eigen::Vector3f axis = n.unitOrthogonal();
+    candidate.meshes[0].frame_normals.block<3, 1>(3, 5) = Eigen::AngleAxisf(float(M_PI / 6), axis) * n;  // 30 deg
+    Report report;
+    ASSERT_TRUE(compareScenes(reference, candidate, report).ok);
+    EXPECT_NEAR(report.normal_max_degrees, 30.0, 1e-4);
+    EXPECT_NEAR(report.normal_mean_degrees, 30.0 / 16, 1e-5);
+    EXPECT_NEAR(nlohmann::json::parse(reportJson(report))["normal_max_degrees"].get<double>(), 30.0, 1e-4);
+    EXPECT_NE(reportText(report).find("\nnormals              1.875 / 30   degrees mean / largest"), std::string::npos)
+        << reportText(report);
+
+    Report plain;  // the candidate without normals: not measured
+    candidate.meshes[0].frame_normals.resize(0, 0);
+    ASSERT_TRUE(compareScenes(reference, candidate, plain).ok);
+    EXPECT_LT(plain.normal_max_degrees, 0);
+    EXPECT_TRUE(nlohmann::json::parse(reportJson(plain))["normal_max_degrees"].is_null());
+    EXPECT_EQ(reportText(plain).find("\nnormals "), std::string::npos) << reportText(plain);
+}
+
+// Written vertex orders and position matching move the normals with the vertices.
+TEST(RestoreVertexOrder, MovesTheNormalsWithTheVertices) {
+    Scene reference = sceneOf({withNormals(makeCube("cube"))});
+    Scene candidate = reference;
+    AnimatedMesh& c = candidate.meshes[0];  // written in reverse order: vertex n is input vertex 7 - n
+    c.rest = Eigen::Matrix3Xf(c.rest.rowwise().reverse());
+    c.frames = Eigen::MatrixXf(c.frames.rowwise().reverse());
+    c.rest_normals = Eigen::Matrix3Xf(c.rest_normals.rowwise().reverse());
+    c.frame_normals = Eigen::MatrixXf(c.frame_normals.rowwise().reverse());
+    Scene matched = candidate;
+    ASSERT_TRUE(restoreVertexOrder({{7, 6, 5, 4, 3, 2, 1, 0}}, candidate).ok);
+    EXPECT_EQ(candidate.meshes[0].rest_normals, reference.meshes[0].rest_normals);
+    EXPECT_EQ(candidate.meshes[0].frame_normals, reference.meshes[0].frame_normals);
+    ASSERT_TRUE(matchVertices(reference, matched, nullptr).ok);
+    EXPECT_EQ(matched.meshes[0].rest_normals, reference.meshes[0].rest_normals);
+    EXPECT_EQ(matched.meshes[0].frame_normals, reference.meshes[0].frame_normals);
 }
 
 TEST(CompareScenes, BitratesFromCallerCountsAndFileSizes) {

@@ -510,6 +510,7 @@ int runCompress(const CompressOptions& o) {
         ImportSettings reimport;
         reimport.include_static = true;
         reimport.sample = solved > 0 ? &sample : nullptr;  // nothing solved: nothing to sample
+        reimport.normals = true;                           // the report's normal angles
         status = importGltf(o.output, reimport, written, &warnings);
         warnings.clear();  // the written file's own import notes are not the user's concern
         if (status.ok) {
@@ -591,6 +592,7 @@ int runCompress(const CompressOptions& o) {
         ImportSettings reimport;
         reimport.include_static = true;
         reimport.sample = &sample;
+        reimport.normals = true;
         std::vector<std::string> notes;
         status = importGltf(o.output, reimport, written, &notes);
         if (status.ok) status = restoreVertexOrder(stats.vertex_order, written);
@@ -658,6 +660,7 @@ int runReport(const ReportOptions& o) {
     Scene reference;
     ImportSettings settings;
     settings.include_static = true;
+    settings.normals = true;  // the normal angles, where both files have normals
     Status status = importAnimation(o.reference, "", settings, reference, &warnings);
     warn.print(o.reference, warnings);
     if (!status.ok) return fail(kExitInput, o.reference, status.message);
