@@ -247,12 +247,8 @@ double largestNormalAngle(const AnimatedMesh& mesh, const Skinning& skinning) {
     return worst;
 }
 
-// A flat grid that turns about an axis in its plane: its positions fix the bone's 3x3 part only in the plane, and
-// the normal rows set the rest as the surface turns, so the skinned normal is the turned one (before: the
-// part along the normal stayed as the start left it, and the normals did not turn). Measured 0.015 degrees
-// (bound 0.1); without the normal rows 74.5, about the largest turn (75).
-TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
-    const int n = 6, F = 6;
+// An n x n grid of spacing 0.2 in the plane z = 0, two triangles per cell; no frames.
+AnimatedMesh flatGrid(int n) {
     AnimatedMesh mesh;
     mesh.rest.resize(3, n * n);
     for (int y = 0; y < n; ++y)
@@ -264,6 +260,16 @@ TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
             mesh.triangles.col(t++) = Eigen::Vector3i(a, a + 1, a + n + 1);
             mesh.triangles.col(t++) = Eigen::Vector3i(a, a + n + 1, a + n);
         }
+    return mesh;
+}
+
+// A flat grid that turns about an axis in its plane: its positions fix the bone's 3x3 part only in the plane, and
+// the normal rows set the rest as the surface turns, so the skinned normal is the turned one (before: the
+// part along the normal stayed as the start left it, and the normals did not turn). Measured 0.015 degrees
+// (bound 0.1); without the normal rows 74.5, about the largest turn (75).
+TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
+    const int n = 6, F = 6;
+    AnimatedMesh mesh = flatGrid(n);
     mesh.frames.resize(3 * F, n * n);
     mesh.times.resize(F);
     for (int k = 0; k < F; ++k) {
@@ -290,17 +296,7 @@ TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
 // instead (they do not turn), 28.6, the largest tilt.
 TEST(TransformSolve, SkinnedNormalsFollowTheInputsNormals) {
     const int n = 6, F = 6;
-    AnimatedMesh mesh;
-    mesh.rest.resize(3, n * n);
-    for (int y = 0; y < n; ++y)
-        for (int x = 0; x < n; ++x) mesh.rest.col(y * n + x) = Eigen::Vector3f(0.2f * x, 0.2f * y, 0.0f);
-    mesh.triangles.resize(3, 2 * (n - 1) * (n - 1));
-    for (int y = 0, t = 0; y + 1 < n; ++y)
-        for (int x = 0; x + 1 < n; ++x) {
-            const int a = y * n + x;
-            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + 1, a + n + 1);
-            mesh.triangles.col(t++) = Eigen::Vector3i(a, a + n + 1, a + n);
-        }
+    AnimatedMesh mesh = flatGrid(n);
     mesh.rest_normals = Eigen::Matrix3Xf::Zero(3, n * n);
     mesh.rest_normals.row(2).setOnes();
     mesh.frames.resize(3 * F, n * n);
