@@ -263,6 +263,20 @@ AnimatedMesh flatGrid(int n) {
     return mesh;
 }
 
+// One affine bone for the mesh, which one bone moves exactly (checked: RMS below 1e-5 D); its largestNormalAngle.
+double oneBoneNormalAngle(const AnimatedMesh& mesh) {
+    SolveSettings settings;
+    settings.bones = 1;
+    Skinning skinning;
+    const Status st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
+    EXPECT_TRUE(st.ok) << st.message;
+    if (!st.ok) return 180;
+    const double count = double(mesh.rest.cols()) * double(mesh.frames.rows() / 3);
+    EXPECT_LT(std::sqrt(squaredError(mesh, weightColumns(skinning.weights), skinning.transforms) / count),
+              1e-5 * diagonal(mesh));
+    return largestNormalAngle(mesh, skinning);
+}
+
 // A flat grid that turns about an axis in its plane: its positions fix the bone's 3x3 part only in the plane, and
 // the normal rows set the rest as the surface turns, so the skinned normal is the turned one (before: the
 // part along the normal stayed as the start left it, and the normals did not turn). Measured 0.015 degrees
@@ -278,14 +292,7 @@ TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
         mesh.times(k) = float(k) / 30;
     }
     mesh.clips = {ClipRange{0, "turn", 0, F, false}};
-    SolveSettings settings;
-    settings.bones = 1;
-    Skinning skinning;
-    const Status st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
-    ASSERT_TRUE(st.ok) << st.message;
-    EXPECT_LT(std::sqrt(squaredError(mesh, weightColumns(skinning.weights), skinning.transforms) / (n * n * F)),
-              1e-5 * diagonal(mesh));
-    const double angle = largestNormalAngle(mesh, skinning);
+    const double angle = oneBoneNormalAngle(mesh);
     std::printf("[ normals  ] flat grid turning 75 degrees, 1 bone: largest angle %.3g degrees\n", angle);
     EXPECT_LT(angle, 0.1);
 }
@@ -310,14 +317,7 @@ TEST(TransformSolve, SkinnedNormalsFollowTheInputsNormals) {
     }
     mesh.clips = {ClipRange{0, "slide", 0, F, false}};
     ASSERT_TRUE(hasFrameNormals(mesh));
-    SolveSettings settings;
-    settings.bones = 1;
-    Skinning skinning;
-    const Status st = solveSkinning(mesh, settings, skinning, nullptr, nullptr);
-    ASSERT_TRUE(st.ok) << st.message;
-    EXPECT_LT(std::sqrt(squaredError(mesh, weightColumns(skinning.weights), skinning.transforms) / (n * n * F)),
-              1e-5 * diagonal(mesh));
-    const double angle = largestNormalAngle(mesh, skinning);
+    const double angle = oneBoneNormalAngle(mesh);
     std::printf("[ normals  ] flat grid sliding, its NORMAL tilting 28.6 degrees, 1 bone: largest angle %.3g degrees\n",
                 angle);
     EXPECT_LT(angle, 0.1);
