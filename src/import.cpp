@@ -2198,33 +2198,39 @@ void normalizeColumns(Eigen::Matrix3Xd& N) {
     }
 }
 
+// Normals N as a node with 3x3 part A turns them (its inverse transpose, glTF), made unit; zero where A is
+// singular (a node scaled to nothing: no direction).
+void turnNormals(const Eigen::Matrix3d& A, Eigen::Matrix3Xd& N) {
+    const double det = A.determinant();
+    if (det != 0 && std::isfinite(det))
+        N = A.inverse().transpose() * N;
+    else
+        N.setZero();
+    normalizeColumns(N);
+}
+
+// base + sum_t w[t] targets[t], in double (targets that are empty, or past w, add nothing).
+Eigen::Matrix3Xd morphed(const Eigen::Matrix3Xf& base, const std::vector<Eigen::Matrix3Xf>& targets,
+                         const std::vector<double>& w) {
+    Eigen::Matrix3Xd out = base.cast<double>();
+    for (size_t t = 0; t < targets.size() && t < w.size(); ++t)
+        if (w[t] != 0 && targets[t].cols() > 0) out += w[t] * targets[t].cast<double>();
+    return out;
+}
+
 // World-space positions of the instance at the evaluator's current pose with morph weights w; with N and
 // normals in the data, its unit normals there too, as engines turn them: by the inverse transpose of the node's
 // 3x3 part (glTF), or by the blended 3x3 part of the skin (three.js, skinnormal_vertex.glsl).
 void evaluatePositions(const Instance& inst, const Evaluator& ev, const std::vector<double>& w, Eigen::Matrix3Xd& P,
                        Eigen::Matrix3Xd* N = nullptr) {
     const PrimitiveData& d = *inst.data;
-    P = d.base.cast<double>();
-    for (size_t t = 0; t < d.targets.size() && t < w.size(); ++t)
-        if (w[t] != 0 && d.targets[t].cols() > 0) P += w[t] * d.targets[t].cast<double>();
+    P = morphed(d.base, d.targets, w);
     if (N && d.normals.cols() != P.cols()) N = nullptr;
-    if (N) {
-        *N = d.normals.cast<double>();
-        for (size_t t = 0; t < d.normal_targets.size() && t < w.size(); ++t)
-            if (w[t] != 0 && d.normal_targets[t].cols() > 0) *N += w[t] * d.normal_targets[t].cast<double>();
-    }
+    if (N) *N = morphed(d.normals, d.normal_targets, w);
     if (!inst.skinned) {
         const Eigen::Matrix4d& W = ev.world(inst.node);
         if (!W.isIdentity(0)) P = (W.topLeftCorner<3, 3>() * P).colwise() + W.topRightCorner<3, 1>();
-        if (N && !W.isIdentity(0)) {
-            const Eigen::Matrix3d A = W.topLeftCorner<3, 3>();
-            const double det = A.determinant();
-            if (det != 0 && std::isfinite(det))
-                *N = A.inverse().transpose() * *N;
-            else
-                N->setZero();  // a node scaled to nothing: no direction
-        }
-        if (N) normalizeColumns(*N);
+        if (N) turnNormals(W.topLeftCorner<3, 3>(), *N);
         return;
     }
     std::vector<Eigen::Matrix<double, 3, 4>> J(inst.joint_nodes.size());
@@ -2574,9 +2580,7 @@ Status importGltfImpl(const std::string& path, const ImportSettings& settings, S
         const bool normals = d.normals.cols() == V && V > 0 && F > 0;
         if (normals) {
             Eigen::Matrix3Xd rest_normals = d.normals.cast<double>();
-            if (!am.bind.isIdentity(0))
-                rest_normals = am.bind.topLeftCorner<3, 3>().inverse().transpose() * rest_normals;
-            normalizeColumns(rest_normals);
+            turnNormals(am.bind.topLeftCorner<3, 3>(), rest_normals);
             am.rest_normals = rest_normals.cast<float>();
             am.frame_normals.resize(3 * Eigen::Index(F), V);
         }
