@@ -3,8 +3,11 @@
 
 #include "hyperskin.h"
 
+#include <Eigen/Geometry>
+
 #include <tiny_gltf.h>
 
+#include <cmath>
 #include <functional>
 #include <string>
 #include <utility>
@@ -45,6 +48,12 @@ void parallelChunks(int count, int chunk, const std::function<void(int chunk_ind
 inline double boundingDiagonal(const Eigen::Matrix3Xf& points) {
     if (points.cols() == 0) return 0.0;
     return (points.rowwise().maxCoeff().cast<double>() - points.rowwise().minCoeff().cast<double>()).norm();
+}
+
+// Angle in degrees between directions a and b (atan2 of |a x b| and a . b: exact for small angles, where acos of a
+// rounded cosine is not).
+inline double angleDegrees(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
 }
 
 // Homogeneous rest point [v; 1] of vertex i.

@@ -1,8 +1,8 @@
 // hyperskin: reconstruction error and bitrate -> text lines and JSON. API and license in hyperskin.h.
 // Metrics: ALGORITHM.md section 5 (E_RMS after Kavan et al. 2010, KG error after Karni & Gotsman 2004).
 #include "hyperskin.h"
+#include "internal.h"
 
-#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -81,8 +81,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
                 const Eigen::Vector3d n = ref.frame_normals.block<3, 1>(3 * k, i).cast<double>();
                 const Eigen::Vector3d c = cand.frame_normals.block<3, 1>(3 * k, i).cast<double>();
                 if (n.squaredNorm() == 0 || c.squaredNorm() == 0) continue;  // no direction
-                // atan2 of |n x c| and n . c: exact for small angles, where acos of a rounded cosine is not.
-                const double angle = std::atan2(n.cross(c).norm(), n.dot(c)) * 180 / M_PI;
+                const double angle = angleDegrees(n, c);
                 normal_max = std::max(normal_max, angle);
                 normal_sum += angle;
                 ++normal_count;

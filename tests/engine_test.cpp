@@ -141,8 +141,7 @@ double largestAngle(const Eigen::Matrix3Xf& a, const Eigen::Matrix3Xf& b, Eigen:
     for (Eigen::Index i = 0; i < a.cols(); ++i) {
         const Eigen::Vector3d u = a.col(i).cast<double>(), v = b.col(i).cast<double>();
         if (u.squaredNorm() == 0 || v.squaredNorm() == 0) continue;
-        // atan2 of |u x v| and u . v: exact for small angles, where acos of a rounded cosine is not.
-        const double angle = std::atan2(u.cross(v).norm(), u.dot(v)) * 180 / M_PI;
+        const double angle = angleDegrees(u, v);
         if (angle > worst) {
             worst = angle;
             if (where) *where = i;
