@@ -15,6 +15,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -83,7 +84,8 @@ struct PositionGrid {
     PositionGrid(const Vector3d& lo_, const Vector3d& hi, int bits)
         : lo(lo_), steps(double((1 << bits) - 1)), step((hi - lo_).maxCoeff() > 0 ? (hi - lo_).maxCoeff() / steps : 1.0) {}
     uint16_t index(double value, int axis) const {
-        return uint16_t(std::clamp(std::round((value - lo(axis)) / step), 0.0, steps));
+        const double index = std::round((value - lo(axis)) / step);
+        return index > 0 ? uint16_t(std::min(index, steps)) : 0;  // NaN -> 0: a float-to-integer cast of NaN is undefined
     }
     double value(uint16_t index, int axis) const { return lo(axis) + step * double(index); }
 };
@@ -2429,6 +2431,9 @@ Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& sett
     Eigen::Matrix3Xd local(3, mesh.rest.cols());
     for (Eigen::Index i = 0; i < mesh.rest.cols(); ++i)
         local.col(i) = (to_position * mesh.rest.col(i).cast<double>().homogeneous()).hnormalized();
+    // A singular bind (a scale of 0) has no positions to store: NaN throughout, which callers refuse.
+    if (!local.allFinite())
+        return Eigen::Matrix3Xf::Constant(3, mesh.rest.cols(), std::numeric_limits<float>::quiet_NaN());
     // The accessor's values are floats: round as writeGltf reads them.
     local = local.cast<float>().cast<double>();
     const int bits = std::clamp(settings.position_bits, 8, 16);

@@ -253,7 +253,8 @@ struct ExportSettings {
 // The rest pose as a file written with these settings stores it: with quantize_mesh or Draco, each POSITION
 // (bind^-1 rest) on the grid of 2^position_bits - 1 steps over the largest side of the POSITION bounding box
 // (writeGltf's, or without quantize_mesh Draco's own, computed as Draco does in float), mapped back through
-// bind; otherwise rest unchanged. quantizeSkin on a copy of the
+// bind; otherwise rest unchanged; NaN throughout where bind is singular (nothing can be stored in the mesh's own
+// space). quantizeSkin on a copy of the
 // mesh with this rest refits the transforms to the stored positions: an affine bone that few, nearly
 // coplanar vertices pin has a large 3x3 part, which turns the grid's half step into a large error
 // (face-poses, 256 bones, meshopt, 12 bits: RMS 0.26 % and max 44 % of the diagonal refitted to the float

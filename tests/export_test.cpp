@@ -1611,6 +1611,25 @@ TEST(ExportOptions, RefitToTheStoredRestPositions) {
     EXPECT_EQ(storedRest(mesh, ExportSettings{}), mesh.rest);
 }
 
+// A node scaled to 0 has no positions in the mesh's own space: storedRest gives NaN, which compress refuses
+// (cli.input.flattened_quantized), for both grids, and converts no NaN to an integer on the way (undefined
+// behaviour that clang's UndefinedBehaviorSanitizer reported in the quantize_mesh grid).
+TEST(ExportOptions, StoredRestOfASingularBindIsNaN) {
+    BarCase c = makeBarCase(3);
+    AnimatedMesh mesh = c.mesh;
+    mesh.bind = Eigen::Matrix4d::Identity();
+    mesh.bind(1, 1) = 0;
+    for (const Compression compression : {Compression::none, Compression::draco}) {
+        ExportSettings settings;
+        settings.quantize_mesh = compression == Compression::none;
+        settings.compression = compression;
+        const Eigen::Matrix3Xf stored = storedRest(mesh, settings);
+        ASSERT_EQ(stored.cols(), mesh.rest.cols());
+        EXPECT_TRUE(stored.array().isNaN().all()) << (settings.quantize_mesh ? "quantize_mesh" : "draco");
+    }
+    EXPECT_EQ(storedRest(mesh, ExportSettings{}), mesh.rest);  // nothing stored in the mesh's space: unchanged
+}
+
 // The joint channels' keys share one buffer view per kind (key times, translations, rotations), which their
 // accessors tile back to back, plain or meshopt-compressed as one stream; the animation bytes are then
 // exactly those views' stored bytes.
