@@ -305,8 +305,11 @@ Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings,
 
 // The midpoint of every two consecutive key times of each clip (none for a STEP clip) of every animated instance
 // of scene; an instance without frames gets none. Clip c of instance m keeps its animation; its midpoint n lies
-// between its keys n and n + 1.
-SampleTimes midpointTimes(const Scene& scene);
+// between its keys n and n + 1. With `other` (the same file's instances in another file, e.g. the written one),
+// the keys of each clip are those of scene together with other's keys of the same animation inside the clip's
+// span, instance m with instance m: the midpoints of that union are where either file's interpolation can part
+// from the other's (`report IN OUT` where OUT has keys between IN's, as compress adds).
+SampleTimes midpointTimes(const Scene& scene, const Scene* other = nullptr);
 
 // Largest vertex distance per frame between reference instance m and candidate instance m: per_mesh[m] has one
 // entry per reference frame (empty where the reference has no frames). A static candidate instance counts as its

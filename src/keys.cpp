@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <vector>
 
 namespace hyperskin {
 
@@ -30,18 +31,35 @@ void fitFrames(const AnimatedMesh& frames, const Eigen::SparseMatrix<double>& we
 
 }  // namespace
 
-SampleTimes midpointTimes(const Scene& scene) {
+SampleTimes midpointTimes(const Scene& scene, const Scene* other) {
     SampleTimes midpoints;
-    for (const AnimatedMesh& mesh : scene.meshes) {
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        const AnimatedMesh* partner = other && m < other->meshes.size() && other->meshes[m].animated &&
+                                              other->meshes[m].frames.rows() > 0
+                                          ? &other->meshes[m]
+                                          : nullptr;
         std::vector<float> times;
         std::vector<ClipRange> clips;
         if (mesh.animated && mesh.frames.rows() > 0)
             for (const ClipRange& clip : mesh.clips) {
                 ClipRange between = clip;
                 between.first_frame = int(times.size());
-                if (!clip.step)
-                    for (int k = clip.first_frame; k + 1 < clip.first_frame + clip.frame_count; ++k)
-                        times.push_back(0.5f * (mesh.times[k] + mesh.times[k + 1]));
+                if (!clip.step && clip.frame_count > 1) {
+                    std::vector<float> keys(mesh.times.data() + clip.first_frame,
+                                            mesh.times.data() + clip.first_frame + clip.frame_count);
+                    const float first = keys.front(), last = keys.back();
+                    // The other file's keys of the same animation inside this clip's span.
+                    if (partner)
+                        for (const ClipRange& theirs : partner->clips)
+                            if (theirs.animation == clip.animation)
+                                for (int k = theirs.first_frame; k < theirs.first_frame + theirs.frame_count; ++k)
+                                    if (partner->times[k] > first && partner->times[k] < last)
+                                        keys.push_back(partner->times[k]);
+                    std::sort(keys.begin(), keys.end());
+                    keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+                    for (size_t k = 0; k + 1 < keys.size(); ++k) times.push_back(0.5f * (keys[k] + keys[k + 1]));
+                }
                 between.frame_count = int(times.size()) - between.first_frame;
                 clips.push_back(between);
             }

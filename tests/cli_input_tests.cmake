@@ -102,12 +102,11 @@ hyperskin_cli_test(input.sparse_keys_input_keys_only_between
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-sparse_keys_input_keys_only.glb.json keys_added EQUAL 0 max_error_between_keys_relative GREATER 0.02
   REQUIRES input.sparse_keys_input_keys_only)
-# `report` reproduces what compress printed at the input's keys; between them, where no key was added, too.
+# `report` reproduces what compress printed at the input's keys, and between them: at the midpoints of both files'
+# keys, which are the input's and the added ones (before 2026-12-21 it measured at the input's midpoints only, which
+# are keys of the output once compress added keys there: sparse_keys 0.024 % of D instead of compress's 0.33 %).
 foreach(variant sparse_keys sparse_keys_input_keys_only)
-  set(same e_rms rms max_error frames)
-  if(variant STREQUAL "sparse_keys_input_keys_only")
-    list(APPEND same max_error_between_keys)
-  endif()
+  set(same e_rms rms max_error frames max_error_between_keys)
   hyperskin_cli_test(input.${variant}_reproduced
     ARGS report ${INPUTS}/sparse_keys.glb ${OUT}/input-${variant}.glb --json ${OUT}/input-${variant}-report.json
     EXIT 0 STDOUT "\nmax between keys +[0-9]" REMOVE ${OUT}/input-${variant}-report.json

@@ -41,6 +41,34 @@ TEST(Keys, MidpointsOfEveryTwoKeysOfEachClip) {
     EXPECT_TRUE(mid.clips_per_mesh[1].empty());
 }
 
+// With another file's keys (the written one, with keys added between the input's), the midpoints are those of
+// both files' keys of the same animation, within each clip's span; a STEP clip still gets none.
+TEST(Keys, MidpointsOfBothFilesKeys) {
+    const Scene scene = twoClipScene(6, 4, nullptr);
+    Scene other = scene;
+    AnimatedMesh& theirs = other.meshes[0];
+    const Eigen::VectorXf t = scene.meshes[0].times;
+    // Clip "walk" (animation 0): one key between keys 1 and 2 and one shared with key 3; "snap": one more key.
+    const float added = 0.5f * (t[1] + t[2]), later = t[5] + 1.0f;
+    theirs.times.resize(8);
+    theirs.times << t[0], t[1], added, t[2], t[3], t[4], t[5], later;
+    theirs.frames.resize(3 * 8, theirs.frames.cols());
+    theirs.clips = {ClipRange{0, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
+    const SampleTimes mid = midpointTimes(scene, &other);
+    ASSERT_EQ(mid.times_per_mesh[0].size(), 4);
+    const float expected[4] = {0.5f * (t[0] + t[1]), 0.5f * (t[1] + added), 0.5f * (added + t[2]), 0.5f * (t[2] + t[3])};
+    for (int n = 0; n < 4; ++n) EXPECT_EQ(mid.times_per_mesh[0][n], expected[n]) << n;
+    ASSERT_EQ(mid.clips_per_mesh[0].size(), 2u);
+    EXPECT_EQ(mid.clips_per_mesh[0][0].frame_count, 4);
+    EXPECT_EQ(mid.clips_per_mesh[0][1].frame_count, 0);  // STEP: nothing between
+    // Keys of another animation, or outside the clip's span, add nothing.
+    theirs.clips = {ClipRange{7, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
+    EXPECT_EQ(midpointTimes(scene, &other).times_per_mesh[0].size(), 3);
+    theirs.times << t[0] - 1.0f, t[1], t[2], t[2], t[3], t[4], t[5], later;
+    theirs.clips = {ClipRange{0, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
+    EXPECT_EQ(midpointTimes(scene, &other).times_per_mesh[0].size(), 3);  // t[2] twice counts once
+}
+
 TEST(Keys, FrameErrorsAreTheLargestVertexDistancePerFrame) {
     Scene reference = twoClipScene(4, 4, nullptr), candidate = reference;
     candidate.meshes[0].frames(3 * 2 + 1, 7) += 0.25f;  // frame 2, vertex 7, y

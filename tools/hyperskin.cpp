@@ -689,10 +689,19 @@ int runReport(const ReportOptions& o) {
     status = compareScenes(reference, candidate, report);
     if (!status.ok) return fail(kExitInput, o.candidate, status.message);
     // Between the keys, where an engine interpolates each file its own way (not for OBJ frames, which have no
-    // time between them, nor for a candidate whose vertices were matched: its order holds at the keys only).
+    // time between them, nor for a candidate whose vertices were matched: its order holds at the keys only): at
+    // the midpoints of both files' keys, since a candidate with keys between the reference's (compress adds
+    // some) meets the reference at the reference's midpoints and may part from it between those.
     if (!o.match_vertices && !fs::is_directory(o.reference) && !fs::is_directory(o.candidate)) {
+        Scene candidate_keys;  // the candidate at its own key times
+        ImportSettings own;
+        own.include_static = true;
+        std::vector<std::string> notes;  // given above
+        status = importGltf(o.candidate, own, candidate_keys, &notes);
+        if (!status.ok) return fail(kExitInput, o.candidate, status.message);
         std::vector<Eigen::VectorXd> midpoint_errors;
-        status = betweenKeys(o.reference, o.candidate, midpointTimes(reference), {}, {}, midpoint_errors);
+        status = betweenKeys(o.reference, o.candidate, midpointTimes(reference, &candidate_keys), {}, {},
+                             midpoint_errors);
         if (!status.ok) return fail(kExitInput, o.candidate, "between the keys: " + status.message);
         measureBetweenKeys(midpoint_errors, report);
     }
