@@ -8,6 +8,7 @@ add_library(hyperskin STATIC
   solve_rigid.cpp
   solve.cpp
   quantize.cpp
+  normals.cpp
   export.cpp
   compress_draco.cpp
   compress_meshopt.cpp

@@ -915,6 +915,15 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
         auto position = primitive.attributes.find("POSITION");
         if (position == primitive.attributes.end() || model.accessors[size_t(position->second)].count != size_t(V))
             return Status::error(am.label + ": POSITION does not have " + std::to_string(V) + " vertices");
+        // The NORMAL fitted to the skin (fitRestNormals) in place of the input's; quantized below like it.
+        auto normal = primitive.attributes.find("NORMAL");
+        if (skinning.normals.cols() == V && normal != primitive.attributes.end() &&
+            model.accessors[size_t(normal->second)].count == size_t(V)) {
+            std::vector<float> values(size_t(3) * size_t(V));
+            Eigen::Map<Eigen::Matrix3Xf>(values.data(), 3, V) = skinning.normals;
+            normal->second =
+                appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, false);
+        }
         // Quantized positions: POSITION = dequantize^-1 * original; the inverse bind matrices undo it (a
         // skinned mesh ignores its node's transform, so the joints are the only place for it).
         Matrix4d dequantize = Matrix4d::Identity();

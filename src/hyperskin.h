@@ -138,6 +138,8 @@ struct Skinning {
     Eigen::MatrixXd still;                // 3 x 4B: the bones' transforms for AnimatedMesh::still, the joints'
                                           // pose when no clip plays (solveSkinning, which fits that pose as one
                                           // more frame; fitStillPose); empty: identity (the rest)
+    Eigen::Matrix3Xf normals;             // 3 x V: the NORMAL to store, unit, in the primitive's own space
+                                          // (fitRestNormals); empty: the input's
 };
 
 struct SolveProgress {
@@ -229,6 +231,14 @@ struct QuantizedSkin {
 // lower its error, so the stored weights and transforms absorb the rounding. Updates skinning (weights
 // become the exact dequantised values) and returns the integer streams.
 QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& skinning);
+
+// The NORMAL to store for the final skinning (Skinning::normals), where the mesh has the input's normals
+// (hasFrameNormals; empty otherwise): engines show normalize(M_k bind3 N) at frame k for the stored N (M_k the
+// vertex's blended 3x3 bone part, bind3 its node's), so per vertex the N whose least squares fit of that to the
+// input's normals at every frame and at rest (with Skinning::still) has a smaller mean angle than the input's
+// NORMAL, else the input's. Positions do not change. A bone whose 3x3 part reflects turns the input's NORMAL
+// by up to 180 degrees; the fit turns it back where that bone dominates the vertex at every frame.
+Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------
 // Export

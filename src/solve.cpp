@@ -288,7 +288,7 @@ struct Solver {
     // (what the written file will show).
     double roundedError(const Fit& fit) const {
         if (settings.weight_bits <= 0) return squaredError(mesh, weightColumns(fit.weights), fit.transforms);
-        Skinning copy{fit.weights, fit.transforms, settings.rigid, {}};
+        Skinning copy{fit.weights, fit.transforms, settings.rigid, {}, {}};
         quantizeSkin(mesh, settings.weight_bits, copy);
         return squaredError(mesh, weightColumns(copy.weights), copy.transforms);
     }

@@ -15,6 +15,7 @@ set(HYPERSKIN_UNIT_TESTS
   engine_test
   input_kinds_test
   keys_test
+  normals_test
 )
 foreach(name ${HYPERSKIN_UNIT_TESTS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)

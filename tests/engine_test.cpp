@@ -197,6 +197,7 @@ void checkAgreement(const EngineCase& c) {
         status = solveSkinning(mesh, settings, skinnings[m], nullptr, nullptr);
         ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
+        skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
     }
     for (const EngineOutput& o : c.outputs) {
         SCOPED_TRACE(o.name);
@@ -437,11 +438,12 @@ TEST(EngineAgreement, TentacleRigidCompressed) {
     checkAgreement(c);
 }
 
-// NORMAL and NORMAL targets: three's normals of the output against the input's (the solve's figure is 47.6 degrees,
-// TransformSolve.SkinnedNormalsOfTheMorphCube), in every output option (quantized: NORMAL as normalised BYTE).
+// NORMAL and NORMAL targets: three's normals of the output against the input's, in every output option (quantized:
+// NORMAL as normalised BYTE). With the input's NORMAL stored the largest angle was 47.6 degrees (the solve's
+// figure, TransformSolve.SkinnedNormalsOfTheMorphCube); with the NORMAL fitted to the skin (fitRestNormals) 28.3.
 TEST(EngineAgreement, AnimatedMorphCube) {
     EngineCase c{"morphcube", dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", 4, 4};
-    c.max_normal_degrees = 60;
+    c.max_normal_degrees = 35;
     for (const EngineOutput& o : compressedOutputs()) c.outputs.push_back(o);
     checkAgreement(c);
 }

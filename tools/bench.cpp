@@ -95,6 +95,7 @@ std::string runFile(const fs::path& input, int bones, int influences, int thread
         row.timings.refit += t.refit;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
         fitStillPose(mesh, skinnings[m]);
+        skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
     }
     if (solved == 0) {
         row.skipped = true;

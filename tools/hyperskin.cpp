@@ -494,6 +494,9 @@ int runCompress(const CompressOptions& o) {
         enterStage(kExitOutput, o.output);
         t = Clock::now();
         stats = ExportStats();
+        // The stored normals that the final skin turns nearest to the input's (where the input has them).
+        for (size_t m = 0; m < scene.meshes.size(); ++m)
+            if (skinnings[m].transforms.cols() > 0) skinnings[m].normals = fitRestNormals(scene.meshes[m], skinnings[m]);
         status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
         if (round > 0) warnings.clear();  // the same notes on the input as in round 0
         warn.print(o.output, warnings);
@@ -571,6 +574,7 @@ int runCompress(const CompressOptions& o) {
         ImportSettings denser_settings;
         denser_settings.include_static = true;
         denser_settings.sample = &more;
+        denser_settings.normals = true;  // for fitRestNormals at the added keys too
         std::vector<std::string> notes;  // given at the input's own keys
         status = importAnimation(o.input, o.rest, denser_settings, denser, &notes);
         for (size_t m = 0; status.ok && m < scene.meshes.size(); ++m) {
