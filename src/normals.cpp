@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 
 #include <cmath>
+#include <vector>
 
 namespace hyperskin {
 
@@ -42,8 +43,7 @@ Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinni
     const bool has_still = skinning.still.rows() == 3 && skinning.still.cols() == skinning.transforms.cols();
 
     Eigen::Matrix3Xf stored(3, V);
-    parallelChunks(int(V), 256, [&](int, int begin, int end) {
-      for (int i = begin; i < end; ++i) {
+    auto fitVertex = [&](int i) {
         VertexFrames frames;
         frames.M.reserve(size_t(F + 1));
         frames.n.reserve(size_t(F + 1));
@@ -91,7 +91,9 @@ Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinni
         Eigen::Vector3d local = to_local * chosen;
         if (!(local.norm() > 0) || !local.allFinite()) local = bind3.transpose() * rest;
         stored.col(i) = local.norm() > 0 ? Eigen::Vector3f(local.normalized().cast<float>()) : Eigen::Vector3f::Zero();
-      }
+    };
+    parallelChunks(int(V), 256, [&](int, int begin, int end) {
+        for (int i = begin; i < end; ++i) fitVertex(i);
     });
     return stored;
 }
