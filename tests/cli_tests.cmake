@@ -200,6 +200,12 @@ hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj
 hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb 0.6 --bones 4)
 hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
   ${OUT}/morph-cube.glb 0.01 --bones 4 --quiet)
+# Its NORMAL targets: the stored NORMAL is fitted to the skin (fitRestNormals). Reached when written: normals
+# 3.71 / 28.3 degrees mean / largest from the input's (5.04 / 47.6 with the input's NORMAL stored).
+hyperskin_cli_test(compress.morph_cube_normals
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/morph-cube.glb.json normal_mean_degrees LESS 4.5 normal_max_degrees LESS 35
+  REQUIRES compressed.morph_cube)
 # More than 4 influences: a second JOINTS/WEIGHTS set (regression: the importer read set 1 as if the
 # sets were interleaved per vertex, e_rms 900). Reached when written: 0.84.
 hyperskin_compress_test(two_weight_sets ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/two-sets.glb 2.5
