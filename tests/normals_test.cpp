@@ -1,5 +1,6 @@
 // Tests of src/normals.cpp: the rest normals stored so that the skin turns them to the input's.
 #include "hyperskin.h"
+#include "internal.h"
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -8,10 +9,6 @@
 
 namespace hyperskin {
 namespace {
-
-double degrees(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-    return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
-}
 
 // Two vertices of a flat patch in the node's plane z' = 0, the node turned 90 degrees about x (bind). Bone 0
 // mirrors the world's y (the plane's normal after the turn): the positions on the plane do not move, but an
@@ -61,9 +58,9 @@ TEST(RestNormals, TurnBackWhatAMirroringBoneTurns) {
     const Eigen::Matrix3Xf input = Eigen::Vector3f::UnitZ().replicate(1, 2);
     for (int k = 0; k < MirrorCase::F; ++k) {
         const Eigen::Vector3d want = c.mesh.frame_normals.block<3, 1>(3 * k, 0).cast<double>();
-        EXPECT_NEAR(degrees(c.shown(input, 0, k), want), 180, 1e-6);
-        EXPECT_LT(degrees(c.shown(stored, 0, k), want), 1e-4) << "frame " << k;
-        EXPECT_LT(degrees(c.shown(stored, 1, k), want), 1e-4) << "frame " << k;  // the identity bone: as the input
+        EXPECT_NEAR(angleDegrees(c.shown(input, 0, k), want), 180, 1e-6);
+        EXPECT_LT(angleDegrees(c.shown(stored, 0, k), want), 1e-4) << "frame " << k;
+        EXPECT_LT(angleDegrees(c.shown(stored, 1, k), want), 1e-4) << "frame " << k;  // the identity bone: as the input
     }
     // Stored unit, in the node's space: -z' for the mirrored vertex (at rest, with the joints at rest, it shows
     // turned: one pose against F frames), +z' for the other.

@@ -240,8 +240,7 @@ double largestNormalAngle(const AnimatedMesh& mesh, const Skinning& skinning) {
                 skinned += it.value() * (skinning.transforms.block<3, 3>(3 * k, 4 * int(it.row())) * rest);
             const Eigen::Vector3d want = surface.frames.block<3, 1>(3 * k, i).cast<double>();
             if (want.squaredNorm() == 0 || skinned.squaredNorm() == 0) continue;
-            const double cosine = std::clamp(skinned.normalized().dot(want), -1.0, 1.0);
-            worst = std::max(worst, std::acos(cosine) * 180 / M_PI);
+            worst = std::max(worst, angleDegrees(skinned, want));
         }
     }
     return worst;
@@ -279,7 +278,7 @@ double oneBoneNormalAngle(const AnimatedMesh& mesh) {
 
 // A flat grid that turns about an axis in its plane: its positions fix the bone's 3x3 part only in the plane, and
 // the normal rows set the rest as the surface turns, so the skinned normal is the turned one (before: the
-// part along the normal stayed as the start left it, and the normals did not turn). Measured 0.015 degrees
+// part along the normal stayed as the start left it, and the normals did not turn). Measured 0.0015 degrees
 // (bound 0.1); without the normal rows 74.5, about the largest turn (75).
 TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
     const int n = 6, F = 6;
@@ -299,7 +298,7 @@ TEST(TransformSolve, SkinnedNormalsOfAFlatSurfaceTurnWithIt) {
 
 // The input's own normals where it has them (NORMAL targets): a flat grid that slides while its normals tilt, as an
 // artist's normal targets may. Positions leave the bone's 3x3 part free along the normal, and the normal solve sets
-// it to turn the rest NORMAL into the input's: measured 0.0105 degrees (bound 0.1); fitting the surface's normals
+// it to turn the rest NORMAL into the input's: measured 0.00077 degrees (bound 0.1); fitting the surface's normals
 // instead (they do not turn), 28.6, the largest tilt.
 TEST(TransformSolve, SkinnedNormalsFollowTheInputsNormals) {
     const int n = 6, F = 6;
