@@ -9,6 +9,7 @@ add_library(hyperskin STATIC
   solve.cpp
   quantize.cpp
   normals.cpp
+  residual.cpp
   export.cpp
   compress_draco.cpp
   compress_meshopt.cpp

@@ -11,6 +11,7 @@
 #include <array>
 #include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -649,6 +650,8 @@ struct Exporter {
     std::vector<int> inst_node, inst_mesh, inst_prim;  // per scene.meshes[m], in `model`
     std::set<int> skin_accessors, animation_accessors, ibm_accessors;
     std::set<int> geometry_accessors;             // rest geometry of the solved primitives (not JOINTS/WEIGHTS)
+    std::set<int> target_accessors;               // residual morph targets (Skinning::targets)
+    std::map<int, double> target_steps;           // their EXT_meshopt_compression fixed-point step, in their units
     std::set<int> rotation_accessors, scale_accessors, translation_accessors;  // joint channel outputs
     // Which of those sets holds accessor a (they are disjoint): 1 rotation, 2 scale, 3 translation, 0 none.
     int channelKind(int a) const {
@@ -696,6 +699,8 @@ struct Exporter {
                             const std::string& what);
     Status addAnimation(size_t m, const std::vector<BoneKeys>& bones, const std::vector<int>& bone_nodes,
                         const std::vector<int>& joint_nodes);
+    Status addResidualTargets(int node_index, tinygltf::Mesh& mesh, const std::vector<size_t>& ordered,
+                              const std::vector<Matrix4d>& dequantize, const std::string& node_label);
     Status quantizeGeometry(tinygltf::Primitive& primitive, const std::string& what, Matrix4d& dequantize);
     // An indexed triangle list's indices (empty: not one, or an index out of range, left for the importer to
     // reject), and its replacement by new indices (unsigned int where the old ones were or V > 65535).
@@ -904,6 +909,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             for (int r = 0; r < 4; ++r) ibm_values.push_back(float(m(r, c)));
     };
 
+    std::vector<Matrix4d> dequantizes(ordered.size(), Matrix4d::Identity());  // per instance, for its targets
     for (size_t o = 0; o < ordered.size(); ++o) {
         const size_t m = ordered[o];
         const AnimatedMesh& am = scene.meshes[m];
@@ -931,6 +937,7 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
             Status status = quantizeGeometry(primitive, am.label, dequantize);
             if (!status.ok) return status;
         }
+        dequantizes[o] = dequantize;
         if (settings.compression == Compression::meshopt) {
             Status status = optimizeTriangles(primitive, am.label);
             if (!status.ok) return status;
@@ -1178,6 +1185,10 @@ Status Exporter::convertNode(int node_index, const std::vector<size_t>& instance
                                                            channel.target_path == "weights";
                                                 }),
                                  animation.channels.end());
+    {
+        Status status = addResidualTargets(node_index, mesh, ordered, dequantizes, node_label);
+        if (!status.ok) return status;
+    }
 
     // A skinned mesh ignores its node's transform (the joints carry the world pose), so a node whose transform
     // places nothing else drops it and its translation, rotation and scale channels, which viewers and validators
@@ -1311,6 +1322,114 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
             if (scaled && !settings.rigid) addChannel(bone_nodes[j], "scale", scale, TINYGLTF_TYPE_VEC3);
             if (twisted && !settings.rigid) addChannel(joint_nodes[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4);
         }
+    }
+    return Status{};
+}
+
+// Whether instance m has residual morph targets that fit it.
+bool hasResidualTargets(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::Index R = skinning.target_weights.cols();
+    return R > 0 && skinning.target_weights.rows() == mesh.times.size() && skinning.targets.rows() == 3 * R &&
+           skinning.targets.cols() == mesh.rest.cols();
+}
+
+// The residual morph targets of the node's solved instances (`ordered`, in primitive order; dequantize[o] maps
+// instance o's stored POSITION to its original one): every primitive of a mesh has the same targets (glTF), so
+// instance o's targets take slots offset_o .. offset_o + R_o of every primitive, zeros where the primitive is
+// another's. Their weights are one channel per clip on the node, at the joints' key times, which the instances
+// of a node share (they follow the node's channels). Positions: floats in the primitive's own space (with
+// EXT_meshopt_compression in fixed point, residualTargetStep).
+Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const std::vector<size_t>& ordered,
+                                    const std::vector<Matrix4d>& dequantize, const std::string& node_label) {
+    std::vector<int> offset(ordered.size(), 0), owner(mesh.primitives.size(), -1);
+    int total = 0;
+    const AnimatedMesh* timeline = nullptr;
+    for (size_t o = 0; o < ordered.size(); ++o) {
+        const AnimatedMesh& am = scene.meshes[ordered[o]];
+        const Skinning& skinning = skinnings[ordered[o]];
+        offset[o] = total;
+        if (!hasResidualTargets(am, skinning)) continue;
+        if (settings.compression == Compression::draco)
+            return Status::error(am.label + ": residual morph targets cannot be written with Draco (it stores the "
+                                            "vertices in its own order, which the targets would have to follow)");
+        if (timeline && (timeline->times.size() != am.times.size() || timeline->times != am.times ||
+                         timeline->clips.size() != am.clips.size()))
+            return Status::error(am.label + ": its key times differ from " + timeline->label +
+                                 "'s; residual morph targets are animated per node, at one set of key times");
+        timeline = timeline ? timeline : &am;
+        owner[size_t(inst_prim[ordered[o]])] = int(o);
+        total += int(skinning.target_weights.cols());
+    }
+    if (total == 0) return Status{};
+    for (size_t p = 0; p < mesh.primitives.size(); ++p) {
+        tinygltf::Primitive& primitive = mesh.primitives[p];
+        auto position = primitive.attributes.find("POSITION");
+        if (position == primitive.attributes.end())
+            return Status::error(node_label + " primitive " + std::to_string(p) +
+                                 ": has no POSITION, so it cannot take the other primitives' residual morph targets");
+        const size_t count = model.accessors[size_t(position->second)].count;
+        primitive.targets.assign(size_t(total), {});
+        for (int slot = 0; slot < total; ++slot) {
+            std::vector<float> values(3 * count, 0.0f);
+            if (owner[p] >= 0 && slot >= offset[size_t(owner[p])] &&
+                slot < offset[size_t(owner[p])] + int(skinnings[ordered[size_t(owner[p])]].target_weights.cols())) {
+                const size_t o = size_t(owner[p]), m = ordered[o];
+                const Eigen::Matrix3d to_stored =
+                    (scene.meshes[m].bind * dequantize[o]).topLeftCorner<3, 3>().inverse();
+                const std::vector<uint32_t>& order = stats.vertex_order[m];
+                const int r = slot - offset[o];
+                for (size_t n = 0; n < count; ++n) {
+                    const Eigen::Index i = order.empty() ? Eigen::Index(n) : Eigen::Index(order[n]);
+                    const Vector3d t = to_stored * skinnings[m].targets.block<3, 1>(3 * r, i).cast<double>();
+                    for (int a = 0; a < 3; ++a) values[3 * n + size_t(a)] = float(t(a));
+                }
+            }
+            if (!std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); }))
+                return Status::error(node_label + " primitive " + std::to_string(p) + ": residual morph target " +
+                                     std::to_string(slot) + " is not finite");
+            const int accessor =
+                appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            primitive.targets[size_t(slot)]["POSITION"] = accessor;
+            target_accessors.insert(accessor);
+            if (owner[p] >= 0) {
+                // Meshopt stores them in fixed point (residualTargetStep, in the primitive's units through its
+                // largest scale: where that is 1, the step the fit rounded them to, so the filter keeps them).
+                const size_t m = ordered[size_t(owner[p])];
+                const Eigen::Matrix3d to_world = (scene.meshes[m].bind * dequantize[size_t(owner[p])]).topLeftCorner<3, 3>();
+                const double largest_scale = Eigen::JacobiSVD<Eigen::Matrix3d>(to_world).singularValues()(0);
+                target_steps[accessor] = residualTargetStep(scene.meshes[m], settings) / largest_scale;
+            }
+        }
+    }
+    mesh.weights.assign(size_t(total), 0.0);  // no clip playing: the skin alone, as at rest
+    for (const ClipRange& clip : timeline->clips) {
+        if (clip.animation < 0 || size_t(clip.animation) >= model.animations.size())
+            return Status::error(timeline->label + ": clip " + quote(clip.name) + " names no animation of the output");
+        tinygltf::Animation& animation = model.animations[size_t(clip.animation)];
+        const size_t first = size_t(clip.first_frame), frames = size_t(clip.frame_count);
+        std::vector<float> times(frames), weights;
+        weights.reserve(frames * size_t(total));
+        for (size_t k = first; k < first + frames; ++k) {
+            times[k - first] = timeline->times(Eigen::Index(k));
+            for (size_t o = 0; o < ordered.size(); ++o) {
+                const size_t m = ordered[o];
+                if (!hasResidualTargets(scene.meshes[m], skinnings[m])) continue;
+                for (Eigen::Index r = 0; r < skinnings[m].target_weights.cols(); ++r)
+                    weights.push_back(float(skinnings[m].target_weights(Eigen::Index(k), r)));
+            }
+        }
+        tinygltf::AnimationSampler sampler;
+        sampler.input = appendAccessor(model, pending_buffer, times, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, true);
+        sampler.output = appendAccessor(model, pending_buffer, weights, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, false);
+        sampler.interpolation = clip.step ? "STEP" : "LINEAR";
+        animation_accessors.insert(sampler.input);
+        animation_accessors.insert(sampler.output);
+        animation.samplers.push_back(sampler);
+        tinygltf::AnimationChannel channel;
+        channel.sampler = int(animation.samplers.size()) - 1;
+        channel.target_node = node_index;
+        channel.target_path = "weights";
+        animation.channels.push_back(channel);
     }
     return Status{};
 }
@@ -1525,8 +1644,12 @@ Status Exporter::rebuildBuffers() {
         set = mapped;
     };
     for (std::set<int>* set : {&skin_accessors, &animation_accessors, &ibm_accessors, &geometry_accessors,
-                               &rotation_accessors, &scale_accessors, &translation_accessors, &draco_accessors})
+                               &target_accessors, &rotation_accessors, &scale_accessors, &translation_accessors, &draco_accessors})
         remapSet(*set);
+    std::map<int, double> steps;
+    for (const auto& [a, step] : target_steps)
+        if (accessor_map.count(a)) steps[accessor_map.at(a)] = step;
+    target_steps = std::move(steps);
 
     model.accessors = std::move(accessors);
     model.bufferViews = std::move(out_data.bufferViews);
@@ -1966,6 +2089,13 @@ Status Exporter::compressMeshopt() {
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
                 data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, kScaleMantissaBits)
                                                 : meshoptFixedPointFilter(xyz, translation_step);
+                mv.byte_stride = 12;
+                mv.filter = MeshoptFilter::exponential;
+            } else if (candidate && target_accessors.count(a) && accessor.componentType == kFloat &&
+                       accessor.type == TINYGLTF_TYPE_VEC3) {
+                std::vector<float> xyz(count * 3);
+                std::memcpy(xyz.data(), p, xyz.size() * 4);
+                data = meshoptFixedPointFilter(xyz, target_steps.count(a) ? target_steps.at(a) : 0.0);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
             } else if (candidate && (attributes.count(a) || others.count(a))) {
@@ -2416,6 +2546,7 @@ Status Exporter::run(std::string& file) {
     stats.animation_bytes = storedBytes(animation_accessors);
     stats.inverse_bind_bytes = storedBytes(ibm_accessors);
     stats.geometry_bytes = storedBytes(geometry_accessors) + draco_geometry_bytes;
+    stats.target_bytes = storedBytes(target_accessors);
     cleanExtensions(source_used);
     model.asset.version = "2.0";
     model.asset.generator = "hyperskin " HYPERSKIN_VERSION;
@@ -2433,6 +2564,12 @@ Status Exporter::run(std::string& file) {
 }
 
 }  // namespace
+
+double residualTargetStep(const AnimatedMesh& mesh, const ExportSettings& settings) {
+    const double diagonal = boundingDiagonal(mesh.rest);
+    if (settings.compression != Compression::meshopt || !(diagonal > 0) || !std::isfinite(diagonal)) return 0.0;
+    return std::ldexp(1.0, int(std::floor(std::log2(diagonal))) - std::clamp(settings.position_bits, 8, 16));
+}
 
 Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings) {
     if ((!settings.quantize_mesh && settings.compression != Compression::draco) || mesh.rest.cols() == 0) return mesh.rest;

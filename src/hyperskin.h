@@ -140,6 +140,11 @@ struct Skinning {
                                           // more frame; fitStillPose); empty: identity (the rest)
     Eigen::Matrix3Xf normals;             // 3 x V: the NORMAL to store, unit, in the primitive's own space
                                           // (fitRestNormals); empty: the input's
+    // Residual morph targets (fitResidualTargets; empty: none): R displacements of the rest pose that the skin
+    // moves with the vertex, weighted per frame. With them frame k shows, for vertex i,
+    //   sum_j weights(j, i) * transforms.block<3,4>(3k, 4j) * [rest.col(i) + sum_r u_kr t_ri; 1]
+    Eigen::MatrixXf targets;              // 3R x V; block<3, 1>(3 * r, i) = t_ri (world axes, as rest)
+    Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, each target's largest |u| is 1
 };
 
 struct SolveProgress {
@@ -240,6 +245,15 @@ QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& 
 // by up to 180 degrees; the fit turns it back where that bone dominates the vertex at every frame.
 Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinning);
 
+// Residual morph targets: what the bones miss as `count` (clamped to F) morph targets of the rest pose with
+// per-frame weights, which engines apply before the skin. Fills skinning.targets and target_weights (cleared
+// for count 0), least squares on the world positions of every frame by alternating per-vertex targets and
+// per-frame weights from the residual's principal frame directions (src/residual.cpp). mesh.rest is the rest
+// the file will store, as for quantizeSkin; step > 0: the targets are rounded to multiples of it (the file's
+// storage, residualTargetStep) and their weights refitted to that; none are kept where they would not lower the
+// error. The bones and weights do not change.
+void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning);
+
 // ---------------------------------------------------------------------------------------------
 // Export
 // ---------------------------------------------------------------------------------------------
@@ -252,7 +266,8 @@ struct ExportSettings {
     bool quantize_mesh = false;                  // KHR_mesh_quantization for the skinned primitives' rest geometry
     bool rigid = false;                          // every bone is rotation + translation: one node per bone
     int position_bits = 16;                      // quantize_mesh and draco: bits per rest-position coordinate
-                                                 // over the largest bounding-box side, 8 .. 16
+                                                 // over the largest bounding-box side, 8 .. 16; meshopt: residual
+                                                 // targets in steps of 2^-position_bits of the diagonal
     bool reorder_vertices = false;               // meshopt only: the skinned primitives' vertices in the order
                                                  // their triangles use them (smaller; ExportStats::vertex_order)
     bool short_rotations = false;                // meshopt only: joint rotations as 16-bit QUATERNION-filter
@@ -271,6 +286,12 @@ struct ExportSettings {
 // rest, 0.033 % and 0.47 % refitted to this).
 Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings);
 
+// The step in which a file written with these settings stores residual morph targets (world units; 0: as floats):
+// with meshopt, fixed point at the power of two at most 2^-position_bits of the rest diagonal, below what the
+// targets mend (horse-collapse, 32 bones, 40 targets, RMS and the targets' bpvf: 2^-16 0.00496 % D and 26.9,
+// 2^-14 0.00568 % and 23.8, 2^-12 0.0117 % and 19.0, floats 0.00491 %).
+double residualTargetStep(const AnimatedMesh& mesh, const ExportSettings& settings);
+
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
 struct ExportStats {
     int64_t file_bytes = 0;          // the whole output file
@@ -279,6 +300,8 @@ struct ExportStats {
     int64_t animation_bytes = 0;     // sampler inputs and outputs of the joint channels
     int64_t skin_bytes = 0;          // JOINTS_n and WEIGHTS_n accessors
     int64_t inverse_bind_bytes = 0;  // inverse bind matrices
+    int64_t target_bytes = 0;        // residual morph targets (Skinning::targets); their weight channels count
+                                     // as animation
     // Per scene mesh m: the input vertex of each written vertex (empty: the input's order). Re-imported
     // output is compared with the input after restoreVertexOrder.
     std::vector<std::vector<uint32_t>> vertex_order;
@@ -373,7 +396,10 @@ struct Report {
     double kg_error = 0;                  // 100 * ||A - A'|| / ||A - E(A)||
     double diagonal = 0;                  // D: rest-pose bounding-box diagonal
     double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)
-    double bpvf_animation = 0;            // 8 * (animation + skin attributes + inverse binds) / (V F)
+    double bpvf_animation = 0;            // 8 * (animation + skin attributes + inverse binds + targets) / (V F)
+    int residual_targets = 0;             // set by the caller: residual morph targets per solved instance (at most)
+    int64_t target_bytes = 0;             // residual morph targets (ExportStats::target_bytes)
+    double bpvf_targets = 0;              // 8 * target_bytes / (V F)
     double bpvf_file = 0;                 // 8 * output file bytes / (V F)
     double bpvf_input_morph = 0;          // 8 * input morph-target bytes / (V F)
     int64_t input_bytes = 0, output_bytes = 0, animation_bytes = 0;
@@ -390,7 +416,8 @@ struct Report {
 // candidate instance (no frames) counts as its rest pose at every frame. D comes from the bounding
 // box of the compared reference rest poses together; the errors pool all compared instances.
 // Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
-// animation_bytes, skin_bytes, inverse_bind_bytes, geometry_bytes, rounding_rms_*, seconds, and output_bytes (0: taken from the
+// animation_bytes, skin_bytes, inverse_bind_bytes, target_bytes, residual_targets, geometry_bytes, rounding_rms_*,
+// seconds, and output_bytes (0: taken from the
 // candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
 // min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.
 // Errors: no animated reference instance, a missing candidate instance or shapes that differ -> !ok

@@ -181,6 +181,9 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
                                               ? Eigen::MatrixXd(skinning.transforms.middleRows(3 * from[size_t(k)], 3))
                                               : Eigen::MatrixXd(fresh_transforms.middleRows(3 * Eigen::Index(n++), 3));
     skinning.transforms = std::move(transforms);
+    // Residual targets were fitted to the old frames; the caller fits them again (fitResidualTargets).
+    skinning.targets.resize(0, 0);
+    skinning.target_weights.resize(0, 0);
     return {};
 }
 

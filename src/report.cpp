@@ -131,7 +131,9 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     report.morph_target_bytes = morph_bytes;
     report.bpvf_model = bpvf(model_bits, vertex_frames);
     report.bpvf_animation =
-        bpvf(8.0 * double(report.animation_bytes + report.skin_bytes + report.inverse_bind_bytes), vertex_frames);
+        bpvf(8.0 * double(report.animation_bytes + report.skin_bytes + report.inverse_bind_bytes + report.target_bytes),
+             vertex_frames);
+    report.bpvf_targets = bpvf(8.0 * double(report.target_bytes), vertex_frames);
     report.bpvf_geometry = bpvf(8.0 * double(report.geometry_bytes), vertex_frames);
     report.bpvf_file = bpvf(8.0 * double(report.output_bytes), vertex_frames);
     report.bpvf_input_morph = bpvf(8.0 * double(morph_bytes), vertex_frames);
@@ -160,7 +162,7 @@ bool partsMeasured(const Report& r) { return r.animation_bytes + r.skin_bytes + 
 // and animations) and padding; 0 where the parts or the file size are not known.
 int64_t otherBytes(const Report& r) {
     if (!partsMeasured(r) || r.output_bytes <= 0) return 0;
-    return r.output_bytes - r.animation_bytes - r.skin_bytes - r.inverse_bind_bytes - r.geometry_bytes;
+    return r.output_bytes - r.animation_bytes - r.skin_bytes - r.inverse_bind_bytes - r.target_bytes - r.geometry_bytes;
 }
 
 struct Lines {
@@ -207,7 +209,10 @@ std::string reportText(const Report& r) {
     out.add("bpvf model", skinned ? number(r.bpvf_model) : "-",
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
-            "bits/vertex/frame (joint animation + skin + inverse binds)");
+            "bits/vertex/frame (joint animation + skin + inverse binds + residual targets)");
+    if (r.residual_targets > 0)
+        out.add("bpvf targets", number(r.bpvf_targets),
+                "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual morph targets, in the above)");
     out.add("bpvf geometry", r.geometry_bytes > 0 ? number(r.bpvf_geometry) : "-",
             "bits/vertex/frame (rest geometry of the skinned meshes, as stored)");
     out.add("bpvf file", number(r.bpvf_file), "bits/vertex/frame (whole output file)");
@@ -223,6 +228,7 @@ std::string reportText(const Report& r) {
         out.add("animation data", std::to_string(r.animation_bytes), "bytes");
         out.add("skin attributes", std::to_string(r.skin_bytes), "bytes");
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");
+        if (r.residual_targets > 0) out.add("residual targets", std::to_string(r.target_bytes), "bytes");
     }
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     if (measured && r.output_bytes > 0)
@@ -267,6 +273,8 @@ std::string reportJson(const Report& r) {
     j["bpvf_model"] = r.bpvf_model;
     j["bpvf_animation"] = r.bpvf_animation;
     j["bpvf_geometry"] = r.bpvf_geometry;
+    j["bpvf_targets"] = r.bpvf_targets;
+    j["residual_targets"] = r.residual_targets;
     j["bpvf_file"] = r.bpvf_file;
     j["bpvf_input_morph"] = r.bpvf_input_morph;
     j["input_bytes"] = r.input_bytes;
@@ -275,6 +283,7 @@ std::string reportJson(const Report& r) {
     j["skin_bytes"] = r.skin_bytes;
     j["inverse_bind_bytes"] = r.inverse_bind_bytes;
     j["geometry_bytes"] = r.geometry_bytes;
+    j["target_bytes"] = r.target_bytes;
     j["other_bytes"] = otherBytes(r);
     j["morph_target_bytes"] = r.morph_target_bytes;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();

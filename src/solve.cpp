@@ -120,10 +120,22 @@ std::vector<std::vector<std::pair<int, double>>> clusterStart(const VertexTransf
 Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning) {
     const int V = int(mesh.rest.cols());
     Eigen::MatrixXd out = Eigen::MatrixXd::Zero(skinning.transforms.rows(), V);
+    const Eigen::Index F = skinning.transforms.rows() / 3, R = skinning.target_weights.cols();
+    const bool targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
+                         skinning.targets.cols() == V;
     for (int i = 0; i < skinning.weights.outerSize(); ++i) {
         const Eigen::Vector4d u = homogeneous(mesh.rest, i);
         for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
             out.col(i).noalias() += it.value() * (skinning.transforms.middleCols<4>(4 * int(it.row())) * u);
+        if (!targets) continue;
+        // The targets' displacement at frame k, turned by the vertex's blended 3x3 part.
+        const Eigen::MatrixXd t = Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>();
+        for (Eigen::Index k = 0; k < F; ++k) {
+            Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+                M += it.value() * skinning.transforms.block<3, 3>(3 * k, 4 * int(it.row()));
+            out.block<3, 1>(3 * k, i) += M * (t * skinning.target_weights.row(k).transpose());
+        }
     }
     return out;
 }
@@ -288,7 +300,10 @@ struct Solver {
     // (what the written file will show).
     double roundedError(const Fit& fit) const {
         if (settings.weight_bits <= 0) return squaredError(mesh, weightColumns(fit.weights), fit.transforms);
-        Skinning copy{fit.weights, fit.transforms, settings.rigid, {}, {}};
+        Skinning copy;
+        copy.weights = fit.weights;
+        copy.transforms = fit.transforms;
+        copy.rigid = settings.rigid;
         quantizeSkin(mesh, settings.weight_bits, copy);
         return squaredError(mesh, weightColumns(copy.weights), copy.transforms);
     }

@@ -16,6 +16,7 @@ set(HYPERSKIN_UNIT_TESTS
   input_kinds_test
   keys_test
   normals_test
+  residual_test
 )
 foreach(name ${HYPERSKIN_UNIT_TESTS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
@@ -28,6 +29,11 @@ foreach(name ${HYPERSKIN_UNIT_TESTS})
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT OMP_WAIT_POLICY=passive)
   endif()
 endforeach()
+
+# residual_test sets the thread count (omp_set_num_threads) to check that it does not change the result.
+if(TARGET residual_test)
+  target_link_libraries(residual_test PRIVATE OpenMP::OpenMP_CXX)
+endif()
 
 # Command-line, validator and engine checks (tests/cli_test.cmake and friends) are added here.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_tests.cmake)

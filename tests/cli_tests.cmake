@@ -112,7 +112,7 @@ hyperskin_cli_test(position_bits_7 ARGS compress ${SAMPLES}/tentacle.glb -o ${OU
   EXIT 1 STDERR "^Error: --position-bits" ABSENT ${OUT}/p7.glb)
 hyperskin_cli_test(position_bits_without_quantization
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p12.glb --position-bits 12
-  EXIT 1 STDERR "^Error: --position-bits 12: positions are quantized only with --quantize-mesh or --compress draco"
+  EXIT 1 STDERR "^Error: --position-bits 12: positions are quantized only with --quantize-mesh, --compress draco or"
   ABSENT ${OUT}/p12.glb)
 hyperskin_cli_test(keep_vertex_order_without_meshopt
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept.glb --keep-vertex-order --compress draco
@@ -210,6 +210,24 @@ hyperskin_cli_test(compress.morph_cube_normals
 # sets were interleaved per vertex, e_rms 900). Reached when written: 0.84.
 hyperskin_compress_test(two_weight_sets ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/two-sets.glb 2.5
   --bones 6 --influences 6 --quiet)
+
+# Residual morph targets: what 4 bones miss of the tentacle as 3 morph targets under the skin (meshopt fixed point,
+# quantized rest). Reached when written: e_rms 1.03 (3.0 without them), bpvf_targets 2.9. Its report of the file
+# against the input gives the same numbers (the importer applies the targets before the skin).
+hyperskin_compress_test(residual_targets ${SAMPLES}/tentacle.glb ${OUT}/residual-targets.glb 1.5
+  --bones 4 --residual-targets 3 --compress meshopt --quantize-mesh --keep-vertex-order --quiet)
+hyperskin_cli_test(compress.residual_targets_counted
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/residual-targets.glb.json residual_targets GREATER 2 residual_targets LESS 4 bpvf_targets GREATER 0
+  REQUIRES compressed.residual_targets)
+hyperskin_cli_test(report_reproduces_residual_targets
+  ARGS report ${SAMPLES}/tentacle.glb ${OUT}/residual-targets.glb --json ${OUT}/residual-targets-report.json
+  EXIT 0 REMOVE ${OUT}/residual-targets-report.json
+  JSON_SAME ${OUT}/residual-targets.glb.json ${OUT}/residual-targets-report.json e_rms rms max_error vertices frames
+  REQUIRES compressed.residual_targets LABELS slow)
+hyperskin_cli_test(usage.residual_targets_draco
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/targets-draco.glb --residual-targets 2 --compress draco
+  EXIT 1 STDERR "^Error: --residual-targets: not with --compress draco" ABSENT ${OUT}/targets-draco.glb)
 
 # Same input and settings give the same bytes with 1 or 2 threads.
 foreach(threads 1 2)

@@ -133,6 +133,7 @@ struct EngineCase {
     bool rigid = false;                              // solve and write rigid bones
     std::vector<EngineOutput> outputs = {EngineOutput{}};
     double max_normal_degrees = 0;                   // > 0: bound on three's normals against the input's
+    int residual_targets = 0;                        // > 0: residual morph targets (fitResidualTargets, floats)
 };
 
 // Largest angle in degrees between the columns of a and b, over the columns where both have a direction.
@@ -198,6 +199,10 @@ void checkAgreement(const EngineCase& c) {
         ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
         skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
+        if (c.residual_targets > 0) {
+            fitResidualTargets(mesh, c.residual_targets, 0.0, skinnings[m]);
+            ASSERT_EQ(skinnings[m].target_weights.cols(), c.residual_targets) << mesh.label;
+        }
     }
     for (const EngineOutput& o : c.outputs) {
         SCOPED_TRACE(o.name);
@@ -435,6 +440,19 @@ TEST(EngineAgreement, TentacleRigidCompressed) {
     c.rigid = true;
     c.outputs = {EngineOutput{}};
     for (const EngineOutput& o : compressedOutputs()) c.outputs.push_back(o);
+    checkAgreement(c);
+}
+
+// Residual morph targets on the skinned primitive (applied before the skin, weights animated on the node), in
+// every output option that takes them (not Draco).
+TEST(EngineAgreement, TentacleResidualTargets) {
+    EngineCase c{"tentacle-targets", samplesDir() + "/tentacle.glb", 4, 4};
+    c.residual_targets = 3;
+    c.outputs = {EngineOutput{},
+                 output("meshopt", Compression::meshopt, false),
+                 output("quantized", Compression::none, true),
+                 output("meshopt-quantized-gltf", Compression::meshopt, true, false),
+                 withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12)};
     checkAgreement(c);
 }
 

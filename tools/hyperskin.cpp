@@ -59,6 +59,12 @@ void enterStage(int exit_code, const std::string& path) {
 
 using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+// RMS vertex distance of the skin (with its residual targets) to the mesh's frames, in mesh units.
+double rmsError(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    return error.size() > 0 ? std::sqrt(error.squaredNorm() / double(error.size() / 3)) : 0.0;
+}
 std::string seconds(double s) {
     char text[32];
     std::snprintf(text, sizeof text, "%.2f s", s);
@@ -220,6 +226,7 @@ struct CompressOptions {
     std::string transforms = "affine", compress = "none";
     bool quantize_mesh = false, keep_vertex_order = false, short_rotations = false, bones_given = false;
     int position_bits = 16;
+    int residual_targets = 0;
     bool quiet = false;
 };
 
@@ -325,13 +332,18 @@ int runCompress(const CompressOptions& o) {
     if (o.influences > o.bones)
         return usageError("--influences " + std::to_string(o.influences) + " exceeds --bones " +
                           std::to_string(o.bones) + " (a vertex cannot follow more bones than there are)");
-    if (o.position_bits != 16 && !o.quantize_mesh && o.compress != "draco")
+    if (o.position_bits != 16 && !o.quantize_mesh && o.compress != "draco" &&
+        !(o.compress == "meshopt" && o.residual_targets > 0))
         return usageError("--position-bits " + std::to_string(o.position_bits) +
-                          ": positions are quantized only with --quantize-mesh or --compress draco");
+                          ": positions are quantized only with --quantize-mesh, --compress draco or (residual "
+                          "targets) --compress meshopt --residual-targets");
     if (o.keep_vertex_order && o.compress != "meshopt")
         return usageError("--keep-vertex-order: only --compress meshopt reorders vertices");
     if (o.short_rotations && o.compress != "meshopt")
         return usageError("--short-rotations: only --compress meshopt stores 16-bit rotations (otherwise they are float)");
+    if (o.residual_targets > 0 && o.compress == "draco")
+        return usageError("--residual-targets: not with --compress draco (Draco stores the vertices in its own order, "
+                          "which the morph targets would have to follow); use --compress meshopt");
     if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
     if (samePath(o.output, o.input))
         return usageError("-o " + o.output + ": is the input file (the output would replace it)");
@@ -497,6 +509,24 @@ int runCompress(const CompressOptions& o) {
         // The stored normals that the final skin turns nearest to the input's (where the input has them).
         for (size_t m = 0; m < scene.meshes.size(); ++m)
             if (skinnings[m].transforms.cols() > 0) skinnings[m].normals = fitRestNormals(scene.meshes[m], skinnings[m]);
+        // Residual morph targets for what the final skin misses, at this round's keys.
+        for (size_t m = 0; o.residual_targets > 0 && m < scene.meshes.size(); ++m) {
+            if (skinnings[m].transforms.cols() == 0) continue;
+            const Clock::time_point fit_start = Clock::now();
+            AnimatedMesh as_stored = scene.meshes[m];
+            as_stored.rest = storedRest(scene.meshes[m], export_settings);
+            const double before = rmsError(as_stored, skinnings[m]);
+            fitResidualTargets(as_stored, o.residual_targets, residualTargetStep(as_stored, export_settings), skinnings[m]);
+            const int count = int(skinnings[m].target_weights.cols());
+            report.residual_targets = std::max(report.residual_targets, count);
+            if (!o.quiet) {
+                char line[256];
+                std::snprintf(line, sizeof line, "targets%s: %d residual morph targets, rms %.4g -> %.4g, %.2f s\n",
+                              scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", count, before,
+                              rmsError(as_stored, skinnings[m]), secondsSince(fit_start));
+                std::cerr << line;
+            }
+        }
         status = writeGltf(scene, skinnings, quantized, o.output, export_settings, &stats, &warnings);
         if (round > 0) warnings.clear();  // the same notes on the input as in round 0
         warn.print(o.output, warnings);
@@ -523,6 +553,7 @@ int runCompress(const CompressOptions& o) {
             report.animation_bytes = stats.animation_bytes;
             report.skin_bytes = stats.skin_bytes;
             report.inverse_bind_bytes = stats.inverse_bind_bytes;
+            report.target_bytes = stats.target_bytes;
             report.geometry_bytes = stats.geometry_bytes;
             if (rounding_count > 0) {
                 report.rounding_rms_before = std::sqrt(rounding_before / rounding_count);
@@ -796,7 +827,8 @@ int main(int argc, char** argv) {
                        "Store the rest geometry quantized (KHR_mesh_quantization)");
     compress->add_option("--position-bits", c.position_bits,
                          "Bits per rest-position coordinate with --quantize-mesh or --compress draco, 8 .. 16 (fewer: "
-                         "smaller, and the error of the grid, about 2^-bits of the largest side, adds to the solve's)")
+                         "smaller, and the error of the grid, about 2^-bits of the largest side, adds to the solve's); with --compress "
+                         "meshopt also the step of the residual targets, 2^-bits of the diagonal")
         ->type_name("N")
         ->capture_default_str()
         ->check(integerIn(8, 16));
@@ -814,6 +846,13 @@ int main(int argc, char** argv) {
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
+    compress->add_option("--residual-targets", c.residual_targets,
+                         "Also store what the bones miss as up to R morph targets per mesh, animated with the joints "
+                         "(engines apply them before the skin); 0 .. 256, 0 = none. More bits, much lower error where "
+                         "the motion is not a skin (a collapse, a face); not with --compress draco")
+        ->type_name("R")
+        ->capture_default_str()
+        ->check(integerIn(0, 256));
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")

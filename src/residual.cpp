@@ -1,0 +1,209 @@
+// hyperskin: residual morph targets, what the bones miss as a few animated morph targets of the rest pose.
+// API and license in hyperskin.h.
+//
+// Engines apply a skinned primitive's morph targets before its skin (glTF 2.0, "Skins"; three.js morphtarget_vertex
+// before skinning_vertex), so vertex i at frame k shows sum_j w_ij T_jk [rest_i + sum_r u_kr t_ri; 1] =
+// skin_ki + M_ki sum_r u_kr t_ri, with M_ki = sum_j w_ij A_jk its blended 3x3 part. The targets t and weights u
+// minimise the world-space error sum_ki |frame_ki - skin_ki - M_ki B_i u_k|^2 by alternating least squares: per
+// vertex its 3 x R block B_i with u fixed, per frame its R weights with B fixed, each exact. The start is the
+// world residual's principal frame directions: the rest-space residual M_ki^-1 r_ki would be the natural data, but
+// where a bone collapses (M near singular) it is huge for what it moves, and its principal directions then spend
+// the targets there (horse-collapse, 32 bones: RMS 0.140 % of D with 16 such targets, 0.02 % from this start).
+#include "hyperskin.h"
+#include "internal.h"
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace hyperskin {
+
+namespace {
+
+constexpr int kMaxIterations = 12;
+constexpr double kTolerance = 1e-3;  // stop when an iteration lowers the squared error by less than this share
+
+// Vertex i at frame k as the skin shows it without targets: its blended 3x3 part M and the residual r.
+struct SkinnedVertex {
+    Eigen::Matrix3d M;
+    Eigen::Vector3d r;
+};
+
+SkinnedVertex skinnedVertex(const AnimatedMesh& mesh, const Skinning& skinning, int k, int i) {
+    Eigen::Matrix<double, 3, 4> T = Eigen::Matrix<double, 3, 4>::Zero();
+    for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+        T += it.value() * skinning.transforms.block<3, 4>(3 * k, 4 * int(it.row()));
+    const Eigen::Vector3d p = mesh.frames.block<3, 1>(3 * k, i).cast<double>();
+    return {T.leftCols<3>(), p - T * homogeneous(mesh.rest, i)};
+}
+
+// The top `count` right singular vectors (F x count, orthonormal columns) of the 3V x F world residual, by a
+// randomized range finder with a fixed seed and two power iterations (Halko, Martinsson, Tropp 2011): the same
+// start on every machine, at the cost of a few products with the residual, where an exact SVD of a long clip
+// (F in the thousands) would cost F^2 V.
+Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& X, int count) {
+    const Eigen::Index F = X.cols();
+    const Eigen::Index width = std::min<Eigen::Index>(F, count + 8);
+    Eigen::MatrixXd omega(F, width);
+    uint64_t state = 0x9E3779B97F4A7C15ull;  // splitmix64: portable, unlike std::normal_distribution
+    for (Eigen::Index c = 0; c < width; ++c)
+        for (Eigen::Index k = 0; k < F; ++k) {
+            state += 0x9E3779B97F4A7C15ull;
+            uint64_t z = state;
+            z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+            z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+            z ^= z >> 31;
+            omega(k, c) = double(z >> 11) / double(1ull << 53) - 0.5;
+        }
+    auto orthonormal = [](const Eigen::MatrixXd& A) {
+        Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
+        return Eigen::MatrixXd(qr.householderQ() * Eigen::MatrixXd::Identity(A.rows(), A.cols()));
+    };
+    Eigen::MatrixXd Q = orthonormal(X * omega);  // 3V x width
+    for (int power = 0; power < 2; ++power) {
+        const Eigen::MatrixXd Z = orthonormal(X.transpose() * Q);  // F x width
+        Q = orthonormal(X * Z);
+    }
+    const Eigen::MatrixXd small = Q.transpose() * X;  // width x F
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(small, Eigen::ComputeThinV);
+    return svd.matrixV().leftCols(count);
+}
+
+// Per frame, with the targets fixed (basis: 3R x V, column i the targets of vertex i): its R weights U.row(k),
+// least squares over every vertex (summed in vertex order, so the same at any thread count). Returns the squared
+// error left.
+double fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinning, const Eigen::MatrixXd& basis,
+                       Eigen::MatrixXd& U) {
+    const int V = int(mesh.rest.cols()), F = int(U.rows()), R = int(U.cols());
+    Eigen::VectorXd frame_error(F);
+    parallelChunks(F, 1, [&](int, int begin, int end) {
+        Eigen::MatrixXd A(R, R), J(3, R);
+        Eigen::VectorXd y(R);
+        for (int k = begin; k < end; ++k) {
+            A.setZero();
+            y.setZero();
+            for (int i = 0; i < V; ++i) {
+                const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
+                J.noalias() = s.M * Eigen::Map<const Eigen::MatrixXd>(basis.col(i).data(), 3, R);
+                A.noalias() += J.transpose() * J;
+                y.noalias() += J.transpose() * s.r;
+            }
+            A.diagonal().array() += 1e-12 * std::max(A.trace() / R, 1e-300);
+            U.row(k) = A.ldlt().solve(y).transpose();
+            double e2 = 0;
+            for (int i = 0; i < V; ++i) {
+                const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
+                e2 += (s.r - s.M * Eigen::Map<const Eigen::MatrixXd>(basis.col(i).data(), 3, R) * U.row(k).transpose())
+                          .squaredNorm();
+            }
+            frame_error(k) = e2;
+        }
+    });
+    return frame_error.sum();
+}
+
+}  // namespace
+
+void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning) {
+    skinning.targets.resize(0, 0);
+    skinning.target_weights.resize(0, 0);
+    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
+    const int B = int(skinning.weights.rows());
+    const int R = std::min(count, F);
+    if (R <= 0 || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
+        skinning.transforms.cols() != 4 * B)
+        return;
+
+    // The start: weights u = the residual's principal frame directions.
+    Eigen::MatrixXd U;
+    {
+        Eigen::MatrixXd X(3 * V, F);
+        parallelChunks(V, 256, [&](int, int begin, int end) {
+            for (int i = begin; i < end; ++i)
+                for (int k = 0; k < F; ++k) X.block<3, 1>(3 * i, k) = skinnedVertex(mesh, skinning, k, i).r;
+        });
+        U = principalFrames(X, R);  // F x R
+    }
+    Eigen::MatrixXd basis(3 * R, V);  // column i: B_i stacked by target, basis.block<3, 1>(3 r, i) = t_ri
+    double previous = std::numeric_limits<double>::infinity();
+    for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
+        // Per vertex, with u fixed: sum_k |r_k - M_k [u_k1 I .. u_kR I] b|^2 over the 3R unknowns b. The normal
+        // matrix is sum_k (u_k u_k^T) kron (M_k^T M_k): its 3 x 3 pattern (a, b) is U^T diag(G_ab) U.
+        parallelChunks(V, 64, [&](int, int begin, int end) {
+            Eigen::MatrixXd G(F, 6), q(3, F), A(3 * R, 3 * R);
+            Eigen::VectorXd y(3 * R);
+            for (int i = begin; i < end; ++i) {
+                for (int k = 0; k < F; ++k) {
+                    const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
+                    const Eigen::Matrix3d MtM = s.M.transpose() * s.M;
+                    G.row(k) << MtM(0, 0), MtM(0, 1), MtM(0, 2), MtM(1, 1), MtM(1, 2), MtM(2, 2);
+                    q.col(k) = s.M.transpose() * s.r;
+                }
+                const int pattern[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+                for (int a = 0; a < 3; ++a)
+                    for (int b = a; b < 3; ++b) {
+                        const Eigen::MatrixXd W = U.transpose() * (G.col(pattern[a][b]).asDiagonal() * U);
+                        for (int c = 0; c < R; ++c)
+                            for (int d = 0; d < R; ++d) A(3 * c + a, 3 * d + b) = A(3 * d + b, 3 * c + a) = W(c, d);
+                    }
+                const Eigen::MatrixXd QU = q * U;  // 3 x R
+                for (int c = 0; c < R; ++c) y.segment<3>(3 * c) = QU.col(c);
+                // A vertex that no frame moves off the skin (or that every bone collapses) gets no displacement
+                // from round-off: a ridge far below the data.
+                A.diagonal().array() += 1e-12 * std::max(A.trace() / (3 * R), 1e-300);
+                basis.col(i) = A.ldlt().solve(y);
+            }
+        });
+        const double error = fitFrameWeights(mesh, skinning, basis, U);
+        if (!(error < previous * (1 - kTolerance))) break;
+        previous = error;
+    }
+
+    if (!basis.allFinite() || !U.allFinite()) return;  // nothing rather than garbage (an all-NaN bone, say)
+
+    // The same product T U^T (T: 3V x R, the targets by vertex) from orthogonal targets, largest first: the
+    // alternation's targets may cancel each other (two large displacements of opposite sign), which the stored
+    // precision would turn into error and the compression into bytes. T = Q_t R_t, U = Q_u R_u, R_t R_u^T = W S Z^T:
+    // targets Q_t W S, weights Q_u Z.
+    Eigen::MatrixXd T(3 * Eigen::Index(V), R);
+    for (int i = 0; i < V; ++i)
+        for (int r = 0; r < R; ++r) T.block<3, 1>(3 * i, r) = basis.block<3, 1>(3 * r, i);
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr_t(T), qr_u(U);
+    const Eigen::MatrixXd Rt = qr_t.matrixQR().topRows(R).triangularView<Eigen::Upper>();
+    const Eigen::MatrixXd Ru = qr_u.matrixQR().topRows(R).triangularView<Eigen::Upper>();
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(Rt * Ru.transpose(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+    T = qr_t.householderQ() * (Eigen::MatrixXd::Identity(T.rows(), R) * (svd.matrixU() * svd.singularValues().asDiagonal()));
+    U = qr_u.householderQ() * (Eigen::MatrixXd::Identity(F, R) * svd.matrixV());
+
+    // Each target scaled so that its weights reach +1 at most and -1 at least (the largest |u| is 1, positive):
+    // engines and validators expect morph weights near [-1, 1], and the weights then keep float's digits.
+    for (int r = 0; r < R; ++r) {
+        Eigen::Index at = 0;
+        const double largest = U.col(r).cwiseAbs().maxCoeff(&at);
+        if (!(largest > 0)) continue;
+        const double scale = U(at, r) > 0 ? largest : -largest;
+        U.col(r) /= scale;
+        T.col(r) *= scale;
+    }
+    if (!T.allFinite() || !U.allFinite()) return;
+    // As the file stores them: floats, on the step's grid, and the weights refitted to what is stored.
+    for (int i = 0; i < V; ++i)
+        for (int r = 0; r < R; ++r) {
+            Eigen::Vector3d t = T.block<3, 1>(3 * i, r).cast<float>().cast<double>();
+            if (step > 0) t = (t / step).array().round() * step;
+            basis.block<3, 1>(3 * r, i) = t;
+        }
+    const double error = fitFrameWeights(mesh, skinning, basis, U);
+    double without = 0;  // the skin's own squared error
+    for (int i = 0; i < V; ++i)
+        for (int k = 0; k < F; ++k) without += skinnedVertex(mesh, skinning, k, i).r.squaredNorm();
+    // Kept where they lower the squared error by more than the alternation's own tolerance (not where a rounding
+    // to the step leaves zeros or noise).
+    if (!(error < without * (1 - kTolerance)) || !U.allFinite()) return;
+    skinning.targets = basis.cast<float>();
+    skinning.target_weights = U;
+}
+
+}  // namespace hyperskin

@@ -1,0 +1,120 @@
+// Tests of src/residual.cpp: residual morph targets for what the bones miss.
+#include "hyperskin.h"
+#include "helpers.h"
+
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+
+namespace hyperskin::test {
+namespace {
+
+// The two-bone bar (exact LBS of its truth) plus two rest-space displacement fields, a bulge and a twist, that
+// the skin carries with weights that vary per frame independently of the bend: frame k shows
+// skin(rest + a_k bulge + b_k twist). Two targets reproduce it exactly; one leaves the smaller field.
+struct BulgeCase {
+    AnimatedMesh mesh;
+    Skinning truth;
+    static constexpr int F = 12;
+    BulgeCase() {
+        mesh = makeTwoBoneBar(F, &truth);
+        const int V = int(mesh.rest.cols());
+        truth.targets = Eigen::MatrixXf::Zero(6, V);
+        for (int i = 0; i < V; ++i) {
+            const Eigen::Vector3f p = mesh.rest.col(i);
+            truth.targets.block<3, 1>(0, i) = 0.05f * std::exp(-4 * p.x() * p.x()) * Eigen::Vector3f(0, p.y(), p.z());
+            truth.targets.block<3, 1>(3, i) = 0.02f * p.x() * Eigen::Vector3f(0, -p.z(), p.y());
+        }
+        truth.target_weights.resize(F, 2);
+        for (int k = 0; k < F; ++k) truth.target_weights.row(k) << std::sin(0.7 * k), 0.5 * std::cos(1.3 * k);
+        mesh.frames = skinVertices(mesh, truth).cast<float>();
+    }
+    double rms(const Skinning& skinning) const {
+        const Eigen::MatrixXd e = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+        return std::sqrt(e.squaredNorm() / double(e.size() / 3));
+    }
+    Skinning bones() const {
+        Skinning skinning;
+        skinning.weights = truth.weights;
+        skinning.transforms = truth.transforms;
+        return skinning;
+    }
+};
+
+TEST(ResidualTargets, TwoTargetsReproduceTwoFields) {
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    const double skin_only = c.rms(skinning);
+    ASSERT_GT(skin_only, 1e-3 * diagonal(c.mesh));  // the fields are there to mend
+    fitResidualTargets(c.mesh, 2, 0.0, skinning);
+    ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
+    ASSERT_EQ(skinning.target_weights.cols(), 2);
+    ASSERT_EQ(skinning.targets.rows(), 6);
+    EXPECT_LT(c.rms(skinning), 1e-6 * diagonal(c.mesh));
+    // Each target's weights reach 1 in absolute value at most, and +1 itself.
+    for (int r = 0; r < 2; ++r) EXPECT_NEAR(skinning.target_weights.col(r).maxCoeff(), 1.0, 1e-9);
+    // The bones and weights are left as they were.
+    EXPECT_EQ((skinning.transforms - c.truth.transforms).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(ResidualTargets, OneTargetMendsTheLargerField) {
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    const double skin_only = c.rms(skinning);
+    fitResidualTargets(c.mesh, 1, 0.0, skinning);
+    ASSERT_EQ(skinning.target_weights.cols(), 1);
+    const double one = c.rms(skinning);
+    EXPECT_LT(one, 0.8 * skin_only);
+    EXPECT_GT(one, 1e-4 * diagonal(c.mesh));  // the twist is left
+}
+
+TEST(ResidualTargets, StoredOnTheStepWithWeightsRefitted) {
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    const double step = std::ldexp(1.0, -12);
+    fitResidualTargets(c.mesh, 2, step, skinning);
+    ASSERT_EQ(skinning.target_weights.cols(), 2);
+    for (Eigen::Index e = 0; e < skinning.targets.size(); ++e) {
+        const double steps = double(skinning.targets(e)) / step;
+        ASSERT_EQ(steps, std::round(steps)) << "entry " << e;
+    }
+    // The rounding costs at most about its own size.
+    EXPECT_LT(c.rms(skinning), step);
+}
+
+TEST(ResidualTargets, NoneWhereTheyWouldNotHelp) {
+    // Exact LBS: nothing to mend, and targets rounded to a coarse step would only add error.
+    Skinning truth;
+    const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);
+    Skinning skinning;
+    skinning.weights = truth.weights;
+    skinning.transforms = truth.transforms;
+    fitResidualTargets(mesh, 3, 0.01, skinning);
+    EXPECT_EQ(skinning.targets.size(), 0);
+    EXPECT_EQ(skinning.target_weights.size(), 0);
+    // Count 0 clears what was there.
+    const BulgeCase c;
+    Skinning with = c.bones();
+    fitResidualTargets(c.mesh, 2, 0.0, with);
+    ASSERT_GT(with.targets.size(), 0);
+    fitResidualTargets(c.mesh, 0, 0.0, with);
+    EXPECT_EQ(with.targets.size(), 0);
+}
+
+TEST(ResidualTargets, SameAtAnyThreadCount) {
+    const BulgeCase c;
+    Skinning one = c.bones(), two = c.bones();
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    fitResidualTargets(c.mesh, 2, 0.0, one);
+    omp_set_num_threads(2);
+    fitResidualTargets(c.mesh, 2, 0.0, two);
+    omp_set_num_threads(threads);
+    ASSERT_EQ(one.targets.size(), two.targets.size());
+    EXPECT_TRUE((one.targets.array() == two.targets.array()).all());
+    EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());
+}
+
+}  // namespace
+}  // namespace hyperskin::test
