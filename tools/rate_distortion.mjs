@@ -1,11 +1,11 @@
 // hyperskin benchmark: rate-distortion of hyperskin against gltfpack on every animation of a folder.
 //
 //   node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] [--vp 14,11,8]
-//                                  [--out DIR] [--tool build/hyperskin]
+//                                  [--targets 0] [--out DIR] [--tool build/hyperskin]
 //
 // For each .glb directly in FOLDER (sorted by name):
 //   - hyperskin: `compress --bones B --influences K --compress meshopt --quantize-mesh --position-bits P` for
-//     every B, K and P (8-bit weights); bits and errors from its JSON report (the error of the written file,
+//     every B, K and P (8-bit weights), with `--residual-targets R` for every R of --targets (0: none); bits and errors from its JSON report (the error of the written file,
 //     re-imported).
 //   - gltfpack (npm, the tool a user would pick instead): `-cc -vp N` on the same morph-target input for every N
 //     (position and morph-displacement bits); measured with `hyperskin report INPUT OUTPUT --match-vertices`
@@ -33,12 +33,14 @@ const bones = option('--bones', '8,16,32').split(',').map(Number);
 const influences = option('--influences', '4').split(',').map(Number);
 const restBits = option('--position-bits', '16').split(',').map(Number);
 const positionBits = option('--vp', '14,11,8').split(',').map(Number);
+const targets = option('--targets', '0').split(',').map(Number);
 const out = option('--out', fs.mkdtempSync(path.join(os.tmpdir(), 'hyperskin-rd-')));
 const tool = path.resolve(option('--tool', path.join(root, 'build', 'hyperskin')));
 const folder = args[0];
-if (!folder || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN)) {
+if (!folder || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN) ||
+    targets.some(isNaN)) {
   console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] ' +
-    '[--vp 14,11,8] ' +
+    '[--vp 14,11,8] [--targets 0] ' +
     '[--out DIR] [--tool PATH]');
   process.exit(1);
 }
@@ -70,14 +72,17 @@ for (const file of files) {
   const ours = [], theirs = [];
   for (const b of bones)
     for (const k of influences)
-      for (const p of restBits) {
+      for (const p of restBits)
+      for (const t of targets) {
         if (k > b) continue;  // more influences than bones: a usage error of compress
-        const stem = path.join(out, `${name}-b${b}-k${k}-p${p}`), output = `${stem}.glb`, json = `${stem}.json`;
+        const stem = path.join(out, `${name}-b${b}-k${k}-p${p}-t${t}`), output = `${stem}.glb`, json = `${stem}.json`;
         const seconds = run(tool, ['compress', input, '-o', output, '--bones', String(b), '--influences', String(k),
-          '--compress', 'meshopt', '--quantize-mesh', '--position-bits', String(p), '--report', json, '--quiet']);
+          '--compress', 'meshopt', '--quantize-mesh', '--position-bits', String(p), '--residual-targets', String(t),
+          '--report', json, '--quiet']);
         const r = JSON.parse(fs.readFileSync(json, 'utf8'));
         ours.push(r);
-        console.log(`| ${name} | hyperskin | ${r.bones} bones, K ${r.influences}, meshopt + ${p}-bit mesh | ` +
+        const withTargets = r.residual_targets > 0 ? ` + ${r.residual_targets} targets` : '';
+        console.log(`| ${name} | hyperskin | ${r.bones} bones, K ${r.influences}${withTargets}, meshopt + ${p}-bit mesh | ` +
           `${r.bpvf_file.toFixed(2)} | ${percent(r.rms_relative)} | ${percent(r.max_error_relative)} | ` +
           `${r.max_error_between_keys == null ? 'none' : percent(r.max_error_between_keys_relative)} | ` +
           `${r.keys_added} | ${r.e_rms.toPrecision(3)} | ${seconds.toFixed(1)} |`);
