@@ -24,6 +24,13 @@ namespace {
 
 constexpr int kMaxIterations = 12;
 constexpr double kTolerance = 1e-3;  // stop when an iteration lowers the squared error by less than this share
+// Ridge of the per-vertex target solve, relative to the mean diagonal of its normal matrix. Where the skin nearly
+// collapses a vertex at some keys (M_ki small: horse-collapse), the exact fit puts a huge rest-space displacement
+// there, which the keys show right and the joints' interpolation between them, with M no longer small, turns into a
+// large error (horse-collapse, 16 bones, 36 targets, 14 bits, no keys added: midway 24 % of D with a ridge of
+// 1e-12; 2.2 % with 1e-7, 1.6 % with 1e-6, 0.94 % with 1e-5, at RMS 0.0074, 0.0078, 0.0088 and 0.0116 % at the
+// keys). 1e-6: the blow-up gone for a tenth more error at the keys.
+constexpr double kRidge = 1e-6;
 
 // Vertex i at frame k as the skin shows it without targets: its blended 3x3 part M and the residual r.
 struct SkinnedVertex {
@@ -150,9 +157,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
                     }
                 const Eigen::MatrixXd QU = q * U;  // 3 x R
                 for (int c = 0; c < R; ++c) y.segment<3>(3 * c) = QU.col(c);
-                // A vertex that no frame moves off the skin (or that every bone collapses) gets no displacement
-                // from round-off: a ridge far below the data.
-                A.diagonal().array() += 1e-12 * std::max(A.trace() / (3 * R), 1e-300);
+                A.diagonal().array() += kRidge * std::max(A.trace() / (3 * R), 1e-300);
                 basis.col(i) = A.ldlt().solve(y);
             }
         });

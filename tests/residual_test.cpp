@@ -52,8 +52,8 @@ TEST(ResidualTargets, TwoTargetsReproduceTwoFields) {
     ASSERT_EQ(skinning.target_weights.cols(), 2);
     ASSERT_EQ(skinning.targets.rows(), 6);
     EXPECT_LT(c.rms(skinning), 1e-6 * diagonal(c.mesh));
-    // Each target's weights reach 1 in absolute value at most, and +1 itself.
-    for (int r = 0; r < 2; ++r) EXPECT_NEAR(skinning.target_weights.col(r).maxCoeff(), 1.0, 1e-9);
+    // Each target's weights reach 1 in absolute value at most, and +1 itself (to the refit after the float rounding).
+    for (int r = 0; r < 2; ++r) EXPECT_NEAR(skinning.target_weights.col(r).maxCoeff(), 1.0, 1e-6);
     // The bones and weights are left as they were.
     EXPECT_EQ((skinning.transforms - c.truth.transforms).cwiseAbs().maxCoeff(), 0.0);
 }
