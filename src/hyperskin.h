@@ -144,7 +144,7 @@ struct Skinning {
     // moves with the vertex, weighted per frame. With them frame k shows, for vertex i,
     //   sum_j weights(j, i) * transforms.block<3,4>(3k, 4j) * [rest.col(i) + sum_r u_kr t_ri; 1]
     Eigen::MatrixXf targets;              // 3R x V; block<3, 1>(3 * r, i) = t_ri (world axes, as rest)
-    Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, each target's largest |u| is 1
+    Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, each target's largest |u| about 1
 };
 
 struct SolveProgress {

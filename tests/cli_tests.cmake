@@ -225,6 +225,9 @@ hyperskin_cli_test(report_reproduces_residual_targets
   EXIT 0 REMOVE ${OUT}/residual-targets-report.json
   JSON_SAME ${OUT}/residual-targets.glb.json ${OUT}/residual-targets-report.json e_rms rms max_error vertices frames
   REQUIRES compressed.residual_targets LABELS slow)
+hyperskin_cli_test(usage.residual_targets_range
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/targets-65.glb --residual-targets 65
+  EXIT 1 STDERR "residual-targets" ABSENT ${OUT}/targets-65.glb)
 hyperskin_cli_test(usage.residual_targets_draco
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/targets-draco.glb --residual-targets 2 --compress draco
   EXIT 1 STDERR "^Error: --residual-targets: not with --compress draco" ABSENT ${OUT}/targets-draco.glb)

@@ -848,11 +848,11 @@ int main(int argc, char** argv) {
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
     compress->add_option("--residual-targets", c.residual_targets,
                          "Also store what the bones miss as up to R morph targets per mesh, animated with the joints "
-                         "(engines apply them before the skin); 0 .. 256, 0 = none. More bits, much lower error where "
+                         "(engines apply them before the skin); 0 .. 64, 0 = none. More bits, much lower error where "
                          "the motion is not a skin (a collapse, a face); not with --compress draco")
         ->type_name("R")
         ->capture_default_str()
-        ->check(integerIn(0, 256));
+        ->check(integerIn(0, 64));
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
