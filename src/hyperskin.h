@@ -251,8 +251,11 @@ Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinni
 // per-frame weights from the residual's principal frame directions (src/residual.cpp). mesh.rest is the rest
 // the file will store, as for quantizeSkin; step > 0: the targets are rounded to multiples of it (the file's
 // storage, residualTargetStep) and their weights refitted to that; none are kept where they would not lower the
-// error. The bones and weights do not change.
-void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning);
+// error. target_frames (empty: all): the frames the targets are fitted to; every frame gets its weights (keys
+// added between the input's get weights for the targets of the input's keys, rather than a share of them). The
+// bones and weights do not change.
+void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
+                        const std::vector<bool>& target_frames = {});
 
 // ---------------------------------------------------------------------------------------------
 // Export
@@ -362,6 +365,10 @@ int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::
 // kept, the new frames' transforms fitted to them with the weights fixed (solveTransforms). mesh.rest is the rest
 // the file will store, as for quantizeSkin. Errors: a skinning or clips that do not belong to solved_at -> !ok.
 Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinning& skinning);
+
+// Which frames of mesh (an instance at more key times, addKeysBetween's) are at a key time of `keys` (the same
+// instance at its own key times), clip by clip: the input's keys among the added ones.
+std::vector<bool> framesAtKeys(const AnimatedMesh& mesh, const AnimatedMesh& keys);
 
 // skinning.still: the bones' transforms that show mesh.still (the pose without animation, where the default morph
 // weights are not zero) with the weights fixed, fitted like a key (solveTransforms, from the transforms of the

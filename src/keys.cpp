@@ -138,6 +138,19 @@ int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::
     return added;
 }
 
+std::vector<bool> framesAtKeys(const AnimatedMesh& mesh, const AnimatedMesh& keys) {
+    std::vector<bool> at(size_t(mesh.times.size()), false);
+    for (size_t c = 0; c < mesh.clips.size() && c < keys.clips.size(); ++c) {
+        const ClipRange &clip = mesh.clips[c], &own = keys.clips[c];
+        int o = own.first_frame;
+        for (int k = clip.first_frame; k < clip.first_frame + clip.frame_count && k < mesh.times.size(); ++k) {
+            while (o < own.first_frame + own.frame_count && o < keys.times.size() && keys.times[o] < mesh.times[k]) ++o;
+            at[size_t(k)] = o < own.first_frame + own.frame_count && o < keys.times.size() && keys.times[o] == mesh.times[k];
+        }
+    }
+    return at;
+}
+
 Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinning& skinning) {
     const Eigen::Index F = mesh.frames.rows() / 3, old_F = solved_at.frames.rows() / 3;
     if (skinning.transforms.rows() != 3 * old_F || mesh.clips.size() != solved_at.clips.size())

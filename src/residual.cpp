@@ -28,9 +28,9 @@ constexpr double kTolerance = 1e-3;  // stop when an iteration lowers the square
 // collapses a vertex at some keys (M_ki small: horse-collapse), the exact fit puts a huge rest-space displacement
 // there, which the keys show right and the joints' interpolation between them, with M no longer small, turns into a
 // large error (horse-collapse, 16 bones, 36 targets, 14 bits, no keys added: midway 24 % of D with a ridge of
-// 1e-12; 2.2 % with 1e-7, 1.6 % with 1e-6, 0.94 % with 1e-5, at RMS 0.0074, 0.0078, 0.0088 and 0.0116 % at the
-// keys). 1e-6: the blow-up gone for a tenth more error at the keys.
-constexpr double kRidge = 1e-6;
+// 1e-12, 4.0 % with 1e-8, 2.2 % with 1e-7 (the bones' own 2.3 % without targets), 1.6 % with 1e-6, at RMS 0.0074,
+// 0.0075, 0.0078 and 0.0088 % at the keys). face-poses and horse-gallop: the same to 3 digits with 1e-6 and 1e-7.
+constexpr double kRidge = 1e-7;
 
 // Vertex i at frame k as the skin shows it without targets: its blended 3x3 part M and the residual r.
 struct SkinnedVertex {
@@ -73,15 +73,24 @@ Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& X, int count) {
         const Eigen::MatrixXd Z = orthonormal(X.transpose() * Q);  // F x width
         Q = orthonormal(X * Z);
     }
+    // Right singular vectors of the small width x F matrix from the eigenvectors of its Gram matrix (ascending):
+    // v = small^T e / sigma. Squaring the condition number does not matter for a start; an SVD class would cost
+    // the sanitizer build more compile time than this whole file.
     const Eigen::MatrixXd small = Q.transpose() * X;  // width x F
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(small, Eigen::ComputeThinV);
-    return svd.matrixV().leftCols(count);
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(small * small.transpose());
+    Eigen::MatrixXd frames = Eigen::MatrixXd::Zero(F, count);
+    for (int j = 0; j < count; ++j) {
+        const Eigen::Index at = width - 1 - j;
+        const double sigma = std::sqrt(std::max(eigen.eigenvalues()(at), 0.0));
+        if (sigma > 0) frames.col(j) = small.transpose() * eigen.eigenvectors().col(at) / sigma;
+    }
+    return frames;
 }
 
 // Per frame, with the targets fixed (basis: 3R x V, column i the targets of vertex i): its R weights U.row(k),
 // least squares over every vertex (summed in vertex order, so the same at any thread count). Returns the squared
-// error left.
-double fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinning, const Eigen::MatrixXd& basis,
+// error left per frame.
+Eigen::VectorXd fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinning, const Eigen::MatrixXd& basis,
                        Eigen::MatrixXd& U) {
     const int V = int(mesh.rest.cols()), F = int(U.rows()), R = int(U.cols());
     Eigen::VectorXd frame_error(F);
@@ -108,17 +117,22 @@ double fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinning, const
             frame_error(k) = e2;
         }
     });
-    return frame_error.sum();
+    return frame_error;
 }
 
 }  // namespace
 
-void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning) {
+void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
+                        const std::vector<bool>& target_frames) {
     skinning.targets.resize(0, 0);
     skinning.target_weights.resize(0, 0);
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
     const int B = int(skinning.weights.rows());
-    const int R = std::min(count, F);
+    // fit(k): 1 where frame k shapes the targets, 0 where it only gets weights.
+    Eigen::VectorXd fit = Eigen::VectorXd::Ones(F);
+    if (target_frames.size() == size_t(F))
+        for (int k = 0; k < F; ++k) fit(k) = target_frames[size_t(k)] ? 1.0 : 0.0;
+    const int R = std::min(count, int(fit.sum()));
     if (R <= 0 || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
         skinning.transforms.cols() != 4 * B)
         return;
@@ -129,7 +143,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
         Eigen::MatrixXd X(3 * V, F);
         parallelChunks(V, 256, [&](int, int begin, int end) {
             for (int i = begin; i < end; ++i)
-                for (int k = 0; k < F; ++k) X.block<3, 1>(3 * i, k) = skinnedVertex(mesh, skinning, k, i).r;
+                for (int k = 0; k < F; ++k) X.block<3, 1>(3 * i, k) = fit(k) * skinnedVertex(mesh, skinning, k, i).r;
         });
         U = principalFrames(X, R);  // F x R
     }
@@ -146,7 +160,8 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
                     const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
                     const Eigen::Matrix3d MtM = s.M.transpose() * s.M;
                     G.row(k) << MtM(0, 0), MtM(0, 1), MtM(0, 2), MtM(1, 1), MtM(1, 2), MtM(2, 2);
-                    q.col(k) = s.M.transpose() * s.r;
+                    G.row(k) *= fit(k);
+                    q.col(k) = fit(k) * (s.M.transpose() * s.r);
                 }
                 const int pattern[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
                 for (int a = 0; a < 3; ++a)
@@ -161,7 +176,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
                 basis.col(i) = A.ldlt().solve(y);
             }
         });
-        const double error = fitFrameWeights(mesh, skinning, basis, U);
+        const double error = fit.dot(fitFrameWeights(mesh, skinning, basis, U));
         if (!(error < previous * (1 - kTolerance))) break;
         previous = error;
     }
@@ -170,17 +185,19 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
 
     // The same product T U^T (T: 3V x R, the targets by vertex) from orthogonal targets, largest first: the
     // alternation's targets may cancel each other (two large displacements of opposite sign), which the stored
-    // precision would turn into error and the compression into bytes. T = Q_t R_t, U = Q_u R_u, R_t R_u^T = W S Z^T:
-    // targets Q_t W S, weights Q_u Z.
+    // precision would turn into error and the compression into bytes. T = Q_t R_t, U = Q_u R_u, P = R_t R_u^T =
+    // W S Z^T: targets Q_t W S = Q_t P Z, weights Q_u Z, with Z the eigenvectors of P^T P, largest first.
     Eigen::MatrixXd T(3 * Eigen::Index(V), R);
     for (int i = 0; i < V; ++i)
         for (int r = 0; r < R; ++r) T.block<3, 1>(3 * i, r) = basis.block<3, 1>(3 * r, i);
     Eigen::HouseholderQR<Eigen::MatrixXd> qr_t(T), qr_u(U);
     const Eigen::MatrixXd Rt = qr_t.matrixQR().topRows(R).triangularView<Eigen::Upper>();
     const Eigen::MatrixXd Ru = qr_u.matrixQR().topRows(R).triangularView<Eigen::Upper>();
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(Rt * Ru.transpose(), Eigen::ComputeFullU | Eigen::ComputeFullV);
-    T = qr_t.householderQ() * (Eigen::MatrixXd::Identity(T.rows(), R) * (svd.matrixU() * svd.singularValues().asDiagonal()));
-    U = qr_u.householderQ() * (Eigen::MatrixXd::Identity(F, R) * svd.matrixV());
+    const Eigen::MatrixXd P = Rt * Ru.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(P.transpose() * P);
+    const Eigen::MatrixXd Z = eigen.eigenvectors().rowwise().reverse();
+    T = qr_t.householderQ() * (Eigen::MatrixXd::Identity(T.rows(), R) * (P * Z));
+    U = qr_u.householderQ() * (Eigen::MatrixXd::Identity(F, R) * Z);
 
     // Each target scaled so that its weights reach +1 at most and -1 at least (the largest |u| is 1, positive):
     // engines and validators expect morph weights near [-1, 1], and the weights then keep float's digits.
@@ -200,7 +217,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
             if (step > 0) t = (t / step).array().round() * step;
             basis.block<3, 1>(3 * r, i) = t;
         }
-    const double error = fitFrameWeights(mesh, skinning, basis, U);
+    const double error = fitFrameWeights(mesh, skinning, basis, U).sum();
     double without = 0;  // the skin's own squared error
     for (int i = 0; i < V; ++i)
         for (int k = 0; k < F; ++k) without += skinnedVertex(mesh, skinning, k, i).r.squaredNorm();

@@ -136,6 +136,20 @@ TEST(Keys, AddsOnlyTheMidpointsThatStray) {
     EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 0.5, times), 0);
 }
 
+TEST(Keys, FramesAtTheInputsKeys) {
+    // Keys 0, 1/30, 2/30 in clip 0 and 3/30, 4/30 in clip 1; the denser instance adds 0.5/30 and 3.5/30, and has
+    // 3/30 in clip 0 too, which is no key of clip 0.
+    AnimatedMesh keys, dense;
+    keys.times.resize(5);
+    keys.times << 0.f, 1 / 30.f, 2 / 30.f, 3 / 30.f, 4 / 30.f;
+    keys.clips = {ClipRange{0, "a", 0, 3, false}, ClipRange{1, "b", 3, 2, false}};
+    dense.times.resize(8);
+    dense.times << 0.f, 0.5f / 30, 1 / 30.f, 2 / 30.f, 3 / 30.f, 3 / 30.f, 3.5f / 30, 4 / 30.f;
+    dense.clips = {ClipRange{0, "a", 0, 5, false}, ClipRange{1, "b", 5, 3, false}};
+    EXPECT_EQ(framesAtKeys(dense, keys), (std::vector<bool>{true, false, true, true, false, true, false, true}));
+    EXPECT_EQ(framesAtKeys(keys, keys), std::vector<bool>(5, true));
+}
+
 TEST(Keys, ExtendedSkinningKeepsTheOldKeysAndFitsTheNewOnes) {
     // The bar at 9 frames is the truth; solved_at holds its even frames (the keys), mesh all 9.
     Skinning truth;

@@ -102,6 +102,27 @@ TEST(ResidualTargets, NoneWhereTheyWouldNotHelp) {
     EXPECT_EQ(with.targets.size(), 0);
 }
 
+TEST(ResidualTargets, FittedToTheGivenFramesOnly) {
+    // The last frame shows a third field besides the two; with it left out of target_frames the two targets still
+    // reproduce every other frame, and the last one gets weights of its own.
+    BulgeCase c;
+    const int V = int(c.mesh.rest.cols()), last = BulgeCase::F - 1;
+    for (int i = 0; i < V; ++i) c.mesh.frames(3 * last + 1, i) += 0.03f * std::sin(9.0f * c.mesh.rest(0, i));
+    Skinning skinning = c.bones();
+    std::vector<bool> frames(size_t(BulgeCase::F), true);
+    frames[size_t(last)] = false;
+    fitResidualTargets(c.mesh, 2, 0.0, skinning, frames);
+    ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
+    ASSERT_EQ(skinning.target_weights.cols(), 2);
+    const Eigen::MatrixXd e = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
+    EXPECT_LT(std::sqrt(e.topRows(3 * last).squaredNorm() / double(V * last)), 1e-6 * diagonal(c.mesh));
+    // With every frame, the two targets share the third field and miss the others.
+    Skinning all = c.bones();
+    fitResidualTargets(c.mesh, 2, 0.0, all);
+    const Eigen::MatrixXd f = skinVertices(c.mesh, all) - c.mesh.frames.cast<double>();
+    EXPECT_GT(std::sqrt(f.topRows(3 * last).squaredNorm() / double(V * last)), 1e-5 * diagonal(c.mesh));
+}
+
 TEST(ResidualTargets, SameAtAnyThreadCount) {
     const BulgeCase c;
     Skinning one = c.bones(), two = c.bones();

@@ -516,7 +516,12 @@ int runCompress(const CompressOptions& o) {
             AnimatedMesh as_stored = scene.meshes[m];
             as_stored.rest = storedRest(scene.meshes[m], export_settings);
             const double before = rmsError(as_stored, skinnings[m]);
-            fitResidualTargets(as_stored, o.residual_targets, residualTargetStep(as_stored, export_settings), skinnings[m]);
+            // Fitted to the input's keys; keys added between them get weights only.
+            const std::vector<bool> input_frames =
+                round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
+                                                          : std::vector<bool>();
+            fitResidualTargets(as_stored, o.residual_targets, residualTargetStep(as_stored, export_settings), skinnings[m],
+                               input_frames);
             const int count = int(skinnings[m].target_weights.cols());
             report.residual_targets = std::max(report.residual_targets, count);
             if (!o.quiet) {
