@@ -28,8 +28,9 @@ constexpr double kTolerance = 1e-3;  // stop when an iteration lowers the square
 // collapses a vertex at some keys (M_ki small: horse-collapse), the exact fit puts a huge rest-space displacement
 // there, which the keys show right and the joints' interpolation between them, with M no longer small, turns into a
 // large error (horse-collapse, 16 bones, 36 targets, 14 bits, no keys added: midway 24 % of D with a ridge of
-// 1e-12, 4.0 % with 1e-8, 2.2 % with 1e-7 (the bones' own 2.3 % without targets), 1.6 % with 1e-6, at RMS 0.0074,
-// 0.0075, 0.0078 and 0.0088 % at the keys). face-poses and horse-gallop: the same to 3 digits with 1e-6 and 1e-7.
+// 1e-12, 2.2 % with 1e-7 (the bones' own 2.3 % without targets), 1.6 % with 1e-6, at RMS 0.0074, 0.0078 and
+// 0.0088 % at the keys; with keys added, 1e-8 still strays 4.0 %). face-poses and horse-gallop: the same to 3 digits
+// with 1e-6 and 1e-7.
 constexpr double kRidge = 1e-7;
 
 // Vertex i at frame k as the skin shows it without targets: its blended 3x3 part M and the residual r.
