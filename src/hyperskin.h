@@ -144,7 +144,8 @@ struct Skinning {
     // moves with the vertex, weighted per frame. With them frame k shows, for vertex i,
     //   sum_j weights(j, i) * transforms.block<3,4>(3k, 4j) * [rest.col(i) + sum_r u_kr t_ri; 1]
     Eigen::MatrixXf targets;              // 3R x V; block<3, 1>(3 * r, i) = t_ri (world axes, as rest)
-    Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, each target's largest |u| about 1
+    Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, in [0, 1] by default (Blender clamps negative
+                                          // ones; the last target may be an offset at weight 1), else in [-1, 1]
 };
 
 struct SolveProgress {
@@ -248,14 +249,17 @@ Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinni
 // Residual morph targets: what the bones miss as `count` (clamped to F) morph targets of the rest pose with
 // per-frame weights, which engines apply before the skin. Fills skinning.targets and target_weights (cleared
 // for count 0), least squares on the world positions of every frame by alternating per-vertex targets and
-// per-frame weights from the residual's principal frame directions (src/residual.cpp). mesh.rest is the rest
+// per-frame weights from the residual's principal frame directions (src/residual.cpp); unit_weights: stored with
+// weights in [0, 1], which Blender needs (one more target, at weight 1, where that needs an offset: count + 1 then;
+// it costs bits and error, horse-collapse 16 bones + 36 targets, 14 bits: 22.54 -> 24.61 bpvf, RMS 0.0077 ->
+// 0.0104 % of D), else in [-1, 1]. mesh.rest is the rest
 // the file will store, as for quantizeSkin; step > 0: the targets are rounded to multiples of it (the file's
 // storage, residualTargetStep) and their weights refitted to that; none are kept where they would not lower the
 // error. target_frames (empty: all): the frames the targets are fitted to; every frame gets its weights (keys
 // added between the input's get weights for the targets of the input's keys, rather than a share of them). The
 // bones and weights do not change.
 void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
-                        const std::vector<bool>& target_frames = {});
+                        const std::vector<bool>& target_frames = {}, bool unit_weights = true);
 
 // ---------------------------------------------------------------------------------------------
 // Export

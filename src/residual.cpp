@@ -89,10 +89,11 @@ Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& X, int count) {
 }
 
 // Per frame, with the targets fixed (basis: 3R x V, column i the targets of vertex i): its R weights U.row(k),
-// least squares over every vertex (summed in vertex order, so the same at any thread count). Returns the squared
+// least squares over every vertex (summed in vertex order, so the same at any thread count). unit_range: the last
+// weight stays 1 and the others in [0, 1] (coordinate descent from the current ones, clamped). Returns the squared
 // error left per frame.
 Eigen::VectorXd fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinning, const Eigen::MatrixXd& basis,
-                       Eigen::MatrixXd& U) {
+                                Eigen::MatrixXd& U, bool unit_range = false) {
     const int V = int(mesh.rest.cols()), F = int(U.rows()), R = int(U.cols());
     Eigen::VectorXd frame_error(F);
     parallelChunks(F, 1, [&](int, int begin, int end) {
@@ -108,7 +109,27 @@ Eigen::VectorXd fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinni
                 y.noalias() += J.transpose() * s.r;
             }
             A.diagonal().array() += 1e-12 * std::max(A.trace() / R, 1e-300);
-            U.row(k) = A.ldlt().solve(y).transpose();
+            if (!unit_range) {
+                U.row(k) = A.ldlt().solve(y).transpose();
+            } else {
+                // min 1/2 u^T A u - y^T u with u_last = 1, 0 <= u_r <= 1: the unconstrained solution where it lies in
+                // the box (most frames), else Gauss-Seidel sweeps from it clamped, each coordinate exact.
+                Eigen::VectorXd u(R);
+                u.head(R - 1) = A.topLeftCorner(R - 1, R - 1).ldlt().solve(y.head(R - 1) - A.col(R - 1).head(R - 1));
+                u(R - 1) = 1;
+                const bool inside = (u.head(R - 1).array() >= 0).all() && (u.head(R - 1).array() <= 1).all();
+                if (!inside) u = u.cwiseMax(0.0).cwiseMin(1.0);
+                for (int sweep = 0; !inside && sweep < 1000; ++sweep) {
+                    double change = 0;
+                    for (int r = 0; r + 1 < R; ++r) {
+                        const double value = std::clamp((y(r) - A.row(r).dot(u) + A(r, r) * u(r)) / A(r, r), 0.0, 1.0);
+                        change = std::max(change, std::abs(value - u(r)));
+                        u(r) = value;
+                    }
+                    if (!(change > 1e-12)) break;
+                }
+                U.row(k) = u.transpose();
+            }
             double e2 = 0;
             for (int i = 0; i < V; ++i) {
                 const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
@@ -124,7 +145,7 @@ Eigen::VectorXd fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinni
 }  // namespace
 
 void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
-                        const std::vector<bool>& target_frames) {
+                        const std::vector<bool>& target_frames, bool unit_weights) {
     skinning.targets.resize(0, 0);
     skinning.target_weights.resize(0, 0);
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
@@ -211,14 +232,35 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
         T.col(r) *= scale;
     }
     if (!T.allFinite() || !U.allFinite()) return;
-    // As the file stores them: floats, on the step's grid, and the weights refitted to what is stored.
-    for (int i = 0; i < V; ++i)
+
+    // Weights in [0, 1]: Blender's glTF importer clamps negative shape-key weights to 0 (glTF-Blender-IO issue
+    // #1364; 3.4 also caps them at 1 where the first key is below). Where some weight lies outside, target r becomes
+    // span_r t_r with weights (u - lo_r) / span_r, and one more target, at weight 1 in every frame, carries
+    // sum_r lo_r t_r: the same positions at every key and, the weights interpolating linearly, between them.
+    const Eigen::RowVectorXd lo = U.colwise().minCoeff(), hi = U.colwise().maxCoeff();
+    const bool offset = unit_weights && ((lo.array() < 0).any() || (hi.array() > 1).any());
+    if (offset) {
+        Eigen::MatrixXd T2(T.rows(), R + 1), U2(F, R + 1);
+        T2.col(R) = T * lo.transpose();
         for (int r = 0; r < R; ++r) {
+            const double span = hi(r) > lo(r) ? hi(r) - lo(r) : 1.0;
+            T2.col(r) = span * T.col(r);
+            U2.col(r) = (U.col(r).array() - lo(r)) / span;
+        }
+        U2.col(R).setOnes();
+        T = std::move(T2);
+        U = std::move(U2);
+    }
+    const int stored = int(U.cols());
+    // As the file stores them: floats, on the step's grid, and the weights refitted to what is stored.
+    basis.resize(3 * stored, V);
+    for (int i = 0; i < V; ++i)
+        for (int r = 0; r < stored; ++r) {
             Eigen::Vector3d t = T.block<3, 1>(3 * i, r).cast<float>().cast<double>();
             if (step > 0) t = (t / step).array().round() * step;
             basis.block<3, 1>(3 * r, i) = t;
         }
-    const double error = fitFrameWeights(mesh, skinning, basis, U).sum();
+    const double error = fitFrameWeights(mesh, skinning, basis, U, offset).sum();
     double without = 0;  // the skin's own squared error
     for (int i = 0; i < V; ++i)
         for (int k = 0; k < F; ++k) without += skinnedVertex(mesh, skinning, k, i).r.squaredNorm();

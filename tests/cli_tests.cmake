@@ -218,7 +218,7 @@ hyperskin_compress_test(residual_targets ${SAMPLES}/tentacle.glb ${OUT}/residual
   --bones 4 --residual-targets 3 --compress meshopt --quantize-mesh --keep-vertex-order --quiet)
 hyperskin_cli_test(compress.residual_targets_counted
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
-  JSON ${OUT}/residual-targets.glb.json residual_targets GREATER 2 residual_targets LESS 4 bpvf_targets GREATER 0
+  JSON ${OUT}/residual-targets.glb.json residual_targets GREATER 2 residual_targets LESS 5 bpvf_targets GREATER 0
   REQUIRES compressed.residual_targets)
 hyperskin_cli_test(report_reproduces_residual_targets
   ARGS report ${SAMPLES}/tentacle.glb ${OUT}/residual-targets.glb --json ${OUT}/residual-targets-report.json

@@ -201,7 +201,7 @@ void checkAgreement(const EngineCase& c) {
         skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
         if (c.residual_targets > 0) {
             fitResidualTargets(mesh, c.residual_targets, 0.0, skinnings[m]);
-            ASSERT_EQ(skinnings[m].target_weights.cols(), c.residual_targets) << mesh.label;
+            ASSERT_GE(skinnings[m].target_weights.cols(), c.residual_targets) << mesh.label;  // + an offset target
         }
     }
     for (const EngineOutput& o : c.outputs) {

@@ -49,11 +49,14 @@ TEST(ResidualTargets, TwoTargetsReproduceTwoFields) {
     ASSERT_GT(skin_only, 1e-3 * diagonal(c.mesh));  // the fields are there to mend
     fitResidualTargets(c.mesh, 2, 0.0, skinning);
     ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
-    ASSERT_EQ(skinning.target_weights.cols(), 2);
-    ASSERT_EQ(skinning.targets.rows(), 6);
+    // The truth's weights change sign: two targets with weights in [0, 1] and an offset target at weight 1.
+    const Eigen::Index R = skinning.target_weights.cols();
+    ASSERT_EQ(R, 3);
+    ASSERT_EQ(skinning.targets.rows(), 3 * R);
     EXPECT_LT(c.rms(skinning), 1e-6 * diagonal(c.mesh));
-    // Each target's weights reach 1 in absolute value at most, and +1 itself (to the refit after the float rounding).
-    for (int r = 0; r < 2; ++r) EXPECT_NEAR(skinning.target_weights.col(r).maxCoeff(), 1.0, 1e-6);
+    EXPECT_GE(skinning.target_weights.minCoeff(), 0.0);
+    EXPECT_LE(skinning.target_weights.maxCoeff(), 1.0);
+    EXPECT_TRUE((skinning.target_weights.col(R - 1).array() == 1.0).all());
     // The bones and weights are left as they were.
     EXPECT_EQ((skinning.transforms - c.truth.transforms).cwiseAbs().maxCoeff(), 0.0);
 }
@@ -63,7 +66,8 @@ TEST(ResidualTargets, OneTargetMendsTheLargerField) {
     Skinning skinning = c.bones();
     const double skin_only = c.rms(skinning);
     fitResidualTargets(c.mesh, 1, 0.0, skinning);
-    ASSERT_EQ(skinning.target_weights.cols(), 1);
+    ASSERT_GE(skinning.target_weights.cols(), 1);
+    ASSERT_LE(skinning.target_weights.cols(), 2);  // with the offset target
     const double one = c.rms(skinning);
     EXPECT_LT(one, 0.8 * skin_only);
     EXPECT_GT(one, 1e-4 * diagonal(c.mesh));  // the twist is left
@@ -74,7 +78,9 @@ TEST(ResidualTargets, StoredOnTheStepWithWeightsRefitted) {
     Skinning skinning = c.bones();
     const double step = std::ldexp(1.0, -12);
     fitResidualTargets(c.mesh, 2, step, skinning);
-    ASSERT_EQ(skinning.target_weights.cols(), 2);
+    ASSERT_GE(skinning.target_weights.cols(), 2);
+    EXPECT_GE(skinning.target_weights.minCoeff(), 0.0);
+    EXPECT_LE(skinning.target_weights.maxCoeff(), 1.0);
     for (Eigen::Index e = 0; e < skinning.targets.size(); ++e) {
         const double steps = double(skinning.targets(e)) / step;
         ASSERT_EQ(steps, std::round(steps)) << "entry " << e;
@@ -113,7 +119,7 @@ TEST(ResidualTargets, FittedToTheGivenFramesOnly) {
     frames[size_t(last)] = false;
     fitResidualTargets(c.mesh, 2, 0.0, skinning, frames);
     ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
-    ASSERT_EQ(skinning.target_weights.cols(), 2);
+    ASSERT_GE(skinning.target_weights.cols(), 2);
     const Eigen::MatrixXd e = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
     EXPECT_LT(std::sqrt(e.topRows(3 * last).squaredNorm() / double(V * last)), 1e-6 * diagonal(c.mesh));
     // With every frame, the two targets share the third field and miss the others.

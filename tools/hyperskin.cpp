@@ -227,6 +227,7 @@ struct CompressOptions {
     bool quantize_mesh = false, keep_vertex_order = false, short_rotations = false, bones_given = false;
     int position_bits = 16;
     int residual_targets = 0;
+    bool signed_target_weights = false;
     bool quiet = false;
 };
 
@@ -341,6 +342,8 @@ int runCompress(const CompressOptions& o) {
         return usageError("--keep-vertex-order: only --compress meshopt reorders vertices");
     if (o.short_rotations && o.compress != "meshopt")
         return usageError("--short-rotations: only --compress meshopt stores 16-bit rotations (otherwise they are float)");
+    if (o.signed_target_weights && o.residual_targets == 0)
+        return usageError("--signed-target-weights: only with --residual-targets");
     if (o.residual_targets > 0 && o.compress == "draco")
         return usageError("--residual-targets: not with --compress draco (Draco stores the vertices in its own order, "
                           "which the morph targets would have to follow); use --compress meshopt");
@@ -521,7 +524,7 @@ int runCompress(const CompressOptions& o) {
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
                                                           : std::vector<bool>();
             fitResidualTargets(as_stored, o.residual_targets, residualTargetStep(as_stored, export_settings), skinnings[m],
-                               input_frames);
+                               input_frames, !o.signed_target_weights);
             const int count = int(skinnings[m].target_weights.cols());
             report.residual_targets = std::max(report.residual_targets, count);
             if (!o.quiet) {
@@ -858,6 +861,9 @@ int main(int argc, char** argv) {
         ->type_name("R")
         ->capture_default_str()
         ->check(integerIn(0, 64));
+    compress->add_flag("--signed-target-weights", c.signed_target_weights,
+                       "With --residual-targets: target weights in [-1, 1] instead of [0, 1] plus an offset target "
+                       "(fewer bits and less error, but Blender's importer clamps negative weights and plays them wrong)");
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
