@@ -518,7 +518,7 @@ int runCompress(const CompressOptions& o) {
             const Clock::time_point fit_start = Clock::now();
             AnimatedMesh as_stored = scene.meshes[m];
             as_stored.rest = storedRest(scene.meshes[m], export_settings);
-            const double before = rmsError(as_stored, skinnings[m]);
+            const double before = o.quiet ? 0.0 : rmsError(as_stored, skinnings[m]);  // for the progress line only
             // Fitted to the input's keys; keys added between them get weights only.
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
