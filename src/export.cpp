@@ -1337,7 +1337,7 @@ bool hasResidualTargets(const AnimatedMesh& mesh, const Skinning& skinning) {
 // instance o's targets take slots offset_o .. offset_o + R_o of every primitive, zeros where the primitive is
 // another's. Their weights are one channel per clip on the node, at the joints' key times, which the instances
 // of a node share (they follow the node's channels). Positions: floats in the primitive's own space (with
-// EXT_meshopt_compression in fixed point, residualTargetStep).
+// EXT_meshopt_compression in fixed point, residualTargetGrid).
 Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const std::vector<size_t>& ordered,
                                     const std::vector<Matrix4d>& dequantize, const std::string& node_label) {
     std::vector<int> offset(ordered.size(), 0), owner(mesh.primitives.size(), -1);
@@ -1391,12 +1391,8 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
             primitive.targets[size_t(slot)]["POSITION"] = accessor;
             target_accessors.insert(accessor);
             if (owner[p] >= 0) {
-                // Meshopt stores them in fixed point (residualTargetStep, in the primitive's units through its
-                // largest scale: where that is 1, the step the fit rounded them to, so the filter keeps them).
-                const size_t m = ordered[size_t(owner[p])];
-                const Eigen::Matrix3d to_world = (scene.meshes[m].bind * dequantize[size_t(owner[p])]).topLeftCorner<3, 3>();
-                const double largest_scale = Eigen::JacobiSVD<Eigen::Matrix3d>(to_world).singularValues()(0);
-                target_steps[accessor] = residualTargetStep(scene.meshes[m], settings) / largest_scale;
+                // Meshopt stores them in fixed point on the grid the fit rounded them to, so the filter keeps them.
+                target_steps[accessor] = residualTargetGrid(scene.meshes[ordered[size_t(owner[p])]], settings).step;
             }
         }
     }
@@ -2564,23 +2560,49 @@ Status Exporter::run(std::string& file) {
 
 }  // namespace
 
-double residualTargetStep(const AnimatedMesh& mesh, const ExportSettings& settings) {
-    const double diagonal = boundingDiagonal(mesh.rest);
-    if (settings.compression != Compression::meshopt || !(diagonal > 0) || !std::isfinite(diagonal)) return 0.0;
-    return std::ldexp(1.0, int(std::floor(std::log2(diagonal))) - std::clamp(settings.position_bits, 8, 16));
-}
+namespace {
 
-Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings) {
-    if ((!settings.quantize_mesh && settings.compression != Compression::draco) || mesh.rest.cols() == 0) return mesh.rest;
+// The rest positions in the primitive's own space as the POSITION accessor holds them (floats), which
+// quantizeGeometry's grid spans; not finite for a singular bind.
+Eigen::Matrix3Xd primitivePositions(const AnimatedMesh& mesh) {
     const Eigen::Matrix4d to_position = mesh.bind.inverse();
     Eigen::Matrix3Xd local(3, mesh.rest.cols());
     for (Eigen::Index i = 0; i < mesh.rest.cols(); ++i)
         local.col(i) = (to_position * mesh.rest.col(i).cast<double>().homogeneous()).hnormalized();
+    return local.cast<float>().cast<double>();
+}
+
+}  // namespace
+
+TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& settings) {
+    TargetGrid grid;
+    grid.to_world = mesh.bind.topLeftCorner<3, 3>();
+    const int bits = std::clamp(settings.position_bits, 8, 16);
+    if (settings.quantize_mesh && mesh.rest.cols() > 0) {  // quantizeGeometry's dequantization: a scale by its step
+        const Eigen::Matrix3Xd local = primitivePositions(mesh);
+        if (local.allFinite())
+            grid.to_world *= PositionGrid(local.rowwise().minCoeff(), local.rowwise().maxCoeff(), bits).step;
+    }
+    const double diagonal = boundingDiagonal(mesh.rest);
+    if (settings.compression != Compression::meshopt || !(diagonal > 0) || !std::isfinite(diagonal)) return grid;
+    if (settings.quantize_mesh) {
+        grid.step = 1.0;
+    } else {
+        // As meshoptFixedPointFilter stores it: the power of two at most the world step in the primitive's units.
+        const double world_step = std::ldexp(1.0, int(std::floor(std::log2(diagonal))) - bits);
+        const double largest_scale = Eigen::JacobiSVD<Eigen::Matrix3d>(grid.to_world).singularValues()(0);
+        if (largest_scale > 0 && std::isfinite(largest_scale))
+            grid.step = std::ldexp(1.0, int(std::floor(std::log2(world_step / largest_scale))));
+    }
+    return grid;
+}
+
+Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings) {
+    if ((!settings.quantize_mesh && settings.compression != Compression::draco) || mesh.rest.cols() == 0) return mesh.rest;
+    Eigen::Matrix3Xd local = primitivePositions(mesh);
     // A singular bind (a scale of 0) has no positions to store: NaN throughout, which callers refuse.
     if (!local.allFinite())
         return Eigen::Matrix3Xf::Constant(3, mesh.rest.cols(), std::numeric_limits<float>::quiet_NaN());
-    // The accessor's values are floats: round as writeGltf reads them.
-    local = local.cast<float>().cast<double>();
     const int bits = std::clamp(settings.position_bits, 8, 16);
     if (!settings.quantize_mesh) {
         // Draco quantizes the float positions itself, in float arithmetic (draco::Quantizer and Dequantizer):

@@ -246,19 +246,25 @@ QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& 
 // by up to 180 degrees; the fit turns it back where that bone dominates the vertex at every frame.
 Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinning);
 
+// Where a file stores residual morph targets (residualTargetGrid): target t (world units) as to_world^-1 t, the
+// primitive's own units, on multiples of `step` there (0: floats).
+struct TargetGrid {
+    Eigen::Matrix3d to_world = Eigen::Matrix3d::Identity();
+    double step = 0;
+};
+
 // Residual morph targets: what the bones miss as `count` (clamped to F) morph targets of the rest pose with
 // per-frame weights, which engines apply before the skin. Fills skinning.targets and target_weights (cleared
 // for count 0), least squares on the world positions of every frame by alternating per-vertex targets and
 // per-frame weights from the residual's principal frame directions (src/residual.cpp); unit_weights: stored with
 // weights in [0, 1], which Blender needs (one more target, at weight 1, where that needs an offset: count + 1 then;
-// it costs bits and error, horse-collapse 16 bones + 36 targets, 14 bits: 22.54 -> 24.61 bpvf, RMS 0.0077 ->
-// 0.0104 % of D), else in [-1, 1]. mesh.rest is the rest
-// the file will store, as for quantizeSkin; step > 0: the targets are rounded to multiples of it (the file's
-// storage, residualTargetStep) and their weights refitted to that; none are kept where they would not lower the
-// error. target_frames (empty: all): the frames the targets are fitted to; every frame gets its weights (keys
-// added between the input's get weights for the targets of the input's keys, rather than a share of them). The
-// bones and weights do not change.
-void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
+// it costs bits, horse-collapse 16 bones + 36 targets, 14 bits: 22.55 -> 24.63 bpvf), else in [-1, 1]. mesh.rest
+// is the rest the file will store, as for quantizeSkin; grid: the file's storage (residualTargetGrid), on which
+// the targets are rounded, each vertex's roundings offsetting each other, and their weights then refitted; none
+// are kept where they would not lower the error. target_frames (empty: all): the frames the targets are fitted
+// to; every frame gets its weights (keys added between the input's get weights for the targets of the input's
+// keys, rather than a share of them). The bones and weights do not change.
+void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& grid, Skinning& skinning,
                         const std::vector<bool>& target_frames = {}, bool unit_weights = true);
 
 // ---------------------------------------------------------------------------------------------
@@ -293,11 +299,11 @@ struct ExportSettings {
 // rest, 0.033 % and 0.47 % refitted to this).
 Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings);
 
-// The step in which a file written with these settings stores residual morph targets (world units; 0: as floats):
-// with meshopt, fixed point at the power of two at most 2^-position_bits of the rest diagonal, below what the
-// targets mend (horse-collapse, 32 bones, 40 targets, RMS and the targets' bpvf: 2^-16 0.00496 % D and 26.9,
-// 2^-14 0.00568 % and 23.8, 2^-12 0.0117 % and 19.0, floats 0.00491 %).
-double residualTargetStep(const AnimatedMesh& mesh, const ExportSettings& settings);
+// How a file written with these settings stores the residual morph targets of `mesh` (its input rest, not
+// storedRest): in its primitive's units, with --quantize-mesh the units of its quantized POSITION; with meshopt in
+// fixed point, there on one position unit (the targets as exact as the rest), else on the power of two at most
+// 2^-position_bits of the rest diagonal; floats otherwise (step 0).
+TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& settings);
 
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).
 struct ExportStats {

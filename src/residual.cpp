@@ -88,6 +88,65 @@ Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& X, int count) {
     return frames;
 }
 
+// Per vertex i, with the weights U (F x R) fixed: the normal equations A b = y of sum_k fit_k |r_k - M_k [u_k1 I ..
+// u_kR I] b|^2 over its 3R target coordinates (b(3 c + a): coordinate a of target c), ridge included. A is
+// sum_k fit_k (u_k u_k^T) kron (M_k^T M_k): its 3 x 3 pattern (a, b) is U^T diag(fit G_ab) U.
+struct VertexNormalEquations {
+    Eigen::MatrixXd G, q, A;
+    Eigen::VectorXd y;
+    VertexNormalEquations(int F, int R) : G(F, 6), q(3, F), A(3 * R, 3 * R), y(3 * R) {}
+    void build(const AnimatedMesh& mesh, const Skinning& skinning, const Eigen::MatrixXd& U, const Eigen::VectorXd& fit,
+               int i) {
+        const int F = int(U.rows()), R = int(U.cols());
+        for (int k = 0; k < F; ++k) {
+            const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
+            const Eigen::Matrix3d MtM = s.M.transpose() * s.M;
+            G.row(k) << MtM(0, 0), MtM(0, 1), MtM(0, 2), MtM(1, 1), MtM(1, 2), MtM(2, 2);
+            G.row(k) *= fit(k);
+            q.col(k) = fit(k) * (s.M.transpose() * s.r);
+        }
+        const int pattern[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+        for (int a = 0; a < 3; ++a)
+            for (int b = a; b < 3; ++b) {
+                const Eigen::MatrixXd W = U.transpose() * (G.col(pattern[a][b]).asDiagonal() * U);
+                for (int c = 0; c < R; ++c)
+                    for (int d = 0; d < R; ++d) A(3 * c + a, 3 * d + b) = A(3 * d + b, 3 * c + a) = W(c, d);
+            }
+        const Eigen::MatrixXd QU = q * U;  // 3 x R
+        for (int c = 0; c < R; ++c) y.segment<3>(3 * c) = QU.col(c);
+        A.diagonal().array() += kRidge * std::max(A.trace() / (3 * R), 1e-300);
+    }
+};
+
+// Vertex i's targets b (3R world coordinates, as VertexNormalEquations orders them) on the file's grid: stored
+// as to_world^-1 t on multiples of the step, rounded one stored coordinate at a time, each rounding's error spread
+// over the coordinates not yet rounded through the vertex's normal matrix A (optimal brain surgeon as in GPTQ,
+// Frantar et al. 2023: with A_s^-1 = C^T C, C upper triangular, rounding coordinate j moves the later ones by
+// -(b_j - q_j) / C_jj C_j,j+1..). Targets whose weights move together (the offset target at weight 1 in every
+// frame and mid-range weights) then cancel their roundings instead of adding them up: horse-collapse, 16 bones +
+// 36 targets, 14 bits, squared error at the keys 0.0189 rounding each to nearest, 0.0105 so (floats 0.0078).
+Eigen::VectorXd onGrid(const Eigen::VectorXd& b, const Eigen::MatrixXd& A, const TargetGrid& grid) {
+    const int n = int(b.size());
+    const Eigen::Matrix3d to_stored = grid.to_world.inverse();
+    Eigen::VectorXd s(n);
+    for (int c = 0; 3 * c < n; ++c) s.segment<3>(3 * c) = to_stored * b.segment<3>(3 * c);
+    Eigen::MatrixXd A_stored(n, n);  // A in stored coordinates: L^T A L with L = I kron to_world
+    for (int c = 0; 3 * c < n; ++c)
+        for (int d = 0; 3 * d < n; ++d)
+            A_stored.block<3, 3>(3 * c, 3 * d) = grid.to_world.transpose() * A.block<3, 3>(3 * c, 3 * d) * grid.to_world;
+    const Eigen::LLT<Eigen::MatrixXd> inverse(A_stored.ldlt().solve(Eigen::MatrixXd::Identity(n, n)));
+    const bool feedback = inverse.info() == Eigen::Success;
+    const Eigen::MatrixXd C = feedback ? Eigen::MatrixXd(inverse.matrixU()) : Eigen::MatrixXd();
+    for (int j = 0; j < n; ++j) {
+        const double q = std::round(s(j) / grid.step) * grid.step;
+        if (feedback && j + 1 < n) s.tail(n - j - 1) -= (s(j) - q) / C(j, j) * C.row(j).tail(n - j - 1).transpose();
+        s(j) = q;
+    }
+    Eigen::VectorXd out(n);
+    for (int c = 0; 3 * c < n; ++c) out.segment<3>(3 * c) = grid.to_world * s.segment<3>(3 * c);
+    return out;
+}
+
 // Per frame, with the targets fixed (basis: 3R x V, column i the targets of vertex i): its R weights U.row(k),
 // least squares over every vertex (summed in vertex order, so the same at any thread count). unit_range: the last
 // weight stays 1 and the others in [0, 1] (coordinate descent from the current ones, clamped). Returns the squared
@@ -144,7 +203,7 @@ Eigen::VectorXd fitFrameWeights(const AnimatedMesh& mesh, const Skinning& skinni
 
 }  // namespace
 
-void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinning& skinning,
+void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& grid, Skinning& skinning,
                         const std::vector<bool>& target_frames, bool unit_weights) {
     skinning.targets.resize(0, 0);
     skinning.target_weights.resize(0, 0);
@@ -175,27 +234,10 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
         // Per vertex, with u fixed: sum_k |r_k - M_k [u_k1 I .. u_kR I] b|^2 over the 3R unknowns b. The normal
         // matrix is sum_k (u_k u_k^T) kron (M_k^T M_k): its 3 x 3 pattern (a, b) is U^T diag(G_ab) U.
         parallelChunks(V, 64, [&](int, int begin, int end) {
-            Eigen::MatrixXd G(F, 6), q(3, F), A(3 * R, 3 * R);
-            Eigen::VectorXd y(3 * R);
+            VertexNormalEquations equations(F, R);
             for (int i = begin; i < end; ++i) {
-                for (int k = 0; k < F; ++k) {
-                    const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
-                    const Eigen::Matrix3d MtM = s.M.transpose() * s.M;
-                    G.row(k) << MtM(0, 0), MtM(0, 1), MtM(0, 2), MtM(1, 1), MtM(1, 2), MtM(2, 2);
-                    G.row(k) *= fit(k);
-                    q.col(k) = fit(k) * (s.M.transpose() * s.r);
-                }
-                const int pattern[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
-                for (int a = 0; a < 3; ++a)
-                    for (int b = a; b < 3; ++b) {
-                        const Eigen::MatrixXd W = U.transpose() * (G.col(pattern[a][b]).asDiagonal() * U);
-                        for (int c = 0; c < R; ++c)
-                            for (int d = 0; d < R; ++d) A(3 * c + a, 3 * d + b) = A(3 * d + b, 3 * c + a) = W(c, d);
-                    }
-                const Eigen::MatrixXd QU = q * U;  // 3 x R
-                for (int c = 0; c < R; ++c) y.segment<3>(3 * c) = QU.col(c);
-                A.diagonal().array() += kRidge * std::max(A.trace() / (3 * R), 1e-300);
-                basis.col(i) = A.ldlt().solve(y);
+                equations.build(mesh, skinning, U, fit, i);
+                basis.col(i) = equations.A.ldlt().solve(equations.y);
             }
         });
         const double error = fit.dot(fitFrameWeights(mesh, skinning, basis, U));
@@ -252,14 +294,21 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, double step, Skinni
         U = std::move(U2);
     }
     const int stored = int(U.cols());
-    // As the file stores them: floats, on the step's grid, and the weights refitted to what is stored.
+    // As the file stores them (floats, or on its grid) and the weights refitted to what is stored.
+    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
     basis.resize(3 * stored, V);
-    for (int i = 0; i < V; ++i)
-        for (int r = 0; r < stored; ++r) {
-            Eigen::Vector3d t = T.block<3, 1>(3 * i, r).cast<float>().cast<double>();
-            if (step > 0) t = (t / step).array().round() * step;
-            basis.block<3, 1>(3 * r, i) = t;
+    parallelChunks(V, 64, [&](int, int begin, int end) {
+        VertexNormalEquations equations(F, stored);
+        Eigen::VectorXd b(3 * stored);
+        for (int i = begin; i < end; ++i) {
+            for (int r = 0; r < stored; ++r) b.segment<3>(3 * r) = T.block<3, 1>(3 * i, r);
+            if (on_grid) {
+                equations.build(mesh, skinning, U, fit, i);
+                b = onGrid(b, equations.A, grid);
+            }
+            basis.col(i) = b.cast<float>().cast<double>();
         }
+    });
     const double error = fitFrameWeights(mesh, skinning, basis, U, offset).sum();
     double without = 0;  // the skin's own squared error
     for (int i = 0; i < V; ++i)

@@ -200,7 +200,7 @@ void checkAgreement(const EngineCase& c) {
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
         skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
         if (c.residual_targets > 0) {
-            fitResidualTargets(mesh, c.residual_targets, 0.0, skinnings[m]);
+            fitResidualTargets(mesh, c.residual_targets, TargetGrid{}, skinnings[m]);
             ASSERT_GE(skinnings[m].target_weights.cols(), c.residual_targets) << mesh.label;  // + an offset target
         }
     }

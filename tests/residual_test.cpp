@@ -47,7 +47,7 @@ TEST(ResidualTargets, TwoTargetsReproduceTwoFields) {
     Skinning skinning = c.bones();
     const double skin_only = c.rms(skinning);
     ASSERT_GT(skin_only, 1e-3 * diagonal(c.mesh));  // the fields are there to mend
-    fitResidualTargets(c.mesh, 2, 0.0, skinning);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, skinning);
     ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
     // The truth's weights change sign: two targets with weights in [0, 1] and an offset target at weight 1.
     const Eigen::Index R = skinning.target_weights.cols();
@@ -65,7 +65,7 @@ TEST(ResidualTargets, OneTargetMendsTheLargerField) {
     const BulgeCase c;
     Skinning skinning = c.bones();
     const double skin_only = c.rms(skinning);
-    fitResidualTargets(c.mesh, 1, 0.0, skinning);
+    fitResidualTargets(c.mesh, 1, TargetGrid{}, skinning);
     ASSERT_GE(skinning.target_weights.cols(), 1);
     ASSERT_LE(skinning.target_weights.cols(), 2);  // with the offset target
     const double one = c.rms(skinning);
@@ -77,7 +77,7 @@ TEST(ResidualTargets, StoredOnTheStepWithWeightsRefitted) {
     const BulgeCase c;
     Skinning skinning = c.bones();
     const double step = std::ldexp(1.0, -12);
-    fitResidualTargets(c.mesh, 2, step, skinning);
+    fitResidualTargets(c.mesh, 2, TargetGrid{Eigen::Matrix3d::Identity(), step}, skinning);
     ASSERT_GE(skinning.target_weights.cols(), 2);
     EXPECT_GE(skinning.target_weights.minCoeff(), 0.0);
     EXPECT_LE(skinning.target_weights.maxCoeff(), 1.0);
@@ -89,6 +89,41 @@ TEST(ResidualTargets, StoredOnTheStepWithWeightsRefitted) {
     EXPECT_LT(c.rms(skinning), step);
 }
 
+TEST(ResidualTargets, StoredOnTheGridOfThePrimitivesUnits) {
+    // The file stores to_world^-1 t (a primitive turned and scaled, or a quantized POSITION's units): the targets
+    // lie on its grid there, not on a world-axis one.
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    TargetGrid grid;
+    grid.to_world = 3e-4 * Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+    grid.step = 1.0;
+    fitResidualTargets(c.mesh, 2, grid, skinning);
+    ASSERT_GE(skinning.target_weights.cols(), 2);
+    const Eigen::Matrix3d to_stored = grid.to_world.inverse();
+    for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i)
+        for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r) {
+            const Eigen::Vector3d stored = to_stored * skinning.targets.block<3, 1>(3 * r, i).cast<double>();
+            for (int a = 0; a < 3; ++a) ASSERT_NEAR(stored(a), std::round(stored(a)), 1e-3) << "vertex " << i;
+        }
+    EXPECT_LT(c.rms(skinning), 3e-4);
+}
+
+TEST(ResidualTargets, RoundingsOffsetEachOther) {
+    // On a coarse grid the rounding of one target is partly made up by the others (and the offset target), so the
+    // error is below that of the same float targets rounded each to the nearest step (0.92 of it here, with three
+    // targets; rounding each to nearest in the fit gives 0.99).
+    const BulgeCase c;
+    const double step = std::ldexp(1.0, -9);
+    Skinning nearest = c.bones();
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, nearest);
+    for (Eigen::Index e = 0; e < nearest.targets.size(); ++e)
+        nearest.targets(e) = float(std::round(double(nearest.targets(e)) / step) * step);
+    Skinning fed_back = c.bones();
+    fitResidualTargets(c.mesh, 2, TargetGrid{Eigen::Matrix3d::Identity(), step}, fed_back);
+    ASSERT_EQ(fed_back.target_weights.cols(), nearest.target_weights.cols());
+    EXPECT_LT(c.rms(fed_back), 0.95 * c.rms(nearest));
+}
+
 TEST(ResidualTargets, NoneWhereTheyWouldNotHelp) {
     // Exact LBS: nothing to mend, and targets rounded to a coarse step would only add error.
     Skinning truth;
@@ -96,15 +131,15 @@ TEST(ResidualTargets, NoneWhereTheyWouldNotHelp) {
     Skinning skinning;
     skinning.weights = truth.weights;
     skinning.transforms = truth.transforms;
-    fitResidualTargets(mesh, 3, 0.01, skinning);
+    fitResidualTargets(mesh, 3, TargetGrid{Eigen::Matrix3d::Identity(), 0.01}, skinning);
     EXPECT_EQ(skinning.targets.size(), 0);
     EXPECT_EQ(skinning.target_weights.size(), 0);
     // Count 0 clears what was there.
     const BulgeCase c;
     Skinning with = c.bones();
-    fitResidualTargets(c.mesh, 2, 0.0, with);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, with);
     ASSERT_GT(with.targets.size(), 0);
-    fitResidualTargets(c.mesh, 0, 0.0, with);
+    fitResidualTargets(c.mesh, 0, TargetGrid{}, with);
     EXPECT_EQ(with.targets.size(), 0);
 }
 
@@ -117,14 +152,14 @@ TEST(ResidualTargets, FittedToTheGivenFramesOnly) {
     Skinning skinning = c.bones();
     std::vector<bool> frames(size_t(BulgeCase::F), true);
     frames[size_t(last)] = false;
-    fitResidualTargets(c.mesh, 2, 0.0, skinning, frames);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, skinning, frames);
     ASSERT_EQ(skinning.target_weights.rows(), BulgeCase::F);
     ASSERT_GE(skinning.target_weights.cols(), 2);
     const Eigen::MatrixXd e = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
     EXPECT_LT(std::sqrt(e.topRows(3 * last).squaredNorm() / double(V * last)), 1e-6 * diagonal(c.mesh));
     // With every frame, the two targets share the third field and miss the others.
     Skinning all = c.bones();
-    fitResidualTargets(c.mesh, 2, 0.0, all);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, all);
     const Eigen::MatrixXd f = skinVertices(c.mesh, all) - c.mesh.frames.cast<double>();
     EXPECT_GT(std::sqrt(f.topRows(3 * last).squaredNorm() / double(V * last)), 1e-5 * diagonal(c.mesh));
 }
@@ -134,10 +169,23 @@ TEST(ResidualTargets, SameAtAnyThreadCount) {
     Skinning one = c.bones(), two = c.bones();
     const int threads = omp_get_max_threads();
     omp_set_num_threads(1);
-    fitResidualTargets(c.mesh, 2, 0.0, one);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, one);
     omp_set_num_threads(2);
-    fitResidualTargets(c.mesh, 2, 0.0, two);
+    fitResidualTargets(c.mesh, 2, TargetGrid{}, two);
     omp_set_num_threads(threads);
+    ASSERT_EQ(one.targets.size(), two.targets.size());
+    EXPECT_TRUE((one.targets.array() == two.targets.array()).all());
+    EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());
+    // And on a grid (the roundings offset per vertex).
+    const TargetGrid grid{Eigen::Matrix3d::Identity(), std::ldexp(1.0, -10)};
+    one = c.bones();
+    two = c.bones();
+    omp_set_num_threads(1);
+    fitResidualTargets(c.mesh, 2, grid, one);
+    omp_set_num_threads(2);
+    fitResidualTargets(c.mesh, 2, grid, two);
+    omp_set_num_threads(threads);
+    ASSERT_GT(one.targets.size(), 0);
     ASSERT_EQ(one.targets.size(), two.targets.size());
     EXPECT_TRUE((one.targets.array() == two.targets.array()).all());
     EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());

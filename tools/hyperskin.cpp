@@ -523,7 +523,7 @@ int runCompress(const CompressOptions& o) {
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
                                                           : std::vector<bool>();
-            fitResidualTargets(as_stored, o.residual_targets, residualTargetStep(as_stored, export_settings), skinnings[m],
+            fitResidualTargets(as_stored, o.residual_targets, residualTargetGrid(scene.meshes[m], export_settings), skinnings[m],
                                input_frames, !o.signed_target_weights);
             const int count = int(skinnings[m].target_weights.cols());
             report.residual_targets = std::max(report.residual_targets, count);
