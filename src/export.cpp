@@ -1386,8 +1386,27 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
             if (!std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); }))
                 return Status::error(node_label + " primitive " + std::to_string(p) + ": residual morph target " +
                                      std::to_string(slot) + " is not finite");
-            const int accessor =
-                appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            // With --quantize-mesh the targets are whole position units (residualTargetGrid): BYTE or SHORT where
+            // they fit (KHR_mesh_quantization), else floats (a collapse can need rest displacements of several
+            // times the mesh's size).
+            float largest = 0;
+            bool whole = settings.quantize_mesh;
+            for (float v : values) {
+                largest = std::max(largest, std::abs(v));
+                whole = whole && std::abs(v - std::round(v)) < 1e-2f;
+            }
+            int accessor = -1;
+            if (whole && largest <= 127.0f) {
+                std::vector<int8_t> units(values.size());
+                for (size_t e = 0; e < values.size(); ++e) units[e] = int8_t(std::lround(values[e]));
+                accessor = appendAccessor(model, pending_buffer, units, kByte, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            } else if (whole && largest <= 32767.0f) {
+                std::vector<int16_t> units(values.size());
+                for (size_t e = 0; e < values.size(); ++e) units[e] = int16_t(std::lround(values[e]));
+                accessor = appendAccessor(model, pending_buffer, units, kShort, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            } else {
+                accessor = appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+            }
             primitive.targets[size_t(slot)]["POSITION"] = accessor;
             target_accessors.insert(accessor);
             if (owner[p] >= 0) {
@@ -2584,10 +2603,9 @@ TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& se
             grid.to_world *= PositionGrid(local.rowwise().minCoeff(), local.rowwise().maxCoeff(), bits).step;
     }
     const double diagonal = boundingDiagonal(mesh.rest);
-    if (settings.compression != Compression::meshopt || !(diagonal > 0) || !std::isfinite(diagonal)) return grid;
     if (settings.quantize_mesh) {
         grid.step = 1.0;
-    } else {
+    } else if (settings.compression == Compression::meshopt && diagonal > 0 && std::isfinite(diagonal)) {
         // As meshoptFixedPointFilter stores it: the power of two at most the world step in the primitive's units.
         const double world_step = std::ldexp(1.0, int(std::floor(std::log2(diagonal))) - bits);
         const double largest_scale = Eigen::JacobiSVD<Eigen::Matrix3d>(grid.to_world).singularValues()(0);

@@ -258,7 +258,8 @@ struct TargetGrid {
 // for count 0), least squares on the world positions of every frame by alternating per-vertex targets and
 // per-frame weights from the residual's principal frame directions (src/residual.cpp); unit_weights: stored with
 // weights in [0, 1], which Blender needs (one more target, at weight 1, where that needs an offset: count + 1 then;
-// it costs bits, horse-collapse 16 bones + 36 targets, 14 bits: 22.55 -> 24.63 bpvf), else in [-1, 1]. mesh.rest
+// horse-collapse 16 bones + 36 targets, 14-bit meshopt + quantize-mesh: RMS 0.00664 -> 0.00635 % of D, bpvf
+// 22.61 -> 24.64 before targets were stored as integers), else in [-1, 1]. mesh.rest
 // is the rest the file will store, as for quantizeSkin; grid: the file's storage (residualTargetGrid), on which
 // the targets are rounded, each vertex's roundings offsetting each other, and their weights then refitted; none
 // are kept where they would not lower the error. target_frames (empty: all): the frames the targets are fitted
@@ -300,9 +301,9 @@ struct ExportSettings {
 Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings);
 
 // How a file written with these settings stores the residual morph targets of `mesh` (its input rest, not
-// storedRest): in its primitive's units, with --quantize-mesh the units of its quantized POSITION; with meshopt in
-// fixed point, there on one position unit (the targets as exact as the rest), else on the power of two at most
-// 2^-position_bits of the rest diagonal; floats otherwise (step 0).
+// storedRest): in its primitive's units; with --quantize-mesh those of its quantized POSITION, on whole units (the
+// targets as exact as the rest; BYTE or SHORT where they fit, KHR_mesh_quantization); else with meshopt in fixed
+// point on the power of two at most 2^-position_bits of the rest diagonal; floats otherwise (step 0).
 TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& settings);
 
 // Byte counts of what writeGltf wrote (buffer bytes of the new data, excluding padding).

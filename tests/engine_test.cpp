@@ -133,7 +133,7 @@ struct EngineCase {
     bool rigid = false;                              // solve and write rigid bones
     std::vector<EngineOutput> outputs = {EngineOutput{}};
     double max_normal_degrees = 0;                   // > 0: bound on three's normals against the input's
-    int residual_targets = 0;                        // > 0: residual morph targets (fitResidualTargets, floats)
+    int residual_targets = 0;                        // > 0: residual morph targets (fitResidualTargets per output)
 };
 
 // Largest angle in degrees between the columns of a and b, over the columns where both have a direction.
@@ -199,10 +199,6 @@ void checkAgreement(const EngineCase& c) {
         ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
         skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
-        if (c.residual_targets > 0) {
-            fitResidualTargets(mesh, c.residual_targets, TargetGrid{}, skinnings[m]);
-            ASSERT_GE(skinnings[m].target_weights.cols(), c.residual_targets) << mesh.label;  // + an offset target
-        }
     }
     for (const EngineOutput& o : c.outputs) {
         SCOPED_TRACE(o.name);
@@ -221,8 +217,19 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     const std::string glb = (folder / (o.name + (o.settings.binary ? ".glb" : ".gltf"))).string();
     ExportSettings settings = o.settings;
     settings.rigid = c.rigid;
+    // Residual targets fitted on this output's grid, as compress does (quantized: whole position units, BYTE or
+    // SHORT where they fit; meshopt: fixed point).
+    std::vector<Skinning> with_targets = skinnings;
+    for (size_t m = 0; c.residual_targets > 0 && m < input.meshes.size(); ++m) {
+        if (with_targets[m].transforms.cols() == 0) continue;
+        AnimatedMesh as_stored = input.meshes[m];
+        as_stored.rest = storedRest(input.meshes[m], settings);
+        fitResidualTargets(as_stored, c.residual_targets, residualTargetGrid(input.meshes[m], settings),
+                           with_targets[m]);
+        ASSERT_GE(with_targets[m].target_weights.cols(), c.residual_targets) << input.meshes[m].label;  // + offset
+    }
     ExportStats stats;
-    Status status = writeGltf(input, skinnings, quantized, glb, settings, &stats, nullptr);
+    Status status = writeGltf(input, with_targets, quantized, glb, settings, &stats, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
     std::string note;
 

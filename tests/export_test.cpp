@@ -1611,6 +1611,56 @@ TEST(ExportOptions, RefitToTheStoredRestPositions) {
     EXPECT_EQ(storedRest(mesh, ExportSettings{}), mesh.rest);
 }
 
+// With --quantize-mesh residual targets are whole units of the quantized POSITION (residualTargetGrid), written as
+// non-normalized BYTE or SHORT (KHR_mesh_quantization) where they fit: the values read back times the
+// dequantization (the inverse bind's inverse) are the targets the fit rounded.
+TEST(ExportOptions, QuantizedResidualTargetsAreWholePositionUnits) {
+    Scene scene;
+    ASSERT_TRUE(importGltf(samplesDir() + "/tentacle.glb", ImportSettings{}, scene, nullptr).ok);
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    SolveSettings solve;
+    solve.bones = 4;
+    Skinning skinning;
+    ASSERT_TRUE(solveSkinning(mesh, solve, skinning, nullptr, nullptr).ok);
+    for (const int bits : {8, 14}) {
+        SCOPED_TRACE(bits);
+        ExportSettings settings;
+        settings.quantize_mesh = true;
+        settings.position_bits = bits;
+        AnimatedMesh as_stored = mesh;
+        as_stored.rest = storedRest(mesh, settings);
+        Skinning fitted = skinning;
+        const QuantizedSkin q = quantizeSkin(as_stored, 8, fitted);
+        const TargetGrid grid = residualTargetGrid(mesh, settings);
+        ASSERT_EQ(grid.step, 1.0);
+        fitResidualTargets(as_stored, 3, grid, fitted);
+        const Eigen::Index R = fitted.target_weights.cols();
+        ASSERT_GE(R, 3);
+        const std::string path = tempPath("quantized_targets_" + std::to_string(bits) + ".glb");
+        ASSERT_TRUE(writeGltf(scene, {fitted}, {q}, path, settings, nullptr, nullptr).ok);
+        const tinygltf::Model model = loadModel(path, true);
+        ASSERT_EQ(model.meshes.size(), 1u);
+        const tinygltf::Primitive& primitive = model.meshes[0].primitives[0];
+        ASSERT_EQ(primitive.targets.size(), size_t(R));
+        const Eigen::Matrix3d to_stored = grid.to_world.inverse();
+        for (Eigen::Index r = 0; r < R; ++r) {
+            const tinygltf::Accessor& accessor = model.accessors[size_t(primitive.targets[size_t(r)].at("POSITION"))];
+            EXPECT_TRUE(accessor.componentType == TINYGLTF_COMPONENT_TYPE_BYTE ||
+                        accessor.componentType == TINYGLTF_COMPONENT_TYPE_SHORT)
+                << "target " << r << ": component type " << accessor.componentType;
+            EXPECT_FALSE(accessor.normalized);
+            const std::vector<double> values = readAccessor(model, primitive.targets[size_t(r)].at("POSITION"), true);
+            ASSERT_EQ(values.size(), size_t(3 * mesh.rest.cols()));
+            for (Eigen::Index i = 0; i < mesh.rest.cols(); ++i) {
+                const Eigen::Vector3d expected = to_stored * fitted.targets.block<3, 1>(3 * r, i).cast<double>();
+                for (int a = 0; a < 3; ++a)
+                    ASSERT_NEAR(values[size_t(3 * i + a)], expected(a), 1e-3) << "target " << r << " vertex " << i;
+            }
+        }
+    }
+}
+
 // A node scaled to 0 has no positions in the mesh's own space: storedRest gives NaN, which compress refuses
 // (cli.input.flattened_quantized), for both grids, and converts no NaN to an integer on the way (undefined
 // behaviour that clang's UndefinedBehaviorSanitizer reported in the quantize_mesh grid).
