@@ -258,8 +258,8 @@ struct TargetGrid {
 // for count 0), least squares on the world positions of every frame by alternating per-vertex targets and
 // per-frame weights from the residual's principal frame directions (src/residual.cpp); unit_weights: stored with
 // weights in [0, 1], which Blender needs (one more target, at weight 1, where that needs an offset: count + 1 then;
-// horse-collapse 16 bones + 36 targets, 14-bit meshopt + quantize-mesh: RMS 0.00664 -> 0.00635 % of D, bpvf
-// 22.61 -> 24.64 before targets were stored as integers), else in [-1, 1]. mesh.rest
+// horse-collapse 16 bones + 36 targets, 14-bit meshopt + quantize-mesh: 21.47 bpvf and RMS 0.00635 % of D against
+// 19.17 and 0.00664 % signed), else in [-1, 1]. mesh.rest
 // is the rest the file will store, as for quantizeSkin; grid: the file's storage (residualTargetGrid), on which
 // the targets are rounded, each vertex's roundings offsetting each other, and their weights then refitted; none
 // are kept where they would not lower the error. target_frames (empty: all): the frames the targets are fitted

@@ -124,7 +124,8 @@ struct VertexNormalEquations {
 // Frantar et al. 2023: with A_s^-1 = C^T C, C upper triangular, rounding coordinate j moves the later ones by
 // -(b_j - q_j) / C_jj C_j,j+1..). Targets whose weights move together (the offset target at weight 1 in every
 // frame and mid-range weights) then cancel their roundings instead of adding them up: horse-collapse, 16 bones +
-// 36 targets, 14 bits, squared error at the keys 0.0189 rounding each to nearest, 0.0105 so (floats 0.0078).
+// 36 targets, [0, 1] weights, on a 2^-13 world grid: squared error at the keys 0.0189 rounding each to nearest,
+// 0.0105 so (floats 0.0078).
 Eigen::VectorXd onGrid(const Eigen::VectorXd& b, const Eigen::MatrixXd& A, const TargetGrid& grid) {
     const int n = int(b.size());
     const Eigen::Matrix3d to_stored = grid.to_world.inverse();

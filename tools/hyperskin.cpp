@@ -835,8 +835,9 @@ int main(int argc, char** argv) {
                        "Store the rest geometry quantized (KHR_mesh_quantization)");
     compress->add_option("--position-bits", c.position_bits,
                          "Bits per rest-position coordinate with --quantize-mesh or --compress draco, 8 .. 16 (fewer: "
-                         "smaller, and the error of the grid, about 2^-bits of the largest side, adds to the solve's); with --compress "
-                         "meshopt also the step of the residual targets, 2^-bits of the diagonal")
+                         "smaller, and the error of the grid, about 2^-bits of the largest side, adds to the solve's); also the "
+                         "residual targets' grid (one position unit with --quantize-mesh, else with --compress meshopt "
+                         "2^-bits of the diagonal)")
         ->type_name("N")
         ->capture_default_str()
         ->check(integerIn(8, 16));
@@ -863,7 +864,7 @@ int main(int argc, char** argv) {
         ->check(integerIn(0, 64));
     compress->add_flag("--signed-target-weights", c.signed_target_weights,
                        "With --residual-targets: target weights in [-1, 1] instead of [0, 1] plus an offset target "
-                       "(fewer bits and less error, but Blender's importer clamps negative weights and plays them wrong)");
+                       "(fewer bits, but Blender's importer clamps negative weights and plays them wrong)");
     compress->add_option("--rest", c.rest, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress->add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")
