@@ -232,8 +232,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
     Eigen::MatrixXd basis(3 * R, V);  // column i: B_i stacked by target, basis.block<3, 1>(3 r, i) = t_ri
     double previous = std::numeric_limits<double>::infinity();
     for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
-        // Per vertex, with u fixed: sum_k |r_k - M_k [u_k1 I .. u_kR I] b|^2 over the 3R unknowns b. The normal
-        // matrix is sum_k (u_k u_k^T) kron (M_k^T M_k): its 3 x 3 pattern (a, b) is U^T diag(G_ab) U.
+        // Per vertex, with u fixed: its 3R target coordinates, exact (VertexNormalEquations).
         parallelChunks(V, 64, [&](int, int begin, int end) {
             VertexNormalEquations equations(F, R);
             for (int i = begin; i < end; ++i) {

@@ -1574,15 +1574,20 @@ TEST(ExportOptions, PositionBitsSetTheGrid) {
 // The weight rounding's transform refit on the rest positions the file stores (storedRest), as compress does,
 // against the refit on the float rest: the written file's error is no larger, and with 8-bit positions
 // clearly smaller (tentacle sample, 16 bones: measured RMS 2.0e-3 -> 5.3e-4 of the diagonal, max 3.6e-3 -> 2.0e-3).
-TEST(ExportOptions, RefitToTheStoredRestPositions) {
-    Scene scene;
+// The tentacle sample and its skin solved with `bones` bones.
+void solveTentacle(int bones, Scene& scene, Skinning& skinning) {
     ASSERT_TRUE(importGltf(samplesDir() + "/tentacle.glb", ImportSettings{}, scene, nullptr).ok);
     ASSERT_EQ(scene.meshes.size(), 1u);
-    const AnimatedMesh& mesh = scene.meshes[0];
     SolveSettings solve;
-    solve.bones = 16;
+    solve.bones = bones;
+    ASSERT_TRUE(solveSkinning(scene.meshes[0], solve, skinning, nullptr, nullptr).ok);
+}
+
+TEST(ExportOptions, RefitToTheStoredRestPositions) {
+    Scene scene;
     Skinning solved;
-    ASSERT_TRUE(solveSkinning(mesh, solve, solved, nullptr, nullptr).ok);
+    ASSERT_NO_FATAL_FAILURE(solveTentacle(16, scene, solved));
+    const AnimatedMesh& mesh = scene.meshes[0];
     ExportSettings settings;
     settings.quantize_mesh = true;
     settings.position_bits = 8;
@@ -1612,17 +1617,13 @@ TEST(ExportOptions, RefitToTheStoredRestPositions) {
 }
 
 // With --quantize-mesh residual targets are whole units of the quantized POSITION (residualTargetGrid), written as
-// non-normalized BYTE or SHORT (KHR_mesh_quantization) where they fit: the values read back times the
-// dequantization (the inverse bind's inverse) are the targets the fit rounded.
+// non-normalized BYTE or SHORT (KHR_mesh_quantization) where they fit: the values read back are the fitted targets
+// taken to those units (grid.to_world^-1).
 TEST(ExportOptions, QuantizedResidualTargetsAreWholePositionUnits) {
     Scene scene;
-    ASSERT_TRUE(importGltf(samplesDir() + "/tentacle.glb", ImportSettings{}, scene, nullptr).ok);
-    ASSERT_EQ(scene.meshes.size(), 1u);
-    const AnimatedMesh& mesh = scene.meshes[0];
-    SolveSettings solve;
-    solve.bones = 4;
     Skinning skinning;
-    ASSERT_TRUE(solveSkinning(mesh, solve, skinning, nullptr, nullptr).ok);
+    ASSERT_NO_FATAL_FAILURE(solveTentacle(4, scene, skinning));
+    const AnimatedMesh& mesh = scene.meshes[0];
     for (const int bits : {8, 14}) {
         SCOPED_TRACE(bits);
         ExportSettings settings;
