@@ -35,8 +35,9 @@ if(HYPERSKIN_WITH_MESHOPT)
   target_compile_definitions(hyperskin PUBLIC HYPERSKIN_WITH_MESHOPT)
 endif()
 hyperskin_warnings(hyperskin)
-# The sanitizer build (CI's build-asan) runs no test of the residual-target fit (its tests run in the Release build):
-# at -O1 with ASan its Eigen code took 87 s of the CI's two cores, at -O0 37 s.
+# The sanitizer build (CI's build-asan) runs one test of the residual-target fit, cli.compress.residual_targets (25 s;
+# its unit tests and ExportOptions.QuantizedResidualTargetsAreWholePositionUnits, 38 s there, run in the Release
+# build): at -O1 with ASan its Eigen code took 87 s of the CI's two cores to compile, at -O0 37 s.
 if(HYPERSKIN_SANITIZE)
   set_source_files_properties(residual.cpp PROPERTIES COMPILE_OPTIONS -O0)
 endif()
