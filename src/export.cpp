@@ -144,6 +144,14 @@ int appendAccessor(tinygltf::Model& model, int buffer, const std::vector<T>& val
     return int(model.accessors.size()) - 1;
 }
 
+// Whole numbers (floats within rounding of them) as a non-normalized integer VEC3 vertex accessor of type T.
+template <typename T>
+int appendWholeVec3(tinygltf::Model& model, int buffer, const std::vector<float>& values, int component_type) {
+    std::vector<T> units(values.size());
+    for (size_t e = 0; e < values.size(); ++e) units[e] = T(std::lround(values[e]));
+    return appendAccessor(model, buffer, units, component_type, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+}
+
 size_t elementSize(const tinygltf::Accessor& accessor) {
     return size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType))) *
            size_t(tinygltf::GetNumComponentsInType(uint32_t(accessor.type)));
@@ -1368,6 +1376,10 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
                                  ": has no POSITION, so it cannot take the other primitives' residual morph targets");
         const size_t count = model.accessors[size_t(position->second)].count;
         primitive.targets.assign(size_t(total), {});
+        // Meshopt stores the owner's targets in fixed point on the grid the fit rounded them to, so the filter
+        // keeps them.
+        const double owner_step =
+            owner[p] >= 0 ? residualTargetGrid(scene.meshes[ordered[size_t(owner[p])]], settings).step : 0.0;
         for (int slot = 0; slot < total; ++slot) {
             std::vector<float> values(3 * count, 0.0f);
             if (owner[p] >= 0 && slot >= offset[size_t(owner[p])] &&
@@ -1395,24 +1407,13 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
                 largest = std::max(largest, std::abs(v));
                 whole = whole && std::abs(v - std::round(v)) < 1e-2f;
             }
-            int accessor = -1;
-            if (whole && largest <= 127.0f) {
-                std::vector<int8_t> units(values.size());
-                for (size_t e = 0; e < values.size(); ++e) units[e] = int8_t(std::lround(values[e]));
-                accessor = appendAccessor(model, pending_buffer, units, kByte, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
-            } else if (whole && largest <= 32767.0f) {
-                std::vector<int16_t> units(values.size());
-                for (size_t e = 0; e < values.size(); ++e) units[e] = int16_t(std::lround(values[e]));
-                accessor = appendAccessor(model, pending_buffer, units, kShort, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
-            } else {
-                accessor = appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
-            }
+            const int accessor =
+                whole && largest <= 127.0f     ? appendWholeVec3<int8_t>(model, pending_buffer, values, kByte)
+                : whole && largest <= 32767.0f ? appendWholeVec3<int16_t>(model, pending_buffer, values, kShort)
+                : appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
             primitive.targets[size_t(slot)]["POSITION"] = accessor;
             target_accessors.insert(accessor);
-            if (owner[p] >= 0) {
-                // Meshopt stores them in fixed point on the grid the fit rounded them to, so the filter keeps them.
-                target_steps[accessor] = residualTargetGrid(scene.meshes[ordered[size_t(owner[p])]], settings).step;
-            }
+            if (owner[p] >= 0) target_steps[accessor] = owner_step;
         }
     }
     mesh.weights.assign(size_t(total), 0.0);  // no clip playing: the skin alone, as at rest
