@@ -23,8 +23,8 @@ if(HYPERSKIN_FUZZ)
     message(FATAL_ERROR "HYPERSKIN_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++ (sudo apt-get install clang libclang-rt-14-dev libomp-dev)")
   endif()
   set(HYPERSKIN_SANITIZE ON)
-  # Coverage instrumentation for everything; only the fuzz targets link the libFuzzer main.
-  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Coverage instrumentation only where the fuzz target reaches (the importer: src/CMakeLists.txt and
+  # tests/fuzz), so that a sanitizer build that also fuzzes (CI's build-asan) runs its tests at full speed.
 endif()
 
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)

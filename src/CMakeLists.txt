@@ -41,3 +41,8 @@ hyperskin_warnings(hyperskin)
 if(HYPERSKIN_SANITIZE)
   set_source_files_properties(residual.cpp PROPERTIES COMPILE_OPTIONS -O0)
 endif()
+# A fuzzing build (HYPERSKIN_FUZZ) guides libFuzzer by the coverage of the importer, which tests/fuzz/fuzz_import
+# drives; the rest of the library is not instrumented.
+if(HYPERSKIN_FUZZ)
+  set_source_files_properties(import.cpp import_compressed.cpp PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+endif()

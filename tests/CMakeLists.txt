@@ -26,6 +26,10 @@ foreach(name ${HYPERSKIN_UNIT_TESTS})
       HYPERSKIN_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
       HYPERSKIN_SAMPLES_DIR="${PROJECT_SOURCE_DIR}/samples")
     hyperskin_warnings(${name})
+    # The harness, not the product: at -O1 it compiles in about half the time of Release's -O3 (export_test.cpp:
+    # 36 s against 68 s on the 2-core machine; the test files were half of the Release build), and what the tests
+    # run is the library's code, which keeps the build type's flags.
+    target_compile_options(${name} PRIVATE $<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:-O1>)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT OMP_WAIT_POLICY=passive)
   endif()
 endforeach()
