@@ -21,6 +21,7 @@
 #include <set>
 #include <sstream>
 #include <tuple>
+#include <type_traits>
 
 namespace hyperskin {
 namespace {
@@ -150,6 +151,56 @@ int appendWholeVec3(tinygltf::Model& model, int buffer, const std::vector<float>
     std::vector<T> units(values.size());
     for (size_t e = 0; e < values.size(); ++e) units[e] = T(std::lround(values[e]));
     return appendAccessor(model, buffer, units, component_type, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
+}
+
+// The same VEC3 data as a sparse accessor over zeros (no bufferView): only the elements that are not zero, with their
+// indices (UNSIGNED_SHORT up to 65536 elements unless wide_indices, else UNSIGNED_INT). T converts each value (whole
+// units are rounded).
+template <typename T>
+int appendSparseVec3(tinygltf::Model& model, int buffer, const std::vector<float>& values, int component_type,
+                     bool wide_indices) {
+    auto stored = [](float v) { return std::is_floating_point<T>::value ? T(v) : T(std::lround(v)); };
+    const size_t count = values.size() / 3;
+    std::vector<uint32_t> indices;
+    std::vector<T> nonzero;
+    for (size_t n = 0; n < count; ++n) {
+        const T x = stored(values[3 * n]), y = stored(values[3 * n + 1]), z = stored(values[3 * n + 2]);
+        if (x == T(0) && y == T(0) && z == T(0)) continue;
+        indices.push_back(uint32_t(n));
+        nonzero.insert(nonzero.end(), {x, y, z});
+    }
+    tinygltf::Accessor accessor;
+    accessor.bufferView = -1;  // zeros, with the sparse elements substituted
+    accessor.componentType = component_type;
+    accessor.type = TINYGLTF_TYPE_VEC3;
+    accessor.count = count;
+    accessor.minValues.assign(3, std::numeric_limits<double>::infinity());
+    accessor.maxValues.assign(3, -std::numeric_limits<double>::infinity());
+    for (size_t e = 0; e < values.size(); ++e) {
+        const double v = double(stored(values[e]));
+        accessor.minValues[e % 3] = std::min(accessor.minValues[e % 3], v);
+        accessor.maxValues[e % 3] = std::max(accessor.maxValues[e % 3], v);
+    }
+    if (!indices.empty()) {
+        accessor.sparse.isSparse = true;
+        accessor.sparse.count = int(indices.size());
+        if (count <= 65536 && !wide_indices) {
+            const std::vector<uint16_t> narrow(indices.begin(), indices.end());
+            accessor.sparse.indices.bufferView = appendView(
+                model, buffer, reinterpret_cast<const unsigned char*>(narrow.data()), narrow.size() * 2, 0);
+            accessor.sparse.indices.componentType = kUShort;
+        } else {
+            accessor.sparse.indices.bufferView = appendView(
+                model, buffer, reinterpret_cast<const unsigned char*>(indices.data()), indices.size() * 4, 0);
+            accessor.sparse.indices.componentType = kUInt;
+        }
+        accessor.sparse.indices.byteOffset = 0;
+        accessor.sparse.values.bufferView = appendView(
+            model, buffer, reinterpret_cast<const unsigned char*>(nonzero.data()), nonzero.size() * sizeof(T), 0);
+        accessor.sparse.values.byteOffset = 0;
+    }
+    model.accessors.push_back(accessor);
+    return int(model.accessors.size()) - 1;
 }
 
 size_t elementSize(const tinygltf::Accessor& accessor) {
@@ -1407,9 +1458,24 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
                 largest = std::max(largest, std::abs(v));
                 whole = whole && std::abs(v - std::round(v)) < 1e-2f;
             }
+            const int component = whole && largest <= 127.0f ? kByte : whole && largest <= 32767.0f ? kShort : kFloat;
+            // Mostly zeros (the key corrections): a sparse accessor, where its indices and values take less than the
+            // dense data would (with meshopt, a quarter of it: the codec packs runs of zeros into a few bits; the
+            // sparse indices are then UNSIGNED_INT, whose byte columns the codec's deltas suit).
+            const bool meshopt = settings.compression == Compression::meshopt;
+            const size_t element = component == kByte ? 3 : component == kShort ? 6 : 12;
+            size_t nonzero = 0;
+            for (size_t n = 0; n < count; ++n)
+                nonzero += values[3 * n] != 0 || values[3 * n + 1] != 0 || values[3 * n + 2] != 0;
+            const size_t dense_bytes = count * ((element + 3) / 4 * 4);
+            const size_t sparse_bytes = nonzero * (element + (count <= 65536 && !meshopt ? 2 : 4));
+            const bool sparse = sparse_bytes * (meshopt ? 4 : 1) < dense_bytes;
             const int accessor =
-                whole && largest <= 127.0f     ? appendWholeVec3<int8_t>(model, pending_buffer, values, kByte)
-                : whole && largest <= 32767.0f ? appendWholeVec3<int16_t>(model, pending_buffer, values, kShort)
+                sparse ? (component == kByte    ? appendSparseVec3<int8_t>(model, pending_buffer, values, kByte, meshopt)
+                          : component == kShort ? appendSparseVec3<int16_t>(model, pending_buffer, values, kShort, meshopt)
+                                                : appendSparseVec3<float>(model, pending_buffer, values, kFloat, meshopt))
+                : component == kByte  ? appendWholeVec3<int8_t>(model, pending_buffer, values, kByte)
+                : component == kShort ? appendWholeVec3<int16_t>(model, pending_buffer, values, kShort)
                 : appendAccessor(model, pending_buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
             primitive.targets[size_t(slot)]["POSITION"] = accessor;
             target_accessors.insert(accessor);
@@ -1499,11 +1565,21 @@ Status Exporter::rebuildBuffers() {
     // The joint channels' keys share one view per kind (times, translations, rotations, scales) instead of
     // a view each: with hundreds of bones the views' JSON (and with meshopt each view's codec header and
     // tail) outweighed the keys themselves (horse-collapse at 256 bones: 211 KB of views for 393 KB of keys).
+    // Sparse accessors' indices and values share one view per kind too (key corrections: one sparse target per key,
+    // two views each otherwise).
+    enum Use { kData, kSparseIndices, kSparseValues };
     struct SharedView {
         std::vector<unsigned char> bytes;
-        std::vector<size_t> users;  // indices into `accessors`
+        std::vector<std::pair<size_t, Use>> users;  // indices into `accessors`, and which of its views
+        size_t append(const unsigned char* p, size_t elements, size_t element, size_t stride, size_t component) {
+            bytes.resize((bytes.size() + component - 1) / component * component, 0);
+            const size_t offset = bytes.size();
+            for (size_t e = 0; e < elements; ++e) bytes.insert(bytes.end(), p + e * stride, p + e * stride + element);
+            return offset;
+        }
     };
-    std::map<std::tuple<int, int, int>, SharedView> shared_views;  // (kind, component type, type) -> view
+    // (kind, component type, type) -> view; kind: channelKind, or -1 / -2 for sparse indices / values
+    std::map<std::tuple<int, int, int>, SharedView> shared_views;
     for (int a : live) {
         tinygltf::Accessor accessor = model.accessors[size_t(a)];
         const std::string what = "accessor " + std::to_string(a);
@@ -1519,11 +1595,8 @@ Status Exporter::rebuildBuffers() {
                 // channelKind 0 here: key times
                 SharedView& shared = shared_views[{channelKind(a), accessor.componentType, accessor.type}];
                 const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
-                shared.bytes.resize((shared.bytes.size() + component - 1) / component * component, 0);
-                accessor.byteOffset = shared.bytes.size();
-                for (size_t e = 0; e < accessor.count; ++e)
-                    shared.bytes.insert(shared.bytes.end(), p + e * stride, p + e * stride + element);
-                shared.users.push_back(accessors.size());  // its view is appended after the loop
+                accessor.byteOffset = shared.append(p, accessor.count, element, stride, component);
+                shared.users.emplace_back(accessors.size(), kData);  // its view is appended after the loop
             } else {
                 const bool attribute = attributes.count(a) > 0;
                 const size_t new_stride = attribute ? (element + 3) / 4 * 4 : element;
@@ -1543,20 +1616,26 @@ Status Exporter::rebuildBuffers() {
             Status status = viewRange(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset),
                                       count * index_size, p, what + " sparse indices");
             if (!status.ok) return status;
-            accessor.sparse.indices.bufferView = appendView(out_data, 0, p, count * index_size, 0);
-            accessor.sparse.indices.byteOffset = 0;
+            SharedView& indices_view = shared_views[{-1, accessor.sparse.indices.componentType, TINYGLTF_TYPE_SCALAR}];
+            accessor.sparse.indices.byteOffset = int(indices_view.append(p, count, index_size, index_size, index_size));
+            indices_view.users.emplace_back(accessors.size(), kSparseIndices);
             status = viewRange(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset),
                                count * element, p, what + " sparse values");
             if (!status.ok) return status;
-            accessor.sparse.values.bufferView = appendView(out_data, 0, p, count * element, 0);
-            accessor.sparse.values.byteOffset = 0;
+            SharedView& values_view = shared_views[{-2, accessor.componentType, accessor.type}];
+            const size_t component = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType)));
+            accessor.sparse.values.byteOffset = int(values_view.append(p, count, element, element, component));
+            values_view.users.emplace_back(accessors.size(), kSparseValues);
         }
         accessor_map[a] = int(accessors.size());
         accessors.push_back(accessor);
     }
     for (const auto& entry : shared_views) {
         const int view = appendView(out_data, 0, entry.second.bytes.data(), entry.second.bytes.size(), 0);
-        for (size_t user : entry.second.users) accessors[user].bufferView = view;
+        for (const auto& [user, use] : entry.second.users)
+            (use == kData ? accessors[user].bufferView
+                          : use == kSparseIndices ? accessors[user].sparse.indices.bufferView
+                                                  : accessors[user].sparse.values.bufferView) = view;
     }
 
     // Draco-compressed primitives name their data by buffer view.
@@ -2030,6 +2109,15 @@ Status Exporter::compressMeshopt() {
     std::map<int, std::vector<int>> users;  // view -> accessors reading it
     for (size_t a = 0; a < model.accessors.size(); ++a)
         if (model.accessors[a].bufferView >= 0) users[model.accessors[a].bufferView].push_back(int(a));
+    // Views of sparse indices and values (rebuildBuffers puts them in views of their own, one per kind): compressed as plain
+    // ATTRIBUTES streams, indices 4 bytes a row, values 12 (two SHORT VEC3, four BYTE VEC3), zero-padded to whole
+    // rows; the decoded view is then that much longer, which its accessors do not read.
+    std::map<int, size_t> sparse_rows;
+    for (const tinygltf::Accessor& accessor : model.accessors)
+        if (accessor.sparse.isSparse) {
+            sparse_rows[accessor.sparse.indices.bufferView] = 4;
+            sparse_rows[accessor.sparse.values.bufferView] = 12;
+        }
 
     double smallest_diagonal = std::numeric_limits<double>::infinity();
     for (size_t m = 0; m < scene.meshes.size(); ++m)
@@ -2143,6 +2231,29 @@ Status Exporter::compressMeshopt() {
                 compressed = true;
             }
         }
+        auto rows = sparse_rows.find(int(v));
+        if (!compressed && it == users.end() && rows != sparse_rows.end() && view.buffer == 0 && view.byteLength > 0) {
+            CompressedView mv;
+            mv.byte_stride = rows->second;
+            mv.count = (view.byteLength + mv.byte_stride - 1) / mv.byte_stride;
+            std::vector<unsigned char> data(p, p + view.byteLength);
+            data.resize(mv.count * mv.byte_stride, 0);
+            std::vector<unsigned char> encoded;
+            if (meshoptLayoutAllowed(mv.count, mv.byte_stride, mv.mode, mv.filter) &&
+                meshoptEncode(data.data(), mv.count, mv.byte_stride, mv.mode, encoded) && encoded.size() < view.byteLength) {
+                packed.resize(align(packed.size()), 0);
+                mv.byte_offset = packed.size();
+                mv.byte_length = encoded.size();
+                packed.insert(packed.end(), encoded.begin(), encoded.end());
+                fallback = align(fallback);
+                view.buffer = 1;
+                view.byteOffset = fallback;
+                view.byteLength = data.size();
+                fallback += view.byteLength;
+                meshopt_views[int(v)] = mv;
+                compressed = true;
+            }
+        }
         if (!compressed) {
             packed.resize(align(packed.size()), 0);
             const size_t offset = packed.size();
@@ -2166,6 +2277,19 @@ int64_t Exporter::storedBytes(const std::set<int>& accessors) const {
     for (int a : accessors) {
         if (a < 0 || size_t(a) >= model.accessors.size() || draco_accessors.count(a)) continue;
         const tinygltf::Accessor& accessor = model.accessors[size_t(a)];
+        if (accessor.sparse.isSparse) {  // its indices and values; in a compressed view, their share of it
+            auto share = [&](int view, size_t size) {
+                auto c = meshopt_views.find(view);
+                if (c == meshopt_views.end() || c->second.count == 0) return int64_t(size);
+                return int64_t(std::llround(double(c->second.byte_length) * double(size) /
+                                            double(c->second.count * c->second.byte_stride)));
+            };
+            const size_t count = size_t(accessor.sparse.count);
+            bytes += share(accessor.sparse.indices.bufferView,
+                           count * size_t(tinygltf::GetComponentSizeInBytes(uint32_t(accessor.sparse.indices.componentType))));
+            bytes += share(accessor.sparse.values.bufferView, count * elementSize(accessor));
+        }
+        if (accessor.bufferView < 0) continue;
         auto it = meshopt_views.find(accessor.bufferView);
         if (it == meshopt_views.end()) {
             bytes += int64_t(accessor.count * elementSize(accessor));

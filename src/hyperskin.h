@@ -268,6 +268,17 @@ struct TargetGrid {
 void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& grid, Skinning& skinning,
                         const std::vector<bool>& target_frames = {}, bool unit_weights = true);
 
+// Key corrections, a bound on the largest error: at each key of `mesh` (frame; keys added between the input's too),
+// each vertex farther than tolerance x the rest's bounding-box diagonal from its frame, with the skin and its
+// residual targets, gets the rest-space displacement c that its blended 3x3 part M turns into that error (least
+// squares, on the file's grid, kept where it brings the vertex nearer). Each key with some correction becomes one
+// more morph target, appended to skinning.targets, at weight 1 at its key and 0 at every other: engines interpolate
+// it in and out over the neighbouring keys, as the input's morph weights interpolate. Most of such a target is
+// zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected. A vertex stays beyond
+// the tolerance where the grid's step, turned by M, is larger, and where a bone nearly collapses it (M nearly
+// singular): c is capped at the diagonal.
+int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning);
+
 // ---------------------------------------------------------------------------------------------
 // Export
 // ---------------------------------------------------------------------------------------------
@@ -416,6 +427,9 @@ struct Report {
     double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)
     double bpvf_animation = 0;            // 8 * (animation + skin attributes + inverse binds + targets) / (V F)
     int residual_targets = 0;             // set by the caller: residual morph targets per solved instance (at most)
+    int correction_targets = 0;           // set by the caller: key-correction morph targets per solved instance (at
+                                          // most; addKeyCorrections)
+    int64_t corrected_vertices = 0;       // set by the caller: (vertex, key) pairs the corrections move, all instances
     int64_t target_bytes = 0;             // residual morph targets (ExportStats::target_bytes)
     double bpvf_targets = 0;              // 8 * target_bytes / (V F)
     double bpvf_file = 0;                 // 8 * output file bytes / (V F)
@@ -434,7 +448,8 @@ struct Report {
 // candidate instance (no frames) counts as its rest pose at every frame. D comes from the bounding
 // box of the compared reference rest poses together; the errors pool all compared instances.
 // Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
-// animation_bytes, skin_bytes, inverse_bind_bytes, target_bytes, residual_targets, geometry_bytes, rounding_rms_*,
+// animation_bytes, skin_bytes, inverse_bind_bytes, target_bytes, residual_targets, correction_targets,
+// corrected_vertices, geometry_bytes, rounding_rms_*,
 // seconds, and output_bytes (0: taken from the
 // candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
 // min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.

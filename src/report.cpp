@@ -210,9 +210,13 @@ std::string reportText(const Report& r) {
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
             "bits/vertex/frame (joint animation + skin + inverse binds + residual targets)");
-    if (r.residual_targets > 0)
+    if (r.residual_targets > 0 || r.correction_targets > 0)
         out.add("bpvf targets", number(r.bpvf_targets),
-                "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual morph targets, in the above)");
+                "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual and " +
+                    std::to_string(r.correction_targets) + " key-correction morph targets, in the above)");
+    if (r.correction_targets > 0)
+        out.add("corrected", std::to_string(r.corrected_vertices),
+                "vertex-keys (moved by the key corrections, --max-vertex-error)");
     out.add("bpvf geometry", r.geometry_bytes > 0 ? number(r.bpvf_geometry) : "-",
             "bits/vertex/frame (rest geometry of the skinned meshes, as stored)");
     out.add("bpvf file", number(r.bpvf_file), "bits/vertex/frame (whole output file)");
@@ -228,7 +232,8 @@ std::string reportText(const Report& r) {
         out.add("animation data", std::to_string(r.animation_bytes), "bytes");
         out.add("skin attributes", std::to_string(r.skin_bytes), "bytes");
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");
-        if (r.residual_targets > 0) out.add("residual targets", std::to_string(r.target_bytes), "bytes");
+        if (r.residual_targets > 0 || r.correction_targets > 0)
+            out.add("residual targets", std::to_string(r.target_bytes), "bytes");
     }
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     if (measured && r.output_bytes > 0)
@@ -275,6 +280,8 @@ std::string reportJson(const Report& r) {
     j["bpvf_geometry"] = r.bpvf_geometry;
     j["bpvf_targets"] = r.bpvf_targets;
     j["residual_targets"] = r.residual_targets;
+    j["correction_targets"] = r.correction_targets;
+    j["corrected_vertices"] = r.corrected_vertices;
     j["bpvf_file"] = r.bpvf_file;
     j["bpvf_input_morph"] = r.bpvf_input_morph;
     j["input_bytes"] = r.input_bytes;

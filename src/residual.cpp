@@ -320,4 +320,70 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
     skinning.target_weights = U;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Key corrections
+// ---------------------------------------------------------------------------------------------
+
+int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning) {
+    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
+    const int B = int(skinning.weights.rows());
+    if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
+        skinning.transforms.cols() != 4 * B)
+        return 0;
+    const double diagonal = boundingDiagonal(mesh.rest), distance = tolerance * diagonal;
+    const int R = int(skinning.target_weights.cols());
+    const bool has_targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
+                             skinning.targets.cols() == V;
+    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+
+    // Per vertex, independently (the same at any thread count): its correction at each key, 3F x V.
+    Eigen::MatrixXf correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
+    std::vector<int64_t> corrected(size_t(V), 0);
+    parallelChunks(V, 64, [&](int, int begin, int end) {
+        for (int i = begin; i < end; ++i)
+            for (int k = 0; k < F; ++k) {
+                const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
+                Eigen::Vector3d error = s.r;
+                if (has_targets)
+                    error -= s.M * (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
+                                    skinning.target_weights.row(k).transpose());
+                if (!(error.norm() > distance)) continue;
+                // Exact where M is regular; where a bone nearly collapses the vertex (horse-collapse: smallest
+                // singular value 1e-4) the displacement that M turns into the error grows as 1 / sigma, up to the
+                // mesh's own size, beyond which what it would show between keys outweighs the key.
+                Eigen::Matrix3d A = s.M.transpose() * s.M;
+                A.diagonal().array() += 1e-12 * std::max(A.trace() / 3, 1e-300);
+                Eigen::VectorXd c = A.ldlt().solve(s.M.transpose() * error);
+                if (c.norm() > diagonal) c *= diagonal / c.norm();
+                if (on_grid) c = onGrid(c, A, grid);
+                c = c.cast<float>().cast<double>();
+                // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
+                if (!c.allFinite() || !((error - s.M * c).norm() < error.norm())) continue;
+                correction.block<3, 1>(3 * k, i) = c.cast<float>();
+                ++corrected[size_t(i)];
+            }
+    });
+    std::vector<int> keys;  // keys with some correction: one target each
+    for (int k = 0; k < F; ++k)
+        if (!correction.middleRows(3 * Eigen::Index(k), 3).isZero(0)) keys.push_back(k);
+    if (keys.empty()) return 0;
+
+    const int C = int(keys.size());
+    Eigen::MatrixXf targets(3 * Eigen::Index(R + C), V);
+    Eigen::MatrixXd weights = Eigen::MatrixXd::Zero(F, R + C);
+    if (has_targets) {
+        targets.topRows(3 * R) = skinning.targets;
+        weights.leftCols(R) = skinning.target_weights;
+    }
+    for (int c = 0; c < C; ++c) {
+        targets.middleRows(3 * Eigen::Index(R + c), 3) = correction.middleRows(3 * Eigen::Index(keys[size_t(c)]), 3);
+        weights(keys[size_t(c)], R + c) = 1;
+    }
+    skinning.targets = std::move(targets);
+    skinning.target_weights = std::move(weights);
+    int64_t total = 0;
+    for (int64_t n : corrected) total += n;
+    return total;
+}
+
 }  // namespace hyperskin

@@ -232,6 +232,30 @@ hyperskin_cli_test(usage.residual_targets_draco
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/targets-draco.glb --residual-targets 2 --compress draco
   EXIT 1 STDERR "^Error: --residual-targets: not with --compress draco" ABSENT ${OUT}/targets-draco.glb)
 
+# Key corrections (--max-vertex-error): at every key, each vertex farther than 0.2 % of D from the input gets a
+# correction in one sparse morph target per key, so the file's largest error at the keys is 0.2 % of D, up to the
+# grid's rounding and the joints' fixed point (reached when written: 0.20003 %, 48 targets, 7,709 vertex-keys, 43.1
+# bpvf; 0.0364 % max at 16 bones without them is the tentacle's other end). The validator checks the file (sparse
+# accessors over zeros, their views meshopt-compressed). The input's vertex order, for the report of the file alone.
+hyperskin_compress_test(key_corrections ${SAMPLES}/tentacle.glb ${OUT}/key-corrections.glb 2
+  --bones 4 --max-vertex-error 0.002 --compress meshopt --quantize-mesh --position-bits 12 --keep-vertex-order --quiet)
+hyperskin_cli_test(compress.key_corrections_bound
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/key-corrections.glb.json max_error_relative LESS 0.00201 correction_targets GREATER 10
+       corrected_vertices GREATER 1000 bpvf_targets GREATER 0
+  REQUIRES compressed.key_corrections)
+hyperskin_cli_test(report_reproduces_key_corrections
+  ARGS report ${SAMPLES}/tentacle.glb ${OUT}/key-corrections.glb --json ${OUT}/key-corrections-report.json
+  EXIT 0 REMOVE ${OUT}/key-corrections-report.json
+  JSON_SAME ${OUT}/key-corrections.glb.json ${OUT}/key-corrections-report.json e_rms rms max_error vertices frames
+  REQUIRES compressed.key_corrections LABELS slow)
+hyperskin_cli_test(usage.max_vertex_error_range
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-range.glb --max-vertex-error 2
+  EXIT 1 STDERR "max-vertex-error" ABSENT ${OUT}/corrections-range.glb)
+hyperskin_cli_test(usage.max_vertex_error_draco
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-draco.glb --max-vertex-error 0.001 --compress draco
+  EXIT 1 STDERR "^Error: --max-vertex-error: not with --compress draco" ABSENT ${OUT}/corrections-draco.glb)
+
 # Same input and settings give the same bytes with 1 or 2 threads.
 foreach(threads 1 2)
   hyperskin_cli_test(compress.threads_${threads}

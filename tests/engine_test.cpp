@@ -134,6 +134,7 @@ struct EngineCase {
     std::vector<EngineOutput> outputs = {EngineOutput{}};
     double max_normal_degrees = 0;                   // > 0: bound on three's normals against the input's
     int residual_targets = 0;                        // > 0: residual morph targets (fitResidualTargets per output)
+    double max_vertex_error = 0;                     // > 0: key corrections (addKeyCorrections per output), sparse
 };
 
 // Largest angle in degrees between the columns of a and b, over the columns where both have a direction.
@@ -220,13 +221,16 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     // Residual targets fitted on this output's grid, as compress does (quantized: whole position units, BYTE or
     // SHORT where they fit; meshopt: fixed point).
     std::vector<Skinning> with_targets = skinnings;
-    for (size_t m = 0; c.residual_targets > 0 && m < input.meshes.size(); ++m) {
+    for (size_t m = 0; (c.residual_targets > 0 || c.max_vertex_error > 0) && m < input.meshes.size(); ++m) {
         if (with_targets[m].transforms.cols() == 0) continue;
         AnimatedMesh as_stored = input.meshes[m];
         as_stored.rest = storedRest(input.meshes[m], settings);
-        fitResidualTargets(as_stored, c.residual_targets, residualTargetGrid(input.meshes[m], settings),
-                           with_targets[m]);
+        const TargetGrid grid = residualTargetGrid(input.meshes[m], settings);
+        fitResidualTargets(as_stored, c.residual_targets, grid, with_targets[m]);
         ASSERT_GE(with_targets[m].target_weights.cols(), c.residual_targets) << input.meshes[m].label;  // + offset
+        if (c.max_vertex_error > 0) {
+            ASSERT_GT(addKeyCorrections(as_stored, c.max_vertex_error, grid, with_targets[m]), 0) << input.meshes[m].label;
+        }
     }
     ExportStats stats;
     Status status = writeGltf(input, with_targets, quantized, glb, settings, &stats, nullptr);
@@ -459,6 +463,18 @@ TEST(EngineAgreement, TentacleResidualTargets) {
                  output("meshopt", Compression::meshopt, false),
                  output("quantized", Compression::none, true),
                  output("meshopt-quantized-gltf", Compression::meshopt, true, false),
+                 withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12)};
+    checkAgreement(c);
+}
+
+// Key corrections after the residual targets: mostly-zero morph targets written as sparse accessors (no bufferView,
+// the moved vertices' indices and values), one per key, which three.js substitutes into zeros as our importer does.
+TEST(EngineAgreement, TentacleKeyCorrections) {
+    EngineCase c{"tentacle-corrections", samplesDir() + "/tentacle.glb", 4, 4};
+    c.residual_targets = 2;
+    c.max_vertex_error = 2e-3;
+    c.outputs = {EngineOutput{}, output("meshopt", Compression::meshopt, false),
+                 output("quantized", Compression::none, true),
                  withPositionBits(reordered(output("meshopt-reordered-12bit", Compression::meshopt, true)), 12)};
     checkAgreement(c);
 }

@@ -93,53 +93,66 @@ std::string tempPath(const std::string& name) {
 // count x components doubles (float and normalized/unnormalized integer components).
 std::vector<double> readAccessor(const tinygltf::Model& model, int index, bool raw = false) {
     const tinygltf::Accessor& accessor = model.accessors.at(size_t(index));
-    const tinygltf::BufferView& view = model.bufferViews.at(size_t(accessor.bufferView));
     const bool normalized = accessor.normalized && !raw;
     const int components = tinygltf::GetNumComponentsInType(uint32_t(accessor.type));
     const int size = tinygltf::GetComponentSizeInBytes(uint32_t(accessor.componentType));
-    const size_t stride = accessor.ByteStride(view);
-    const unsigned char* base = model.buffers.at(size_t(view.buffer)).data.data() + view.byteOffset + accessor.byteOffset;
-    std::vector<double> out;
-    for (size_t e = 0; e < accessor.count; ++e)
-        for (int c = 0; c < components; ++c) {
-            const unsigned char* p = base + e * stride + size_t(c * size);
-            double v = 0;
-            switch (accessor.componentType) {
-                case TINYGLTF_COMPONENT_TYPE_FLOAT: {
-                    float f;
-                    std::memcpy(&f, p, 4);
-                    v = f;
-                    break;
-                }
-                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: v = normalized ? p[0] / 255.0 : p[0]; break;
-                case TINYGLTF_COMPONENT_TYPE_BYTE: {
-                    int8_t b;
-                    std::memcpy(&b, p, 1);
-                    v = normalized ? std::max(b / 127.0, -1.0) : b;
-                    break;
-                }
-                case TINYGLTF_COMPONENT_TYPE_SHORT: {
-                    int16_t h;
-                    std::memcpy(&h, p, 2);
-                    v = normalized ? std::max(h / 32767.0, -1.0) : h;
-                    break;
-                }
-                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
-                    uint16_t u;
-                    std::memcpy(&u, p, 2);
-                    v = normalized ? u / 65535.0 : u;
-                    break;
-                }
-                case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
-                    uint32_t u;
-                    std::memcpy(&u, p, 4);
-                    v = u;
-                    break;
-                }
-                default: ADD_FAILURE() << "unexpected component type " << accessor.componentType;
+    auto component = [&](const unsigned char* p, int type) -> double {
+        switch (type) {
+            case TINYGLTF_COMPONENT_TYPE_FLOAT: {
+                float f;
+                std::memcpy(&f, p, 4);
+                return f;
             }
-            out.push_back(v);
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return normalized ? p[0] / 255.0 : p[0];
+            case TINYGLTF_COMPONENT_TYPE_BYTE: {
+                int8_t b;
+                std::memcpy(&b, p, 1);
+                return normalized ? std::max(b / 127.0, -1.0) : b;
+            }
+            case TINYGLTF_COMPONENT_TYPE_SHORT: {
+                int16_t h;
+                std::memcpy(&h, p, 2);
+                return normalized ? std::max(h / 32767.0, -1.0) : h;
+            }
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+                uint16_t u;
+                std::memcpy(&u, p, 2);
+                return normalized ? u / 65535.0 : u;
+            }
+            case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+                uint32_t u;
+                std::memcpy(&u, p, 4);
+                return u;
+            }
+            default: ADD_FAILURE() << "unexpected component type " << type; return 0;
         }
+    };
+    auto viewData = [&](int view_index, size_t offset) {
+        const tinygltf::BufferView& view = model.bufferViews.at(size_t(view_index));
+        return model.buffers.at(size_t(view.buffer)).data.data() + view.byteOffset + offset;
+    };
+    // Zeros without a bufferView (a sparse accessor over zeros), then the sparse elements substituted.
+    std::vector<double> out(accessor.count * size_t(components), 0.0);
+    if (accessor.bufferView >= 0) {
+        const size_t stride = accessor.ByteStride(model.bufferViews.at(size_t(accessor.bufferView)));
+        const unsigned char* base = viewData(accessor.bufferView, accessor.byteOffset);
+        for (size_t e = 0; e < accessor.count; ++e)
+            for (int c = 0; c < components; ++c)
+                out[e * size_t(components) + size_t(c)] = component(base + e * stride + size_t(c * size), accessor.componentType);
+    }
+    if (accessor.sparse.isSparse) {
+        const int index_type = accessor.sparse.indices.componentType;
+        const size_t index_size = size_t(tinygltf::GetComponentSizeInBytes(uint32_t(index_type)));
+        const unsigned char* indices = viewData(accessor.sparse.indices.bufferView, size_t(accessor.sparse.indices.byteOffset));
+        const unsigned char* values = viewData(accessor.sparse.values.bufferView, size_t(accessor.sparse.values.byteOffset));
+        for (size_t e = 0; e < size_t(accessor.sparse.count); ++e) {
+            uint32_t at = 0;
+            std::memcpy(&at, indices + e * index_size, index_size);  // little-endian, as glTF stores it
+            for (int c = 0; c < components; ++c)
+                out.at(size_t(at) * size_t(components) + size_t(c)) =
+                    component(values + (e * size_t(components) + size_t(c)) * size_t(size), accessor.componentType);
+        }
+    }
     return out;
 }
 
@@ -1658,6 +1671,67 @@ TEST(ExportOptions, QuantizedResidualTargetsAreWholePositionUnits) {
                 for (int a = 0; a < 3; ++a)
                     ASSERT_NEAR(values[size_t(3 * i + a)], expected(a), 1e-3) << "target " << r << " vertex " << i;
             }
+        }
+    }
+}
+
+// Morph targets that move few vertices (the key corrections) are written as sparse accessors over zeros: no
+// bufferView, the moved vertices' indices and values (BYTE / SHORT whole units with --quantize-mesh), and read back
+// as the targets they were, in every storage option that takes targets.
+TEST(ExportOptions, MostlyZeroTargetsAreSparse) {
+    BarCase c = makeBarCase(6);
+    Scene scene;
+    scene.path = "bar_frames";
+    scene.meshes.push_back(c.mesh);
+    const Eigen::Index V = c.mesh.rest.cols(), F = c.mesh.times.size();
+    const std::vector<Eigen::Index> moved = {1, 5, V - 1};
+    for (const Compression compression : {Compression::none, Compression::meshopt}) {
+        for (const bool quantize : {false, true}) {
+            SCOPED_TRACE(std::string(compression == Compression::meshopt ? "meshopt" : "none") +
+                         (quantize ? " quantized" : ""));
+            ExportSettings settings;
+            settings.compression = compression;
+            settings.quantize_mesh = quantize;
+            const TargetGrid grid = residualTargetGrid(c.mesh, settings);
+            // Two targets: whole grid steps at three vertices (100 and 1000 steps: BYTE and SHORT when quantized).
+            Skinning skinning = c.skinning;
+            skinning.targets = Eigen::MatrixXf::Zero(6, V);
+            skinning.target_weights = Eigen::MatrixXd::Zero(F, 2);
+            const double step = grid.step > 0 ? grid.step : 1e-3;
+            for (int r = 0; r < 2; ++r) {
+                for (const Eigen::Index i : moved)
+                    skinning.targets.block<3, 1>(3 * r, i) =
+                        (grid.to_world * Eigen::Vector3d(r == 0 ? 100 : 1000, -3, double(i % 50)) * step).cast<float>();
+                skinning.target_weights(r + 1, r) = 1;
+            }
+            const std::string path = tempPath(std::string("sparse_targets") + (quantize ? "_q" : "") +
+                                              (compression == Compression::meshopt ? "_m" : "") + ".glb");
+            ASSERT_TRUE(writeGltf(scene, {skinning}, {c.quantized}, path, settings, nullptr, nullptr).ok);
+            const nlohmann::json j = readGltfFile(path).json;
+            const nlohmann::json& targets = j["meshes"][0]["primitives"][0]["targets"];
+            ASSERT_EQ(targets.size(), 2u);
+            for (int r = 0; r < 2; ++r) {
+                const nlohmann::json& accessor = j["accessors"][targets[size_t(r)]["POSITION"].get<size_t>()];
+                EXPECT_FALSE(accessor.contains("bufferView")) << accessor.dump();
+                ASSERT_TRUE(accessor.contains("sparse")) << accessor.dump();
+                EXPECT_EQ(accessor["sparse"]["count"], moved.size());
+                EXPECT_EQ(accessor["count"], V);
+                if (quantize) {
+                    EXPECT_EQ(accessor["componentType"], r == 0 ? TINYGLTF_COMPONENT_TYPE_BYTE : TINYGLTF_COMPONENT_TYPE_SHORT);
+                }
+            }
+            // Read back through the importer (sparse substituted into zeros) at the keys: the skin with its targets.
+            Scene written;
+            ImportSettings at_input;
+            SampleTimes times{{c.mesh.times}, {c.mesh.clips}};
+            at_input.sample = &times;
+            ASSERT_TRUE(importGltf(path, at_input, written, nullptr).ok);
+            ASSERT_EQ(written.meshes.size(), 1u);
+            AnimatedMesh as_stored = c.mesh;
+            as_stored.rest = storedRest(c.mesh, settings);
+            const Eigen::MatrixXd expected = skinVertices(as_stored, skinning);  // weights as stored (localQuantize)
+            ASSERT_EQ(written.meshes[0].frames.rows(), expected.rows());
+            EXPECT_LT((written.meshes[0].frames.cast<double>() - expected).cwiseAbs().maxCoeff(), 1e-3 * diagonal(c.mesh));
         }
     }
 }

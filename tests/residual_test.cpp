@@ -191,5 +191,114 @@ TEST(ResidualTargets, SameAtAnyThreadCount) {
     EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());
 }
 
+// Largest vertex distance of the skin (with its targets) to the frames, over the frames where `at` is true (empty:
+// every frame).
+double largestError(const AnimatedMesh& mesh, const Skinning& skinning, const std::vector<bool>& at = {}) {
+    const Eigen::MatrixXd e = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    double largest = 0;
+    for (Eigen::Index k = 0; k < e.rows() / 3; ++k)
+        if (at.empty() || at[size_t(k)]) largest = std::max(largest, e.middleRows(3 * k, 3).colwise().norm().maxCoeff());
+    return largest;
+}
+
+TEST(KeyCorrections, BoundTheLargestErrorAtEveryKey) {
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    const double D = diagonal(c.mesh), tolerance = 1e-3;
+    ASSERT_GT(largestError(c.mesh, skinning), 4 * tolerance * D);  // the fields are there to mend
+    const int64_t corrected = addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));
+    // One target per key that needed one, at weight 1 there and 0 at every other key; only the vertices that were
+    // farther than the tolerance move.
+    const Eigen::Index C = skinning.target_weights.cols();
+    ASSERT_GT(C, 0);
+    ASSERT_LE(C, BulgeCase::F);
+    ASSERT_EQ(skinning.targets.rows(), 3 * C);
+    EXPECT_EQ(((skinning.target_weights.array() != 0) && (skinning.target_weights.array() != 1)).count(), 0);
+    EXPECT_TRUE((skinning.target_weights.colwise().sum().array() == 1).all());
+    Eigen::Index moved = 0;
+    for (Eigen::Index r = 0; r < C; ++r)
+        for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) moved += !skinning.targets.block<3, 1>(3 * r, i).isZero(0);
+    EXPECT_EQ(moved, corrected);
+    EXPECT_LT(moved, C * skinning.targets.cols());  // sparse: some vertices were near enough already
+    // The bones are left as they were.
+    EXPECT_EQ((skinning.transforms - c.truth.transforms).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(KeyCorrections, AfterTheResidualTargetsWhichStay) {
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    fitResidualTargets(c.mesh, 1, TargetGrid{}, skinning);  // leaves the twist
+    const Skinning targets_only = skinning;
+    const Eigen::Index R = targets_only.target_weights.cols();
+    const double D = diagonal(c.mesh), tolerance = 2e-4;
+    ASSERT_GT(largestError(c.mesh, skinning), 2 * tolerance * D);
+    addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    ASSERT_GT(skinning.target_weights.cols(), R);
+    EXPECT_TRUE(skinning.targets.topRows(3 * R) == targets_only.targets);
+    EXPECT_TRUE(skinning.target_weights.leftCols(R) == targets_only.target_weights);
+    EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));
+}
+
+TEST(KeyCorrections, OnTheGridWithinItsRounding) {
+    // Stored on a coarse grid the corrections leave at most the rounding of one step per coordinate (the bones are
+    // rigid here, so M does not scale it), and each is a whole number of steps.
+    const BulgeCase c;
+    Skinning skinning = c.bones();
+    const double D = diagonal(c.mesh), tolerance = 1e-3, step = std::ldexp(1.0, -11);
+    addKeyCorrections(c.mesh, tolerance, TargetGrid{Eigen::Matrix3d::Identity(), step}, skinning);
+    ASSERT_GT(skinning.targets.size(), 0);
+    EXPECT_LE(largestError(c.mesh, skinning), std::max(tolerance * D, std::sqrt(3.0) / 2 * step) * (1 + 1e-6));
+    for (Eigen::Index e = 0; e < skinning.targets.size(); ++e) {
+        const double units = double(skinning.targets(e)) / step;
+        EXPECT_EQ(units, std::round(units)) << e;
+    }
+}
+
+TEST(KeyCorrections, CappedWhereABoneCollapsesTheVertex) {
+    // At frame 0 every bone flattens y to a millionth: what the frame shows off the plane would take rest-space
+    // displacements of a million times the error. They stop at the diagonal; the other frames are bounded as usual.
+    BulgeCase c;
+    Skinning skinning = c.bones();
+    for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j) skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-6;
+    const double D = diagonal(c.mesh), tolerance = 1e-3;
+    addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    ASSERT_GT(skinning.targets.size(), 0);
+    double largest = 0;
+    for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r)
+        largest = std::max(largest, double(skinning.targets.middleRows(3 * r, 3).colwise().norm().maxCoeff()));
+    EXPECT_LE(largest, D * (1 + 1e-6));
+    EXPECT_GT(largest, 0.99 * D);  // capped, not left out
+    std::vector<bool> later(size_t(BulgeCase::F), true);
+    later[0] = false;
+    EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
+}
+
+TEST(KeyCorrections, NoneWithinTheTolerance) {
+    Skinning truth;
+    const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);
+    Skinning skinning;
+    skinning.weights = truth.weights;
+    skinning.transforms = truth.transforms;
+    EXPECT_EQ(addKeyCorrections(mesh, 1e-6, TargetGrid{}, skinning), 0);
+    EXPECT_EQ(skinning.targets.size(), 0);
+    EXPECT_EQ(skinning.target_weights.size(), 0);
+}
+
+TEST(KeyCorrections, SameAtAnyThreadCount) {
+    const BulgeCase c;
+    Skinning one = c.bones(), two = c.bones();
+    const TargetGrid grid{Eigen::Matrix3d::Identity(), std::ldexp(1.0, -12)};
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    addKeyCorrections(c.mesh, 1e-4, grid, one);
+    omp_set_num_threads(2);
+    addKeyCorrections(c.mesh, 1e-4, grid, two);
+    omp_set_num_threads(threads);
+    ASSERT_GT(one.targets.size(), 0);
+    EXPECT_TRUE(one.targets == two.targets);
+    EXPECT_TRUE(one.target_weights == two.target_weights);
+}
+
 }  // namespace
 }  // namespace hyperskin::test

@@ -228,6 +228,7 @@ struct CompressOptions {
     int position_bits = 16;
     int residual_targets = 0;
     bool signed_target_weights = false;
+    double max_vertex_error = 0;  // > 0: key corrections (addKeyCorrections) at this share of the diagonal
     bool quiet = false;
 };
 
@@ -334,7 +335,7 @@ int runCompress(const CompressOptions& o) {
         return usageError("--influences " + std::to_string(o.influences) + " exceeds --bones " +
                           std::to_string(o.bones) + " (a vertex cannot follow more bones than there are)");
     if (o.position_bits != 16 && !o.quantize_mesh && o.compress != "draco" &&
-        !(o.compress == "meshopt" && o.residual_targets > 0))
+        !(o.compress == "meshopt" && (o.residual_targets > 0 || o.max_vertex_error > 0)))
         return usageError("--position-bits " + std::to_string(o.position_bits) +
                           ": positions are quantized only with --quantize-mesh, --compress draco or (residual "
                           "targets) --compress meshopt --residual-targets");
@@ -347,6 +348,9 @@ int runCompress(const CompressOptions& o) {
     if (o.residual_targets > 0 && o.compress == "draco")
         return usageError("--residual-targets: not with --compress draco (Draco stores the vertices in its own order, "
                           "which the morph targets would have to follow); use --compress meshopt");
+    if (o.max_vertex_error > 0 && o.compress == "draco")
+        return usageError("--max-vertex-error: not with --compress draco (Draco stores the vertices in its own order, "
+                          "which the correction morph targets would have to follow); use --compress meshopt");
     if (!exists(o.input)) return fail(kExitInput, o.input, "no such file or folder");
     if (samePath(o.output, o.input))
         return usageError("-o " + o.output + ": is the input file (the output would replace it)");
@@ -512,8 +516,9 @@ int runCompress(const CompressOptions& o) {
         // The stored normals that the final skin turns nearest to the input's (where the input has them).
         for (size_t m = 0; m < scene.meshes.size(); ++m)
             if (skinnings[m].transforms.cols() > 0) skinnings[m].normals = fitRestNormals(scene.meshes[m], skinnings[m]);
-        // Residual morph targets for what the final skin misses, at this round's keys.
-        for (size_t m = 0; o.residual_targets > 0 && m < scene.meshes.size(); ++m) {
+        // Residual morph targets for what the final skin misses, then the key corrections, at this round's keys.
+        report.corrected_vertices = 0;
+        for (size_t m = 0; (o.residual_targets > 0 || o.max_vertex_error > 0) && m < scene.meshes.size(); ++m) {
             if (skinnings[m].transforms.cols() == 0) continue;
             const Clock::time_point fit_start = Clock::now();
             AnimatedMesh as_stored = scene.meshes[m];
@@ -523,14 +528,24 @@ int runCompress(const CompressOptions& o) {
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
                                                           : std::vector<bool>();
-            fitResidualTargets(as_stored, o.residual_targets, residualTargetGrid(scene.meshes[m], export_settings), skinnings[m],
-                               input_frames, !o.signed_target_weights);
+            const TargetGrid grid = residualTargetGrid(scene.meshes[m], export_settings);
+            fitResidualTargets(as_stored, o.residual_targets, grid, skinnings[m], input_frames, !o.signed_target_weights);
             const int count = int(skinnings[m].target_weights.cols());
             report.residual_targets = std::max(report.residual_targets, count);
+            int64_t corrected = 0;
+            if (o.max_vertex_error > 0) {
+                corrected = addKeyCorrections(as_stored, o.max_vertex_error, grid, skinnings[m]);
+                report.corrected_vertices += corrected;
+                report.correction_targets =
+                    std::max(report.correction_targets, int(skinnings[m].target_weights.cols()) - count);
+            }
             if (!o.quiet) {
-                char line[256];
-                std::snprintf(line, sizeof line, "targets%s: %d residual morph targets, rms %.4g -> %.4g, %.2f s\n",
-                              scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", count, before,
+                char line[320];
+                std::snprintf(line, sizeof line,
+                              "targets%s: %d residual + %d key-correction morph targets (%lld vertex-keys), rms %.4g -> "
+                              "%.4g, %.2f s\n",
+                              scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", count,
+                              int(skinnings[m].target_weights.cols()) - count, (long long)corrected, before,
                               rmsError(as_stored, skinnings[m]), secondsSince(fit_start));
                 std::cerr << line;
             }
@@ -862,6 +877,14 @@ int main(int argc, char** argv) {
         ->type_name("R")
         ->capture_default_str()
         ->check(integerIn(0, 64));
+    compress->add_option("--max-vertex-error", c.max_vertex_error,
+                         "Bound the largest error at the input's keys: each vertex farther than E x the diagonal from "
+                         "its frame gets a correction there, one sparse morph target per such key (weight 1 at it, "
+                         "interpolated to 0 at the next keys); 0 = none. Within the position grid's rounding, which "
+                         "the report's max error shows; not with --compress draco")
+        ->type_name("E")
+        ->capture_default_str()
+        ->check(numberIn(0.0, 1.0, "0 .. 1"));
     compress->add_flag("--signed-target-weights", c.signed_target_weights,
                        "With --residual-targets: target weights in [-1, 1] instead of [0, 1] plus an offset target "
                        "(fewer bits, but Blender's importer clamps negative weights and plays them wrong)");
