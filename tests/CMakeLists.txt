@@ -28,8 +28,13 @@ foreach(name ${HYPERSKIN_UNIT_TESTS})
     hyperskin_warnings(${name})
     # The harness, not the product: at -O1 it compiles in about half the time of Release's -O3 (export_test.cpp:
     # 36 s against 68 s on the 2-core machine; the test files were half of the Release build), and what the tests
-    # run is the library's code, which keeps the build type's flags.
-    target_compile_options(${name} PRIVATE $<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:-O1>)
+    # run is the library's code, which keeps the build type's flags. In a sanitizer build (CI's build-asan: clang,
+    # -O1) at -O0: export_test.cpp compiles in 34 s instead of 83 s, and the library it checks stays at -O1.
+    if(HYPERSKIN_SANITIZE)
+      target_compile_options(${name} PRIVATE -O0)
+    else()
+      target_compile_options(${name} PRIVATE $<$<CONFIG:Release,RelWithDebInfo,MinSizeRel>:-O1>)
+    endif()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT OMP_WAIT_POLICY=passive)
   endif()
 endforeach()
