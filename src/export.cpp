@@ -2129,6 +2129,18 @@ Status Exporter::compressMeshopt() {
     std::vector<unsigned char> packed;
     size_t fallback = 0;
     auto align = [](size_t n) { return (n + 3) / 4 * 4; };
+    // The encoded stream goes to buffer 0; the view becomes its decoded extent in the fallback buffer (1).
+    auto storeCompressed = [&](tinygltf::BufferView& view, CompressedView& mv, const std::vector<unsigned char>& encoded) {
+        packed.resize(align(packed.size()), 0);
+        mv.byte_offset = packed.size();
+        mv.byte_length = encoded.size();
+        packed.insert(packed.end(), encoded.begin(), encoded.end());
+        fallback = align(fallback);
+        view.buffer = 1;
+        view.byteOffset = fallback;
+        view.byteLength = mv.count * mv.byte_stride;
+        fallback += view.byteLength;
+    };
     for (size_t v = 0; v < model.bufferViews.size(); ++v) {
         tinygltf::BufferView& view = model.bufferViews[v];
         const unsigned char* p = old.data() + view.byteOffset;
@@ -2209,15 +2221,7 @@ Status Exporter::compressMeshopt() {
             if (!data.empty() && meshoptLayoutAllowed(count, mv.byte_stride, mv.mode, mv.filter) &&
                 meshoptEncode(data.data(), count, mv.byte_stride, mv.mode, encoded) &&
                 encoded.size() < view.byteLength) {  // smaller than the view as it was
-                packed.resize(align(packed.size()), 0);
-                mv.byte_offset = packed.size();
-                mv.byte_length = encoded.size();
-                packed.insert(packed.end(), encoded.begin(), encoded.end());
-                fallback = align(fallback);
-                view.buffer = 1;
-                view.byteOffset = fallback;
-                view.byteLength = count * mv.byte_stride;
-                fallback += view.byteLength;
+                storeCompressed(view, mv, encoded);
                 for (int t : tiles) {
                     tinygltf::Accessor& tile = model.accessors[size_t(t)];
                     tile.byteOffset = tile.byteOffset / element * mv.byte_stride;
@@ -2241,15 +2245,7 @@ Status Exporter::compressMeshopt() {
             std::vector<unsigned char> encoded;
             if (meshoptLayoutAllowed(mv.count, mv.byte_stride, mv.mode, mv.filter) &&
                 meshoptEncode(data.data(), mv.count, mv.byte_stride, mv.mode, encoded) && encoded.size() < view.byteLength) {
-                packed.resize(align(packed.size()), 0);
-                mv.byte_offset = packed.size();
-                mv.byte_length = encoded.size();
-                packed.insert(packed.end(), encoded.begin(), encoded.end());
-                fallback = align(fallback);
-                view.buffer = 1;
-                view.byteOffset = fallback;
-                view.byteLength = data.size();
-                fallback += view.byteLength;
+                storeCompressed(view, mv, encoded);
                 meshopt_views[int(v)] = mv;
                 compressed = true;
             }

@@ -275,8 +275,9 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // more morph target, appended to skinning.targets, at weight 1 at its key and 0 at every other: engines interpolate
 // it in and out over the neighbouring keys, as the input's morph weights interpolate. Most of such a target is
 // zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected. A vertex stays beyond
-// the tolerance where the grid's step, turned by M, is larger, and where a bone nearly collapses it (M nearly
-// singular): c is capped at the diagonal.
+// the tolerance where the grid's step, turned by M, is larger, and where M nearly collapses it along the error
+// (nearly singular there): c is capped at 4 times the error over M's RMS singular value, since between keys, where
+// M no longer collapses it, a larger one shows as a spike.
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------

@@ -324,13 +324,17 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // Key corrections
 // ---------------------------------------------------------------------------------------------
 
+namespace {
+constexpr double kAmplification = 4;  // a key correction's largest size, in errors over M's RMS singular value
+}  // namespace
+
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning) {
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
     const int B = int(skinning.weights.rows());
     if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
         skinning.transforms.cols() != 4 * B)
         return 0;
-    const double diagonal = boundingDiagonal(mesh.rest), distance = tolerance * diagonal;
+    const double distance = tolerance * boundingDiagonal(mesh.rest);
     const int R = int(skinning.target_weights.cols());
     const bool has_targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
                              skinning.targets.cols() == V;
@@ -348,13 +352,16 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                     error -= s.M * (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
                                     skinning.target_weights.row(k).transpose());
                 if (!(error.norm() > distance)) continue;
-                // Exact where M is regular; where a bone nearly collapses the vertex (horse-collapse: smallest
-                // singular value 1e-4) the displacement that M turns into the error grows as 1 / sigma, up to the
-                // mesh's own size, beyond which what it would show between keys outweighs the key.
+                // Exact where M is regular. Where a bone nearly collapses the vertex along some direction (M nearly
+                // singular: horse-collapse, smallest singular value 1e-4 of the largest) the displacement grows as
+                // 1 / sigma; between keys, where M no longer collapses it, it would show as a spike (capped at the
+                // diagonal: horse-gallop, 32 bones, 25.8 % of D midway). So it stays within kAmplification times
+                // the error over M's RMS singular value: at most about that many times the error, between keys.
                 Eigen::Matrix3d A = s.M.transpose() * s.M;
                 A.diagonal().array() += 1e-12 * std::max(A.trace() / 3, 1e-300);
                 Eigen::VectorXd c = A.ldlt().solve(s.M.transpose() * error);
-                if (c.norm() > diagonal) c *= diagonal / c.norm();
+                const double cap = kAmplification * error.norm() / std::max(std::sqrt(A.trace() / 3), 1e-300);
+                if (c.norm() > cap) c *= cap / c.norm();
                 if (on_grid) c = onGrid(c, A, grid);
                 c = c.cast<float>().cast<double>();
                 // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).

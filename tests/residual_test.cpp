@@ -164,31 +164,27 @@ TEST(ResidualTargets, FittedToTheGivenFramesOnly) {
     EXPECT_GT(std::sqrt(f.topRows(3 * last).squaredNorm() / double(V * last)), 1e-5 * diagonal(c.mesh));
 }
 
-TEST(ResidualTargets, SameAtAnyThreadCount) {
-    const BulgeCase c;
+// fit(skinning) on the bones of c with 1 and with 2 threads: the same targets and weights, bit for bit.
+template <typename Fit>
+void expectSameAtOneAndTwoThreads(const BulgeCase& c, Fit fit) {
     Skinning one = c.bones(), two = c.bones();
     const int threads = omp_get_max_threads();
     omp_set_num_threads(1);
-    fitResidualTargets(c.mesh, 2, TargetGrid{}, one);
+    fit(one);
     omp_set_num_threads(2);
-    fitResidualTargets(c.mesh, 2, TargetGrid{}, two);
-    omp_set_num_threads(threads);
-    ASSERT_EQ(one.targets.size(), two.targets.size());
-    EXPECT_TRUE((one.targets.array() == two.targets.array()).all());
-    EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());
-    // And on a grid (the roundings offset per vertex).
-    const TargetGrid grid{Eigen::Matrix3d::Identity(), std::ldexp(1.0, -10)};
-    one = c.bones();
-    two = c.bones();
-    omp_set_num_threads(1);
-    fitResidualTargets(c.mesh, 2, grid, one);
-    omp_set_num_threads(2);
-    fitResidualTargets(c.mesh, 2, grid, two);
+    fit(two);
     omp_set_num_threads(threads);
     ASSERT_GT(one.targets.size(), 0);
-    ASSERT_EQ(one.targets.size(), two.targets.size());
-    EXPECT_TRUE((one.targets.array() == two.targets.array()).all());
-    EXPECT_TRUE((one.target_weights.array() == two.target_weights.array()).all());
+    EXPECT_TRUE(one.targets == two.targets);
+    EXPECT_TRUE(one.target_weights == two.target_weights);
+}
+
+TEST(ResidualTargets, SameAtAnyThreadCount) {
+    const BulgeCase c;
+    expectSameAtOneAndTwoThreads(c, [&](Skinning& s) { fitResidualTargets(c.mesh, 2, TargetGrid{}, s); });
+    // And on a grid (the roundings offset per vertex).
+    const TargetGrid grid{Eigen::Matrix3d::Identity(), std::ldexp(1.0, -10)};
+    expectSameAtOneAndTwoThreads(c, [&](Skinning& s) { fitResidualTargets(c.mesh, 2, grid, s); });
 }
 
 // Largest vertex distance of the skin (with its targets) to the frames, over the frames where `at` is true (empty:
@@ -257,18 +253,27 @@ TEST(KeyCorrections, OnTheGridWithinItsRounding) {
 
 TEST(KeyCorrections, CappedWhereABoneCollapsesTheVertex) {
     // At frame 0 every bone flattens y to a millionth: what the frame shows off the plane would take rest-space
-    // displacements of a million times the error. They stop at the diagonal; the other frames are bounded as usual.
+    // displacements of a million times the error, a spike between keys. Each stays within 4 times its error over
+    // M's RMS singular value (and is not left out: it goes to that bound); the other frames are bounded as usual.
     BulgeCase c;
     Skinning skinning = c.bones();
     for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j) skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-6;
+    const Eigen::MatrixXd before = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
     const double D = diagonal(c.mesh), tolerance = 1e-3;
     addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
-    ASSERT_GT(skinning.targets.size(), 0);
-    double largest = 0;
-    for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r)
-        largest = std::max(largest, double(skinning.targets.middleRows(3 * r, 3).colwise().norm().maxCoeff()));
-    EXPECT_LE(largest, D * (1 + 1e-6));
-    EXPECT_GT(largest, 0.99 * D);  // capped, not left out
+    ASSERT_GT(skinning.target_weights.cols(), 0);
+    ASSERT_EQ(skinning.target_weights(0, 0), 1.0);  // the first target is frame 0's
+    double nearest_to_cap = 0;
+    for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) {
+        Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            M += it.value() * skinning.transforms.block<3, 3>(0, 4 * it.row());
+        const double cap = 4 * before.block<3, 1>(0, i).norm() / std::sqrt((M.transpose() * M).trace() / 3);
+        const double size = skinning.targets.block<3, 1>(0, i).cast<double>().norm();
+        EXPECT_LE(size, cap * (1 + 1e-5)) << "vertex " << i;
+        nearest_to_cap = std::max(nearest_to_cap, size / cap);
+    }
+    EXPECT_GT(nearest_to_cap, 0.99);
     std::vector<bool> later(size_t(BulgeCase::F), true);
     later[0] = false;
     EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
@@ -287,17 +292,8 @@ TEST(KeyCorrections, NoneWithinTheTolerance) {
 
 TEST(KeyCorrections, SameAtAnyThreadCount) {
     const BulgeCase c;
-    Skinning one = c.bones(), two = c.bones();
     const TargetGrid grid{Eigen::Matrix3d::Identity(), std::ldexp(1.0, -12)};
-    const int threads = omp_get_max_threads();
-    omp_set_num_threads(1);
-    addKeyCorrections(c.mesh, 1e-4, grid, one);
-    omp_set_num_threads(2);
-    addKeyCorrections(c.mesh, 1e-4, grid, two);
-    omp_set_num_threads(threads);
-    ASSERT_GT(one.targets.size(), 0);
-    EXPECT_TRUE(one.targets == two.targets);
-    EXPECT_TRUE(one.target_weights == two.target_weights);
+    expectSameAtOneAndTwoThreads(c, [&](Skinning& s) { addKeyCorrections(c.mesh, 1e-4, grid, s); });
 }
 
 }  // namespace

@@ -518,6 +518,10 @@ int runCompress(const CompressOptions& o) {
             if (skinnings[m].transforms.cols() > 0) skinnings[m].normals = fitRestNormals(scene.meshes[m], skinnings[m]);
         // Residual morph targets for what the final skin misses, then the key corrections, at this round's keys.
         report.corrected_vertices = 0;
+        // Per instance and key, the largest vertex distance before the corrections: the key rounds below judge the
+        // skin by it, not by the corrections, which would lower the bar for adding keys to --key-tolerance alone
+        // and add keys wherever the joints' interpolation strays (horse-gallop, 32 bones, 0.01 %: 178 keys).
+        std::vector<Eigen::VectorXd> uncorrected_key_errors(scene.meshes.size());
         for (size_t m = 0; (o.residual_targets > 0 || o.max_vertex_error > 0) && m < scene.meshes.size(); ++m) {
             if (skinnings[m].transforms.cols() == 0) continue;
             const Clock::time_point fit_start = Clock::now();
@@ -534,6 +538,10 @@ int runCompress(const CompressOptions& o) {
             report.residual_targets = std::max(report.residual_targets, count);
             int64_t corrected = 0;
             if (o.max_vertex_error > 0) {
+                const Eigen::MatrixXd error = skinVertices(as_stored, skinnings[m]) - as_stored.frames.cast<double>();
+                uncorrected_key_errors[m].resize(error.rows() / 3);
+                for (Eigen::Index k = 0; k < error.rows() / 3; ++k)
+                    uncorrected_key_errors[m](k) = error.middleRows(3 * k, 3).colwise().norm().maxCoeff();
                 corrected = addKeyCorrections(as_stored, o.max_vertex_error, grid, skinnings[m]);
                 report.corrected_vertices += corrected;
                 report.correction_targets =
@@ -586,6 +594,9 @@ int runCompress(const CompressOptions& o) {
                 status = restoreVertexOrder(stats.vertex_order, written);
                 if (status.ok) status = compareScenes(scene, written, report);
                 if (status.ok) status = frameErrors(scene, written, key_errors);
+                for (size_t m = 0; m < key_errors.size() && m < uncorrected_key_errors.size(); ++m)
+                    if (uncorrected_key_errors[m].size() == key_errors[m].size())
+                        key_errors[m] = key_errors[m].cwiseMax(uncorrected_key_errors[m]);
             } else {
                 report.input_bytes = scene.input_bytes;
                 if (written.meshes.size() != scene.meshes.size())
