@@ -10,6 +10,14 @@
 namespace hyperskin::test {
 namespace {
 
+// The bones and weights of a skinning, without its targets.
+Skinning bonesOf(const Skinning& truth) {
+    Skinning skinning;
+    skinning.weights = truth.weights;
+    skinning.transforms = truth.transforms;
+    return skinning;
+}
+
 // The two-bone bar (exact LBS of its truth) plus two rest-space displacement fields, a bulge and a twist, that
 // the skin carries with weights that vary per frame independently of the bend: frame k shows
 // skin(rest + a_k bulge + b_k twist). Two targets reproduce it exactly; one leaves the smaller field.
@@ -34,12 +42,7 @@ struct BulgeCase {
         const Eigen::MatrixXd e = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
         return std::sqrt(e.squaredNorm() / double(e.size() / 3));
     }
-    Skinning bones() const {
-        Skinning skinning;
-        skinning.weights = truth.weights;
-        skinning.transforms = truth.transforms;
-        return skinning;
-    }
+    Skinning bones() const { return bonesOf(truth); }
 };
 
 TEST(ResidualTargets, TwoTargetsReproduceTwoFields) {
@@ -128,9 +131,7 @@ TEST(ResidualTargets, NoneWhereTheyWouldNotHelp) {
     // Exact LBS: nothing to mend, and targets rounded to a coarse step would only add error.
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);
-    Skinning skinning;
-    skinning.weights = truth.weights;
-    skinning.transforms = truth.transforms;
+    Skinning skinning = bonesOf(truth);
     fitResidualTargets(mesh, 3, TargetGrid{Eigen::Matrix3d::Identity(), 0.01}, skinning);
     EXPECT_EQ(skinning.targets.size(), 0);
     EXPECT_EQ(skinning.target_weights.size(), 0);
@@ -282,9 +283,7 @@ TEST(KeyCorrections, CappedWhereABoneCollapsesTheVertex) {
 TEST(KeyCorrections, NoneWithinTheTolerance) {
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);
-    Skinning skinning;
-    skinning.weights = truth.weights;
-    skinning.transforms = truth.transforms;
+    Skinning skinning = bonesOf(truth);
     EXPECT_EQ(addKeyCorrections(mesh, 1e-6, TargetGrid{}, skinning), 0);
     EXPECT_EQ(skinning.targets.size(), 0);
     EXPECT_EQ(skinning.target_weights.size(), 0);

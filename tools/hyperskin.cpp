@@ -338,7 +338,7 @@ int runCompress(const CompressOptions& o) {
         !(o.compress == "meshopt" && (o.residual_targets > 0 || o.max_vertex_error > 0)))
         return usageError("--position-bits " + std::to_string(o.position_bits) +
                           ": positions are quantized only with --quantize-mesh, --compress draco or (residual "
-                          "targets) --compress meshopt --residual-targets");
+                          "targets, key corrections) --compress meshopt with --residual-targets or --max-vertex-error");
     if (o.keep_vertex_order && o.compress != "meshopt")
         return usageError("--keep-vertex-order: only --compress meshopt reorders vertices");
     if (o.short_rotations && o.compress != "meshopt")
@@ -517,7 +517,8 @@ int runCompress(const CompressOptions& o) {
         for (size_t m = 0; m < scene.meshes.size(); ++m)
             if (skinnings[m].transforms.cols() > 0) skinnings[m].normals = fitRestNormals(scene.meshes[m], skinnings[m]);
         // Residual morph targets for what the final skin misses, then the key corrections, at this round's keys.
-        report.corrected_vertices = 0;
+        report.corrected_vertices = 0;  // this round's (the last round's are the file's)
+        report.correction_targets = 0;
         // Per instance and key, the largest vertex distance before the corrections: the key rounds below judge the
         // skin by it, not by the corrections, which would lower the bar for adding keys to --key-tolerance alone
         // and add keys wherever the joints' interpolation strays (horse-gallop, 32 bones, 0.01 %: 178 keys).
@@ -889,10 +890,11 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(integerIn(0, 64));
     compress->add_option("--max-vertex-error", c.max_vertex_error,
-                         "Bound the largest error at the input's keys: each vertex farther than E x the diagonal from "
-                         "its frame gets a correction there, one sparse morph target per such key (weight 1 at it, "
-                         "interpolated to 0 at the next keys); 0 = none. Within the position grid's rounding, which "
-                         "the report's max error shows; not with --compress draco")
+                         "Bound the largest error at the keys: each vertex farther than E x the diagonal from its "
+                         "frame gets a correction there, one sparse morph target per such key (weight 1 at it, "
+                         "interpolated to 0 at the next keys); 0 = none. Up to the position grid's rounding, and "
+                         "except where a bone nearly collapses a vertex (the report's max error shows it); not with "
+                         "--compress draco")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
