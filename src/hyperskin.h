@@ -276,8 +276,8 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // it in and out over the neighbouring keys, as the input's morph weights interpolate. Most of such a target is
 // zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected. A vertex stays beyond
 // the tolerance where the grid's step, turned by M, is larger, and where M nearly collapses it along the error
-// (nearly singular there): c is capped at 4 times the error over M's RMS singular value, since between keys, where
-// M no longer collapses it, a larger one shows as a spike.
+// (nearly singular there) and the neighbouring keys' M do not: c also keeps small what it shows midway to them
+// (the least squares weighs that at 1/64), since a large c there shows as a spike between the keys.
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning);
 
 // ---------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 namespace hyperskin {
@@ -325,7 +326,19 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // ---------------------------------------------------------------------------------------------
 
 namespace {
-constexpr double kAmplification = 4;  // a key correction's largest size, in errors over M's RMS singular value
+// A key correction's largest excess midway to a neighbouring key, in errors at its key. Engines blend the correction's
+// target from 1 at its key to 0 at the next, so midway the vertex moves by M_mid c / 2 with M_mid about
+// (M_k + M_next) / 2: e / 2 where M_next = M_k, as the input's own blend of its frames, plus the excess
+// (M_next - M_k) c / 4. Where M_k nearly collapses the vertex along its error (nearly singular: horse-collapse,
+// smallest singular value 1e-4 of the largest; affine bones pinned by few vertices) the exact c grows as 1 / sigma;
+// where the neighbours' M collapse it as well the excess stays small, but where they do not it is a spike
+// (horse-gallop, 32 bones, uncapped: 25.8 % of D midway).
+// Up to 8 times: horse-gallop, 128 bones, 0.01 % of D: a few vertices whose bones nearly collapse them (singular
+// values 2, 0.95, 0.02) need up to 7.3 to reach the bound; the largest error at the keys is 0.0102 % of D with 8,
+// 0.0196 % with 6, 0.0377 % with 4, and the largest midway the same 0.897 % with each. Where the bound is far below
+// what the bones reach, the spikes add keys (32 bones: 19 keys added with 8, 4 with 4; the key rounds judge the file).
+constexpr double kLargestExcess = 8;
+constexpr int kPowers = 40;  // the penalty's scale: 2^-40 .. 2^40 of M^T M's trace over the excesses'
 }  // namespace
 
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning) {
@@ -339,36 +352,71 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     const bool has_targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
                              skinning.targets.cols() == V;
     const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+    // The keys that engines blend each key with: the previous and next of its clip, none in a STEP clip.
+    std::vector<int> previous(size_t(F), -1), next(size_t(F), -1);
+    std::vector<ClipRange> clips = mesh.clips;
+    if (clips.empty()) clips.push_back({0, "", 0, F, false});
+    for (const ClipRange& clip : clips)
+        for (int k = clip.first_frame; !clip.step && k < clip.first_frame + clip.frame_count && k < F; ++k) {
+            if (k > clip.first_frame) previous[size_t(k)] = k - 1;
+            if (k + 1 < clip.first_frame + clip.frame_count && k + 1 < F) next[size_t(k)] = k + 1;
+        }
 
     // Per vertex, independently (the same at any thread count): its correction at each key, 3F x V.
     Eigen::MatrixXf correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
     std::vector<int64_t> corrected(size_t(V), 0);
     parallelChunks(V, 64, [&](int, int begin, int end) {
-        for (int i = begin; i < end; ++i)
+        std::vector<SkinnedVertex> at(static_cast<size_t>(F));
+        for (int i = begin; i < end; ++i) {
             for (int k = 0; k < F; ++k) {
-                const SkinnedVertex s = skinnedVertex(mesh, skinning, k, i);
-                Eigen::Vector3d error = s.r;
+                at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
                 if (has_targets)
-                    error -= s.M * (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
-                                    skinning.target_weights.row(k).transpose());
+                    at[size_t(k)].r -= at[size_t(k)].M *
+                                       (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
+                                        skinning.target_weights.row(k).transpose());
+            }
+            for (int k = 0; k < F; ++k) {
+                const Eigen::Matrix3d& M = at[size_t(k)].M;
+                const Eigen::Vector3d& error = at[size_t(k)].r;
                 if (!(error.norm() > distance)) continue;
-                // Exact where M is regular. Where a bone nearly collapses the vertex along some direction (M nearly
-                // singular: horse-collapse, smallest singular value 1e-4 of the largest) the displacement grows as
-                // 1 / sigma; between keys, where M no longer collapses it, it would show as a spike (capped at the
-                // diagonal: horse-gallop, 32 bones, 25.8 % of D midway). So it stays within kAmplification times
-                // the error over M's RMS singular value: at most about that many times the error, between keys.
-                Eigen::Matrix3d A = s.M.transpose() * s.M;
-                A.diagonal().array() += 1e-12 * std::max(A.trace() / 3, 1e-300);
-                Eigen::VectorXd c = A.ldlt().solve(s.M.transpose() * error);
-                const double cap = kAmplification * error.norm() / std::max(std::sqrt(A.trace() / 3), 1e-300);
-                if (c.norm() > cap) c *= cap / c.norm();
+                // The exact c where its excesses stay within kLargestExcess |e|, else the least squares with the
+                // smallest penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
+                Eigen::Matrix3d normal = M.transpose() * M, penalty = Eigen::Matrix3d::Zero();
+                std::vector<Eigen::Matrix3d> excess;
+                for (int n : {previous[size_t(k)], next[size_t(k)]})
+                    if (n >= 0) {
+                        excess.push_back((at[size_t(n)].M - M) / 4);
+                        penalty += excess.back().transpose() * excess.back();
+                    }
+                normal.diagonal().array() += 1e-12 * std::max(normal.trace() / 3, 1e-300);
+                const double limit = kLargestExcess * error.norm();
+                const double scale = normal.trace() / std::max(penalty.trace(), 1e-300);
+                // c for the penalty lambda, with its normal matrix A (the rounding's metric); whether it meets the limit.
+                Eigen::Matrix3d A;
+                auto solve = [&](double lambda, Eigen::VectorXd& c) {
+                    A = normal + lambda * penalty;
+                    c = A.ldlt().solve(M.transpose() * error);
+                    double largest = 0;
+                    for (const Eigen::Matrix3d& x : excess) largest = std::max(largest, (x * c).norm());
+                    return largest <= limit;
+                };
+                Eigen::VectorXd c;
+                if (!solve(0, c)) {
+                    int lo = -kPowers, hi = kPowers;  // lambda = 2^power scale; hi meets the limit (taken so at the top)
+                    while (hi - lo > 1) {
+                        const int mid = lo + (hi - lo) / 2;
+                        (solve(std::ldexp(scale, mid), c) ? hi : lo) = mid;
+                    }
+                    solve(std::ldexp(scale, hi), c);
+                }
                 if (on_grid) c = onGrid(c, A, grid);
                 c = c.cast<float>().cast<double>();
                 // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
-                if (!c.allFinite() || !((error - s.M * c).norm() < error.norm())) continue;
+                if (!c.allFinite() || !((error - M * c).norm() < error.norm())) continue;
                 correction.block<3, 1>(3 * k, i) = c.cast<float>();
                 ++corrected[size_t(i)];
             }
+        }
     });
     std::vector<int> keys;  // keys with some correction: one target each
     for (int k = 0; k < F; ++k)

@@ -12,6 +12,14 @@ find_program(HYPERSKIN_BLENDER blender)
 if(NOT HYPERSKIN_BLENDER)
   return()
 endif()
+# Debian's Blender runs the system Python, and the playback script needs numpy (python3-numpy is only a recommends of
+# blender: without it every playback failed).
+execute_process(COMMAND ${HYPERSKIN_BLENDER} -b --factory-startup --python-exit-code 1 --python-expr "import numpy"
+                RESULT_VARIABLE blender_numpy OUTPUT_QUIET ERROR_QUIET TIMEOUT 60)
+if(NOT blender_numpy EQUAL 0)
+  message(STATUS "Blender tests left out: ${HYPERSKIN_BLENDER} cannot import numpy (apt-get install python3-numpy)")
+  return()
+endif()
 
 # residual_targets: 3 morph targets under a 4-bone skin, weights in [0, 1] (Blender clamps negative ones: before,
 # 0.26 % of D off); no keys added (the playback reads keys on the 30 fps grid). Reached when written: 4.1e-7 D;

@@ -252,10 +252,19 @@ TEST(KeyCorrections, OnTheGridWithinItsRounding) {
     }
 }
 
-TEST(KeyCorrections, CappedWhereABoneCollapsesTheVertex) {
-    // At frame 0 every bone flattens y to a millionth: what the frame shows off the plane would take rest-space
-    // displacements of a million times the error, a spike between keys. Each stays within 4 times its error over
-    // M's RMS singular value (and is not left out: it goes to that bound); the other frames are bounded as usual.
+// Vertex i's blended 3x3 part at frame k.
+Eigen::Matrix3d blended(const Skinning& skinning, int k, Eigen::Index i) {
+    Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+    for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+        M += it.value() * skinning.transforms.block<3, 3>(3 * k, 4 * it.row());
+    return M;
+}
+
+TEST(KeyCorrections, SpikesMidwayStayWithinEightTimesTheError) {
+    // At frame 0 every bone flattens y to a millionth, at frame 1 not: what frame 0 shows off the plane would take
+    // rest-space displacements of a million times the error, which frame 1's bones turn into a spike midway. What a
+    // correction shows there beyond the blend of its error, (M_1 - M_0) c / 4, stays within 8 times its error (and
+    // the correction is not left out: it goes to that bound); the other frames are bounded as usual.
     BulgeCase c;
     Skinning skinning = c.bones();
     for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j) skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-6;
@@ -264,20 +273,36 @@ TEST(KeyCorrections, CappedWhereABoneCollapsesTheVertex) {
     addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
     ASSERT_GT(skinning.target_weights.cols(), 0);
     ASSERT_EQ(skinning.target_weights(0, 0), 1.0);  // the first target is frame 0's
-    double nearest_to_cap = 0;
+    double nearest_to_limit = 0;
+    Eigen::Index limited = 0;
     for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) {
-        Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
-            M += it.value() * skinning.transforms.block<3, 3>(0, 4 * it.row());
-        const double cap = 4 * before.block<3, 1>(0, i).norm() / std::sqrt((M.transpose() * M).trace() / 3);
-        const double size = skinning.targets.block<3, 1>(0, i).cast<double>().norm();
-        EXPECT_LE(size, cap * (1 + 1e-5)) << "vertex " << i;
-        nearest_to_cap = std::max(nearest_to_cap, size / cap);
+        const Eigen::Vector3d correction = skinning.targets.block<3, 1>(0, i).cast<double>();
+        const double limit = 8 * before.block<3, 1>(0, i).norm();
+        const double excess = ((blended(skinning, 1, i) - blended(skinning, 0, i)) * correction).norm() / 4;
+        EXPECT_LE(excess, limit * (1 + 1e-5)) << "vertex " << i;
+        nearest_to_limit = std::max(nearest_to_limit, excess / limit);
+        limited += excess > limit / 4;
     }
-    EXPECT_GT(nearest_to_cap, 0.99);
+    EXPECT_GT(nearest_to_limit, 0.5);
+    EXPECT_GT(limited, 0);
     std::vector<bool> later(size_t(BulgeCase::F), true);
     later[0] = false;
     EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
+}
+
+TEST(KeyCorrections, ExactWhereEveryKeyCollapsesTheVertexAlike) {
+    // Every bone flattens y to 1e-4 at every frame: the corrections are up to 1e4 times their errors, but the
+    // neighbouring keys' bones flatten them alike, so nothing spikes midway and every key is within the bound.
+    BulgeCase c;
+    Skinning skinning = c.bones();
+    for (int k = 0; k < BulgeCase::F; ++k)
+        for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j)
+            skinning.transforms.block<3, 1>(3 * k, 4 * j + 1) *= 1e-4;
+    const double D = diagonal(c.mesh), tolerance = 1e-3;
+    ASSERT_GT(largestError(c.mesh, skinning), 4 * tolerance * D);
+    addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));
+    EXPECT_GT(skinning.targets.cwiseAbs().maxCoeff(), 10 * D);
 }
 
 TEST(KeyCorrections, NoneWithinTheTolerance) {
