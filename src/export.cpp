@@ -119,6 +119,18 @@ int appendView(tinygltf::Model& model, int buffer, const unsigned char* bytes, s
     return int(model.bufferViews.size()) - 1;
 }
 
+// The accessor's per-component min and max over `values` (count * components values).
+template <typename T>
+void setMinMax(tinygltf::Accessor& accessor, const std::vector<T>& values, int components) {
+    accessor.minValues.assign(size_t(components), std::numeric_limits<double>::infinity());
+    accessor.maxValues.assign(size_t(components), -std::numeric_limits<double>::infinity());
+    for (size_t e = 0; e < values.size(); ++e) {
+        const size_t c = e % size_t(components);
+        accessor.minValues[c] = std::min(accessor.minValues[c], double(values[e]));
+        accessor.maxValues[c] = std::max(accessor.maxValues[c], double(values[e]));
+    }
+}
+
 // Appends an accessor with its own tightly packed view. `values` holds count * components values.
 template <typename T>
 int appendAccessor(tinygltf::Model& model, int buffer, const std::vector<T>& values, int component_type,
@@ -132,15 +144,7 @@ int appendAccessor(tinygltf::Model& model, int buffer, const std::vector<T>& val
     accessor.type = type;
     accessor.normalized = normalized;
     accessor.count = values.size() / size_t(components);
-    if (min_max && !values.empty()) {
-        accessor.minValues.assign(size_t(components), std::numeric_limits<double>::infinity());
-        accessor.maxValues.assign(size_t(components), -std::numeric_limits<double>::infinity());
-        for (size_t e = 0; e < values.size(); ++e) {
-            const size_t c = e % size_t(components);
-            accessor.minValues[c] = std::min(accessor.minValues[c], double(values[e]));
-            accessor.maxValues[c] = std::max(accessor.maxValues[c], double(values[e]));
-        }
-    }
+    if (min_max && !values.empty()) setMinMax(accessor, values, components);
     model.accessors.push_back(accessor);
     return int(model.accessors.size()) - 1;
 }
@@ -153,6 +157,9 @@ int appendWholeVec3(tinygltf::Model& model, int buffer, const std::vector<float>
     return appendAccessor(model, buffer, units, component_type, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
 }
 
+// Whether a sparse accessor over `count` elements stores its indices as UNSIGNED_SHORT (else UNSIGNED_INT).
+bool narrowSparseIndices(size_t count, bool wide_indices) { return count <= 65536 && !wide_indices; }
+
 // The same VEC3 data as a sparse accessor over zeros (no bufferView): only the elements that are not zero, with their
 // indices (UNSIGNED_SHORT up to 65536 elements unless wide_indices, else UNSIGNED_INT). T converts each value (whole
 // units are rounded).
@@ -161,10 +168,12 @@ int appendSparseVec3(tinygltf::Model& model, int buffer, const std::vector<float
                      bool wide_indices) {
     auto stored = [](float v) { return std::is_floating_point<T>::value ? T(v) : T(std::lround(v)); };
     const size_t count = values.size() / 3;
+    std::vector<T> all(values.size());
+    std::transform(values.begin(), values.end(), all.begin(), stored);
     std::vector<uint32_t> indices;
     std::vector<T> nonzero;
     for (size_t n = 0; n < count; ++n) {
-        const T x = stored(values[3 * n]), y = stored(values[3 * n + 1]), z = stored(values[3 * n + 2]);
+        const T x = all[3 * n], y = all[3 * n + 1], z = all[3 * n + 2];
         if (x == T(0) && y == T(0) && z == T(0)) continue;
         indices.push_back(uint32_t(n));
         nonzero.insert(nonzero.end(), {x, y, z});
@@ -174,17 +183,11 @@ int appendSparseVec3(tinygltf::Model& model, int buffer, const std::vector<float
     accessor.componentType = component_type;
     accessor.type = TINYGLTF_TYPE_VEC3;
     accessor.count = count;
-    accessor.minValues.assign(3, std::numeric_limits<double>::infinity());
-    accessor.maxValues.assign(3, -std::numeric_limits<double>::infinity());
-    for (size_t e = 0; e < values.size(); ++e) {
-        const double v = double(stored(values[e]));
-        accessor.minValues[e % 3] = std::min(accessor.minValues[e % 3], v);
-        accessor.maxValues[e % 3] = std::max(accessor.maxValues[e % 3], v);
-    }
+    setMinMax(accessor, all, 3);
     if (!indices.empty()) {
         accessor.sparse.isSparse = true;
         accessor.sparse.count = int(indices.size());
-        if (count <= 65536 && !wide_indices) {
+        if (narrowSparseIndices(count, wide_indices)) {
             const std::vector<uint16_t> narrow(indices.begin(), indices.end());
             accessor.sparse.indices.bufferView = appendView(
                 model, buffer, reinterpret_cast<const unsigned char*>(narrow.data()), narrow.size() * 2, 0);
@@ -1386,9 +1389,7 @@ Status Exporter::addAnimation(size_t m, const std::vector<BoneKeys>& bones, cons
 
 // Whether instance m has residual morph targets that fit it.
 bool hasResidualTargets(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const Eigen::Index R = skinning.target_weights.cols();
-    return R > 0 && skinning.target_weights.rows() == mesh.times.size() && skinning.targets.rows() == 3 * R &&
-           skinning.targets.cols() == mesh.rest.cols();
+    return hasTargets(skinning, mesh.times.size(), mesh.rest.cols());
 }
 
 // The residual morph targets of the node's solved instances (`ordered`, in primitive order; dequantize[o] maps
@@ -1468,7 +1469,7 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
             for (size_t n = 0; n < count; ++n)
                 nonzero += values[3 * n] != 0 || values[3 * n + 1] != 0 || values[3 * n + 2] != 0;
             const size_t dense_bytes = count * ((element + 3) / 4 * 4);
-            const size_t sparse_bytes = nonzero * (element + (count <= 65536 && !meshopt ? 2 : 4));
+            const size_t sparse_bytes = nonzero * (element + (narrowSparseIndices(count, meshopt) ? 2 : 4));
             const bool sparse = sparse_bytes * (meshopt ? 4 : 1) < dense_bytes;
             const int accessor =
                 sparse ? (component == kByte    ? appendSparseVec3<int8_t>(model, pending_buffer, values, kByte, meshopt)

@@ -56,6 +56,14 @@ inline double angleDegrees(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
     return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
 }
 
+// Whether the skinning has morph targets (residual targets, key corrections) that fit `frames` frames of `vertices`
+// vertices: one 3 x V block per target, one weight per frame and target.
+inline bool hasTargets(const Skinning& skinning, Eigen::Index frames, Eigen::Index vertices) {
+    const Eigen::Index R = skinning.target_weights.cols();
+    return R > 0 && skinning.target_weights.rows() == frames && skinning.targets.rows() == 3 * R &&
+           skinning.targets.cols() == vertices;
+}
+
 // Homogeneous rest point [v; 1] of vertex i.
 inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
     return Eigen::Vector4d(rest(0, i), rest(1, i), rest(2, i), 1.0);

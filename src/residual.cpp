@@ -349,8 +349,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
         return 0;
     const double distance = tolerance * boundingDiagonal(mesh.rest);
     const int R = int(skinning.target_weights.cols());
-    const bool has_targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
-                             skinning.targets.cols() == V;
+    const bool has_targets = hasTargets(skinning, F, V);
     const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
     // The keys that engines blend each key with: the previous and next of its clip, none in a STEP clip.
     std::vector<int> previous(size_t(F), -1), next(size_t(F), -1);

@@ -121,8 +121,7 @@ Eigen::MatrixXd skinVertices(const AnimatedMesh& mesh, const Skinning& skinning)
     const int V = int(mesh.rest.cols());
     Eigen::MatrixXd out = Eigen::MatrixXd::Zero(skinning.transforms.rows(), V);
     const Eigen::Index F = skinning.transforms.rows() / 3, R = skinning.target_weights.cols();
-    const bool targets = R > 0 && skinning.target_weights.rows() == F && skinning.targets.rows() == 3 * R &&
-                         skinning.targets.cols() == V;
+    const bool targets = hasTargets(skinning, F, V);
     for (int i = 0; i < skinning.weights.outerSize(); ++i) {
         const Eigen::Vector4d u = homogeneous(mesh.rest, i);
         for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
