@@ -290,6 +290,31 @@ TEST(KeyCorrections, SpikesMidwayStayWithinEightTimesTheError) {
     EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
 }
 
+// The spike case above with frame 0 in a clip of its own, or every clip STEP: engines blend no key with frame 0,
+// so its corrections are exact (within the bound), not limited by what frame 1's bones would show midway.
+TEST(KeyCorrections, NoNeighbourAcrossClipsOrInStepClips) {
+    for (const bool step : {false, true}) {
+        BulgeCase c;
+        c.mesh.clips = step ? std::vector<ClipRange>{{0, "step", 0, BulgeCase::F, true}}
+                            : std::vector<ClipRange>{{0, "first", 0, 1, false}, {1, "rest", 1, BulgeCase::F - 1, false}};
+        Skinning skinning = c.bones();
+        for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j)
+            skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-4;
+        const double D = diagonal(c.mesh), tolerance = 1e-3;
+        std::vector<bool> first(size_t(BulgeCase::F), false);
+        first[0] = true;
+        ASSERT_GT(largestError(c.mesh, skinning, first), 4 * tolerance * D);
+        addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+        EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6)) << (step ? "STEP" : "two clips");
+    }
+    // In one LINEAR clip, frame 1 is its neighbour and some of frame 0's corrections are limited.
+    BulgeCase c;
+    Skinning skinning = c.bones();
+    for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j) skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-4;
+    addKeyCorrections(c.mesh, 1e-3, TargetGrid{}, skinning);
+    EXPECT_GT(largestError(c.mesh, skinning), 1e-3 * diagonal(c.mesh) * 1.01);
+}
+
 TEST(KeyCorrections, ExactWhereEveryKeyCollapsesTheVertexAlike) {
     // Every bone flattens y to 1e-4 at every frame: the corrections are up to 1e4 times their errors, but the
     // neighbouring keys' bones flatten them alike, so nothing spikes midway and every key is within the bound.
