@@ -277,8 +277,8 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected. A vertex stays beyond
 // the tolerance where the grid's step, turned by M, is larger, and where M nearly collapses it along the error
 // (nearly singular there) and the neighbouring keys' M do not: what c shows midway to them beyond half its error,
-// (M_next - M_k) c / 4, stays within 8 times the error (the least squares with the smallest penalty on it that
-// does so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of
+// (M_next - M_k) c / 4, stays within 8 times the error and 64 times tolerance x diagonal (the least squares with
+// the smallest penalty on it that does so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of
 // the frame's clip (none in a STEP clip).
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning);
 

@@ -335,9 +335,13 @@ namespace {
 // (horse-gallop, 32 bones, uncapped: 25.8 % of D midway).
 // Up to 8 times: horse-gallop, 128 bones, 0.01 % of D: a few vertices whose bones nearly collapse them (singular
 // values 2, 0.95, 0.02) need up to 7.3 to reach the bound; the largest error at the keys is 0.0102 % of D with 8,
-// 0.0196 % with 6, 0.0377 % with 4, and the largest midway the same 0.897 % with each. Where the bound is far below
-// what the bones reach, the spikes add keys (32 bones: 19 keys added with 8, 4 with 4; the key rounds judge the file).
+// 0.0196 % with 6, 0.0377 % with 4, and the largest midway the same 0.897 % with each.
 constexpr double kLargestExcess = 8;
+// And at most 64 times the bound E x D, for errors far beyond it (a skin that misses the vertex: the two keys around a
+// midpoint each add theirs). horse-collapse, 16 bones + 33 targets, E 0.015 %: midway 3.19 % of D without this,
+// 1.74 % with it (1.52 % without corrections), 0.306 / 0.425 % at the keys; horse-gallop, 32 bones, E 0.01 %: 19
+// keys added without it, 4 with it, as without corrections. 32 times the bound: horse-gallop at 128 bones 0.0287 %.
+constexpr double kLargestExcessOfBound = 64;
 constexpr int kPowers = 40;  // the penalty's scale: 2^-40 .. 2^40 of M^T M's trace over the excesses'
 }  // namespace
 
@@ -378,8 +382,8 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 const Eigen::Matrix3d& M = at[size_t(k)].M;
                 const Eigen::Vector3d& error = at[size_t(k)].r;
                 if (!(error.norm() > distance)) continue;
-                // The exact c where its excesses stay within kLargestExcess |e|, else the least squares with the
-                // smallest penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
+                // The exact c where its excesses stay within the limit, else the least squares with the smallest
+                // penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
                 Eigen::Matrix3d normal = M.transpose() * M, penalty = Eigen::Matrix3d::Zero();
                 std::vector<Eigen::Matrix3d> excess;
                 for (int n : {previous[size_t(k)], next[size_t(k)]})
@@ -388,7 +392,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                         penalty += excess.back().transpose() * excess.back();
                     }
                 normal.diagonal().array() += 1e-12 * std::max(normal.trace() / 3, 1e-300);
-                const double limit = kLargestExcess * error.norm();
+                const double limit = std::min(kLargestExcess * error.norm(), kLargestExcessOfBound * distance);
                 const double scale = normal.trace() / std::max(penalty.trace(), 1e-300);
                 // c for the penalty lambda, with its normal matrix A (the rounding's metric); whether it meets the limit.
                 Eigen::Matrix3d A;

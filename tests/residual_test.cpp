@@ -260,34 +260,38 @@ Eigen::Matrix3d blended(const Skinning& skinning, int k, Eigen::Index i) {
     return M;
 }
 
-TEST(KeyCorrections, SpikesMidwayStayWithinEightTimesTheError) {
+TEST(KeyCorrections, SpikesMidwayStayWithinEightTimesTheErrorAndSixtyFourTimesTheBound) {
     // At frame 0 every bone flattens y to a millionth, at frame 1 not: what frame 0 shows off the plane would take
     // rest-space displacements of a million times the error, which frame 1's bones turn into a spike midway. What a
-    // correction shows there beyond the blend of its error, (M_1 - M_0) c / 4, stays within 8 times its error (and
-    // the correction is not left out: it goes to that bound); the other frames are bounded as usual.
-    BulgeCase c;
-    Skinning skinning = c.bones();
-    for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j) skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-6;
-    const Eigen::MatrixXd before = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
-    const double D = diagonal(c.mesh), tolerance = 1e-3;
-    addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
-    ASSERT_GT(skinning.target_weights.cols(), 0);
-    ASSERT_EQ(skinning.target_weights(0, 0), 1.0);  // the first target is frame 0's
-    double nearest_to_limit = 0;
-    Eigen::Index limited = 0;
-    for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) {
-        const Eigen::Vector3d correction = skinning.targets.block<3, 1>(0, i).cast<double>();
-        const double limit = 8 * before.block<3, 1>(0, i).norm();
-        const double excess = ((blended(skinning, 1, i) - blended(skinning, 0, i)) * correction).norm() / 4;
-        EXPECT_LE(excess, limit * (1 + 1e-5)) << "vertex " << i;
-        nearest_to_limit = std::max(nearest_to_limit, excess / limit);
-        limited += excess > limit / 4;
+    // correction shows there beyond the blend of its error, (M_1 - M_0) c / 4, stays within 8 times its error and
+    // 64 times the bound (and the correction is not left out: it goes to that limit); the other frames are bounded
+    // as usual.
+    // With a bound of 0.1 % of D the errors are beyond 8 times it, with 1 % some are not: both limits are reached.
+    Eigen::Index limited = 0, by_error = 0;  // near the limit; of them, where it is 8 times the error
+    for (const double tolerance : {1e-3, 1e-2}) {
+        BulgeCase c;
+        Skinning skinning = c.bones();
+        for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j)
+            skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-6;
+        const Eigen::MatrixXd before = skinVertices(c.mesh, skinning) - c.mesh.frames.cast<double>();
+        const double D = diagonal(c.mesh);
+        addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+        ASSERT_GT(skinning.target_weights.cols(), 0);
+        ASSERT_EQ(skinning.target_weights(0, 0), 1.0);  // the first target is frame 0's
+        for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) {
+            const Eigen::Vector3d correction = skinning.targets.block<3, 1>(0, i).cast<double>();
+            const double error = before.block<3, 1>(0, i).norm(), limit = std::min(8 * error, 64 * tolerance * D);
+            const double excess = ((blended(skinning, 1, i) - blended(skinning, 0, i)) * correction).norm() / 4;
+            EXPECT_LE(excess, limit * (1 + 1e-5)) << "vertex " << i << ", bound " << tolerance;
+            limited += excess > limit / 2;
+            by_error += excess > limit / 2 && 8 * error < 64 * tolerance * D;
+        }
+        std::vector<bool> later(size_t(BulgeCase::F), true);
+        later[0] = false;
+        EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
     }
-    EXPECT_GT(nearest_to_limit, 0.5);
-    EXPECT_GT(limited, 0);
-    std::vector<bool> later(size_t(BulgeCase::F), true);
-    later[0] = false;
-    EXPECT_LE(largestError(c.mesh, skinning, later), tolerance * D * (1 + 1e-6));
+    EXPECT_GT(by_error, 0);
+    EXPECT_GT(limited, by_error);  // and some at 64 times the bound
 }
 
 // The spike case above with frame 0 in a clip of its own, or every clip STEP: engines blend no key with frame 0,
