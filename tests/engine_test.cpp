@@ -479,6 +479,16 @@ TEST(EngineAgreement, TentacleKeyCorrections) {
     checkAgreement(c);
 }
 
+// Key corrections over several clips (multi_clip.glb: `swing`, `late`, which starts at 1 s, and `snap`, STEP): each
+// correction target is weighted 1 at its key in its own clip's weights channel and 0 in the others', STEP in `snap`.
+// 2 bones, 0.02 % of D: 10 targets, 568 vertex-keys.
+TEST(EngineAgreement, MultiClipKeyCorrections) {
+    EngineCase c{"multi-clip-corrections", dataDir() + "/inputs/multi_clip.glb", 2, 2};
+    c.max_vertex_error = 2e-4;
+    c.outputs = {EngineOutput{}, output("meshopt-quantized", Compression::meshopt, true)};
+    checkAgreement(c);
+}
+
 // NORMAL and NORMAL targets: three's normals of the output against the input's, in every output option (quantized:
 // NORMAL as normalised BYTE). With the input's NORMAL stored the largest angle was 47.6 degrees (the solve's
 // figure, TransformSolve.SkinnedNormalsOfTheMorphCube); with the NORMAL fitted to the skin (fitRestNormals) 28.3.
