@@ -274,13 +274,15 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // squares, on the file's grid, kept where it brings the vertex nearer). Each key with some correction becomes one
 // more morph target, appended to skinning.targets, at weight 1 at its key and 0 at every other: engines interpolate
 // it in and out over the neighbouring keys, as the input's morph weights interpolate. Most of such a target is
-// zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected. A vertex stays beyond
-// the tolerance where the grid's step, turned by M, is larger, and where M nearly collapses it along the error
-// (nearly singular there) and the neighbouring keys' M do not: what c shows midway to them beyond half its error,
-// (M_next - M_k) c / 4, stays within 8 times the error and 64 times tolerance x diagonal (the least squares with
-// the smallest penalty on it that does so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of
-// the frame's clip (none in a STEP clip).
-int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning);
+// zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected, and where asked, per key
+// the largest vertex distance before the corrections. A vertex stays beyond the tolerance where the grid's step,
+// turned by M, is larger, and where M nearly collapses it along the error (nearly singular there) and the
+// neighbouring keys' M do not: what c shows midway to them beyond half its error, (M_next - M_k) c / 4, stays within
+// 8 times the error and 64 times tolerance x diagonal (the least squares with the smallest penalty on it that does
+// so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of the
+// frame's clip (none in a STEP clip).
+int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
+                          Eigen::VectorXd* uncorrected_key_errors = nullptr);
 
 // ---------------------------------------------------------------------------------------------
 // Export

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 #include <utility>
 #include <vector>
 
@@ -345,7 +346,8 @@ constexpr double kLargestExcessOfBound = 64;
 constexpr int kPowers = 40;  // the penalty's scale: 2^-40 .. 2^40 of M^T M's trace over the excesses'
 }  // namespace
 
-int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning) {
+int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
+                          Eigen::VectorXd* uncorrected_key_errors) {
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
     const int B = int(skinning.weights.rows());
     if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
@@ -365,11 +367,15 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             if (k + 1 < clip.first_frame + clip.frame_count && k + 1 < F) next[size_t(k)] = k + 1;
         }
 
-    // Per vertex, independently (the same at any thread count): its correction at each key, 3F x V.
+    // Per vertex, independently (the same at any thread count): its correction at each key, 3F x V. Per key, the
+    // largest error before them (a maximum: the same in any order of the chunks).
     Eigen::MatrixXf correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
     std::vector<int64_t> corrected(size_t(V), 0);
+    Eigen::VectorXd largest_error = Eigen::VectorXd::Zero(F);
+    std::mutex largest_mutex;
     parallelChunks(V, 64, [&](int, int begin, int end) {
         std::vector<SkinnedVertex> at(static_cast<size_t>(F));
+        Eigen::VectorXd chunk_largest = Eigen::VectorXd::Zero(F);
         for (int i = begin; i < end; ++i) {
             for (int k = 0; k < F; ++k) {
                 at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
@@ -377,6 +383,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                     at[size_t(k)].r -= at[size_t(k)].M *
                                        (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
                                         skinning.target_weights.row(k).transpose());
+                chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
             }
             for (int k = 0; k < F; ++k) {
                 const Eigen::Matrix3d& M = at[size_t(k)].M;
@@ -385,11 +392,13 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 // The exact c where its excesses stay within the limit, else the least squares with the smallest
                 // penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
                 Eigen::Matrix3d normal = M.transpose() * M, penalty = Eigen::Matrix3d::Zero();
-                std::vector<Eigen::Matrix3d> excess;
+                Eigen::Matrix3d excess[2];
+                int neighbours = 0;
                 for (int n : {previous[size_t(k)], next[size_t(k)]})
                     if (n >= 0) {
-                        excess.push_back((at[size_t(n)].M - M) / 4);
-                        penalty += excess.back().transpose() * excess.back();
+                        excess[neighbours] = (at[size_t(n)].M - M) / 4;
+                        penalty += excess[neighbours].transpose() * excess[neighbours];
+                        ++neighbours;
                     }
                 normal.diagonal().array() += 1e-12 * std::max(normal.trace() / 3, 1e-300);
                 const double limit = std::min(kLargestExcess * error.norm(), kLargestExcessOfBound * distance);
@@ -400,7 +409,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                     A = normal + lambda * penalty;
                     c = A.ldlt().solve(M.transpose() * error);
                     double largest = 0;
-                    for (const Eigen::Matrix3d& x : excess) largest = std::max(largest, (x * c).norm());
+                    for (int n = 0; n < neighbours; ++n) largest = std::max(largest, (excess[n] * c).norm());
                     return largest <= limit;
                 };
                 Eigen::VectorXd c;
@@ -420,7 +429,10 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 ++corrected[size_t(i)];
             }
         }
+        const std::lock_guard<std::mutex> lock(largest_mutex);
+        largest_error = largest_error.cwiseMax(chunk_largest);
     });
+    if (uncorrected_key_errors) *uncorrected_key_errors = largest_error;
     std::vector<int> keys;  // keys with some correction: one target each
     for (int k = 0; k < F; ++k)
         if (!correction.middleRows(3 * Eigen::Index(k), 3).isZero(0)) keys.push_back(k);

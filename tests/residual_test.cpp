@@ -203,8 +203,17 @@ TEST(KeyCorrections, BoundTheLargestErrorAtEveryKey) {
     Skinning skinning = c.bones();
     const double D = diagonal(c.mesh), tolerance = 1e-3;
     ASSERT_GT(largestError(c.mesh, skinning), 4 * tolerance * D);  // the fields are there to mend
-    const int64_t corrected = addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    const Skinning before = skinning;
+    Eigen::VectorXd uncorrected;
+    const int64_t corrected = addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning, &uncorrected);
     EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));
+    // Per key, the largest error before the corrections, as the key rounds judge the skin.
+    ASSERT_EQ(uncorrected.size(), BulgeCase::F);
+    for (int k = 0; k < BulgeCase::F; ++k) {
+        std::vector<bool> at(size_t(BulgeCase::F), false);
+        at[size_t(k)] = true;
+        EXPECT_NEAR(uncorrected(k), largestError(c.mesh, before, at), 1e-12 * D) << "key " << k;
+    }
     // One target per key that needed one, at weight 1 there and 0 at every other key; only the vertices that were
     // farther than the tolerance move.
     const Eigen::Index C = skinning.target_weights.cols();

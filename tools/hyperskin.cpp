@@ -539,11 +539,8 @@ int runCompress(const CompressOptions& o) {
             report.residual_targets = std::max(report.residual_targets, count);
             int64_t corrected = 0;
             if (o.max_vertex_error > 0) {
-                const Eigen::MatrixXd error = skinVertices(as_stored, skinnings[m]) - as_stored.frames.cast<double>();
-                uncorrected_key_errors[m].resize(error.rows() / 3);
-                for (Eigen::Index k = 0; k < error.rows() / 3; ++k)
-                    uncorrected_key_errors[m](k) = error.middleRows(3 * k, 3).colwise().norm().maxCoeff();
-                corrected = addKeyCorrections(as_stored, o.max_vertex_error, grid, skinnings[m]);
+                corrected =
+                    addKeyCorrections(as_stored, o.max_vertex_error, grid, skinnings[m], &uncorrected_key_errors[m]);
                 report.corrected_vertices += corrected;
                 report.correction_targets =
                     std::max(report.correction_targets, int(skinnings[m].target_weights.cols()) - count);
