@@ -58,7 +58,10 @@ constexpr double kRigidTolerance = 1e-4;
 // layout, on the grid of 2^-22 at unit length to about 1e-7 (unitQuaternionsOnGrid: engines that compose a
 // key as stored and engines that normalise it agree to float precision), or with ExportSettings::
 // short_rotations QUATERNION keys of 16-bit components (the filter's maximum: about 2e-5 rad, half the
-// bytes); EXPONENTIAL scales with a 16-bit mantissa shared by x y z (relative error 2^-16); translations
+// bytes); EXPONENTIAL scales with a mantissa shared by x y z of 16 bits more the bits between the largest and
+// the smallest component (relative error 2^-16 of each; at most 24 bits, so 2^-23 of the largest beyond that: an
+// affine bone that nearly collapses has one far below the others, whose error 2^-16 of the largest was 0.0016 % of D
+// on horse-collapse); translations
 // in fixed point through the EXPONENTIAL layout with a step of at most 2^-22 of the smallest solved rest
 // diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near D; a 24-bit mantissa where
 // the translations are too large for that step). Key times and everything else are stored exactly.
@@ -66,6 +69,19 @@ constexpr double kRotationStep = 1.0 / (1 << 22);
 constexpr int kQuaternionBits = 16;
 constexpr int kScaleMantissaBits = 16;
 constexpr double kTranslationStep = 1.0 / (1 << 22);  // times D
+
+// The shared mantissa bits for the scale keys xyz (x y z per key): kScaleMantissaBits more the bits between the
+// largest and the smallest component of a key, at most 24 (the filter's maximum).
+int scaleMantissaBits(const std::vector<float>& xyz) {
+    double spread = 1;
+    for (size_t n = 0; n + 2 < xyz.size(); n += 3) {
+        const float* s = &xyz[n];
+        const double largest = std::max({std::abs(s[0]), std::abs(s[1]), std::abs(s[2])});
+        const double smallest = std::min({std::abs(s[0]), std::abs(s[1]), std::abs(s[2])});
+        if (largest > 0) spread = smallest > 0 ? std::max(spread, largest / smallest) : 1e30;
+    }
+    return int(std::min(24.0, kScaleMantissaBits + std::ceil(std::log2(spread))));
+}
 
 // KHR_draco_mesh_compression quantization of float attributes (integer attributes, JOINTS/WEIGHTS
 // among them, are stored exactly): positions ExportSettings::position_bits over the largest bounding-box
@@ -2203,7 +2219,7 @@ Status Exporter::compressMeshopt() {
                        accessor.componentType == kFloat && accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
-                data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, kScaleMantissaBits)
+                data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, scaleMantissaBits(xyz))
                                                 : meshoptFixedPointFilter(xyz, translation_step);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;

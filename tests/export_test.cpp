@@ -935,6 +935,56 @@ TEST(Export, AffineBoneDecompositionIsContinuous) {
     expectValid({path});
 }
 
+// A bone that nearly collapses (scale 1.5, 1, 0.002): meshopt's EXPONENTIAL filter shares one exponent per key, so
+// the smallest component keeps 2^-16 of itself only with the bits between it and the largest added (16 bits alone
+// left it 2^-16 of 1.5, about 1 % of it; 24 bits, the filter's most, 2^-23 of 1.5). Each stored scale against the
+// same file written without compression.
+TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    const int F = 21;
+    AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    Skinning skinning;
+    makeTwoBoneBar(F, &skinning);
+    for (int k = 0; k < F; ++k) {
+        const double u = double(k) / (F - 1);
+        const Matrix3d turn = Eigen::AngleAxisd(1.2 * u, Vector3d(0.2, 1, 0.4).normalized()).toRotationMatrix();
+        skinning.transforms.block<3, 3>(3 * k, 0) = turn * Eigen::Vector3d(1.5, 1.0, 0.002 * (1 + u)).asDiagonal();
+    }
+    mesh.frames = localSkin(mesh.rest, skinning).cast<float>();
+    Scene scene;
+    scene.meshes.push_back(mesh);
+    auto scales = [&](Compression compression) {
+        ExportSettings settings;
+        settings.compression = compression;
+        const std::string path = tempPath(compression == Compression::none ? "scales_plain.glb" : "scales_meshopt.glb");
+        EXPECT_TRUE(writeGltf(scene, {skinning}, {localQuantize(skinning, 16)}, path, settings, nullptr, nullptr).ok);
+        const tinygltf::Model model = loadModel(compression == Compression::none ? path : decompressed(path), true);
+        std::vector<double> values;
+        for (const tinygltf::AnimationChannel& channel : model.animations.at(0).channels)
+            if (channel.target_path == "scale") {
+                const std::vector<double> out = readAccessor(model, model.animations[0].samplers.at(size_t(channel.sampler)).output);
+                values.insert(values.end(), out.begin(), out.end());
+            }
+        return values;
+    };
+    const std::vector<double> plain = scales(Compression::none), packed = scales(Compression::meshopt);
+    ASSERT_EQ(plain.size(), packed.size());
+    ASSERT_GE(plain.size(), size_t(3 * F));
+    // Each component within 2^-16 of itself, or where a key spans more than the filter's 24 bits, 2^-23 of its largest.
+    double worst = 0, smallest = 1;
+    for (size_t n = 0; n < plain.size(); ++n) {
+        const size_t key = n - n % 3;
+        const double largest = std::max({std::abs(plain[key]), std::abs(plain[key + 1]), std::abs(plain[key + 2])});
+        const double bound = std::max(std::ldexp(std::abs(plain[n]), -16), std::ldexp(largest, -23));
+        EXPECT_LE(std::abs(packed[n] - plain[n]), bound) << "scale value " << n << " of " << plain[n];
+        worst = std::max(worst, std::abs(packed[n] - plain[n]) / std::abs(plain[n]));
+        smallest = std::min(smallest, std::abs(plain[n]));
+    }
+    EXPECT_LT(smallest, 0.01);  // the collapsing component is among them
+    EXPECT_LE(worst, 1e-4);     // 1 % with a 16-bit mantissa
+    EXPECT_GT(worst, 0.0);      // they were rounded
+}
+
 TEST(Export, RigidBonesNeedNoScaleOrJointRotation) {
     BarCase c = makeBarCase(5);
     Scene scene;
