@@ -58,10 +58,10 @@ constexpr double kRigidTolerance = 1e-4;
 // layout, on the grid of 2^-22 at unit length to about 1e-7 (unitQuaternionsOnGrid: engines that compose a
 // key as stored and engines that normalise it agree to float precision), or with ExportSettings::
 // short_rotations QUATERNION keys of 16-bit components (the filter's maximum: about 2e-5 rad, half the
-// bytes); EXPONENTIAL scales with a mantissa shared by x y z of 16 bits more the bits between the largest and
-// the smallest component (relative error 2^-16 of each; at most 24 bits, so 2^-23 of the largest beyond that: an
-// affine bone that nearly collapses has one far below the others, whose error 2^-16 of the largest was 0.0016 % of D
-// on horse-collapse); translations
+// bytes); EXPONENTIAL scales with a 16-bit mantissa shared by x y z (relative error 2^-16 of the largest; with
+// ExportSettings::precise_scales 16 bits more the bits between the largest and the smallest component, 2^-16 of
+// each, at most 24 bits, so 2^-23 of the largest beyond that: an affine bone that nearly collapses has one far below
+// the others, whose error 2^-16 of the largest was 0.0016 % of D on horse-collapse with E 0.015 %); translations
 // in fixed point through the EXPONENTIAL layout with a step of at most 2^-22 of the smallest solved rest
 // diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near D; a 24-bit mantissa where
 // the translations are too large for that step). Key times and everything else are stored exactly.
@@ -2219,7 +2219,8 @@ Status Exporter::compressMeshopt() {
                        accessor.componentType == kFloat && accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
-                data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, scaleMantissaBits(xyz))
+                data = scale_accessors.count(a)
+                           ? meshoptExponentialFilter(xyz, 3, settings.precise_scales ? scaleMantissaBits(xyz) : kScaleMantissaBits)
                                                 : meshoptFixedPointFilter(xyz, translation_step);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
@@ -2743,6 +2744,7 @@ TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& se
     const double diagonal = boundingDiagonal(mesh.rest);
     if (settings.quantize_mesh) {
         grid.step = 1.0;
+        grid.small_types = true;
     } else if (settings.compression == Compression::meshopt && diagonal > 0 && std::isfinite(diagonal)) {
         // As meshoptFixedPointFilter stores it: the power of two at most the world step in the primitive's units.
         const double world_step = std::ldexp(1.0, int(std::floor(std::log2(diagonal))) - bits);

@@ -146,6 +146,8 @@ struct Skinning {
     Eigen::MatrixXf targets;              // 3R x V; block<3, 1>(3 * r, i) = t_ri (world axes, as rest)
     Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, in [0, 1] by default (Blender clamps negative
                                           // ones; the last target may be an offset at weight 1), else in [-1, 1]
+    int identity_bone = -1;               // a bone at the identity at every frame and in still (fallBackToIdentity):
+                                          // its vertices move by morph targets alone; later refits keep it so
 };
 
 struct SolveProgress {
@@ -251,6 +253,8 @@ Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinni
 struct TargetGrid {
     Eigen::Matrix3d to_world = Eigen::Matrix3d::Identity();
     double step = 0;
+    bool small_types = false;  // a target is stored as BYTE or SHORT where all its values fit (--quantize-mesh), so
+                               // one large value widens the whole target
 };
 
 // Residual morph targets: what the bones miss as `count` (clamped to F) morph targets of the rest pose with
@@ -275,14 +279,44 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // more morph target, appended to skinning.targets, at weight 1 at its key and 0 at every other: engines interpolate
 // it in and out over the neighbouring keys, as the input's morph weights interpolate. Most of such a target is
 // zero; the file stores it as a sparse accessor. Returns the (vertex, key) pairs corrected, and where asked, per key
-// the largest vertex distance before the corrections. A vertex stays beyond the tolerance where the grid's step,
+// the largest vertex distance before the corrections (of the vertices not at Skinning::identity_bone). A vertex stays beyond the tolerance where the grid's step,
 // turned by M, is larger, and where M nearly collapses it along the error (nearly singular there) and the
 // neighbouring keys' M do not: what c shows midway to them beyond half its error, (M_next - M_k) c / 4, stays within
 // 8 times the error and 64 times tolerance x diagonal (the least squares with the smallest penalty on it that does
 // so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of the
 // frame's clip (none in a STEP clip).
+// held_back (optional) gets the vertices that limit left beyond the tolerance at some key, in increasing order.
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
-                          Eigen::VectorXd* uncorrected_key_errors = nullptr);
+                          Eigen::VectorXd* uncorrected_key_errors = nullptr, std::vector<int>* held_back = nullptr);
+
+// The fallback for vertices that no correction through their bones can reach (addKeyCorrections's held_back): each
+// is weighted to one more bone that stays at the identity at every frame (skinning.identity_bone, added where there
+// is none), so that morph targets place it exactly at every key and engines interpolate it between keys as the
+// input's morph weights do (a correction through M = I never spikes). Updates skinning's weights (and still) and
+// the stored streams in `quantized` (the vertex's first joint the identity bone at full weight, where quantized fits
+// the mesh). Residual targets and corrections are to be fitted again. Returns how many vertices moved to it. Such
+// vertices keep their rest normals: their skin no longer turns them.
+int fallBackToIdentity(const std::vector<int>& vertices, Skinning& skinning, QuantizedSkin& quantized);
+
+// The morph targets that `compress` fits after the skin, at each round of keys: residual targets, then with
+// max_vertex_error the key corrections, where each vertex that the corrections through its bones leave beyond that
+// bound but would bring within it at the identity falls back to the identity bone (fallBackToIdentity): once judged
+// by the skin alone, before the residual targets are fitted (so that these fit the other vertices), then after the
+// corrections, until none is left so (at most a few times; the residual targets are not fitted again).
+struct TargetSettings {
+    int residual_targets = 0;          // fitResidualTargets's count
+    bool unit_weights = true;          // fitResidualTargets's unit_weights
+    double max_vertex_error = 0;       // > 0: addKeyCorrections's tolerance, with the fallback
+};
+struct TargetFit {
+    int residual_targets = 0;                // residual targets fitted (with the offset target)
+    int correction_targets = 0;              // key-correction targets
+    int64_t corrected = 0;                   // (vertex, key) pairs the corrections move
+    int fallback_vertices = 0;               // vertices moved to the identity bone now
+    Eigen::VectorXd uncorrected_key_errors;  // addKeyCorrections's, of the final corrections
+};
+TargetFit fitTargets(const AnimatedMesh& mesh, const TargetGrid& grid, const TargetSettings& settings,
+                     const std::vector<bool>& target_frames, Skinning& skinning, QuantizedSkin& quantized);
 
 // ---------------------------------------------------------------------------------------------
 // Export
@@ -303,6 +337,10 @@ struct ExportSettings {
     bool short_rotations = false;                // meshopt only: joint rotations as 16-bit QUATERNION-filter
                                                  // keys (smaller; their length is 1 only to ~1e-5, so engines
                                                  // that do not normalise them, three.js, differ by ~1e-6 D)
+    bool precise_scales = false;                 // meshopt only: each joint scale component kept to 2^-16 of itself
+                                                 // (up to 24-bit mantissas shared by x y z), not of the largest: a
+                                                 // bone that nearly collapses is then stored as exactly as the key
+                                                 // corrections (--max-vertex-error) need
 };
 
 // The rest pose as a file written with these settings stores it: with quantize_mesh or Draco, each POSITION
@@ -435,6 +473,8 @@ struct Report {
     int correction_targets = 0;           // set by the caller: key-correction morph targets per solved instance (at
                                           // most; addKeyCorrections)
     int64_t corrected_vertices = 0;       // set by the caller: (vertex, key) pairs the corrections move, all instances
+    int64_t fallback_vertices = 0;        // set by the caller: vertices at an identity bone, carried by morph targets
+                                          // alone (fallBackToIdentity), all instances
     int64_t target_bytes = 0;             // residual morph targets (ExportStats::target_bytes)
     double bpvf_targets = 0;              // 8 * target_bytes / (V F)
     double bpvf_file = 0;                 // 8 * output file bytes / (V F)
@@ -454,7 +494,7 @@ struct Report {
 // box of the compared reference rest poses together; the errors pool all compared instances.
 // Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
 // animation_bytes, skin_bytes, inverse_bind_bytes, target_bytes, residual_targets, correction_targets,
-// corrected_vertices, geometry_bytes, rounding_rms_*,
+// corrected_vertices, fallback_vertices, geometry_bytes, rounding_rms_*,
 // seconds, and output_bytes (0: taken from the
 // candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
 // min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.

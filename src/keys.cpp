@@ -14,6 +14,14 @@ namespace hyperskin {
 
 namespace {
 
+// Skinning::identity_bone back at the identity in every frame of `transforms` (3F x 4B) after a refit.
+void keepIdentityBone(const Skinning& skinning, Eigen::MatrixXd& transforms) {
+    const int j = skinning.identity_bone;
+    if (j < 0 || 4 * Eigen::Index(j) + 4 > transforms.cols()) return;
+    for (Eigen::Index k = 0; k < transforms.rows() / 3; ++k)
+        transforms.block<3, 4>(3 * k, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
+}
+
 // Rigid bones' transforms for a few frames with the weights fixed: Procrustes sweeps until a sweep gains less
 // than 1e-6 (at most this many), not the refit's 20. Block coordinate descent moves slowly, and these fits
 // start from another pose (the nearest key, or the identity): tests/data/inputs/armature.glb's still pose, 16
@@ -193,6 +201,7 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
         transforms.middleRows(3 * k, 3) = from[size_t(k)] >= 0
                                               ? Eigen::MatrixXd(skinning.transforms.middleRows(3 * from[size_t(k)], 3))
                                               : Eigen::MatrixXd(fresh_transforms.middleRows(3 * Eigen::Index(n++), 3));
+    keepIdentityBone(skinning, transforms);
     skinning.transforms = std::move(transforms);
     // Residual targets were fitted to the old frames; the caller fits them again (fitResidualTargets).
     skinning.targets.resize(0, 0);
@@ -222,6 +231,7 @@ void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning) {
         }
     }
     fitFrames(pose, skinning.weights, transforms, skinning.rigid);
+    keepIdentityBone(skinning, transforms);
     skinning.still = std::move(transforms);
 }
 

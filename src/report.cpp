@@ -217,6 +217,9 @@ std::string reportText(const Report& r) {
     if (r.correction_targets > 0)
         out.add("corrected", std::to_string(r.corrected_vertices),
                 "vertex-keys (moved by the key corrections, --max-vertex-error)");
+    if (r.fallback_vertices > 0)
+        out.add("fallback", std::to_string(r.fallback_vertices),
+                "vertices (at an identity bone, placed by the corrections alone: their bones could not carry them)");
     out.add("bpvf geometry", r.geometry_bytes > 0 ? number(r.bpvf_geometry) : "-",
             "bits/vertex/frame (rest geometry of the skinned meshes, as stored)");
     out.add("bpvf file", number(r.bpvf_file), "bits/vertex/frame (whole output file)");
@@ -282,6 +285,7 @@ std::string reportJson(const Report& r) {
     j["residual_targets"] = r.residual_targets;
     j["correction_targets"] = r.correction_targets;
     j["corrected_vertices"] = r.corrected_vertices;
+    j["fallback_vertices"] = r.fallback_vertices;
     j["bpvf_file"] = r.bpvf_file;
     j["bpvf_input_morph"] = r.bpvf_input_morph;
     j["input_bytes"] = r.input_bytes;

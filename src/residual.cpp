@@ -344,10 +344,37 @@ constexpr double kLargestExcess = 8;
 // keys added without it, 4 with it, as without corrections. 32 times the bound: horse-gallop at 128 bones 0.0287 %.
 constexpr double kLargestExcessOfBound = 64;
 constexpr int kPowers = 40;  // the penalty's scale: 2^-40 .. 2^40 of M^T M's trace over the excesses'
+// fitTargets: fallback rounds after the corrections (horse-collapse, 16 bones + 33 targets, 14 bits, E 0.015 %: 107
+// vertices judged by the skin alone, 11 after the corrections, none after a second round).
+constexpr int kFallbackPasses = 3;
+// What one more morph target costs in a file, about: its accessor's JSON and its weights' share of the animation.
+constexpr double kTargetBytes = 256;
+
+// Bytes of a stored coordinate whose largest magnitude is `units` (TargetGrid::small_types: BYTE, SHORT, else FLOAT).
+int storedWidth(double units) { return units <= 127 ? 1 : units <= 32767 ? 2 : 4; }
+
+// Whether vertex i, at the identity bone (M = I at every key: rest plus its targets plus a correction, rounded on the
+// grid), would be within `distance` of its frame at every key.
+bool reachedAtIdentity(const AnimatedMesh& mesh, const Skinning& skinning, int i, double distance, const TargetGrid& grid) {
+    const int F = int(mesh.frames.rows() / 3), R = int(skinning.target_weights.cols());
+    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+    for (int k = 0; k < F; ++k) {
+        Eigen::VectorXd error = (mesh.frames.block<3, 1>(3 * k, i) - mesh.rest.col(i)).cast<double>();
+        if (hasTargets(skinning, F, int(mesh.rest.cols())))
+            error -= Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
+                     skinning.target_weights.row(k).transpose();
+        if (error.norm() <= distance) continue;
+        const Eigen::VectorXd c = (on_grid ? onGrid(error, Eigen::Matrix3d::Identity(), grid) : error).cast<float>().cast<double>();
+        if (!((error - c).norm() <= distance)) return false;
+    }
+    return true;
+}
+
 }  // namespace
 
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
-                          Eigen::VectorXd* uncorrected_key_errors) {
+                          Eigen::VectorXd* uncorrected_key_errors, std::vector<int>* held_back) {
+    if (held_back) held_back->clear();
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
     const int B = int(skinning.weights.rows());
     if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
@@ -371,20 +398,26 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     // largest error before them (a maximum: the same in any order of the chunks).
     Eigen::MatrixXf correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
     std::vector<int64_t> corrected(size_t(V), 0);
+    std::vector<char> carried(size_t(V), 0);  // at the identity bone
+    std::vector<char> held(size_t(V), 0);  // beyond the tolerance at some key, within it at every key at the identity
     Eigen::VectorXd largest_error = Eigen::VectorXd::Zero(F);
     std::mutex largest_mutex;
     parallelChunks(V, 64, [&](int, int begin, int end) {
         std::vector<SkinnedVertex> at(static_cast<size_t>(F));
         Eigen::VectorXd chunk_largest = Eigen::VectorXd::Zero(F);
         for (int i = begin; i < end; ++i) {
+            // A vertex at the identity bone is the targets' alone: its skin's error says nothing of the bones.
+            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+                if (it.row() == skinning.identity_bone && it.value() > 0) carried[size_t(i)] = true;
             for (int k = 0; k < F; ++k) {
                 at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
                 if (has_targets)
                     at[size_t(k)].r -= at[size_t(k)].M *
                                        (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
                                         skinning.target_weights.row(k).transpose());
-                chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
+                if (!carried[size_t(i)]) chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
             }
+            bool beyond = false;  // left beyond the tolerance at some key
             for (int k = 0; k < F; ++k) {
                 const Eigen::Matrix3d& M = at[size_t(k)].M;
                 const Eigen::Vector3d& error = at[size_t(k)].r;
@@ -424,36 +457,145 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 if (on_grid) c = onGrid(c, A, grid);
                 c = c.cast<float>().cast<double>();
                 // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
-                if (!c.allFinite() || !((error - M * c).norm() < error.norm())) continue;
+                const bool nearer = c.allFinite() && (error - M * c).norm() < error.norm();
+                beyond = beyond || !((nearer ? (error - M * c).norm() : error.norm()) <= distance);
+                if (!nearer) continue;
                 correction.block<3, 1>(3 * k, i) = c.cast<float>();
                 ++corrected[size_t(i)];
             }
+            if (held_back && beyond && !carried[size_t(i)]) held[size_t(i)] = reachedAtIdentity(mesh, skinning, i, distance, grid);
         }
         const std::lock_guard<std::mutex> lock(largest_mutex);
         largest_error = largest_error.cwiseMax(chunk_largest);
     });
     if (uncorrected_key_errors) *uncorrected_key_errors = largest_error;
-    std::vector<int> keys;  // keys with some correction: one target each
-    for (int k = 0; k < F; ++k)
-        if (!correction.middleRows(3 * Eigen::Index(k), 3).isZero(0)) keys.push_back(k);
+    for (int i = 0; held_back && i < V; ++i)
+        if (held[size_t(i)]) held_back->push_back(i);
+    // One target per key with some correction. The corrections of the vertices at the identity bone are whole
+    // displacements: where the file stores small types and they would widen the others' (horse-gallop, 128 bones,
+    // E 0.01 %: one such vertex took every correction target from BYTE to SHORT, 54 KB), they get a target of their
+    // own at that key, when the widening would cost more than a target does.
+    std::vector<std::pair<int, int>> keys;  // (key, which vertices: 0 all, 1 those not at the identity bone, 2 those)
+    const Eigen::Matrix3d to_stored = on_grid ? Eigen::Matrix3d(grid.to_world.inverse()) : Eigen::Matrix3d::Identity();
+    for (int k = 0; k < F; ++k) {
+        int count[2] = {0, 0};
+        double largest[2] = {0, 0};  // in stored units
+        for (int i = 0; i < V; ++i) {
+            const Eigen::Vector3f c = correction.block<3, 1>(3 * Eigen::Index(k), i);
+            if (c.isZero(0)) continue;
+            const int group = carried[size_t(i)] ? 1 : 0;
+            ++count[group];
+            largest[group] = std::max(largest[group], (to_stored * c.cast<double>()).cwiseAbs().maxCoeff() /
+                                                          (on_grid ? grid.step : 1.0));
+        }
+        const double widening = 3.0 * count[0] * (storedWidth(std::max(largest[0], largest[1])) - storedWidth(largest[0]));
+        if (count[0] > 0 && count[1] > 0 && grid.small_types && on_grid && widening > kTargetBytes) {
+            keys.emplace_back(k, 1);
+            keys.emplace_back(k, 2);
+        } else if (count[0] + count[1] > 0) {
+            keys.emplace_back(k, 0);
+        }
+    }
     if (keys.empty()) return 0;
 
     const int C = int(keys.size());
-    Eigen::MatrixXf targets(3 * Eigen::Index(R + C), V);
+    Eigen::MatrixXf targets = Eigen::MatrixXf::Zero(3 * Eigen::Index(R + C), V);
     Eigen::MatrixXd weights = Eigen::MatrixXd::Zero(F, R + C);
     if (has_targets) {
         targets.topRows(3 * R) = skinning.targets;
         weights.leftCols(R) = skinning.target_weights;
     }
     for (int c = 0; c < C; ++c) {
-        targets.middleRows(3 * Eigen::Index(R + c), 3) = correction.middleRows(3 * Eigen::Index(keys[size_t(c)]), 3);
-        weights(keys[size_t(c)], R + c) = 1;
+        const int k = keys[size_t(c)].first, which = keys[size_t(c)].second;
+        for (int i = 0; i < V; ++i)
+            if (which == 0 || (which == 2) == bool(carried[size_t(i)]))
+                targets.block<3, 1>(3 * Eigen::Index(R + c), i) = correction.block<3, 1>(3 * Eigen::Index(k), i);
+        weights(k, R + c) = 1;
     }
     skinning.targets = std::move(targets);
     skinning.target_weights = std::move(weights);
     int64_t total = 0;
     for (int64_t n : corrected) total += n;
     return total;
+}
+
+int fallBackToIdentity(const std::vector<int>& vertices, Skinning& skinning, QuantizedSkin& quantized) {
+    const Eigen::Index V = skinning.weights.cols(), B = skinning.weights.rows();
+    if (vertices.empty() || skinning.transforms.cols() != 4 * B || skinning.transforms.rows() % 3 != 0) return 0;
+    const Eigen::Index F = skinning.transforms.rows() / 3;
+    std::vector<char> moves(size_t(V), 0);
+    for (int i : vertices)
+        if (i >= 0 && i < V) moves[size_t(i)] = 1;
+    int bone = skinning.identity_bone;
+    if (bone < 0 || bone >= B) {  // one more bone, at the identity
+        bone = int(B);
+        skinning.identity_bone = bone;
+        Eigen::MatrixXd transforms(3 * F, 4 * (B + 1));
+        transforms.leftCols(4 * B) = skinning.transforms;
+        for (Eigen::Index k = 0; k < F; ++k)
+            transforms.block<3, 4>(3 * k, 4 * B) = Eigen::Matrix<double, 3, 4>::Identity();
+        skinning.transforms = std::move(transforms);
+        if (skinning.still.rows() == 3 && skinning.still.cols() == 4 * B) {
+            Eigen::MatrixXd still(3, 4 * (B + 1));
+            still << skinning.still, Eigen::Matrix<double, 3, 4>::Identity();
+            skinning.still = std::move(still);
+        }
+    }
+    std::vector<Eigen::Triplet<double>> entries;
+    entries.reserve(size_t(skinning.weights.nonZeros()) + vertices.size());
+    int moved = 0;
+    for (Eigen::Index i = 0; i < V; ++i) {
+        if (moves[size_t(i)]) {
+            entries.emplace_back(bone, i, 1.0);
+            ++moved;
+            continue;
+        }
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            entries.emplace_back(it.row(), i, it.value());
+    }
+    Eigen::SparseMatrix<double> weights(std::max<Eigen::Index>(B, bone + 1), V);
+    weights.setFromTriplets(entries.begin(), entries.end());
+    skinning.weights = std::move(weights);
+    if (quantized.joints.cols() == V && quantized.weights.cols() == V && quantized.joints.rows() > 0) {
+        const uint16_t full = uint16_t((1u << quantized.weight_bits) - 1);
+        for (Eigen::Index i = 0; i < V; ++i)
+            if (moves[size_t(i)]) {
+                quantized.joints.col(i).setZero();
+                quantized.weights.col(i).setZero();
+                quantized.joints(0, i) = uint16_t(bone);
+                quantized.weights(0, i) = full;
+            }
+    }
+    return moved;
+}
+
+TargetFit fitTargets(const AnimatedMesh& mesh, const TargetGrid& grid, const TargetSettings& settings,
+                     const std::vector<bool>& target_frames, Skinning& skinning, QuantizedSkin& quantized) {
+    TargetFit fit;
+    std::vector<int> held_back;
+    if (settings.max_vertex_error > 0) {  // judged by the skin alone (the corrections on a copy without targets)
+        Skinning skin = skinning;
+        skin.targets.resize(0, 0);
+        skin.target_weights.resize(0, 0);
+        addKeyCorrections(mesh, settings.max_vertex_error, grid, skin, nullptr, &held_back);
+        fit.fallback_vertices += fallBackToIdentity(held_back, skinning, quantized);
+    }
+    fitResidualTargets(mesh, settings.residual_targets, grid, skinning, target_frames, settings.unit_weights);
+    fit.residual_targets = int(skinning.target_weights.cols());
+    if (!(settings.max_vertex_error > 0)) return fit;
+    const Eigen::MatrixXf residual = skinning.targets;
+    const Eigen::MatrixXd residual_weights = skinning.target_weights;
+    for (int pass = 0;; ++pass) {
+        fit.corrected = addKeyCorrections(mesh, settings.max_vertex_error, grid, skinning, &fit.uncorrected_key_errors,
+                                          pass < kFallbackPasses ? &held_back : nullptr);
+        const int moved = pass < kFallbackPasses ? fallBackToIdentity(held_back, skinning, quantized) : 0;
+        if (moved == 0) break;
+        fit.fallback_vertices += moved;
+        skinning.targets = residual;  // the corrections again, for the new fallback vertices too
+        skinning.target_weights = residual_weights;
+    }
+    fit.correction_targets = int(skinning.target_weights.cols()) - fit.residual_targets;
+    return fit;
 }
 
 }  // namespace hyperskin

@@ -24,11 +24,13 @@ endif()
 # residual_targets: 3 morph targets under a 4-bone skin, weights in [0, 1] (Blender clamps negative ones: before,
 # 0.26 % of D off); no keys added (the playback reads keys on the 30 fps grid). Reached when written: 4.1e-7 D;
 # with --quantize-mesh (the targets as SHORT position units) 5.6e-7 D. key_corrections: 40 sparse morph targets
-# (BYTE / SHORT position units over zeros), one per key.
+# (BYTE / SHORT position units over zeros), one per key. key_corrections_fallback: 3 bones, some vertices at one more
+# joint at the identity, placed by the corrections alone (fallBackToIdentity).
 foreach(variant "affine" "rigid;--transforms;rigid" "quantized_mesh;--quantize-mesh" "weights16;--weight-bits;16"
                 "gltf" "residual_targets;--bones;4;--residual-targets;3;--key-tolerance;0"
                 "residual_targets_quantized;--bones;4;--residual-targets;3;--key-tolerance;0;--quantize-mesh;--position-bits;12"
-                "key_corrections;--bones;4;--max-vertex-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12")
+                "key_corrections;--bones;4;--max-vertex-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12"
+                "key_corrections_fallback;--bones;3;--max-vertex-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12")
   list(POP_FRONT variant name)
   set(extension glb)
   if(name STREQUAL "gltf")

@@ -134,7 +134,8 @@ struct EngineCase {
     std::vector<EngineOutput> outputs = {EngineOutput{}};
     double max_normal_degrees = 0;                   // > 0: bound on three's normals against the input's
     int residual_targets = 0;                        // > 0: residual morph targets (fitResidualTargets per output)
-    double max_vertex_error = 0;                     // > 0: key corrections (addKeyCorrections per output), sparse
+    double max_vertex_error = 0;                     // > 0: key corrections (fitTargets per output, as compress), sparse
+    int min_fallback_vertices = 0;                   // at least this many vertices fall back to the identity bone
 };
 
 // Largest angle in degrees between the columns of a and b, over the columns where both have a direction.
@@ -221,19 +222,26 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     // Residual targets fitted on this output's grid, as compress does (quantized: whole position units, BYTE or
     // SHORT where they fit; meshopt: fixed point).
     std::vector<Skinning> with_targets = skinnings;
+    std::vector<QuantizedSkin> stored = quantized;  // the fallback to the identity bone changes the streams
+    int fallback = 0;
     for (size_t m = 0; (c.residual_targets > 0 || c.max_vertex_error > 0) && m < input.meshes.size(); ++m) {
         if (with_targets[m].transforms.cols() == 0) continue;
         AnimatedMesh as_stored = input.meshes[m];
         as_stored.rest = storedRest(input.meshes[m], settings);
-        const TargetGrid grid = residualTargetGrid(input.meshes[m], settings);
-        fitResidualTargets(as_stored, c.residual_targets, grid, with_targets[m]);
-        ASSERT_GE(with_targets[m].target_weights.cols(), c.residual_targets) << input.meshes[m].label;  // + offset
+        TargetSettings target_settings;
+        target_settings.residual_targets = c.residual_targets;
+        target_settings.max_vertex_error = c.max_vertex_error;
+        const TargetFit fit = fitTargets(as_stored, residualTargetGrid(input.meshes[m], settings), target_settings, {},
+                                         with_targets[m], stored[m]);
+        ASSERT_GE(fit.residual_targets, c.residual_targets) << input.meshes[m].label;  // + offset
         if (c.max_vertex_error > 0) {
-            ASSERT_GT(addKeyCorrections(as_stored, c.max_vertex_error, grid, with_targets[m]), 0) << input.meshes[m].label;
+            ASSERT_GT(fit.corrected, 0) << input.meshes[m].label;
         }
+        fallback += fit.fallback_vertices;
     }
+    EXPECT_GE(fallback, c.min_fallback_vertices);
     ExportStats stats;
-    Status status = writeGltf(input, with_targets, quantized, glb, settings, &stats, nullptr);
+    Status status = writeGltf(input, with_targets, stored, glb, settings, &stats, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
     std::string note;
 
@@ -486,6 +494,17 @@ TEST(EngineAgreement, MultiClipKeyCorrections) {
     EngineCase c{"multi-clip-corrections", dataDir() + "/inputs/multi_clip.glb", 2, 2};
     c.max_vertex_error = 2e-4;
     c.outputs = {EngineOutput{}, output("meshopt-quantized", Compression::meshopt, true)};
+    checkAgreement(c);
+}
+
+// Vertices at the identity bone (fallBackToIdentity): 3 bones leave some vertices of the tentacle collapsed at a key
+// and not at the next, which no correction through those bones reaches without a spike; weighted to one more joint
+// at the identity, morph targets alone place them. Plain and 12-bit meshopt + quantized.
+TEST(EngineAgreement, TentacleIdentityFallback) {
+    EngineCase c{"tentacle-fallback", samplesDir() + "/tentacle.glb", 3, 3};
+    c.max_vertex_error = 2e-3;
+    c.min_fallback_vertices = 1;
+    c.outputs = {EngineOutput{}, withPositionBits(output("meshopt-quantized-12bit", Compression::meshopt, true), 12)};
     checkAgreement(c);
 }
 

@@ -936,7 +936,8 @@ TEST(Export, AffineBoneDecompositionIsContinuous) {
 }
 
 // A bone that nearly collapses (scale 1.5, 1, 0.002): meshopt's EXPONENTIAL filter shares one exponent per key, so
-// the smallest component keeps 2^-16 of itself only with the bits between it and the largest added (16 bits alone
+// the smallest component keeps 2^-16 of itself only with the bits between it and the largest added, as
+// ExportSettings::precise_scales asks (16 bits alone
 // left it 2^-16 of 1.5, about 1 % of it; 24 bits, the filter's most, 2^-23 of 1.5). Each stored scale against the
 // same file written without compression.
 TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
@@ -953,9 +954,10 @@ TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
     mesh.frames = localSkin(mesh.rest, skinning).cast<float>();
     Scene scene;
     scene.meshes.push_back(mesh);
-    auto scales = [&](Compression compression) {
+    auto scales = [&](Compression compression, bool precise) {
         ExportSettings settings;
         settings.compression = compression;
+        settings.precise_scales = precise;
         const std::string path = tempPath(compression == Compression::none ? "scales_plain.glb" : "scales_meshopt.glb");
         EXPECT_TRUE(writeGltf(scene, {skinning}, {localQuantize(skinning, 16)}, path, settings, nullptr, nullptr).ok);
         const tinygltf::Model model = loadModel(compression == Compression::none ? path : decompressed(path), true);
@@ -967,7 +969,18 @@ TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
             }
         return values;
     };
-    const std::vector<double> plain = scales(Compression::none), packed = scales(Compression::meshopt);
+    const std::vector<double> plain = scales(Compression::none, false), packed = scales(Compression::meshopt, true);
+    // Without precise_scales, 2^-16 of the key's largest (within 2^-15: the mantissa is signed).
+    const std::vector<double> coarse = scales(Compression::meshopt, false);
+    ASSERT_EQ(coarse.size(), plain.size());
+    double coarse_worst = 0;
+    for (size_t n = 0; n < plain.size(); ++n) {
+        const size_t key = n - n % 3;
+        const double largest = std::max({std::abs(plain[key]), std::abs(plain[key + 1]), std::abs(plain[key + 2])});
+        EXPECT_LE(std::abs(coarse[n] - plain[n]), std::ldexp(largest, -15)) << "scale value " << n;
+        coarse_worst = std::max(coarse_worst, std::abs(coarse[n] - plain[n]) / std::abs(plain[n]));
+    }
+    EXPECT_GT(coarse_worst, 1e-3);  // the collapsing component loses about 1 % of itself
     ASSERT_EQ(plain.size(), packed.size());
     ASSERT_GE(plain.size(), size_t(3 * F));
     // Each component within 2^-16 of itself, or where a key spans more than the filter's 24 bits, 2^-23 of its largest.

@@ -184,5 +184,32 @@ TEST(Keys, ExtendedSkinningKeepsTheOldKeysAndFitsTheNewOnes) {
     EXPECT_FALSE(status.ok);
 }
 
+// The identity bone (fallBackToIdentity) stays at the identity at the new keys: a fit would move it to whatever
+// carries its vertices' frames, which morph targets carry.
+TEST(Keys, ExtendedSkinningKeepsTheIdentityBone) {
+    Skinning truth;
+    const AnimatedMesh dense = makeTwoBoneBar(9, &truth);
+    AnimatedMesh keys = dense;
+    keys.frames.resize(3 * 5, dense.frames.cols());
+    keys.times.resize(5);
+    Skinning solved;
+    solved.weights = truth.weights;
+    solved.transforms.resize(3 * 5, truth.transforms.cols());
+    for (int k = 0; k < 5; ++k) {
+        keys.frames.middleRows(3 * k, 3) = dense.frames.middleRows(3 * 2 * k, 3);
+        keys.times[k] = dense.times[2 * k];
+        solved.transforms.middleRows(3 * k, 3) = truth.transforms.middleRows(3 * 2 * k, 3);
+    }
+    keys.clips = {ClipRange{0, "bend", 0, 5, false}};
+    QuantizedSkin none;
+    ASSERT_EQ(fallBackToIdentity({0, 1, 2}, solved, none), 3);
+    const int bone = solved.identity_bone;
+    ASSERT_EQ(bone, int(truth.weights.rows()));
+    ASSERT_TRUE(extendKeys(dense, keys, solved).ok);
+    ASSERT_EQ(solved.transforms.rows(), 3 * 9);
+    for (int k = 0; k < 9; ++k)
+        EXPECT_TRUE((solved.transforms.block<3, 4>(3 * k, 4 * bone).isIdentity(0))) << "frame " << k;
+}
+
 }  // namespace
 }  // namespace hyperskin

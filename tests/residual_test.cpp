@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace hyperskin::test {
@@ -341,6 +342,111 @@ TEST(KeyCorrections, ExactWhereEveryKeyCollapsesTheVertexAlike) {
     addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
     EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));
     EXPECT_GT(skinning.targets.cwiseAbs().maxCoeff(), 10 * D);
+}
+
+// The spike case (every bone flattens y to 1e-4 at frame 0, not at frame 1, one LINEAR clip): corrections through the
+// bones cannot reach the bound at frame 0 without a spike midway, so addKeyCorrections holds those vertices back.
+struct CollapseCase {
+    BulgeCase c;
+    Skinning skinning = c.bones();
+    QuantizedSkin quantized;
+    CollapseCase() {
+        for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j)
+            skinning.transforms.block<3, 1>(0, 4 * j + 1) *= 1e-4;
+        // The stored streams of these weights: joints by weight, in units of 255 (the bar's weights are multiples).
+        const Eigen::Index V = skinning.weights.cols();
+        quantized.joints.setZero(4, V);
+        quantized.weights.setZero(4, V);
+        for (Eigen::Index i = 0; i < V; ++i) {
+            int slot = 0;
+            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it, ++slot) {
+                quantized.joints(slot, i) = uint16_t(it.row());
+                quantized.weights(slot, i) = uint16_t(std::lround(255 * it.value()));
+            }
+        }
+    }
+};
+
+TEST(KeyCorrectionFallback, HeldBackWhereTheBonesCannotCarryACorrection) {
+    CollapseCase f;
+    const double D = diagonal(f.c.mesh), tolerance = 1e-3;
+    std::vector<int> held_back;
+    addKeyCorrections(f.c.mesh, tolerance, TargetGrid{}, f.skinning, nullptr, &held_back);
+    ASSERT_FALSE(held_back.empty());
+    EXPECT_LT(held_back.size(), size_t(f.c.mesh.rest.cols()));
+    EXPECT_TRUE(std::is_sorted(held_back.begin(), held_back.end()));
+    // Each is beyond the bound at frame 0 with its correction; every vertex within it at every frame is not held.
+    const Eigen::MatrixXd e = skinVertices(f.c.mesh, f.skinning) - f.c.mesh.frames.cast<double>();
+    for (int i : held_back) EXPECT_GT((e.block<3, 1>(0, i).norm()), tolerance * D) << "vertex " << i;
+    for (Eigen::Index i = 0; i < e.cols(); ++i) {
+        if (std::binary_search(held_back.begin(), held_back.end(), int(i))) continue;
+        for (int k = 0; k < BulgeCase::F; ++k)
+            EXPECT_LE((e.block<3, 1>(3 * k, i).norm()), tolerance * D * (1 + 1e-6)) << "vertex " << i << " frame " << k;
+    }
+}
+
+TEST(KeyCorrectionFallback, IdentityBoneReachesTheBoundWithoutASpike) {
+    CollapseCase f;
+    const Eigen::Index V = f.c.mesh.rest.cols(), B = f.skinning.weights.rows();
+    const Skinning bones = f.skinning;
+    const double D = diagonal(f.c.mesh), tolerance = 1e-3;
+    TargetSettings settings;
+    settings.max_vertex_error = tolerance;
+    const TargetFit fit = fitTargets(f.c.mesh, TargetGrid{}, settings, {}, f.skinning, f.quantized);
+    ASSERT_GT(fit.fallback_vertices, 0);
+    EXPECT_LT(fit.fallback_vertices, V);
+    EXPECT_EQ(fit.residual_targets, 0);
+    EXPECT_EQ(fit.correction_targets, f.skinning.target_weights.cols());
+    EXPECT_LE(largestError(f.c.mesh, f.skinning), tolerance * D * (1 + 1e-6));  // every key, frame 0 too
+    // One bone more, at the identity at every frame; the others as they were.
+    ASSERT_EQ(f.skinning.identity_bone, int(B));
+    ASSERT_EQ(f.skinning.transforms.cols(), 4 * (B + 1));
+    EXPECT_TRUE(f.skinning.transforms.leftCols(4 * B) == bones.transforms);
+    for (int k = 0; k < BulgeCase::F; ++k)
+        EXPECT_TRUE((f.skinning.transforms.block<3, 4>(3 * k, 4 * B).isIdentity(0))) << "frame " << k;
+    // The fallback vertices weigh 1 on it, as stored too; the others keep their weights and streams.
+    int at_identity = 0;
+    for (Eigen::Index i = 0; i < V; ++i) {
+        const bool moved = f.skinning.weights.coeff(B, i) == 1.0;
+        at_identity += moved;
+        if (moved) {
+            EXPECT_EQ(f.skinning.weights.col(i).nonZeros(), 1) << i;
+            EXPECT_EQ(f.quantized.joints(0, i), B) << i;
+            EXPECT_EQ(f.quantized.weights(0, i), 255) << i;
+            EXPECT_EQ(f.quantized.weights.col(i).sum(), 255) << i;
+        } else {
+            EXPECT_EQ((Eigen::VectorXd(f.skinning.weights.col(i).topRows(B)) - Eigen::VectorXd(bones.weights.col(i))).norm(), 0.0) << i;
+        }
+    }
+    EXPECT_EQ(at_identity, fit.fallback_vertices);
+    // Midway between frames 0 and 1 engines weight both keys' targets 1/2 and blend the bones (here the identity):
+    // a fallback vertex shows the mean of its two frames within the bound, where a correction through the
+    // collapsing bones would spike.
+    for (Eigen::Index i = 0; i < V; ++i) {
+        if (f.skinning.weights.coeff(B, i) != 1.0) continue;
+        Eigen::Vector3d shown = f.c.mesh.rest.col(i).cast<double>();
+        for (Eigen::Index r = 0; r < f.skinning.target_weights.cols(); ++r) {
+            const double u = (f.skinning.target_weights(0, r) + f.skinning.target_weights(1, r)) / 2;
+            shown += u * f.skinning.targets.block<3, 1>(3 * r, i).cast<double>();
+        }
+        const Eigen::Vector3d mean = (f.c.mesh.frames.block<3, 1>(0, i) + f.c.mesh.frames.block<3, 1>(3, i)).cast<double>() / 2;
+        EXPECT_LE((shown - mean).norm(), tolerance * D * (1 + 1e-6)) << "vertex " << i;
+    }
+}
+
+// A grid too coarse for the bound leaves a vertex beyond it at the identity bone too: nothing falls back for it.
+TEST(KeyCorrectionFallback, NotWhereTheGridLeavesTheVertexBeyondTheBoundAnyway) {
+    CollapseCase f;
+    const double D = diagonal(f.c.mesh), tolerance = 1e-3;
+    const TargetGrid coarse{Eigen::Matrix3d::Identity(), 20 * tolerance * D};
+    std::vector<int> held_back = {7};
+    addKeyCorrections(f.c.mesh, tolerance, coarse, f.skinning, nullptr, &held_back);
+    EXPECT_TRUE(held_back.empty());
+    TargetSettings settings;
+    settings.max_vertex_error = tolerance;
+    CollapseCase g;
+    EXPECT_EQ(fitTargets(g.c.mesh, coarse, settings, {}, g.skinning, g.quantized).fallback_vertices, 0);
+    EXPECT_EQ(g.skinning.identity_bone, -1);
 }
 
 TEST(KeyCorrections, NoneWithinTheTolerance) {

@@ -261,6 +261,7 @@ ExportSettings exportSettings(const CompressOptions& o) {
     s.quantize_mesh = o.quantize_mesh;
     s.reorder_vertices = !o.keep_vertex_order;
     s.short_rotations = o.short_rotations;
+    s.precise_scales = o.max_vertex_error > 0;  // the corrections assume the bones as solved
     s.position_bits = o.position_bits;
     s.compression = o.compress == "meshopt" ? Compression::meshopt
                     : o.compress == "draco" ? Compression::draco
@@ -533,26 +534,28 @@ int runCompress(const CompressOptions& o) {
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
                                                           : std::vector<bool>();
-            const TargetGrid grid = residualTargetGrid(scene.meshes[m], export_settings);
-            fitResidualTargets(as_stored, o.residual_targets, grid, skinnings[m], input_frames, !o.signed_target_weights);
-            const int count = int(skinnings[m].target_weights.cols());
-            report.residual_targets = std::max(report.residual_targets, count);
-            int64_t corrected = 0;
-            if (o.max_vertex_error > 0) {
-                corrected =
-                    addKeyCorrections(as_stored, o.max_vertex_error, grid, skinnings[m], &uncorrected_key_errors[m]);
-                report.corrected_vertices += corrected;
-                report.correction_targets =
-                    std::max(report.correction_targets, int(skinnings[m].target_weights.cols()) - count);
-            }
+            TargetSettings target_settings;
+            target_settings.residual_targets = o.residual_targets;
+            target_settings.unit_weights = !o.signed_target_weights;
+            target_settings.max_vertex_error = o.max_vertex_error;
+            const TargetFit fit = fitTargets(as_stored, residualTargetGrid(scene.meshes[m], export_settings),
+                                             target_settings, input_frames, skinnings[m], quantized[m]);
+            uncorrected_key_errors[m] = fit.uncorrected_key_errors;
+            report.corrected_vertices += fit.corrected;
+            report.correction_targets = std::max(report.correction_targets, fit.correction_targets);
+            report.fallback_vertices += fit.fallback_vertices;  // every round's: they stay at the identity bone
+            report.residual_targets = std::max(report.residual_targets, fit.residual_targets);
             if (!o.quiet) {
-                char line[320];
+                char line[400];
                 std::snprintf(line, sizeof line,
-                              "targets%s: %d residual + %d key-correction morph targets (%lld vertex-keys), rms %.4g -> "
-                              "%.4g, %.2f s\n",
-                              scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", count,
-                              int(skinnings[m].target_weights.cols()) - count, (long long)corrected, before,
-                              rmsError(as_stored, skinnings[m]), secondsSince(fit_start));
+                              "targets%s: %d residual + %d key-correction morph targets (%lld vertex-keys%s), rms %.4g "
+                              "-> %.4g, %.2f s\n",
+                              scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", fit.residual_targets,
+                              fit.correction_targets, (long long)fit.corrected,
+                              fit.fallback_vertices > 0
+                                  ? (", " + std::to_string(fit.fallback_vertices) + " vertices to the identity bone").c_str()
+                                  : "",
+                              before, rmsError(as_stored, skinnings[m]), secondsSince(fit_start));
                 std::cerr << line;
             }
         }
@@ -889,9 +892,10 @@ int main(int argc, char** argv) {
     compress->add_option("--max-vertex-error", c.max_vertex_error,
                          "Bound the largest error at the keys: each vertex farther than E x the diagonal from its "
                          "frame gets a correction there, one sparse morph target per such key (weight 1 at it, "
-                         "interpolated to 0 at the next keys); 0 = none. Up to the position grid's rounding, and "
-                         "except where a bone nearly collapses a vertex (the report's max error shows it); not with "
-                         "--compress draco")
+                         "interpolated to 0 at the next keys); 0 = none. Up to the position grid's rounding. A vertex "
+                         "that its bones collapse at a key and not at the next moves to one more joint at the "
+                         "identity, where the corrections alone place it (its normal then stays the rest's); not "
+                         "with --compress draco")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
