@@ -231,7 +231,10 @@ std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyz
 std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& values, size_t components, int bits) {
     const size_t count = components > 0 ? values.size() / components : 0;
     std::vector<unsigned char> out(count * components * 4);
-    if (count > 0) meshopt_encodeFilterExp(out.data(), count, components * 4, std::clamp(bits, 1, 24), values.data());
+    // At most 23 bits: meshoptimizer 0.18 (Debian 12) encodes a value that rounds up to the next power of two at 24
+    // bits as a mantissa of 2^23, which the 24-bit field reads as -2^23 (the sign flips: pdance at 128 bones had
+    // joint scales of -1 where 1 was written).
+    if (count > 0) meshopt_encodeFilterExp(out.data(), count, components * 4, std::clamp(bits, 1, 23), values.data());
     return out;
 }
 

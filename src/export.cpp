@@ -60,7 +60,8 @@ constexpr double kRigidTolerance = 1e-4;
 // short_rotations QUATERNION keys of 16-bit components (the filter's maximum: about 2e-5 rad, half the
 // bytes); EXPONENTIAL scales with a 16-bit mantissa shared by x y z (relative error 2^-16 of the largest; with
 // ExportSettings::precise_scales 16 bits more the bits between the largest and the smallest component, 2^-16 of
-// each, at most 24 bits, so 2^-23 of the largest beyond that: an affine bone that nearly collapses has one far below
+// each, at most 23 bits (meshoptimizer's encoder overflows at 24), so 2^-22 of the largest beyond that: an affine
+// bone that nearly collapses has one far below
 // the others, whose error 2^-16 of the largest was 0.0016 % of D on horse-collapse with E 0.015 %); translations
 // in fixed point through the EXPONENTIAL layout with a step of at most 2^-22 of the smallest solved rest
 // diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near D; a 24-bit mantissa where
@@ -71,7 +72,7 @@ constexpr int kScaleMantissaBits = 16;
 constexpr double kTranslationStep = 1.0 / (1 << 22);  // times D
 
 // The shared mantissa bits for the scale keys xyz (x y z per key): kScaleMantissaBits more the bits between the
-// largest and the smallest component of a key, at most 24 (the filter's maximum).
+// largest and the smallest component of a key, at most 23 (meshoptExponentialFilter's most).
 int scaleMantissaBits(const std::vector<float>& xyz) {
     double spread = 1;
     for (size_t n = 0; n + 2 < xyz.size(); n += 3) {
@@ -80,7 +81,7 @@ int scaleMantissaBits(const std::vector<float>& xyz) {
         const double smallest = std::min({std::abs(s[0]), std::abs(s[1]), std::abs(s[2])});
         if (largest > 0) spread = smallest > 0 ? std::max(spread, largest / smallest) : 1e30;
     }
-    return int(std::min(24.0, kScaleMantissaBits + std::ceil(std::log2(spread))));
+    return int(std::min(23.0, kScaleMantissaBits + std::ceil(std::log2(spread))));
 }
 
 // KHR_draco_mesh_compression quantization of float attributes (integer attributes, JOINTS/WEIGHTS

@@ -338,7 +338,7 @@ struct ExportSettings {
                                                  // keys (smaller; their length is 1 only to ~1e-5, so engines
                                                  // that do not normalise them, three.js, differ by ~1e-6 D)
     bool precise_scales = false;                 // meshopt only: each joint scale component kept to 2^-16 of itself
-                                                 // (up to 24-bit mantissas shared by x y z), not of the largest: a
+                                                 // (up to 23-bit mantissas shared by x y z), not of the largest: a
                                                  // bone that nearly collapses is then stored as exactly as the key
                                                  // corrections (--max-vertex-error) need
 };

@@ -236,7 +236,8 @@ bool meshoptEncode(const unsigned char* data, size_t count, size_t stride, Mesho
                    std::vector<unsigned char>& out);
 // Filter encoders: the bytes to pass to meshoptEncode (ATTRIBUTES). QUATERNION: unit quaternions (x y z w)
 // -> 8 bytes each, decoding to normalized SHORT x y z w; `bits` 4..16. EXPONENTIAL: vectors of
-// `components` floats -> 4 bytes per float (one exponent per vector), `bits` mantissa bits 1..24.
+// `components` floats -> 4 bytes per float (one exponent per vector), `bits` mantissa bits 1..23 (24 is the
+// extension's most, but meshoptimizer 0.18 flips the sign of a value that rounds up to a power of two there).
 std::vector<unsigned char> meshoptQuaternionFilter(const std::vector<float>& xyzw, int bits);
 std::vector<unsigned char> meshoptExponentialFilter(const std::vector<float>& values, size_t components, int bits);
 // Unit quaternions (x y z w) moved onto the grid of `step` (a power of two, at most 2^-2), each to a grid

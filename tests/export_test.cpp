@@ -938,7 +938,7 @@ TEST(Export, AffineBoneDecompositionIsContinuous) {
 // A bone that nearly collapses (scale 1.5, 1, 0.002): meshopt's EXPONENTIAL filter shares one exponent per key, so
 // the smallest component keeps 2^-16 of itself only with the bits between it and the largest added, as
 // ExportSettings::precise_scales asks (16 bits alone
-// left it 2^-16 of 1.5, about 1 % of it; 24 bits, the filter's most, 2^-23 of 1.5). Each stored scale against the
+// left it 2^-16 of 1.5, about 1 % of it; 23 bits, the encoder's most, 2^-22 of 1.5). Each stored scale against the
 // same file written without compression.
 TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
     if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
@@ -983,12 +983,12 @@ TEST(ExportOptions, MeshoptScalesKeepEachComponent) {
     EXPECT_GT(coarse_worst, 1e-3);  // the collapsing component loses about 1 % of itself
     ASSERT_EQ(plain.size(), packed.size());
     ASSERT_GE(plain.size(), size_t(3 * F));
-    // Each component within 2^-16 of itself, or where a key spans more than the filter's 24 bits, 2^-23 of its largest.
+    // Each component within 2^-16 of itself, or where a key spans more than 23 bits, 2^-22 of its largest.
     double worst = 0, smallest = 1;
     for (size_t n = 0; n < plain.size(); ++n) {
         const size_t key = n - n % 3;
         const double largest = std::max({std::abs(plain[key]), std::abs(plain[key + 1]), std::abs(plain[key + 2])});
-        const double bound = std::max(std::ldexp(std::abs(plain[n]), -16), std::ldexp(largest, -23));
+        const double bound = std::max(std::ldexp(std::abs(plain[n]), -16), std::ldexp(largest, -22));
         EXPECT_LE(std::abs(packed[n] - plain[n]), bound) << "scale value " << n << " of " << plain[n];
         worst = std::max(worst, std::abs(packed[n] - plain[n]) / std::abs(plain[n]));
         smallest = std::min(smallest, std::abs(plain[n]));
@@ -1377,6 +1377,26 @@ TEST(ExportOptions, MeshoptFixedPointTranslations) {
     // No step (no solved mesh): the finest grid that fits, the same here.
     EXPECT_EQ(roundTrip(far, std::numeric_limits<double>::infinity()), far_out);
     EXPECT_EQ(roundTrip({0.f, 0.f, 0.f}, 1e-3), std::vector<float>({0.f, 0.f, 0.f}));
+}
+
+// The EXPONENTIAL filter asked for 24 bits: values just below a power of two round up to it, whose mantissa the
+// 24-bit field of meshoptimizer 0.18's encoder reads back negated; the wrapper stores 23 bits, so every value
+// decodes within 2^-22 of its vector's largest, with its sign.
+TEST(ExportOptions, MeshoptExponentialFilterKeepsTheSign) {
+    if (!meshoptAvailable()) GTEST_SKIP() << "built without meshoptimizer";
+    std::vector<float> values;
+    for (int e = -3; e <= 3; ++e)
+        for (float v : {std::nextafter(std::ldexp(1.0f, e), 0.0f), -std::nextafter(std::ldexp(1.0f, e), 0.0f)})
+            for (float w : {v, 0.5f * v, 0.002f * v}) values.push_back(w);
+    ASSERT_EQ(values.size() % 3, 0u);
+    const std::vector<unsigned char> decoded = meshoptRoundTrip(meshoptExponentialFilter(values, 3, 24),
+                                                                values.size() / 3, 12, MeshoptFilter::exponential);
+    std::vector<float> out(values.size());
+    std::memcpy(out.data(), decoded.data(), out.size() * 4);
+    for (size_t n = 0; n < values.size(); ++n) {
+        const double largest = std::abs(values[n - n % 3]);
+        EXPECT_LE(std::abs(double(out[n]) - values[n]), std::ldexp(largest, -22)) << "value " << n << " " << values[n];
+    }
 }
 
 TEST(ExportOptions, MeshoptViewsFollowTheExtension) {
