@@ -234,8 +234,8 @@ hyperskin_cli_test(usage.residual_targets_draco
 
 # Key corrections (--max-vertex-error): at every key, each vertex farther than 0.2 % of D from the input gets a
 # correction in one sparse morph target per key, so the file's largest error at the keys is 0.2 % of D, up to the
-# grid's rounding and the joints' fixed point (reached when written, 6 bones: 0.19995 % of D, 9 targets, 11
-# vertex-keys, 15.3 bpvf; 0.77 % midway; 4 bones: 0.20014 %, 40 targets, 6,045 vertex-keys, 35.9 bpvf). The
+# grid's rounding and the joints' fixed point (reached when written, 6 bones: 0.19993 % of D, 9 targets, 11
+# vertex-keys, 15.7 bpvf; 0.77 % midway; 4 bones: 0.19999 %, 40 targets, 6,045 vertex-keys, 36.1 bpvf). The
 # validator checks the file (sparse accessors over zeros, their views
 # meshopt-compressed). The input's vertex order, for the report of the file alone.
 hyperskin_compress_test(key_corrections ${SAMPLES}/tentacle.glb ${OUT}/key-corrections.glb 2
