@@ -150,65 +150,60 @@ TEST(Keys, FramesAtTheInputsKeys) {
     EXPECT_EQ(framesAtKeys(keys, keys), std::vector<bool>(5, true));
 }
 
-TEST(Keys, ExtendedSkinningKeepsTheOldKeysAndFitsTheNewOnes) {
-    // The bar at 9 frames is the truth; solved_at holds its even frames (the keys), mesh all 9.
+// The bar at 9 frames is the truth (dense); `keys` holds its even frames, `solved` the truth's transforms there plus
+// `offset`.
+struct EvenKeysCase {
     Skinning truth;
-    const AnimatedMesh dense = makeTwoBoneBar(9, &truth);
-    AnimatedMesh keys = dense;
-    keys.frames.resize(3 * 5, dense.frames.cols());
-    keys.times.resize(5);
+    AnimatedMesh dense, keys;
     Skinning solved;
-    solved.weights = truth.weights;
-    solved.transforms.resize(3 * 5, truth.transforms.cols());
-    for (int k = 0; k < 5; ++k) {
-        keys.frames.middleRows(3 * k, 3) = dense.frames.middleRows(3 * 2 * k, 3);
-        keys.times[k] = dense.times[2 * k];
-        // Old keys a little off the truth: extendKeys must keep them as they are, not refit them.
-        solved.transforms.middleRows(3 * k, 3) = truth.transforms.middleRows(3 * 2 * k, 3).array() + 1e-3;
+    explicit EvenKeysCase(double offset) {
+        dense = makeTwoBoneBar(9, &truth);
+        keys = dense;
+        keys.frames.resize(3 * 5, dense.frames.cols());
+        keys.times.resize(5);
+        solved.weights = truth.weights;
+        solved.transforms.resize(3 * 5, truth.transforms.cols());
+        for (int k = 0; k < 5; ++k) {
+            keys.frames.middleRows(3 * k, 3) = dense.frames.middleRows(3 * 2 * k, 3);
+            keys.times[k] = dense.times[2 * k];
+            solved.transforms.middleRows(3 * k, 3) = truth.transforms.middleRows(3 * 2 * k, 3).array() + offset;
+        }
+        keys.clips = {ClipRange{0, "bend", 0, 5, false}};
     }
-    keys.clips = {ClipRange{0, "bend", 0, 5, false}};
-    ASSERT_TRUE(extendKeys(dense, keys, solved).ok);
-    ASSERT_EQ(solved.transforms.rows(), 3 * 9);
+};
+
+TEST(Keys, ExtendedSkinningKeepsTheOldKeysAndFitsTheNewOnes) {
+    // Old keys a little off the truth: extendKeys must keep them as they are, not refit them.
+    EvenKeysCase c(1e-3);
+    ASSERT_TRUE(extendKeys(c.dense, c.keys, c.solved).ok);
+    ASSERT_EQ(c.solved.transforms.rows(), 3 * 9);
     for (int k = 0; k < 9; ++k) {
-        const Eigen::MatrixXd expected = k % 2 == 0 ? Eigen::MatrixXd(truth.transforms.middleRows(3 * k, 3).array() + 1e-3)
-                                                    : Eigen::MatrixXd(truth.transforms.middleRows(3 * k, 3));
-        const double difference = (solved.transforms.middleRows(3 * k, 3) - expected).cwiseAbs().maxCoeff();
+        const Eigen::MatrixXd expected = k % 2 == 0 ? Eigen::MatrixXd(c.truth.transforms.middleRows(3 * k, 3).array() + 1e-3)
+                                                    : Eigen::MatrixXd(c.truth.transforms.middleRows(3 * k, 3));
+        const double difference = (c.solved.transforms.middleRows(3 * k, 3) - expected).cwiseAbs().maxCoeff();
         if (k % 2 == 0)
             EXPECT_EQ(difference, 0.0) << "frame " << k;  // kept bit for bit
         else
             EXPECT_LT(difference, 1e-6) << "frame " << k;  // fitted: the truth (the frames are exact LBS of it)
     }
     // A skinning of another frame count is refused.
-    Skinning wrong = solved;
-    const Status status = extendKeys(dense, keys, wrong);
+    Skinning wrong = c.solved;
+    const Status status = extendKeys(c.dense, c.keys, wrong);
     EXPECT_FALSE(status.ok);
 }
 
 // The identity bone (fallBackToIdentity) stays at the identity at the new keys: a fit would move it to whatever
 // carries its vertices' frames, which morph targets carry.
 TEST(Keys, ExtendedSkinningKeepsTheIdentityBone) {
-    Skinning truth;
-    const AnimatedMesh dense = makeTwoBoneBar(9, &truth);
-    AnimatedMesh keys = dense;
-    keys.frames.resize(3 * 5, dense.frames.cols());
-    keys.times.resize(5);
-    Skinning solved;
-    solved.weights = truth.weights;
-    solved.transforms.resize(3 * 5, truth.transforms.cols());
-    for (int k = 0; k < 5; ++k) {
-        keys.frames.middleRows(3 * k, 3) = dense.frames.middleRows(3 * 2 * k, 3);
-        keys.times[k] = dense.times[2 * k];
-        solved.transforms.middleRows(3 * k, 3) = truth.transforms.middleRows(3 * 2 * k, 3);
-    }
-    keys.clips = {ClipRange{0, "bend", 0, 5, false}};
+    EvenKeysCase c(0);
     QuantizedSkin none;
-    ASSERT_EQ(fallBackToIdentity({0, 1, 2}, solved, none), 3);
-    const int bone = solved.identity_bone;
-    ASSERT_EQ(bone, int(truth.weights.rows()));
-    ASSERT_TRUE(extendKeys(dense, keys, solved).ok);
-    ASSERT_EQ(solved.transforms.rows(), 3 * 9);
+    ASSERT_EQ(fallBackToIdentity({0, 1, 2}, c.solved, none), 3);
+    const int bone = c.solved.identity_bone;
+    ASSERT_EQ(bone, int(c.truth.weights.rows()));
+    ASSERT_TRUE(extendKeys(c.dense, c.keys, c.solved).ok);
+    ASSERT_EQ(c.solved.transforms.rows(), 3 * 9);
     for (int k = 0; k < 9; ++k)
-        EXPECT_TRUE((solved.transforms.block<3, 4>(3 * k, 4 * bone).isIdentity(0))) << "frame " << k;
+        EXPECT_TRUE((c.solved.transforms.block<3, 4>(3 * k, 4 * bone).isIdentity(0))) << "frame " << k;
 }
 
 }  // namespace
