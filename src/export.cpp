@@ -1500,7 +1500,15 @@ Status Exporter::addResidualTargets(int node_index, tinygltf::Mesh& mesh, const 
             if (owner[p] >= 0) target_steps[accessor] = owner_step;
         }
     }
-    mesh.weights.assign(size_t(total), 0.0);  // no clip playing: the skin alone, as at rest
+    // No clip playing: the skin alone, as at rest, but for targets with a default weight (the still pose's
+    // corrections, Skinning::target_defaults).
+    mesh.weights.assign(size_t(total), 0.0);
+    for (size_t o = 0; o < ordered.size(); ++o) {
+        const Skinning& skinning = skinnings[ordered[o]];
+        if (!hasResidualTargets(scene.meshes[ordered[o]], skinning)) continue;
+        for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r)
+            mesh.weights[size_t(offset[o] + r)] = targetDefault(skinning, r);
+    }
     for (const ClipRange& clip : timeline->clips) {
         if (clip.animation < 0 || size_t(clip.animation) >= model.animations.size())
             return Status::error(timeline->label + ": clip " + quote(clip.name) + " names no animation of the output");

@@ -146,6 +146,8 @@ struct Skinning {
     Eigen::MatrixXf targets;              // 3R x V; block<3, 1>(3 * r, i) = t_ri (world axes, as rest)
     Eigen::MatrixXd target_weights;       // F x R; (k, r) = u_kr, in [0, 1] by default (Blender clamps negative
                                           // ones; the last target may be an offset at weight 1), else in [-1, 1]
+    Eigen::VectorXd target_defaults;      // R: each target's weight where no clip plays (the mesh's default weights;
+                                          // 1 for addKeyCorrections's still-pose target); empty: 0 for every target
     int identity_bone = -1;               // a bone at the identity at every frame and in still (fallBackToIdentity):
                                           // its vertices move by morph targets alone; later refits keep it so
 };
@@ -284,7 +286,9 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
 // neighbouring keys' M do not: what c shows midway to them beyond half its error, (M_next - M_k) c / 4, stays within
 // 8 times the error and 64 times tolerance x diagonal (the least squares with the smallest penalty on it that does
 // so), since a large c there shows as a spike between the keys. Neighbours are the previous and next key of the
-// frame's clip (none in a STEP clip).
+// frame's clip (none in a STEP clip). Where the mesh has a still pose (AnimatedMesh::still, shown where no clip plays),
+// its vertices beyond the tolerance there, under Skinning::still, get one more target, at weight 0 at every key and
+// a default weight of 1 (Skinning::target_defaults); each counts as one more (vertex, key) pair.
 // held_back (optional) gets the vertices that limit left beyond the tolerance at some key, in increasing order.
 int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
                           Eigen::VectorXd* uncorrected_key_errors = nullptr, std::vector<int>* held_back = nullptr);

@@ -64,6 +64,11 @@ inline bool hasTargets(const Skinning& skinning, Eigen::Index frames, Eigen::Ind
            skinning.targets.cols() == vertices;
 }
 
+// Target r's weight where no clip plays (Skinning::target_defaults; 0 where it has none).
+inline double targetDefault(const Skinning& skinning, Eigen::Index r) {
+    return r >= 0 && r < skinning.target_defaults.size() ? skinning.target_defaults(r) : 0.0;
+}
+
 // Homogeneous rest point [v; 1] of vertex i.
 inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
     return Eigen::Vector4d(rest(0, i), rest(1, i), rest(2, i), 1.0);

@@ -206,6 +206,7 @@ Status extendKeys(const AnimatedMesh& mesh, const AnimatedMesh& solved_at, Skinn
     // Residual targets were fitted to the old frames; the caller fits them again (fitResidualTargets).
     skinning.targets.resize(0, 0);
     skinning.target_weights.resize(0, 0);
+    skinning.target_defaults.resize(0);
     return {};
 }
 

@@ -210,6 +210,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
                         const std::vector<bool>& target_frames, bool unit_weights) {
     skinning.targets.resize(0, 0);
     skinning.target_weights.resize(0, 0);
+    skinning.target_defaults.resize(0);
     const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
     const int B = int(skinning.weights.rows());
     // fit(k): 1 where frame k shapes the targets, 0 where it only gets weights.
@@ -402,6 +403,13 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     std::vector<char> held(size_t(V), 0);  // beyond the tolerance at some key, within it at every key at the identity
     Eigen::VectorXd largest_error = Eigen::VectorXd::Zero(F);
     std::mutex largest_mutex;
+    // The still pose (where no clip plays): the bones at Skinning::still (the identity where it has none), the
+    // targets at their default weights; its corrections in one more target.
+    const bool has_still = mesh.still.rows() == 3 && mesh.still.cols() == V;
+    const bool still_bones = skinning.still.rows() == 3 && skinning.still.cols() == 4 * B;
+    Eigen::MatrixXf still_correction = Eigen::MatrixXf::Zero(3, has_still ? V : 0);
+    Eigen::VectorXd defaults = Eigen::VectorXd::Zero(R);
+    for (int r = 0; r < R; ++r) defaults(r) = targetDefault(skinning, r);
     parallelChunks(V, 64, [&](int, int begin, int end) {
         std::vector<SkinnedVertex> at(static_cast<size_t>(F));
         Eigen::VectorXd chunk_largest = Eigen::VectorXd::Zero(F);
@@ -464,6 +472,28 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 ++corrected[size_t(i)];
             }
             if (held_back && beyond && !carried[size_t(i)]) held[size_t(i)] = reachedAtIdentity(mesh, skinning, i, distance, grid);
+            if (has_still) {
+                Eigen::Matrix<double, 3, 4> T = Eigen::Matrix<double, 3, 4>::Zero();
+                for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+                    T += it.value() * (still_bones ? Eigen::Matrix<double, 3, 4>(skinning.still.block<3, 4>(0, 4 * it.row()))
+                                                   : Eigen::Matrix<double, 3, 4>::Identity());
+                Eigen::Vector3d p = mesh.rest.col(i).cast<double>();
+                if (has_targets)
+                    p += Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() * defaults;
+                const Eigen::Matrix3d M = T.leftCols<3>();
+                const Eigen::Vector3d error = mesh.still.col(i).cast<double>() - M * p - T.col(3);
+                if (error.norm() > distance) {  // exact: no key is blended with the still pose
+                    Eigen::MatrixXd A = M.transpose() * M;
+                    A.diagonal().array() += 1e-12 * std::max(A.trace() / 3, 1e-300);
+                    Eigen::VectorXd c = A.ldlt().solve(M.transpose() * error);
+                    if (on_grid) c = onGrid(c, A, grid);
+                    c = c.cast<float>().cast<double>();
+                    if (c.allFinite() && (error - M * c).norm() < error.norm()) {
+                        still_correction.col(i) = c.cast<float>();
+                        ++corrected[size_t(i)];
+                    }
+                }
+            }
         }
         const std::lock_guard<std::mutex> lock(largest_mutex);
         largest_error = largest_error.cwiseMax(chunk_largest);
@@ -496,16 +526,23 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             keys.emplace_back(k, 0);
         }
     }
-    if (keys.empty()) return 0;
+    const bool still_target = has_still && !still_correction.isZero(0);
+    if (keys.empty() && !still_target) return 0;
 
-    const int C = int(keys.size());
+    const int C = int(keys.size()) + (still_target ? 1 : 0);
     Eigen::MatrixXf targets = Eigen::MatrixXf::Zero(3 * Eigen::Index(R + C), V);
     Eigen::MatrixXd weights = Eigen::MatrixXd::Zero(F, R + C);
+    Eigen::VectorXd target_defaults = Eigen::VectorXd::Zero(R + C);
     if (has_targets) {
         targets.topRows(3 * R) = skinning.targets;
         weights.leftCols(R) = skinning.target_weights;
+        target_defaults.head(R) = defaults;
     }
-    for (int c = 0; c < C; ++c) {
+    if (still_target) {  // the last, at weight 0 at every key
+        targets.bottomRows(3) = still_correction;
+        target_defaults(R + C - 1) = 1;
+    }
+    for (int c = 0; c < int(keys.size()); ++c) {
         const int k = keys[size_t(c)].first, which = keys[size_t(c)].second;
         for (int i = 0; i < V; ++i)
             if (which == 0 || (which == 2) == bool(carried[size_t(i)]))
@@ -514,6 +551,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     }
     skinning.targets = std::move(targets);
     skinning.target_weights = std::move(weights);
+    skinning.target_defaults = target_defaults.isZero(0) ? Eigen::VectorXd() : target_defaults;
     int64_t total = 0;
     for (int64_t n : corrected) total += n;
     return total;
@@ -577,6 +615,7 @@ TargetFit fitTargets(const AnimatedMesh& mesh, const TargetGrid& grid, const Tar
         Skinning skin = skinning;
         skin.targets.resize(0, 0);
         skin.target_weights.resize(0, 0);
+        skin.target_defaults.resize(0);
         addKeyCorrections(mesh, settings.max_vertex_error, grid, skin, nullptr, &held_back);
         fit.fallback_vertices += fallBackToIdentity(held_back, skinning, quantized);
     }
@@ -585,6 +624,7 @@ TargetFit fitTargets(const AnimatedMesh& mesh, const TargetGrid& grid, const Tar
     if (!(settings.max_vertex_error > 0)) return fit;
     const Eigen::MatrixXf residual = skinning.targets;
     const Eigen::MatrixXd residual_weights = skinning.target_weights;
+    const Eigen::VectorXd residual_defaults = skinning.target_defaults;
     for (int pass = 0;; ++pass) {
         fit.corrected = addKeyCorrections(mesh, settings.max_vertex_error, grid, skinning, &fit.uncorrected_key_errors,
                                           pass < kFallbackPasses ? &held_back : nullptr);
@@ -593,6 +633,7 @@ TargetFit fitTargets(const AnimatedMesh& mesh, const TargetGrid& grid, const Tar
         fit.fallback_vertices += moved;
         skinning.targets = residual;  // the corrections again, for the new fallback vertices too
         skinning.target_weights = residual_weights;
+        skinning.target_defaults = residual_defaults;
     }
     fit.correction_targets = int(skinning.target_weights.cols()) - fit.residual_targets;
     return fit;

@@ -172,6 +172,15 @@ if(HYPERSKIN_WITH_MESHOPT)
   hyperskin_input_test(default_weights_meshopt ${INPUTS}/default_weights.glb 1e-4 --bones 4 --compress meshopt
     --quantize-mesh --quiet)
 endif()
+# With --max-vertex-error the pose without animation is bounded too: one bone cannot hold the default blend (5.6 % of
+# D off), so one more target, at default weight 1 and 0 at every key, corrects it (when written: 1.8e-9 of D).
+hyperskin_input_test(default_weights_still_correction ${INPUTS}/default_weights.glb 1e-3 --bones 1
+  --max-vertex-error 0.001 --quiet)
+hyperskin_cli_test(input.default_weights_still_bound
+  COMMAND ${CMAKE_COMMAND} -E true EXIT 0
+  JSON ${OUT}/input-default_weights_still_correction.glb.json max_error_still_relative LESS 0.00101
+       max_error_relative LESS 0.00101 correction_targets GREATER 0
+  REQUIRES input.default_weights_still_correction)
 hyperskin_cli_test(input.shared_mesh_report
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-shared_mesh_quantized.glb.json meshes EQUAL 2 vertices EQUAL 144 max_error_relative LESS 1e-3

@@ -200,6 +200,7 @@ void checkAgreement(const EngineCase& c) {
         status = solveSkinning(mesh, settings, skinnings[m], nullptr, nullptr);
         ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
+        fitStillPose(mesh, skinnings[m]);                           // as compress: with the weights as stored
         skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
     }
     for (const EngineOutput& o : c.outputs) {
@@ -505,6 +506,16 @@ TEST(EngineAgreement, TentacleIdentityFallback) {
     c.max_vertex_error = 2e-3;
     c.min_fallback_vertices = 1;
     c.outputs = {EngineOutput{}, withPositionBits(output("meshopt-quantized-12bit", Compression::meshopt, true), 12)};
+    checkAgreement(c);
+}
+
+// The still pose (default_weights.glb: mesh.weights [0.6, 0.3], shown where no clip plays and in clip `bob`, which
+// moves only the lamp): one bone cannot hold that blend (5.6 % of D off), so the corrections add a target at default
+// weight 1 and weight 0 at every key, which three.js shows in `bob` and the clip `grow` turns off.
+TEST(EngineAgreement, StillPoseCorrection) {
+    EngineCase c{"still-correction", dataDir() + "/inputs/default_weights.glb", 1, 1};
+    c.max_vertex_error = 1e-3;
+    c.outputs = {EngineOutput{}, output("meshopt-quantized", Compression::meshopt, true)};
     checkAgreement(c);
 }
 

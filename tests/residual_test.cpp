@@ -449,6 +449,44 @@ TEST(KeyCorrectionFallback, NotWhereTheGridLeavesTheVertexBeyondTheBoundAnyway) 
     EXPECT_EQ(g.skinning.identity_bone, -1);
 }
 
+// A still pose (shown where no clip plays) that the bones at Skinning::still miss: one more target, weight 0 at every
+// key and default weight 1 (target_defaults), places it within the bound; the keys' own corrections stay as they are.
+TEST(KeyCorrections, StillPoseGetsATargetAtDefaultWeightOne) {
+    BulgeCase c;
+    Skinning skinning = c.bones();
+    const double D = diagonal(c.mesh), tolerance = 1e-3;
+    c.mesh.still = c.mesh.rest;  // the rest bulged by the first field: the skin at the identity misses it
+    for (Eigen::Index i = 0; i < c.mesh.rest.cols(); ++i) c.mesh.still.col(i) += 4.0f * c.truth.targets.block<3, 1>(0, i);
+    skinning.still = Eigen::MatrixXd(3, skinning.transforms.cols());
+    for (Eigen::Index j = 0; j < skinning.transforms.cols() / 4; ++j)
+        skinning.still.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
+    double before = 0;
+    for (Eigen::Index i = 0; i < c.mesh.rest.cols(); ++i) before = std::max(before, double((c.mesh.still.col(i) - c.mesh.rest.col(i)).norm()));
+    ASSERT_GT(before, 4 * tolerance * D);
+    Skinning keys_only = c.bones();
+    AnimatedMesh without_still = c.mesh;
+    without_still.still.resize(3, 0);
+    addKeyCorrections(without_still, tolerance, TargetGrid{}, keys_only);
+    addKeyCorrections(c.mesh, tolerance, TargetGrid{}, skinning);
+    const Eigen::Index R = skinning.target_weights.cols(), K = keys_only.target_weights.cols();
+    ASSERT_EQ(R, K + 1);
+    EXPECT_TRUE(skinning.targets.topRows(3 * K) == keys_only.targets);
+    EXPECT_TRUE(skinning.target_weights.col(R - 1).isZero(0));
+    ASSERT_EQ(skinning.target_defaults.size(), R);
+    EXPECT_EQ(skinning.target_defaults(R - 1), 1.0);
+    EXPECT_TRUE(skinning.target_defaults.head(K).isZero(0));
+    EXPECT_LE(largestError(c.mesh, skinning), tolerance * D * (1 + 1e-6));  // the keys: the still target is off there
+    double after = 0;  // the still pose: the identity bones, the last target at weight 1
+    for (Eigen::Index i = 0; i < c.mesh.rest.cols(); ++i) {
+        const Eigen::Vector3f shown = c.mesh.rest.col(i) + skinning.targets.block<3, 1>(3 * (R - 1), i);
+        after = std::max(after, double((c.mesh.still.col(i) - shown).norm()));
+    }
+    EXPECT_LE(after, tolerance * D * (1 + 1e-6));
+    // The residual targets' fit starts over without defaults.
+    fitResidualTargets(c.mesh, 1, TargetGrid{}, skinning);
+    EXPECT_EQ(skinning.target_defaults.size(), 0);
+}
+
 TEST(KeyCorrections, NoneWithinTheTolerance) {
     Skinning truth;
     const AnimatedMesh mesh = makeTwoBoneBar(8, &truth);
