@@ -61,11 +61,11 @@ constexpr double kRigidTolerance = 1e-4;
 // bytes); EXPONENTIAL scales with a 16-bit mantissa shared by x y z (relative error 2^-16 of the largest; with
 // ExportSettings::precise_scales 16 bits more the bits between the largest and the smallest component, 2^-16 of
 // each, at most 23 bits (meshoptimizer's encoder overflows at 24), so 2^-22 of the largest beyond that: an affine
-// bone that nearly collapses has one far below
-// the others, whose error 2^-16 of the largest was 0.0016 % of D on horse-collapse with E 0.015 %); translations
-// in fixed point through the EXPONENTIAL layout with a step of at most 2^-22 of the smallest solved rest
-// diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near D; a 24-bit mantissa where
-// the translations are too large for that step). Key times and everything else are stored exactly.
+// bone that nearly collapses has one far below the others, whose error 2^-16 of the largest was 0.0016 % of D on
+// horse-collapse with E 0.015 %); translations in fixed point through the EXPONENTIAL layout with a step of at
+// most 2^-22 of the smallest solved rest diagonal D (error <= 1.2e-7 D, float32's own rounding of a coordinate near
+// D; a 24-bit mantissa where the translations are too large for that step). Key times and everything else are
+// stored exactly.
 constexpr double kRotationStep = 1.0 / (1 << 22);
 constexpr int kQuaternionBits = 16;
 constexpr int kScaleMantissaBits = 16;
@@ -2228,8 +2228,8 @@ Status Exporter::compressMeshopt() {
                        accessor.componentType == kFloat && accessor.type == TINYGLTF_TYPE_VEC3) {
                 std::vector<float> xyz(count * 3);
                 std::memcpy(xyz.data(), p, xyz.size() * 4);
-                data = scale_accessors.count(a)
-                           ? meshoptExponentialFilter(xyz, 3, settings.precise_scales ? scaleMantissaBits(xyz) : kScaleMantissaBits)
+                const int scale_bits = settings.precise_scales ? scaleMantissaBits(xyz) : kScaleMantissaBits;
+                data = scale_accessors.count(a) ? meshoptExponentialFilter(xyz, 3, scale_bits)
                                                 : meshoptFixedPointFilter(xyz, translation_step);
                 mv.byte_stride = 12;
                 mv.filter = MeshoptFilter::exponential;
