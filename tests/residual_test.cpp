@@ -434,6 +434,51 @@ TEST(KeyCorrectionFallback, IdentityBoneReachesTheBoundWithoutASpike) {
     }
 }
 
+// Stored as BYTE / SHORT units (TargetGrid::small_types, --quantize-mesh): a few vertices at the identity bone, whose
+// corrections are whole displacements (hundreds of units), would widen a key's target from BYTE to SHORT for every
+// vertex it corrects; where that costs more than a target (many corrected vertices), they get a target of their own
+// at that key. On a grid without small types one target per key holds both.
+TEST(KeyCorrectionFallback, OwnTargetWhereTheyWouldWidenTheOthers) {
+    for (const bool small_types : {true, false}) {
+        SCOPED_TRACE(small_types ? "BYTE / SHORT units" : "fixed point");
+        const BulgeCase c;
+        Skinning skinning = c.bones();
+        QuantizedSkin none;
+        ASSERT_EQ(fallBackToIdentity({0, 1, 2}, skinning, none), 3);
+        const int B = skinning.identity_bone;
+        const double D = diagonal(c.mesh), tolerance = 1e-4;
+        TargetGrid grid{Eigen::Matrix3d::Identity(), 1e-4 * D};
+        grid.small_types = small_types;
+        addKeyCorrections(c.mesh, tolerance, grid, skinning);
+        int split_keys = 0;
+        for (int k = 0; k < BulgeCase::F; ++k) {
+            int at_key = 0, only_fallback = 0;
+            double largest_skinned = 0;  // in units, of a target with no fallback vertex
+            for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r) {
+                if (skinning.target_weights(k, r) != 1.0) continue;
+                ++at_key;
+                int fallback = 0, skinned = 0;
+                double units = 0;
+                for (Eigen::Index i = 0; i < skinning.targets.cols(); ++i) {
+                    const Eigen::Vector3f t = skinning.targets.block<3, 1>(3 * r, i);
+                    if (t.isZero(0)) continue;
+                    ++(skinning.weights.coeff(B, i) == 1.0 ? fallback : skinned);
+                    units = std::max(units, double(t.cwiseAbs().maxCoeff()) / grid.step);
+                }
+                only_fallback += fallback > 0 && skinned == 0;
+                if (fallback == 0) largest_skinned = std::max(largest_skinned, units);
+            }
+            EXPECT_LE(at_key, small_types ? 2 : 1) << "key " << k;
+            if (at_key == 2) {
+                ++split_keys;
+                EXPECT_EQ(only_fallback, 1) << "key " << k;
+                EXPECT_LE(largest_skinned, 127.0) << "key " << k;  // BYTE
+            }
+        }
+        EXPECT_EQ(split_keys > 0, small_types);
+    }
+}
+
 // A grid too coarse for the bound leaves a vertex beyond it at the identity bone too: nothing falls back for it.
 TEST(KeyCorrectionFallback, NotWhereTheGridLeavesTheVertexBeyondTheBoundAnyway) {
     CollapseCase f;
