@@ -65,6 +65,20 @@ double rmsError(const AnimatedMesh& mesh, const Skinning& skinning) {
     const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
     return error.size() > 0 ? std::sqrt(error.squaredNorm() / double(error.size() / 3)) : 0.0;
 }
+// The same over the vertices that bones move: not those at Skinning::identity_bone, which the targets alone place.
+double rmsErrorOfBones(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    double sum = 0;
+    Eigen::Index count = 0;
+    for (Eigen::Index i = 0; i < error.cols(); ++i) {
+        if (skinning.identity_bone >= 0 && skinning.identity_bone < skinning.weights.rows() &&
+            skinning.weights.coeff(skinning.identity_bone, i) > 0)
+            continue;
+        sum += error.col(i).squaredNorm();
+        count += error.rows() / 3;
+    }
+    return count > 0 ? std::sqrt(sum / double(count)) : 0.0;
+}
 std::string seconds(double s) {
     char text[32];
     std::snprintf(text, sizeof text, "%.2f s", s);
@@ -529,7 +543,8 @@ int runCompress(const CompressOptions& o) {
             const Clock::time_point fit_start = Clock::now();
             AnimatedMesh as_stored = scene.meshes[m];
             as_stored.rest = storedRest(scene.meshes[m], export_settings);
-            const double before = o.quiet ? 0.0 : rmsError(as_stored, skinnings[m]);  // for the progress line only
+            // For the progress line only: the bones' error (the vertices at the identity bone are the targets' alone).
+            const double before = o.quiet ? 0.0 : rmsErrorOfBones(as_stored, skinnings[m]);
             // Fitted to the input's keys; keys added between them get weights only.
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
