@@ -41,10 +41,22 @@ struct SkinnedVertex {
     Eigen::Vector3d r;
 };
 
-SkinnedVertex skinnedVertex(const AnimatedMesh& mesh, const Skinning& skinning, int k, int i) {
+// Vertex i's blend sum_j w_ij T_j of the bones' transforms `pose` (3 x 4B: one frame's, or the still pose's).
+Eigen::Matrix<double, 3, 4> blendedTransform(const Skinning& skinning, const Eigen::Ref<const Eigen::MatrixXd>& pose, int i) {
     Eigen::Matrix<double, 3, 4> T = Eigen::Matrix<double, 3, 4>::Zero();
     for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
-        T += it.value() * skinning.transforms.block<3, 4>(3 * k, 4 * int(it.row()));
+        T += it.value() * pose.block<3, 4>(0, 4 * int(it.row()));
+    return T;
+}
+
+// The rest-space displacement of vertex i by its targets at weights u (one per target).
+Eigen::Vector3d targetDisplacement(const Skinning& skinning, int i,
+                                   const Eigen::Ref<const Eigen::VectorXd, 0, Eigen::InnerStride<>>& u) {
+    return Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, u.size()).cast<double>() * u;
+}
+
+SkinnedVertex skinnedVertex(const AnimatedMesh& mesh, const Skinning& skinning, int k, int i) {
+    const Eigen::Matrix<double, 3, 4> T = blendedTransform(skinning, skinning.transforms.middleRows(3 * k, 3), i);
     const Eigen::Vector3d p = mesh.frames.block<3, 1>(3 * k, i).cast<double>();
     return {T.leftCols<3>(), p - T * homogeneous(mesh.rest, i)};
 }
@@ -148,6 +160,23 @@ Eigen::VectorXd onGrid(const Eigen::VectorXd& b, const Eigen::MatrixXd& A, const
     Eigen::VectorXd out(n);
     for (int c = 0; 3 * c < n; ++c) out.segment<3>(3 * c) = grid.to_world * s.segment<3>(3 * c);
     return out;
+}
+
+// Whether the file stores targets on `grid` (else as floats).
+bool storedOnGrid(const TargetGrid& grid) {
+    return grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+}
+
+// A displacement as the file stores it: on the grid where it has one (rounded in the metric A, onGrid), in float.
+Eigen::VectorXd asStored(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const TargetGrid& grid) {
+    return (storedOnGrid(grid) ? onGrid(c, A, grid) : c).cast<float>().cast<double>();
+}
+
+// M^T M with a ridge of 1e-12 of its mean diagonal: the normal matrix of a correction through M.
+Eigen::Matrix3d ridgedNormal(const Eigen::Matrix3d& M) {
+    Eigen::Matrix3d normal = M.transpose() * M;
+    normal.diagonal().array() += 1e-12 * std::max(normal.trace() / 3, 1e-300);
+    return normal;
 }
 
 // Per frame, with the targets fixed (basis: 3R x V, column i the targets of vertex i): its R weights U.row(k),
@@ -298,7 +327,7 @@ void fitResidualTargets(const AnimatedMesh& mesh, int count, const TargetGrid& g
     }
     const int stored = int(U.cols());
     // As the file stores them (floats, or on its grid) and the weights refitted to what is stored.
-    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+    const bool on_grid = storedOnGrid(grid);
     basis.resize(3 * stored, V);
     parallelChunks(V, 64, [&](int, int begin, int end) {
         VertexNormalEquations equations(F, stored);
@@ -357,16 +386,13 @@ int storedWidth(double units) { return units <= 127 ? 1 : units <= 32767 ? 2 : 4
 // Whether vertex i, at the identity bone (M = I at every key: rest plus its targets plus a correction, rounded on the
 // grid), would be within `distance` of its frame at every key.
 bool reachedAtIdentity(const AnimatedMesh& mesh, const Skinning& skinning, int i, double distance, const TargetGrid& grid) {
-    const int F = int(mesh.frames.rows() / 3), R = int(skinning.target_weights.cols());
-    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+    const int F = int(mesh.frames.rows() / 3);
+    const bool has_targets = hasTargets(skinning, F, int(mesh.rest.cols()));
     for (int k = 0; k < F; ++k) {
-        Eigen::VectorXd error = (mesh.frames.block<3, 1>(3 * k, i) - mesh.rest.col(i)).cast<double>();
-        if (hasTargets(skinning, F, int(mesh.rest.cols())))
-            error -= Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
-                     skinning.target_weights.row(k).transpose();
+        Eigen::Vector3d error = (mesh.frames.block<3, 1>(3 * k, i) - mesh.rest.col(i)).cast<double>();
+        if (has_targets) error -= targetDisplacement(skinning, i, skinning.target_weights.row(k).transpose());
         if (error.norm() <= distance) continue;
-        const Eigen::VectorXd c = (on_grid ? onGrid(error, Eigen::Matrix3d::Identity(), grid) : error).cast<float>().cast<double>();
-        if (!((error - c).norm() <= distance)) return false;
+        if (!((error - asStored(error, Eigen::Matrix3d::Identity(), grid)).norm() <= distance)) return false;
     }
     return true;
 }
@@ -384,7 +410,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     const double distance = tolerance * boundingDiagonal(mesh.rest);
     const int R = int(skinning.target_weights.cols());
     const bool has_targets = hasTargets(skinning, F, V);
-    const bool on_grid = grid.step > 0 && std::isfinite(grid.step) && std::abs(grid.to_world.determinant()) > 0;
+    const bool on_grid = storedOnGrid(grid);
     // The keys that engines blend each key with: the previous and next of its clip, none in a STEP clip.
     std::vector<int> previous(size_t(F), -1), next(size_t(F), -1);
     std::vector<ClipRange> clips = mesh.clips;
@@ -406,7 +432,11 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
     // The still pose (where no clip plays): the bones at Skinning::still (the identity where it has none), the
     // targets at their default weights; its corrections in one more target.
     const bool has_still = mesh.still.rows() == 3 && mesh.still.cols() == V;
-    const bool still_bones = skinning.still.rows() == 3 && skinning.still.cols() == 4 * B;
+    Eigen::MatrixXd still_pose = skinning.still;
+    if (!(still_pose.rows() == 3 && still_pose.cols() == 4 * B)) {  // none: the identity
+        still_pose.resize(3, 4 * B);
+        for (int j = 0; j < B; ++j) still_pose.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
+    }
     Eigen::MatrixXf still_correction = Eigen::MatrixXf::Zero(3, has_still ? V : 0);
     Eigen::VectorXd defaults = Eigen::VectorXd::Zero(R);
     for (int r = 0; r < R; ++r) defaults(r) = targetDefault(skinning, r);
@@ -420,9 +450,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             for (int k = 0; k < F; ++k) {
                 at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
                 if (has_targets)
-                    at[size_t(k)].r -= at[size_t(k)].M *
-                                       (Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() *
-                                        skinning.target_weights.row(k).transpose());
+                    at[size_t(k)].r -= at[size_t(k)].M * targetDisplacement(skinning, i, skinning.target_weights.row(k).transpose());
                 if (!carried[size_t(i)]) chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
             }
             bool beyond = false;  // left beyond the tolerance at some key
@@ -432,7 +460,8 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                 if (!(error.norm() > distance)) continue;
                 // The exact c where its excesses stay within the limit, else the least squares with the smallest
                 // penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
-                Eigen::Matrix3d normal = M.transpose() * M, penalty = Eigen::Matrix3d::Zero();
+                const Eigen::Matrix3d normal = ridgedNormal(M);
+                Eigen::Matrix3d penalty = Eigen::Matrix3d::Zero();
                 Eigen::Matrix3d excess[2];
                 int neighbours = 0;
                 for (int n : {previous[size_t(k)], next[size_t(k)]})
@@ -441,7 +470,6 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                         penalty += excess[neighbours].transpose() * excess[neighbours];
                         ++neighbours;
                     }
-                normal.diagonal().array() += 1e-12 * std::max(normal.trace() / 3, 1e-300);
                 const double limit = std::min(kLargestExcess * error.norm(), kLargestExcessOfBound * distance);
                 const double scale = normal.trace() / std::max(penalty.trace(), 1e-300);
                 // c for the penalty lambda, with its normal matrix A (the rounding's metric); whether it meets the limit.
@@ -462,8 +490,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
                     }
                     solve(std::ldexp(scale, hi), c);
                 }
-                if (on_grid) c = onGrid(c, A, grid);
-                c = c.cast<float>().cast<double>();
+                c = asStored(c, A, grid);
                 // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
                 const bool nearer = c.allFinite() && (error - M * c).norm() < error.norm();
                 beyond = beyond || !((nearer ? (error - M * c).norm() : error.norm()) <= distance);
@@ -473,21 +500,14 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             }
             if (held_back && beyond && !carried[size_t(i)]) held[size_t(i)] = reachedAtIdentity(mesh, skinning, i, distance, grid);
             if (has_still) {
-                Eigen::Matrix<double, 3, 4> T = Eigen::Matrix<double, 3, 4>::Zero();
-                for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
-                    T += it.value() * (still_bones ? Eigen::Matrix<double, 3, 4>(skinning.still.block<3, 4>(0, 4 * it.row()))
-                                                   : Eigen::Matrix<double, 3, 4>::Identity());
+                const Eigen::Matrix<double, 3, 4> T = blendedTransform(skinning, still_pose, i);
                 Eigen::Vector3d p = mesh.rest.col(i).cast<double>();
-                if (has_targets)
-                    p += Eigen::Map<const Eigen::MatrixXf>(skinning.targets.col(i).data(), 3, R).cast<double>() * defaults;
+                if (has_targets) p += targetDisplacement(skinning, i, defaults);
                 const Eigen::Matrix3d M = T.leftCols<3>();
                 const Eigen::Vector3d error = mesh.still.col(i).cast<double>() - M * p - T.col(3);
                 if (error.norm() > distance) {  // exact: no key is blended with the still pose
-                    Eigen::MatrixXd A = M.transpose() * M;
-                    A.diagonal().array() += 1e-12 * std::max(A.trace() / 3, 1e-300);
-                    Eigen::VectorXd c = A.ldlt().solve(M.transpose() * error);
-                    if (on_grid) c = onGrid(c, A, grid);
-                    c = c.cast<float>().cast<double>();
+                    const Eigen::MatrixXd A = ridgedNormal(M);
+                    const Eigen::VectorXd c = asStored(A.ldlt().solve(M.transpose() * error), A, grid);
                     if (c.allFinite() && (error - M * c).norm() < error.norm()) {
                         still_correction.col(i) = c.cast<float>();
                         ++corrected[size_t(i)];
