@@ -152,6 +152,12 @@ struct Skinning {
                                           // its vertices move by morph targets alone; later refits keep it so
 };
 
+// Whether vertex i is weighted to Skinning::identity_bone (fallBackToIdentity): its morph targets alone place it.
+inline bool atIdentityBone(const Skinning& skinning, Eigen::Index i) {
+    return skinning.identity_bone >= 0 && skinning.identity_bone < skinning.weights.rows() && i >= 0 &&
+           i < skinning.weights.cols() && skinning.weights.coeff(skinning.identity_bone, i) > 0;
+}
+
 struct SolveProgress {
     std::string stage;      // "vertex", "flat", "simplex", "cluster" / "grow" (the two refit starts), "refit"
     int iteration = 0;

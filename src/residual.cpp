@@ -445,8 +445,7 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
         Eigen::VectorXd chunk_largest = Eigen::VectorXd::Zero(F);
         for (int i = begin; i < end; ++i) {
             // A vertex at the identity bone is the targets' alone: its skin's error says nothing of the bones.
-            for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
-                if (it.row() == skinning.identity_bone && it.value() > 0) carried[size_t(i)] = true;
+            carried[size_t(i)] = atIdentityBone(skinning, i);
             for (int k = 0; k < F; ++k) {
                 at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
                 if (has_targets)

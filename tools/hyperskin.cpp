@@ -61,19 +61,14 @@ using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 // RMS vertex distance of the skin (with its residual targets) to the mesh's frames, in mesh units.
-double rmsError(const AnimatedMesh& mesh, const Skinning& skinning) {
-    const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
-    return error.size() > 0 ? std::sqrt(error.squaredNorm() / double(error.size() / 3)) : 0.0;
-}
-// The same over the vertices that bones move: not those at Skinning::identity_bone, which the targets alone place.
-double rmsErrorOfBones(const AnimatedMesh& mesh, const Skinning& skinning) {
+// RMS vertex distance of the skinning (with its targets) over every frame; bones_only: over the vertices that bones
+// move, not those at Skinning::identity_bone, which the targets alone place.
+double rmsError(const AnimatedMesh& mesh, const Skinning& skinning, bool bones_only = false) {
     const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
     double sum = 0;
     Eigen::Index count = 0;
     for (Eigen::Index i = 0; i < error.cols(); ++i) {
-        if (skinning.identity_bone >= 0 && skinning.identity_bone < skinning.weights.rows() &&
-            skinning.weights.coeff(skinning.identity_bone, i) > 0)
-            continue;
+        if (bones_only && atIdentityBone(skinning, i)) continue;
         sum += error.col(i).squaredNorm();
         count += error.rows() / 3;
     }
@@ -544,7 +539,7 @@ int runCompress(const CompressOptions& o) {
             AnimatedMesh as_stored = scene.meshes[m];
             as_stored.rest = storedRest(scene.meshes[m], export_settings);
             // For the progress line only: the bones' error (the vertices at the identity bone are the targets' alone).
-            const double before = o.quiet ? 0.0 : rmsErrorOfBones(as_stored, skinnings[m]);
+            const double before = o.quiet ? 0.0 : rmsError(as_stored, skinnings[m], true);
             // Fitted to the input's keys; keys added between them get weights only.
             const std::vector<bool> input_frames =
                 round > 0 && m < input_keys.meshes.size() ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
