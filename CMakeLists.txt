@@ -1,17 +1,18 @@
 cmake_minimum_required(VERSION 3.18)
 project(hyperskin VERSION 0.1.0 LANGUAGES CXX)
 
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
-  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
-endif()
-
 set(HYPERSKIN_TOP_LEVEL OFF)
 if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
   set(HYPERSKIN_TOP_LEVEL ON)
 endif()
+# Project-wide defaults only when hyperskin is the top-level project: a parent project keeps its own.
+if(HYPERSKIN_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
 
 option(HYPERSKIN_BUILD_TESTS "Build the GoogleTest suite" ${HYPERSKIN_TOP_LEVEL})
-option(HYPERSKIN_BUILD_TOOLS "Build the hyperskin command-line tool" ON)
+option(HYPERSKIN_BUILD_TOOLS "Build the hyperskin command-line tool and hyperskin-bench" ${HYPERSKIN_TOP_LEVEL})
+option(HYPERSKIN_INSTALL "Install the library, headers, tools and the CMake package" ${HYPERSKIN_TOP_LEVEL})
 option(HYPERSKIN_WITH_DRACO "KHR_draco_mesh_compression (libdraco-dev)" ON)
 option(HYPERSKIN_WITH_MESHOPT "EXT_meshopt_compression (libmeshoptimizer-dev)" ON)
 option(HYPERSKIN_WERROR "Treat warnings as errors" OFF)
@@ -23,10 +24,9 @@ if(HYPERSKIN_FUZZ)
     message(FATAL_ERROR "HYPERSKIN_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++ (sudo apt-get install clang libclang-rt-14-dev libomp-dev)")
   endif()
   set(HYPERSKIN_SANITIZE ON)
-  # Coverage instrumentation only where the fuzz target reaches (the importer: src/CMakeLists.txt and
-  # tests/fuzz), so that a sanitizer build that also fuzzes (CI's build-asan) runs its tests at full speed.
 endif()
 
+include(GNUInstallDirs)
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(dependencies)
 include(warnings)
@@ -41,4 +41,7 @@ if(HYPERSKIN_BUILD_TESTS)
 endif()
 if(HYPERSKIN_FUZZ)
   add_subdirectory(tests/fuzz)
+endif()
+if(HYPERSKIN_INSTALL)
+  include(install)
 endif()

@@ -1,11 +1,10 @@
-// hyperskin-bench: the whole pipeline over every .glb/.gltf file of a folder, one tab-separated row per file.
+// hyperskin-bench: hyperskin::compress() over every .glb/.gltf file of a folder, one tab-separated row per file.
 //   hyperskin-bench FOLDER [--bones N] [--influences K] [--threads N] [--bones-for NAME=N ...] [--ground-truth]
-// Per file (sorted by name; subfolders are skipped): import -> solve -> quantize (8 bit) -> write a temporary
-// .glb -> re-import it at the input's key times -> compareScenes, as `hyperskin compress` does. A file that
-// fails prints its error in its row and the run goes on; a file whose animation moves no mesh prints
-// "skipped" (not a failure). Exit: 0 every file ran or was skipped, 1 usage error, 2 a file failed.
-// API and license in src/hyperskin.h.
-#include "hyperskin.h"
+// Per file (sorted by name; subfolders are skipped): the library call `hyperskin compress` makes, with its defaults
+// but for the options above, to a temporary .glb. A file that fails prints its error in its row and the run goes
+// on; a file whose animation moves no mesh prints "skipped" (not a failure). Exit: 0 every file ran or was
+// skipped, 1 usage error, 2 a file failed. API and license in hyperskin.h.
+#include <hyperskin/stages.h>
 
 #include <CLI/CLI.hpp>
 #include <sys/resource.h>
@@ -51,84 +50,30 @@ std::string oneLine(std::string s) {
 }
 
 struct Row {
-    int64_t vertices = 0, frames = 0;
-    int bones = 0, influences = 0;
     Report report;
-    SolveTimings timings;
     double total = 0;
     bool skipped = false;  // no animation moves a mesh: nothing to skin (compress writes such a file through)
 };
 
-// The pipeline of `hyperskin compress` (tools/hyperskin.cpp) for one file. Returns "" or the error; "" with
-// row.skipped set when no animation moves a mesh.
-std::string runFile(const fs::path& input, int bones, int influences, int threads, const fs::path& temp, Row& row) {
+// Seconds of one stage in the report (0 where it has none).
+double stageSeconds(const Report& report, const std::string& stage) {
+    for (const auto& [name, seconds] : report.seconds)
+        if (name == stage) return seconds;
+    return 0;
+}
+
+// hyperskin::compress() on one file, as `hyperskin compress FILE -o TEMP.glb` with the bone count, influences and
+// threads given. Returns "" or the error; "" with row.skipped set when no mesh was solved.
+std::string runFile(const fs::path& input, const CompressSettings& settings, Row& row) {
     const Clock::time_point start = Clock::now();
-    std::vector<std::string> warnings;
-    Scene scene;
-    ImportSettings import_settings;
-    import_settings.include_static = true;
-    import_settings.normals = true;  // the solve fits them
-    Status status = importAnimation(input.string(), "", import_settings, scene, &warnings);
-    if (!status.ok) return "import: " + status.message;
-
-    std::vector<Skinning> skinnings(scene.meshes.size());
-    std::vector<QuantizedSkin> quantized(scene.meshes.size());
-    int solved = 0;
-    for (size_t m = 0; m < scene.meshes.size(); ++m) {
-        const AnimatedMesh& mesh = scene.meshes[m];
-        if (!mesh.animated || mesh.frames.rows() == 0) continue;
-        const int V = int(mesh.rest.cols());
-        if (V < 1 || !leftAsMorphTargets(scene, m).empty()) continue;  // as `hyperskin compress`: passed through
-        ++solved;
-        SolveSettings settings;
-        settings.bones = std::min(bones, V);
-        settings.influences = std::min(influences, settings.bones);
-        settings.threads = threads;
-        row.bones = std::max(row.bones, settings.bones);
-        row.influences = std::max(row.influences, settings.influences);
-        SolveTimings t;
-        status = solveSkinning(mesh, settings, skinnings[m], &t, &warnings);
-        if (!status.ok) return "solve: " + mesh.label + ": " + status.message;
-        row.timings.vertex += t.vertex;
-        row.timings.flat += t.flat;
-        row.timings.simplex += t.simplex;
-        row.timings.refit += t.refit;
-        quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
-        fitStillPose(mesh, skinnings[m]);
-        skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
-    }
-    if (solved == 0) {
-        row.skipped = true;
-        return "";
-    }
-
-    ExportSettings export_settings;
-    export_settings.binary = true;
-    ExportStats stats;
-    status = writeGltf(scene, skinnings, quantized, temp.string(), export_settings, &stats, &warnings);
-    if (!status.ok) return "export: " + status.message;
-
-    SampleTimes sample;
-    for (const AnimatedMesh& mesh : scene.meshes) {
-        sample.times_per_mesh.push_back(mesh.times);
-        sample.clips_per_mesh.push_back(mesh.clips);
-    }
-    Scene written;
-    ImportSettings reimport;
-    reimport.include_static = true;
-    reimport.sample = &sample;
-    status = importGltf(temp.string(), reimport, written, &warnings);
-    if (!status.ok) return "re-import: " + status.message;
-    row.report.bones = row.bones;
-    row.report.influences = row.influences;
-    row.report.output_bytes = stats.file_bytes;
-    row.report.animation_bytes = stats.animation_bytes;
-    row.report.skin_bytes = stats.skin_bytes;
-    row.report.inverse_bind_bytes = stats.inverse_bind_bytes;
-    status = compareScenes(scene, written, row.report);
-    if (!status.ok) return "compare: " + status.message;
-    row.vertices = row.report.vertices;
-    row.frames = row.report.frames;
+    const fs::path output = fs::temp_directory_path() / ("hyperskin-bench-" + std::to_string(getpid()) + ".glb");
+    CompressResult result;
+    const Status status = compress(input.string(), output.string(), settings, &result);
+    std::error_code ec;
+    fs::remove(output, ec);
+    if (!status.ok) return status.message;
+    row.report = result.report;
+    row.skipped = result.meshes_solved == 0;
     row.total = secondsSince(start);
     return "";
 }
@@ -181,8 +126,8 @@ int main(int argc, char** argv) {
     int bones = 16, influences = 4, threads = 0;
     std::vector<std::string> bones_for;
     CLI::App app{"hyperskin-bench " HYPERSKIN_VERSION
-                 ": import -> solve -> quantize (8 bit) -> write -> re-import -> compare for every .glb/.gltf of a "
-                 "folder; one tab-separated row per file",
+                 ": hyperskin::compress() (the command line's defaults) for every .glb/.gltf of a folder; one "
+                 "tab-separated row per file",
                  "hyperskin-bench"};
     app.add_option("FOLDER", folder, "Folder of .glb/.gltf files (subfolders are skipped)")->required();
     app.add_option("-b,--bones", bones, "Bones B (per mesh at most its vertex count)")
@@ -265,7 +210,6 @@ int main(int argc, char** argv) {
         return failed == 0 ? 0 : 2;
     }
 
-    const fs::path temp = fs::temp_directory_path(ec) / ("hyperskin-bench-" + std::to_string(getpid()) + ".glb");
     std::printf(
         "file\tvertices\tframes\tbones\tinfluences\te_rms\tmax_error_relative\tkg_error\tbpvf_file\t"
         "vertex_s\tflat_s\tsimplex_s\trefit_s\ttotal_s\tpeak_MiB\n");
@@ -275,14 +219,12 @@ int main(int argc, char** argv) {
         const std::string stem = file.stem().string();
         const auto it = bones_by_stem.find(stem);
         const int b = it != bones_by_stem.end() ? it->second : bones;
+        CompressSettings settings;
+        settings.bones = b;
+        settings.influences = std::min(influences, b);
+        settings.threads = threads;
         Row row;
-        std::string error;
-        try {
-            error = runFile(file, b, influences, threads, temp, row);
-        } catch (const std::exception& e) {
-            error = std::string("unexpected failure: ") + e.what();
-        }
-        fs::remove(temp, ec);
+        const std::string error = runFile(file, settings, row);
         const std::string name = file.filename().string();
         if (error.empty() && row.skipped) {
             std::printf("%s\tskipped: no animation moves a mesh, nothing to skin\t\t\t\t\t\t\t\t\t\t\t\t\t%.1f\n",
@@ -293,9 +235,10 @@ int main(int argc, char** argv) {
         } else {
             const Report& r = row.report;
             std::printf("%s\t%lld\t%lld\t%d\t%d\t%.4f\t%.6f\t%.4f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.1f\n",
-                        name.c_str(), (long long)row.vertices, (long long)row.frames, row.bones, row.influences,
-                        r.e_rms, r.max_error_relative, r.kg_error, r.bpvf_file, row.timings.vertex, row.timings.flat,
-                        row.timings.simplex, row.timings.refit, row.total, peakMiB());
+                        name.c_str(), (long long)r.vertices, (long long)r.frames, r.bones, r.influences, r.e_rms,
+                        r.max_error_relative, r.kg_error, r.bpvf_file, stageSeconds(r, "solve_vertex"),
+                        stageSeconds(r, "solve_flat"), stageSeconds(r, "solve_simplex"), stageSeconds(r, "solve_refit"),
+                        row.total, peakMiB());
         }
         std::fflush(stdout);
     }

@@ -2,7 +2,7 @@
 // they start with '{', also as a .gltf file), with include_static and a 64 MiB limit. On success every
 // mesh must hold finite rest and frames, 3 rows per key time, and clips that partition the frames.
 // Any violation, sanitizer report or uncaught exception is a finding. Build: tests/fuzz/run_fuzz.sh.
-#include "hyperskin.h"
+#include <hyperskin/stages.h>
 
 #include <cstdint>
 #include <cstdio>

@@ -1,0 +1,194 @@
+// hyperskin: joint and morph-weight channels, and the animations tidied after the skin. API and license in hyperskin.h.
+#include "export/export_internal.h"
+
+#include "gltf/names.h"
+
+#include <algorithm>
+#include <cctype>
+#include <map>
+
+namespace hyperskin {
+namespace {
+
+// Scale / joint-rotation channels whose keys all lie this close to the default (1 / identity) are
+// left out: the node default gives the same pose.
+constexpr double kDefaultTolerance = 1e-7;
+
+// The JSON pointer of a KHR_animation_pointer channel ("" for any other channel).
+std::string animationPointer(const tinygltf::AnimationChannel& channel) {
+    auto it = channel.target_extensions.find("KHR_animation_pointer");
+    if (channel.target_path != "pointer" || it == channel.target_extensions.end() || !it->second.IsObject() ||
+        !it->second.Has("pointer") || !it->second.Get("pointer").IsString())
+        return "";
+    return it->second.Get("pointer").Get<std::string>();
+}
+
+// Whether pointer is prefix + a decimal index + suffix (or suffix + "/..."), e.g. "/nodes/3/weights"; the index.
+bool pointerIndex(const std::string& pointer, const std::string& prefix, const std::string& suffix, int& index) {
+    if (pointer.compare(0, prefix.size(), prefix) != 0) return false;
+    size_t end = prefix.size();
+    while (end < pointer.size() && std::isdigit(static_cast<unsigned char>(pointer[end]))) ++end;
+    if (end == prefix.size() || end - prefix.size() > 9 || pointer.compare(end, suffix.size(), suffix) != 0)
+        return false;
+    const size_t rest = end + suffix.size();
+    if (rest != pointer.size() && pointer[rest] != '/') return false;
+    index = std::stoi(pointer.substr(prefix.size(), end - prefix.size()));
+    return true;
+}
+
+// Whether a mesh of the model still has morph targets.
+bool meshHasTargets(const tinygltf::Model& model, int mesh) {
+    if (mesh < 0 || size_t(mesh) >= model.meshes.size()) return false;
+    for (const tinygltf::Primitive& primitive : model.meshes[size_t(mesh)].primitives)
+        if (!primitive.targets.empty()) return true;
+    return false;
+}
+
+// A sampler of `input` (key times) and `output`, and the channel that plays it on node.path.
+void addChannel(tinygltf::Animation& animation, int input, int output, const std::string& interpolation, int node,
+                const char* path) {
+    tinygltf::AnimationSampler sampler;
+    sampler.input = input;
+    sampler.output = output;
+    sampler.interpolation = interpolation;
+    animation.samplers.push_back(sampler);
+    tinygltf::AnimationChannel channel;
+    channel.sampler = int(animation.samplers.size()) - 1;
+    channel.target_node = node;
+    channel.target_path = path;
+    animation.channels.push_back(channel);
+}
+
+}  // namespace
+
+Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, bool from_document,
+                        const std::vector<BoneKeys>& bones, const BoneNodes& nodes, bool rigid, AccessorRoles& roles) {
+    for (const ClipRange& clip : mesh.clips) {
+        if (size_t(clip.animation) >= model.animations.size()) {
+            if (from_document)
+                return Status::error(mesh.label + ": clip " + quote(clip.name) + " names animation " +
+                                     std::to_string(clip.animation) + ", but the file has " +
+                                     std::to_string(model.animations.size()));
+            model.animations.resize(size_t(clip.animation) + 1);
+        }
+        tinygltf::Animation& animation = model.animations[size_t(clip.animation)];
+        if (!from_document && animation.name.empty()) animation.name = clip.name;
+        const size_t first = size_t(clip.first_frame), count = size_t(clip.frame_count);
+        std::vector<float> times(count);
+        for (size_t k = 0; k < count; ++k) times[k] = mesh.times(Eigen::Index(first + k));
+        const int input = appendAccessor(model, buffer, times, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, true);
+        roles.animation.insert(input);
+        const std::string interpolation = clip.step ? "STEP" : "LINEAR";
+        auto keys = [&](int node, const char* path, const std::vector<float>& values, int type, std::set<int>& kind) {
+            const int output = appendAccessor(model, buffer, values, kFloat, type, false, -1, false);
+            roles.animation.insert(output);
+            kind.insert(output);
+            addChannel(animation, input, output, interpolation, node, path);
+        };
+        for (size_t j = 0; j < bones.size(); ++j) {
+            const BoneKeys& bone = bones[j];
+            std::vector<float> translation, rotation, scale, joint_rotation;
+            bool scaled = false, twisted = false;
+            for (size_t k = first; k < first + count; ++k) {
+                for (int r = 0; r < 3; ++r) translation.push_back(float(bone.translation[k](r)));
+                for (int r = 0; r < 4; ++r) rotation.push_back(float(bone.rotation[k].coeffs()(r)));  // x y z w
+                for (int r = 0; r < 3; ++r) scale.push_back(float(bone.scale[k](r)));
+                for (int r = 0; r < 4; ++r) joint_rotation.push_back(float(bone.joint_rotation[k].coeffs()(r)));
+                // A channel is left out only where its keys stay at the node's own value, which engines show then.
+                scaled |= (bone.scale[k] - bone.rest_scale).cwiseAbs().maxCoeff() > kDefaultTolerance;
+                twisted |=
+                    (bone.rest_joint_rotation.conjugate() * bone.joint_rotation[k]).vec().norm() > kDefaultTolerance;
+            }
+            keys(nodes.bone[j], "translation", translation, TINYGLTF_TYPE_VEC3, roles.translations);
+            keys(nodes.bone[j], "rotation", rotation, TINYGLTF_TYPE_VEC4, roles.rotations);
+            if (scaled && !rigid) keys(nodes.bone[j], "scale", scale, TINYGLTF_TYPE_VEC3, roles.scales);
+            if (twisted && !rigid)
+                keys(nodes.joint[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4, roles.rotations);
+        }
+    }
+    return Status{};
+}
+
+void addWeightChannel(tinygltf::Model& model, int buffer, tinygltf::Animation& animation, int node, bool step,
+                      const std::vector<float>& times, const std::vector<float>& weights, AccessorRoles& roles) {
+    const int input = appendAccessor(model, buffer, times, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, true);
+    const int output = appendAccessor(model, buffer, weights, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, false);
+    roles.animation.insert(input);
+    roles.animation.insert(output);
+    addChannel(animation, input, output, step ? "STEP" : "LINEAR", node, "weights");
+}
+
+void removeChannels(tinygltf::Model& model, int node, const std::set<std::string>& paths) {
+    for (tinygltf::Animation& animation : model.animations)
+        animation.channels.erase(std::remove_if(animation.channels.begin(), animation.channels.end(),
+                                                [&](const tinygltf::AnimationChannel& channel) {
+                                                    return channel.target_node == node &&
+                                                           paths.count(channel.target_path) > 0;
+                                                }),
+                                 animation.channels.end());
+}
+
+// KHR_animation_pointer channels are carried over as they are (node, material, camera and light indices do not
+// change), except those that animate the morph weights of a mesh that no longer has targets ("/nodes/N/weights"
+// of a converted node, "/meshes/M/weights" of its mesh): they would point at nothing.
+void dropDanglingPointerChannels(tinygltf::Model& model, std::vector<std::string>* warnings) {
+    for (size_t a = 0; a < model.animations.size(); ++a) {
+        tinygltf::Animation& animation = model.animations[a];
+        for (size_t c = 0; c < animation.channels.size();) {
+            const tinygltf::AnimationChannel& channel = animation.channels[c];
+            const std::string pointer = animationPointer(channel);
+            int index = -1;
+            const bool weights_of_node = pointerIndex(pointer, "/nodes/", "/weights", index);
+            const bool dangling =
+                weights_of_node ? size_t(index) < model.nodes.size() &&
+                                      !meshHasTargets(model, model.nodes[size_t(index)].mesh)
+                                : pointerIndex(pointer, "/meshes/", "/weights", index) &&
+                                      size_t(index) < model.meshes.size() && !meshHasTargets(model, index);
+            if (!dangling) {
+                ++c;
+                continue;
+            }
+            warn(warnings, "animation " + std::to_string(a) + " " + quote(animation.name) +
+                               ": KHR_animation_pointer channel " + quote(pointer) +
+                               " animates morph weights of a mesh that has none left (the skin replaced its targets; "
+                               "hyperskin does not evaluate pointer channels, so that motion is not in the skin); it "
+                               "is left out");
+            animation.channels.erase(animation.channels.begin() + std::ptrdiff_t(c));
+        }
+    }
+}
+
+// Samplers no channel uses any more (the removed weight channels) go; so do empty animations, which renumbers the
+// ones after them (a counts them as they are now, input as in the input).
+Status compactAnimations(tinygltf::Model& model, bool from_document, std::vector<int>& animation_index,
+                         std::vector<std::string>* warnings) {
+    animation_index.assign(model.animations.size(), -1);
+    for (size_t a = 0, input = 0; a < model.animations.size(); ++input) {
+        tinygltf::Animation& animation = model.animations[a];
+        std::map<int, int> sampler_map;
+        std::vector<tinygltf::AnimationSampler> samplers;
+        for (tinygltf::AnimationChannel& channel : animation.channels) {
+            if (!sampler_map.count(channel.sampler)) {
+                if (channel.sampler < 0 || size_t(channel.sampler) >= animation.samplers.size())
+                    return Status::error("animation " + quote(animation.name) + ": channel names sampler " +
+                                         std::to_string(channel.sampler) + ", which does not exist");
+                sampler_map[channel.sampler] = int(samplers.size());
+                samplers.push_back(animation.samplers[size_t(channel.sampler)]);
+            }
+            channel.sampler = sampler_map[channel.sampler];
+        }
+        animation.samplers = std::move(samplers);
+        if (animation.channels.empty()) {
+            if (from_document)
+                warn(warnings, "animation " + std::to_string(input) + " " + quote(animation.name) +
+                                   " animated only what the skin replaced (morph weights, joints of the input skin, "
+                                   "transforms of skinned nodes) and is left out");
+            model.animations.erase(model.animations.begin() + std::ptrdiff_t(a));
+        } else {
+            animation_index[input] = int(a++);
+        }
+    }
+    return Status{};
+}
+
+}  // namespace hyperskin

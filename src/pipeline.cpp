@@ -1,0 +1,761 @@
+// hyperskin: compress(), the whole job: the one place the stages are put in order. API and license in hyperskin.h.
+//   import -> per instance: solve, round the weights, still pose -> per round of keys: normals, targets, write,
+//   re-import and compare, midpoints between keys, add keys where the skin strays -> report.
+#include "gltf/write.h"
+#include "import/import.h"
+
+#include <hyperskin/stages.h>
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <new>
+#include <string>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+namespace fs = std::filesystem;
+
+namespace hyperskin {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+std::string lower(std::string s) {
+    std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+    return s;
+}
+
+// A number as typed (0.001, not 0.001000).
+std::string shortNumber(double x) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", x);
+    return text;
+}
+
+std::string secondsText(double s) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.2f s", s);
+    return text;
+}
+
+std::string percent(double fraction) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.3g%%", 100.0 * fraction);
+    return text;
+}
+
+// A message about `path`: library messages that start with the file already keep it; the importer names the file by
+// its base name, which the path as given replaces rather than repeating it.
+std::string aboutFile(const std::string& path, const std::string& message) {
+    if (path.empty() || message.rfind(path, 0) == 0) return message;
+    const std::string base = fs::path(path).filename().string() + ": ";
+    if (message.rfind(base, 0) == 0) return path + ": " + message.substr(base.size());
+    return path + ": " + message;
+}
+
+// Whether two paths name the same file: the same file on disk where both exist, else the same normalised path.
+bool samePath(const std::string& a, const std::string& b) {
+    std::error_code ec;
+    if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
+    return fs::weakly_canonical(fs::absolute(a), ec) == fs::weakly_canonical(fs::absolute(b), ec);
+}
+
+// The settings' limits on the solver's side: with max_error the bone count is searched up to `bones`.
+SolveSettings solveSettings(const CompressSettings& s, int vertices) {
+    SolveSettings settings;
+    settings.bones = std::min(s.bones, vertices);
+    settings.influences = std::min(s.influences, settings.bones);
+    settings.threads = s.threads;
+    settings.refit_iterations = s.iterations;
+    settings.weight_bits = s.weight_bits;
+    settings.rigid = s.rigid;
+    settings.max_error = s.max_error;
+    return settings;
+}
+
+ExportSettings exportSettings(const CompressSettings& s, bool binary, const std::string& output_folder) {
+    ExportSettings e;
+    e.binary = binary;
+    e.output_folder = output_folder;
+    e.rigid = s.rigid;
+    e.quantize_mesh = s.quantize_mesh;
+    e.reorder_vertices = !s.keep_vertex_order;
+    e.short_rotations = s.short_rotations;
+    e.precise_scales = s.max_vertex_error > 0;  // the corrections assume the bones as solved
+    e.position_bits = s.position_bits;
+    e.compression = s.compression;
+    return e;
+}
+
+// Where the run stands, for progress, warnings, cancelling, and the kind of an unexpected failure.
+struct Run {
+    const CompressSettings& settings;
+    CompressResult& result;
+    Clock::time_point start = Clock::now();
+    ErrorKind stage_kind = ErrorKind::input;  // what an exception now means
+    bool cancelled = false;
+
+    bool reporting() const { return bool(settings.progress); }
+    // A progress event; false (and cancelled set) when the callback asks to stop.
+    bool progress(const std::string& stage, const std::string& text, int mesh = -1, double rms = -1,
+                  int iteration = -1) {
+        if (!settings.progress || cancelled) return !cancelled;
+        CompressProgress p;
+        p.stage = stage;
+        p.text = text;
+        p.mesh = mesh;
+        p.rms = rms;
+        p.solve_iteration = iteration;
+        p.seconds = secondsSince(start);
+        cancelled = !settings.progress(p);
+        return !cancelled;
+    }
+    // Gives warnings about `path` and clears them.
+    void warn(const std::string& path, std::vector<std::string>& warnings) {
+        for (const std::string& w : warnings) {
+            result.warnings.push_back(aboutFile(path, w));
+            if (settings.warning) settings.warning(result.warnings.back());
+        }
+        warnings.clear();
+    }
+};
+
+Status failure(ErrorKind kind, const std::string& path, const std::string& message) {
+    return Status::error(aboutFile(path, message), kind);
+}
+
+Status cancelledStatus() { return Status::error("cancelled by the progress callback", ErrorKind::cancelled); }
+
+// The output: its name in messages, GLB or .gltf, and for a file its folder (where input images may stay
+// referenced by a .gltf; empty in memory: every image is embedded).
+struct Output {
+    std::string name;
+    bool binary = true;
+    std::string folder;
+};
+
+// The input: a file or folder on disk, or bytes in memory.
+struct Input {
+    std::string path;                                // file or folder; for bytes, their name in messages
+    const std::vector<unsigned char>* bytes = nullptr;
+    std::string rest_obj;
+};
+
+Status importInput(const Input& input, const ImportSettings& settings, Scene& scene,
+                   std::vector<std::string>* warnings) {
+    if (input.bytes) return importGltfBytes(*input.bytes, input.path, settings, scene, warnings);
+    return importAnimation(input.path, input.rest_obj, settings, scene, warnings);
+}
+
+// The frames and clips of every instance of `scene`, to evaluate another file at the same times.
+SampleTimes sampleTimesOf(const Scene& scene) {
+    SampleTimes sample;
+    for (const AnimatedMesh& mesh : scene.meshes) {
+        sample.times_per_mesh.push_back(mesh.times);
+        sample.clips_per_mesh.push_back(mesh.clips);
+    }
+    return sample;
+}
+
+int animatedCount(const Scene& scene) {
+    int count = 0;
+    for (const AnimatedMesh& mesh : scene.meshes) count += mesh.animated && mesh.frames.rows() > 0;
+    return count;
+}
+
+// RMS vertex distance of the skinning (with its targets) over every frame; bones_only: over the vertices that bones
+// move, not those at Skinning::identity_bone, which the targets alone place.
+double rmsError(const AnimatedMesh& mesh, const Skinning& skinning, bool bones_only = false) {
+    const Eigen::MatrixXd error = skinVertices(mesh, skinning) - mesh.frames.cast<double>();
+    double sum = 0;
+    Eigen::Index count = 0;
+    for (Eigen::Index i = 0; i < error.cols(); ++i) {
+        if (bones_only && atIdentityBone(skinning, i)) continue;
+        sum += error.col(i).squaredNorm();
+        count += error.rows() / 3;
+    }
+    return count > 0 ? std::sqrt(sum / double(count)) : 0.0;
+}
+
+// The skinned result of every instance (empty where it passes through), with what the report needs of the solve.
+struct Solved {
+    std::vector<Skinning> skinnings;
+    std::vector<QuantizedSkin> quantized;
+    SolveTimings timings;
+    double quantize_seconds = 0;
+    int bones = 0, influences = 0, meshes = 0;
+    double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
+};
+
+// Why instance m is not solved ("" if it is), and whether to say so.
+std::string unsolvedReason(const Scene& scene, size_t m) {
+    const AnimatedMesh& mesh = scene.meshes[m];
+    if (mesh.rest.cols() < 1) return "no vertices, passed through";
+    const std::string unskinned = leftAsMorphTargets(scene, m);
+    return unskinned.empty() ? "" : unskinned + "; left as morph targets";
+}
+
+// Solves instance m, rounds its weights to the stored grid and fits its still pose.
+Status solveInstance(const Scene& scene, size_t m, const std::string& which, const ExportSettings& export_settings,
+                     Run& run, Solved& solved) {
+    const CompressSettings& s = run.settings;
+    const AnimatedMesh& mesh = scene.meshes[m];
+    const int V = int(mesh.rest.cols());
+    std::vector<std::string> warnings;
+    if (mesh.points_or_lines) {
+        warnings.push_back(mesh.label + ": it draws points or lines and is skinned with the other primitives of its "
+                           "node; engines that skin them (Blender) play it, three.js draws it unskinned");
+        run.warn(scene.path, warnings);
+    }
+    SolveSettings settings = solveSettings(s, V);
+    if (s.bones > V && s.max_error <= 0) {
+        warnings.push_back(mesh.label + ": bones " + std::to_string(s.bones) + " exceeds its " + std::to_string(V) +
+                           " vertices; using " + std::to_string(V) + " bones");
+        run.warn(scene.path, warnings);
+    }
+    const int mesh_index = int(m);
+    run.progress("solve", "solve" + which + ": " + mesh.label + ", " + std::to_string(V) + " vertices, " +
+                              std::to_string(mesh.frames.rows() / 3) + " frames, " +
+                              (s.max_error > 0 ? "bones for max_error " + shortNumber(s.max_error) + " (at most " +
+                                                     std::to_string(settings.bones) + ")"
+                                               : std::to_string(settings.bones) + " bones") +
+                              ", " + std::to_string(settings.influences) + " influences",
+                 mesh_index);
+    if (run.reporting())
+        settings.progress = [&run, which, mesh_index](const SolveProgress& p) {
+            char line[256];
+            std::snprintf(line, sizeof line, "solve%s: %-7s iter %3d  rms %.4g  %.2f s", which.c_str(),
+                          p.stage.c_str(), p.iteration, p.rms, p.seconds);
+            return run.progress("solve:" + p.stage, line, mesh_index, p.rms, p.iteration);
+        };
+    run.stage_kind = ErrorKind::solve;
+    SolveTimings timings;
+    Skinning& skinning = solved.skinnings[m];
+    Status status = solveSkinning(mesh, settings, skinning, &timings, &warnings);
+    run.warn(scene.path, warnings);
+    if (run.cancelled) return cancelledStatus();
+    if (!status.ok) return failure(ErrorKind::solve, scene.path, aboutFile(mesh.label, status.message));
+    const int bones = int(skinning.transforms.cols() / 4);
+    solved.bones = std::max(solved.bones, bones);
+    solved.influences = std::max(solved.influences, std::min(settings.influences, bones));
+    if (s.max_error > 0) run.progress("solve", "solve" + which + ": " + std::to_string(bones) + " bones", mesh_index);
+    solved.timings.vertex += timings.vertex;
+    solved.timings.flat += timings.flat;
+    solved.timings.simplex += timings.simplex;
+    solved.timings.refit += timings.refit;
+
+    const Clock::time_point t = Clock::now();
+    // The weight rounding's transform refit sees the rest positions the file will store.
+    AnimatedMesh as_stored = mesh;
+    as_stored.rest = storedRest(mesh, export_settings);
+    // The stored positions are the rest taken back through the node's world transform: a singular one (a scale
+    // of 0) gives none.
+    if (!as_stored.rest.allFinite())
+        return failure(ErrorKind::input, scene.path,
+                       aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so its positions "
+                                             "cannot be stored in the mesh's own space, as quantized geometry and "
+                                             "Draco need"));
+    run.stage_kind = ErrorKind::solve;
+    QuantizedSkin& quantized = solved.quantized[m];
+    quantized = quantizeSkin(as_stored, s.weight_bits, skinning);
+    fitStillPose(as_stored, skinning);  // with the weights as stored
+    const double vertex_frames = double(V) * double(mesh.frames.rows() / 3);
+    solved.rounding_before += vertex_frames * quantized.rms_before_refit * quantized.rms_before_refit;
+    solved.rounding_after += vertex_frames * quantized.rms_after_refit * quantized.rms_after_refit;
+    solved.rounding_count += vertex_frames;
+    solved.quantize_seconds += secondsSince(t);
+    char line[256];
+    std::snprintf(line, sizeof line, "quantize%s: %d-bit weights, rms %.4g with the solved bones -> %.4g refitted, %.2f s",
+                  which.c_str(), s.weight_bits, quantized.rms_before_refit, quantized.rms_after_refit, secondsSince(t));
+    if (!run.progress("quantize", line, mesh_index)) return cancelledStatus();
+    return {};
+}
+
+// Solves every animated instance that engines would play skinned; the others pass through (empty results).
+Status solveScene(const Scene& scene, const ExportSettings& export_settings, Run& run, Solved& solved) {
+    solved.skinnings.assign(scene.meshes.size(), Skinning());
+    solved.quantized.assign(scene.meshes.size(), QuantizedSkin());
+    int to_solve = 0;  // for the "solve 2/3" prefix
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        to_solve += mesh.animated && mesh.frames.rows() > 0 && unsolvedReason(scene, m).empty();
+    }
+    std::vector<std::string> warnings;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0) continue;
+        const std::string reason = unsolvedReason(scene, m);
+        if (!reason.empty()) {
+            warnings.push_back(mesh.label + ": " + reason);
+            run.warn(scene.path, warnings);
+            ++run.result.meshes_unsolved;
+            continue;
+        }
+        ++solved.meshes;
+        const std::string which =
+            to_solve > 1 ? " " + std::to_string(solved.meshes) + "/" + std::to_string(to_solve) : "";
+        const Status status = solveInstance(scene, m, which, export_settings, run, solved);
+        if (!status.ok) return status;
+    }
+    run.result.meshes_solved = solved.meshes;
+    // Nothing to skin (no animation moves a mesh): the file is written through unsolved, as a build step over many
+    // files expects, rather than refused.
+    if (solved.meshes == 0) {
+        warnings.push_back(animatedCount(scene) == 0
+                               ? "no animation moves a mesh: nothing to skin; written through unsolved"
+                               : "no animated mesh can be skinned: nothing to skin; written through unsolved");
+        run.warn(scene.path, warnings);
+    }
+    return {};
+}
+
+// The stored normals and the morph targets fitted after the skin, at this round's keys. Returns, per instance and
+// key, the largest vertex distance before the corrections: the key rounds judge the skin by it, not by the
+// corrections, which would lower the bar for adding keys to the key tolerance alone.
+std::vector<Eigen::VectorXd> fitRound(const Scene& scene, const Scene& input_keys, int round,
+                                      const ExportSettings& export_settings, Run& run, Solved& solved, Report& report) {
+    const CompressSettings& s = run.settings;
+    for (size_t m = 0; m < scene.meshes.size(); ++m)
+        if (solved.skinnings[m].transforms.cols() > 0)
+            solved.skinnings[m].normals = fitRestNormals(scene.meshes[m], solved.skinnings[m]);
+    report.corrected_vertices = 0;  // this round's (the last round's are the file's)
+    report.correction_targets = 0;
+    std::vector<Eigen::VectorXd> uncorrected_key_errors(scene.meshes.size());
+    if (s.residual_targets == 0 && s.max_vertex_error <= 0) return uncorrected_key_errors;
+    for (size_t m = 0; m < scene.meshes.size() && !run.cancelled; ++m) {
+        Skinning& skinning = solved.skinnings[m];
+        if (skinning.transforms.cols() == 0) continue;
+        const Clock::time_point start = Clock::now();
+        AnimatedMesh as_stored = scene.meshes[m];
+        as_stored.rest = storedRest(scene.meshes[m], export_settings);
+        // For the progress line only: the bones' error (the vertices at the identity bone are the targets' alone).
+        const double before = run.reporting() ? rmsError(as_stored, skinning, true) : 0.0;
+        // Fitted to the input's keys; keys added between them get weights only.
+        const std::vector<bool> input_frames = round > 0 && m < input_keys.meshes.size()
+                                                   ? framesAtKeys(scene.meshes[m], input_keys.meshes[m])
+                                                   : std::vector<bool>();
+        TargetSettings target_settings;
+        target_settings.residual_targets = s.residual_targets;
+        target_settings.unit_weights = !s.signed_target_weights;
+        target_settings.max_vertex_error = s.max_vertex_error;
+        const TargetFit fit = fitTargets(as_stored, residualTargetGrid(scene.meshes[m], export_settings),
+                                         target_settings, input_frames, skinning, solved.quantized[m]);
+        uncorrected_key_errors[m] = fit.uncorrected_key_errors;
+        report.corrected_vertices += fit.corrected;
+        report.correction_targets = std::max(report.correction_targets, fit.correction_targets);
+        report.fallback_vertices += fit.fallback_vertices;  // every round's: they stay at the identity bone
+        report.residual_targets = std::max(report.residual_targets, fit.residual_targets);
+        if (run.reporting()) {
+            char line[400];
+            std::snprintf(line, sizeof line,
+                          "targets%s: %d residual + %d key-correction morph targets (%lld vertex-keys%s), rms %.4g "
+                          "-> %.4g, %.2f s",
+                          scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", fit.residual_targets,
+                          fit.correction_targets, (long long)fit.corrected,
+                          fit.fallback_vertices > 0
+                              ? (", " + std::to_string(fit.fallback_vertices) + " vertices to the identity bone").c_str()
+                              : "",
+                          before, rmsError(as_stored, skinning), secondsSince(start));
+            run.progress("targets", line, int(m));
+        }
+    }
+    return uncorrected_key_errors;
+}
+
+// The written file as an engine loads it: re-imported (at `sample`, or its own keys) with the writer's vertex
+// reordering undone.
+Status importWritten(const std::vector<unsigned char>& bytes, const Output& output, const SampleTimes* sample,
+                     const std::vector<std::vector<uint32_t>>& vertex_order, bool normals, Scene& written) {
+    ImportSettings settings;
+    settings.include_static = true;
+    settings.sample = sample;
+    settings.normals = normals;
+    std::vector<std::string> notes;  // the written file's own import notes are not the user's concern
+    // A file's images may stay beside it (ExportSettings::output_folder): read back as the file at its path.
+    Status status = output.folder.empty() ? importGltfBytes(bytes, output.name, settings, written, &notes)
+                                          : importGltfBytesAt(bytes, output.name, settings, written, &notes);
+    if (status.ok && sample) status = restoreVertexOrder(vertex_order, written);
+    return status;
+}
+
+// Fills the report's byte counts and the solve's rounding errors.
+void reportSizes(const ExportStats& stats, const Solved& solved, Report& report) {
+    report.bones = solved.bones;
+    report.influences = solved.influences;
+    report.output_bytes = stats.file_bytes;
+    report.animation_bytes = stats.animation_bytes;
+    report.skin_bytes = stats.skin_bytes;
+    report.inverse_bind_bytes = stats.inverse_bind_bytes;
+    report.target_bytes = stats.target_bytes;
+    report.geometry_bytes = stats.geometry_bytes;
+    if (solved.rounding_count > 0) {
+        report.rounding_rms_before = std::sqrt(solved.rounding_before / solved.rounding_count);
+        report.rounding_rms_after = std::sqrt(solved.rounding_after / solved.rounding_count);
+    }
+}
+
+// Compares the written bytes with the input at its keys (the report), and returns per instance and key the largest
+// vertex distance, at least the one before the corrections.
+Status evaluateRound(const Scene& scene, const std::vector<unsigned char>& bytes, const Output& output,
+                     const ExportStats& stats, const Solved& solved,
+                     const std::vector<Eigen::VectorXd>& uncorrected_key_errors, Report& report,
+                     std::vector<Eigen::VectorXd>& key_errors) {
+    const SampleTimes sample = inOutput(sampleTimesOf(scene), stats.animation_index);
+    Scene written;
+    // Nothing solved: nothing to sample.
+    Status status = importWritten(bytes, output, solved.meshes > 0 ? &sample : nullptr, stats.vertex_order, true, written);
+    if (!status.ok) return status;
+    reportSizes(stats, solved, report);
+    if (solved.meshes == 0) {
+        report.input_bytes = scene.input_bytes;
+        if (written.meshes.size() != scene.meshes.size())
+            return Status::error(std::to_string(written.meshes.size()) + " mesh instances instead of " +
+                                 std::to_string(scene.meshes.size()));
+        return {};
+    }
+    status = compareScenes(scene, written, report);
+    if (status.ok) status = frameErrors(scene, written, key_errors);
+    for (size_t m = 0; m < key_errors.size() && m < uncorrected_key_errors.size(); ++m)
+        if (uncorrected_key_errors[m].size() == key_errors[m].size())
+            key_errors[m] = key_errors[m].cwiseMax(uncorrected_key_errors[m]);
+    return status;
+}
+
+// The largest vertex distance, per instance and midpoint, between the input and the written bytes at `midpoints`
+// (midpointTimes of the input's scene). Empty when there are none.
+Status betweenKeys(const Input& input, const std::vector<unsigned char>& bytes, const Output& output,
+                   const SampleTimes& midpoints, const ExportStats& stats, std::vector<Eigen::VectorXd>& errors) {
+    errors.clear();
+    bool any = false;
+    for (const Eigen::VectorXf& times : midpoints.times_per_mesh) any = any || times.size() > 0;
+    if (!any) return {};  // no clip has two keys
+    ImportSettings settings;
+    settings.include_static = true;
+    settings.sample = &midpoints;
+    Scene reference, written;
+    std::vector<std::string> notes;  // both files' import notes were given (or do not concern the user) at the keys
+    Status status = importInput(input, settings, reference, &notes);
+    const SampleTimes in_output = inOutput(midpoints, stats.animation_index);
+    if (status.ok) status = importWritten(bytes, output, &in_output, stats.vertex_order, false, written);
+    if (status.ok) status = frameErrors(reference, written, errors);
+    return status;
+}
+
+// The report's error between keys from betweenKeys' errors (none: not measured).
+void measureBetweenKeys(const std::vector<Eigen::VectorXd>& errors, Report& report) {
+    report.max_error_between_keys = -1;
+    for (const Eigen::VectorXd& e : errors)
+        if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
+    report.max_error_between_keys_relative =
+        report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
+}
+
+// The input at more key times (`more`, addKeysBetween's), with every solved skinning extended to them.
+Status extendToKeys(const Input& input, const SampleTimes& more, const ExportSettings& export_settings,
+                    const Scene& scene, Solved& solved, Scene& denser) {
+    ImportSettings settings;
+    settings.include_static = true;
+    settings.sample = &more;
+    settings.normals = true;  // for fitRestNormals at the added keys too
+    std::vector<std::string> notes;  // given at the input's own keys
+    Status status = importInput(input, settings, denser, &notes);
+    for (size_t m = 0; status.ok && m < scene.meshes.size(); ++m) {
+        if (solved.skinnings[m].transforms.cols() == 0) continue;
+        AnimatedMesh as_stored = denser.meshes[m];
+        as_stored.rest = storedRest(denser.meshes[m], export_settings);
+        status = extendKeys(as_stored, scene.meshes[m], solved.skinnings[m]);
+    }
+    return status;
+}
+
+struct Seconds {
+    double import = 0, export_ = 0, evaluate = 0, between = 0;
+};
+
+// Rounds of keys: write, re-import and compare, and where the written skin strays from the input between two keys,
+// the midpoint becomes a key too, its bones fitted with the weights kept, and the file is written again. On return
+// `bytes` is the file and `scene` the input at the file's keys (`input_keys` the input at its own keys, once keys
+// were added).
+Status writeRounds(const Input& input, const Output& output, const ExportSettings& export_settings, Run& run,
+                   Solved& solved, Scene& scene, Scene& input_keys, Report& report, std::vector<unsigned char>& bytes,
+                   ExportStats& stats, Seconds& seconds) {
+    const CompressSettings& s = run.settings;
+    for (int round = 0;; ++round) {
+        run.stage_kind = ErrorKind::output;
+        Clock::time_point t = Clock::now();
+        stats = ExportStats();
+        const std::vector<Eigen::VectorXd> uncorrected =
+            fitRound(scene, input_keys, round, export_settings, run, solved, report);
+        if (run.cancelled) return cancelledStatus();
+        std::vector<std::string> warnings;
+        Status status =
+            writeGltfBytes(scene, solved.skinnings, solved.quantized, export_settings, bytes, &stats, &warnings);
+        if (round > 0) warnings.clear();  // the same notes on the input as in round 0
+        run.warn(output.name, warnings);
+        if (!status.ok) return failure(ErrorKind::output, output.name, status.message);
+        seconds.export_ += secondsSince(t);
+        if (!run.progress("export", "export: " + std::to_string(stats.file_bytes) + " bytes, " +
+                                        secondsText(secondsSince(t))))
+            return cancelledStatus();
+
+        // Evaluate what was written, as `hyperskin report INPUT OUTPUT` would: an output that does not read back is
+        // not a result.
+        t = Clock::now();
+        std::vector<Eigen::VectorXd> key_errors;
+        status = evaluateRound(scene, bytes, output, stats, solved, uncorrected, report, key_errors);
+        if (!status.ok)
+            return failure(ErrorKind::output, output.name,
+                           "the written file does not read back as the input's animation: " + status.message);
+        seconds.evaluate += secondsSince(t);
+
+        // Between the keys: the input and the written file at the midpoints of every two keys. OBJ frames say
+        // nothing about the time between them.
+        if (solved.meshes == 0 || (!input.bytes && fs::is_directory(input.path))) return {};
+        t = Clock::now();
+        const SampleTimes midpoints = midpointTimes(scene);
+        std::vector<Eigen::VectorXd> midpoint_errors;
+        status = betweenKeys(input, bytes, output, midpoints, stats, midpoint_errors);
+        if (!status.ok)
+            return failure(ErrorKind::output, output.name, "the written file does not read back between its keys: " +
+                                                        status.message);
+        measureBetweenKeys(midpoint_errors, report);
+        SampleTimes more;
+        const int added = round < s.key_rounds && s.key_tolerance > 0
+                              ? addKeysBetween(scene, midpoints, key_errors, midpoint_errors, s.key_tolerance, more)
+                              : 0;
+        if (added == 0) {
+            seconds.between += secondsSince(t);
+            return {};
+        }
+        if (!run.progress("keys", "keys: the skin strays up to " + percent(report.max_error_between_keys_relative) +
+                                      " of the diagonal between keys; " + std::to_string(added) + " key(s) added there"))
+            return cancelledStatus();
+        report.keys_added += added;
+        run.stage_kind = ErrorKind::input;
+        Scene denser;
+        status = extendToKeys(input, more, export_settings, scene, solved, denser);
+        if (!status.ok) return failure(ErrorKind::input, input.path, status.message);
+        if (round == 0) input_keys = std::move(scene);
+        scene = std::move(denser);
+        seconds.between += secondsSince(t);
+    }
+}
+
+// The whole job from an input to the bytes of the written file.
+Status compressToBytes(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
+    const std::string& output_name = output.name;
+    const CompressSettings& s = run.settings;
+    Report& report = run.result.report;
+    Seconds seconds;
+
+    // Import. include_static keeps every instance, so instance m of the input is instance m of the output.
+    run.stage_kind = ErrorKind::input;
+    Clock::time_point t = Clock::now();
+    Scene scene;
+    ImportSettings import_settings;
+    import_settings.include_static = true;
+    import_settings.normals = true;  // the solve fits them
+    std::vector<std::string> warnings;
+    Status status = importInput(input, import_settings, scene, &warnings);
+    run.warn(input.path, warnings);
+    if (!status.ok) return failure(ErrorKind::input, input.path, status.message);
+    seconds.import = secondsSince(t);
+    if (!run.progress("import", "import: " + std::to_string(scene.meshes.size()) + " instance(s), " +
+                                    std::to_string(animatedCount(scene)) + " animated, " +
+                                    secondsText(seconds.import)))
+        return cancelledStatus();
+
+    const ExportSettings export_settings = exportSettings(s, output.binary, output.folder);
+    Solved solved;
+    status = solveScene(scene, export_settings, run, solved);
+    if (!status.ok) return status;
+
+    ExportStats stats;
+    Scene input_keys;  // once keys were added: the input at its own key times, which the report measures
+    status = writeRounds(input, output, export_settings, run, solved, scene, input_keys, report, bytes, stats,
+                         seconds);
+    if (!status.ok) return status;
+    // The report measures at the input's key times, as `hyperskin report INPUT OUTPUT` does.
+    if (report.keys_added > 0) {
+        t = Clock::now();
+        const SampleTimes sample = inOutput(sampleTimesOf(input_keys), stats.animation_index);
+        Scene written;
+        status = importWritten(bytes, output, &sample, stats.vertex_order, true, written);
+        if (status.ok) status = compareScenes(input_keys, written, report);
+        if (!status.ok)
+            return failure(ErrorKind::output, output_name,
+                           "the written file does not read back as the input's animation: " + status.message);
+        seconds.evaluate += secondsSince(t);
+    }
+    // The budget is met by the solve, in double; the file stores floats (and, where asked, quantized positions and
+    // rotations), which add their own error. Where that pushes the file past the budget, say so.
+    if (s.max_error > 0 && solved.meshes > 0 && report.rms_relative > s.max_error * 1.001) {
+        char rms[32];
+        std::snprintf(rms, sizeof rms, "%.3g", report.rms_relative);
+        warnings.push_back("the written file's RMS error is " + std::string(rms) + " of the diagonal, above max_error " +
+                           shortNumber(s.max_error) + ": the solve met it; the file's float or quantized storage adds "
+                           "the rest");
+        run.warn(output_name, warnings);
+    }
+    report.seconds = {{"import", seconds.import},           {"solve_vertex", solved.timings.vertex},
+                      {"solve_flat", solved.timings.flat},   {"solve_simplex", solved.timings.simplex},
+                      {"solve_refit", solved.timings.refit}, {"quantize", solved.quantize_seconds},
+                      {"export", seconds.export_},           {"evaluate", seconds.evaluate},
+                      {"between_keys", seconds.between},     {"total", secondsSince(run.start)}};
+    return {};
+}
+
+// Runs compressToBytes, turning an exception (out of memory) into the failure of the stage that was running.
+Status guarded(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
+    const std::string& output_name = output.name;
+    try {
+        return compressToBytes(input, output, run, bytes);
+    } catch (const std::bad_alloc&) {
+        return failure(run.stage_kind, run.stage_kind == ErrorKind::output ? output_name : input.path,
+                       "out of memory");
+    } catch (const std::exception& e) {
+        return failure(run.stage_kind, run.stage_kind == ErrorKind::output ? output_name : input.path,
+                       std::string("unexpected failure: ") + e.what());
+    }
+}
+
+// Where the output path cannot take the result ("" if it can be tried), checked before any work.
+Status checkPaths(const std::string& input, const std::string& output, const std::string& rest_obj) {
+    const std::string extension = lower(fs::path(output).extension().string());
+    if (extension != ".glb" && extension != ".gltf")
+        return Status::error("output_path " + output + ": the output must end in .glb or .gltf", ErrorKind::settings);
+    std::error_code ec;
+    if (!fs::exists(input, ec)) return failure(ErrorKind::input, input, "no such file or folder");
+    if (samePath(output, input))
+        return Status::error("output_path " + output + ": is the input file (the output would replace it)",
+                             ErrorKind::settings);
+    const bool folder = fs::is_directory(input, ec);
+    if (!rest_obj.empty() && !folder)
+        return Status::error("rest_obj " + rest_obj + ": only a folder of OBJ frames takes a separate rest pose; " +
+                                 input + " is a file",
+                             ErrorKind::settings);
+    if (!rest_obj.empty() && !fs::exists(rest_obj, ec)) return failure(ErrorKind::input, rest_obj, "no such file");
+    if (!rest_obj.empty() && !fs::is_regular_file(rest_obj, ec))
+        return failure(ErrorKind::input, rest_obj, "not a regular file");
+    const fs::path out_folder = fs::absolute(fs::path(output)).parent_path();
+    if (!fs::is_directory(out_folder, ec))
+        return failure(ErrorKind::output, output, "folder '" + out_folder.string() + "' does not exist");
+    return {};
+}
+
+}  // namespace
+
+bool compressionAvailable(Compression compression) {
+    switch (compression) {
+        case Compression::none: return true;
+#ifdef HYPERSKIN_WITH_MESHOPT
+        case Compression::meshopt: return true;
+#endif
+#ifdef HYPERSKIN_WITH_DRACO
+        case Compression::draco: return true;
+#endif
+        default: return false;
+    }
+}
+
+Status validate(const CompressSettings& s) {
+    auto rule = [](std::string text) { return Status::error(std::move(text), ErrorKind::settings); };
+    auto outside = [&rule](const char* name, double value, const char* range) {
+        return rule(std::string(name) + " " + shortNumber(value) + ": out of range (accepted: " + range + ")");
+    };
+    if (s.bones < 1 || s.bones > 65535) return outside("bones", s.bones, "1 .. 65535");
+    if (s.influences < 1 || s.influences > 65535) return outside("influences", s.influences, "1 .. 65535");
+    if (s.iterations < 1 || s.iterations > 100000) return outside("iterations", s.iterations, "1 .. 100000");
+    if (!(s.max_error == 0 || (s.max_error >= 1e-9 && s.max_error <= 1)))
+        return outside("max_error", s.max_error, "0, or 1e-9 .. 1");
+    if (s.weight_bits != 8 && s.weight_bits != 16) return outside("weight_bits", s.weight_bits, "8 or 16");
+    if (s.threads < 0 || s.threads > 1024) return outside("threads", s.threads, "0 .. 1024");
+    if (s.position_bits < 8 || s.position_bits > 16) return outside("position_bits", s.position_bits, "8 .. 16");
+    if (!(s.key_tolerance >= 0 && s.key_tolerance <= 1)) return outside("key_tolerance", s.key_tolerance, "0 .. 1");
+    if (s.key_rounds < 0 || s.key_rounds > 16) return outside("key_rounds", s.key_rounds, "0 .. 16");
+    if (s.residual_targets < 0 || s.residual_targets > 64)
+        return outside("residual_targets", s.residual_targets, "0 .. 64");
+    if (!(s.max_vertex_error >= 0 && s.max_vertex_error <= 1))
+        return outside("max_vertex_error", s.max_vertex_error, "0 .. 1");
+    if (s.compression == Compression::draco && !compressionAvailable(Compression::draco))
+        return rule("compression draco: this hyperskin was built without Draco (HYPERSKIN_WITH_DRACO=OFF)");
+    if (s.compression == Compression::meshopt && !compressionAvailable(Compression::meshopt))
+        return rule("compression meshopt: this hyperskin was built without meshoptimizer (HYPERSKIN_WITH_MESHOPT=OFF)");
+    const bool meshopt = s.compression == Compression::meshopt, draco = s.compression == Compression::draco;
+    if (s.position_bits != 16 && !s.quantize_mesh && !draco &&
+        !(meshopt && (s.residual_targets > 0 || s.max_vertex_error > 0)))
+        return rule("position_bits " + std::to_string(s.position_bits) +
+                    ": positions are quantized only with quantize_mesh, compression draco or (residual targets, key "
+                    "corrections) compression meshopt with residual_targets or max_vertex_error");
+    if (s.keep_vertex_order && !meshopt) return rule("keep_vertex_order: only compression meshopt reorders vertices");
+    if (s.short_rotations && !meshopt)
+        return rule("short_rotations: only compression meshopt stores 16-bit rotations (otherwise they are float)");
+    if (s.signed_target_weights && s.residual_targets == 0)
+        return rule("signed_target_weights: only with residual_targets");
+    if (s.residual_targets > 0 && draco)
+        return rule("residual_targets: not with compression draco (Draco stores the vertices in its own order, which "
+                    "the morph targets would have to follow); use compression meshopt");
+    if (s.max_vertex_error > 0 && draco)
+        return rule("max_vertex_error: not with compression draco (Draco stores the vertices in its own order, which "
+                    "the correction morph targets would have to follow); use compression meshopt");
+    return {};
+}
+
+Status compress(const std::string& input_path, const std::string& output_path, const CompressSettings& settings,
+                CompressResult* result) {
+    CompressResult local;
+    CompressResult& out = result ? *result : local;
+    out = CompressResult();
+    Status status = validate(settings);
+    if (status.ok) status = checkPaths(input_path, output_path, settings.rest_obj);
+    if (!status.ok) return status;
+    Run run{settings, out};
+    Input input;
+    input.path = input_path;
+    input.rest_obj = settings.rest_obj;
+    std::vector<unsigned char> bytes;
+    Output output;
+    output.name = output_path;
+    output.binary = lower(fs::path(output_path).extension().string()) == ".glb";
+    output.folder = fs::path(output_path).parent_path().string();
+    if (output.folder.empty()) output.folder = ".";
+    status = guarded(input, output, run, bytes);
+    if (!status.ok) return status;
+    status = writeFileAtomically(output_path, bytes);
+    if (!status.ok) return failure(ErrorKind::output, output_path, status.message);
+    return {};
+}
+
+Status compress(const std::vector<unsigned char>& input_bytes, const std::string& name,
+                const CompressSettings& settings, std::vector<unsigned char>& output, CompressResult* result) {
+    CompressResult local;
+    CompressResult& out = result ? *result : local;
+    out = CompressResult();
+    Status status = validate(settings);
+    if (!status.ok) return status;
+    if (!settings.rest_obj.empty())
+        return Status::error("rest_obj: only a folder of OBJ frames takes a separate rest pose", ErrorKind::settings);
+    Run run{settings, out};
+    Input input;
+    input.path = name;
+    input.bytes = &input_bytes;
+    std::vector<unsigned char> bytes;
+    Output in_memory;
+    in_memory.name = name + " (output)";
+    status = guarded(input, in_memory, run, bytes);
+    if (!status.ok) return status;
+    output = std::move(bytes);
+    return {};
+}
+
+}  // namespace hyperskin
