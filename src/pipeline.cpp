@@ -263,8 +263,7 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
     if (!as_stored.rest.allFinite())
         return failure(ErrorKind::input, scene.path,
                        aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so its positions "
-                                             "cannot be stored in the mesh's own space, as quantized geometry and "
-                                             "Draco need"));
+                                             "cannot be stored in the mesh's own space, as Draco needs"));
     run.stage_kind = ErrorKind::solve;
     QuantizedSkin& quantized = solved.quantized[m];
     quantized = quantizeSkin(as_stored, s.weight_bits, skinning);
@@ -279,6 +278,25 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
                   which.c_str(), s.weight_bits, quantized.rms_before_refit, quantized.rms_after_refit, secondsSince(t));
     if (!run.progress("quantize", line, mesh_index)) return cancelledStatus();
     return {};
+}
+
+// Quantized positions are stored in the mesh's own space, through the inverse of its node's world transform: where
+// that is singular (a scale of 0) for a mesh to solve, the file stores float positions instead, with a warning.
+// Draco quantizes in that space too, and has no float form: the solve then refuses the mesh.
+void keepPositionsStorable(const Scene& scene, Run& run, ExportSettings& export_settings) {
+    if (!export_settings.quantize_mesh || export_settings.compression == Compression::draco) return;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const AnimatedMesh& mesh = scene.meshes[m];
+        if (!mesh.animated || mesh.frames.rows() == 0 || !unsolvedReason(scene, m).empty()) continue;
+        if (storedRest(mesh, export_settings).allFinite()) continue;
+        std::vector<std::string> warnings{mesh.label +
+                                          ": its node's world transform is singular (a scale of 0?), so its positions "
+                                          "cannot be quantized in the mesh's own space; the file stores float "
+                                          "positions (quantize_mesh off)"};
+        run.warn(scene.path, warnings);
+        export_settings.quantize_mesh = false;
+        return;
+    }
 }
 
 // Solves every animated instance that engines would play skinned; the others pass through (empty results).
@@ -575,7 +593,8 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
                                     secondsText(seconds.import)))
         return cancelledStatus();
 
-    const ExportSettings export_settings = exportSettings(s, output.binary, output.folder);
+    ExportSettings export_settings = exportSettings(s, output.binary, output.folder);
+    keepPositionsStorable(scene, run, export_settings);
     Solved solved;
     status = solveScene(scene, export_settings, run, solved);
     if (!status.ok) return status;

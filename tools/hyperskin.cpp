@@ -209,6 +209,57 @@ bool writeText(const std::string& path, const std::string& text) {
     return bool(file);
 }
 
+// "60,316" for 60316.
+std::string grouped(int64_t n) {
+    std::string digits = std::to_string(n), out;
+    for (size_t i = 0; i < digits.size(); ++i) {
+        if (i > 0 && (digits.size() - i) % 3 == 0) out += ',';
+        out += digits[i];
+    }
+    return out;
+}
+
+std::string percentText(double fraction) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.2g %%", 100 * fraction);
+    return text;
+}
+
+// The last line of `compress`: where the file went, its size against the input's, and its error (of the file as
+// read back, which includes the storage's rounding) against the tolerance the settings state.
+std::string verdict(const std::string& output, const CompressSettings& s, const CompressResult& result) {
+    const Report& r = result.report;
+    std::string line = "wrote " + output + ": " + grouped(r.output_bytes) + " bytes";
+    if (r.input_bytes > 0) {
+        char share[32];
+        std::snprintf(share, sizeof share, "%.0f %%", 100.0 * double(r.output_bytes) / double(r.input_bytes));
+        line += r.output_bytes <= r.input_bytes ? " (" + std::string(share) + " of the input's " + grouped(r.input_bytes) + ")"
+                                                : ", LARGER than the input's " + grouped(r.input_bytes);
+    }
+    if (result.meshes_solved == 0) return line + "; nothing was skinned";
+    line += "; read back: RMS " + percentText(r.rms_relative) + ", max " + percentText(r.max_error_relative) +
+            " of the diagonal at the keys";
+    double worst = r.max_error_relative;
+    if (r.max_error_between_keys >= 0) {
+        line += ", " + percentText(r.max_error_between_keys_relative) + " between them";
+        worst = std::max(worst, r.max_error_between_keys_relative);
+    }
+    if (s.max_vertex_error > 0) {
+        const bool within = r.max_error_relative <= s.max_vertex_error * 1.001;
+        return line + ": " + (within ? "within" : "OVER") + " --max-vertex-error " + percentText(s.max_vertex_error) +
+               " at the keys";
+    }
+    if (s.max_error > 0) {
+        const bool within = r.rms_relative <= s.max_error * 1.001;
+        return line + ": RMS " + (within ? "within" : "OVER") + " --max-error " + percentText(s.max_error);
+    }
+    if (s.key_tolerance > 0) {
+        const bool within = worst <= s.key_tolerance;
+        return line + ": " + (within ? "within" : "OVER") + " the --key-tolerance of " + percentText(s.key_tolerance);
+    }
+    return line;
+}
+
 // The text report to stdout, or to stderr when stdout carries the JSON ("-"); then the JSON where asked.
 int printReports(const Report& report, const std::string& json_path, bool quiet) {
     const std::string text = reportText(report);
@@ -266,7 +317,14 @@ int runCompress(CompressOptions& o) {
     const Status status = compress(o.input, o.output, o.settings, &result);
     lines.flush();
     if (!status.ok) return fail(status);
-    return printReports(result.report, o.report, o.quiet);
+    const int code = printReports(result.report, o.report, o.quiet);
+    if (code != kExitOk) return code;
+    if (o.report == "-") {
+        if (!o.quiet) std::cerr << verdict(o.output, o.settings, result) << "\n";
+    } else {
+        std::cout << verdict(o.output, o.settings, result) << "\n";
+    }
+    return kExitOk;
 }
 
 struct ReportOptions {
@@ -352,8 +410,9 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
             },
             ""));
     compress.add_flag("--quantize-mesh,!--no-quantize-mesh", s.quantize_mesh,
-                      std::string("Rest geometry quantized (KHR_mesh_quantization, read by every tested loader) or "
-                                  "float; default ") +
+                      std::string("Rest geometry on a grid of --position-bits (KHR_mesh_quantization, which every "
+                                  "tested loader reads): about half the geometry bytes for an error of about "
+                                  "2^-bits of the largest side; --no-quantize-mesh: float positions. Default ") +
                           (s.quantize_mesh ? "--quantize-mesh" : "--no-quantize-mesh"));
     compress.add_option("--position-bits", s.position_bits,
                         "Bits per quantized rest-position coordinate (--quantize-mesh, draco), 8 .. 16: fewer is "

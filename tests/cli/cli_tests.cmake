@@ -74,9 +74,9 @@ hyperskin_cli_test(weight_bits_12 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT
 hyperskin_cli_test(position_bits_7 ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p7.glb --quantize-mesh --position-bits 7
   EXIT 1 STDERR "^Error: --position-bits" ABSENT ${OUT}/p7.glb)
 hyperskin_cli_test(position_bits_without_quantization
-  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p12.glb --position-bits 12
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/p12.glb --position-bits 12 --no-quantize-mesh
   EXIT 1 STDERR "^Error: --position-bits 12: positions are quantized only with --quantize-mesh, --compress draco or"
-  ABSENT ${OUT}/p12.glb)
+  REMOVE ${OUT}/p12.glb ABSENT ${OUT}/p12.glb)
 hyperskin_cli_test(keep_vertex_order_without_meshopt
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/kept.glb --keep-vertex-order --compress draco
   EXIT 1 STDERR "^Error: --keep-vertex-order: only --compress meshopt" ABSENT ${OUT}/kept.glb)

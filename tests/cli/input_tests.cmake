@@ -127,14 +127,20 @@ hyperskin_cli_test(input.more_than_4_influences_warned
   ARGS compress ${INPUTS}/multi_clip.glb -o ${OUT}/input-influences8.glb --bones 8 --influences 8
   EXIT 0 STDERR "Warning: [^\n]*node 'stalk' mesh 'stalk' primitive 0: [0-9]+ of 88 vertices have more than 4 influences \\(JOINTS_1/WEIGHTS_1, up to [0-9.]+% of a vertex's weight\\)[^\n]*three.js and other engines that read 4 per vertex ignore them"
   REMOVE ${OUT}/input-influences8.glb PRESENT ${OUT}/input-influences8.glb)
-# A node scale of 0 (flattened.glb): solved and written as it is; --quantize-mesh (positions stored in the mesh's
-# own space, through the inverse of that transform) is refused with exit 2 naming the input, before any output
-# is written.
+# A node scale of 0 (flattened.glb): solved and written as it is. Quantized positions (stored in the mesh's own
+# space, through the inverse of that transform) cannot be: the file stores float positions, with a warning; Draco,
+# which has no float form, is refused with exit 2 naming the input, before any output is written.
 hyperskin_input_test(flattened ${INPUTS}/flattened.glb 0.001 --bones 3 --quiet)
 hyperskin_cli_test(input.flattened_quantized
-  ARGS compress ${INPUTS}/flattened.glb -o ${OUT}/input-flattened-q.glb --quantize-mesh --bones 3 --quiet
-  EXIT 2 STDERR "^Error: [^\n]*flattened\\.glb: [^\n]*world transform is singular"
-  REMOVE ${OUT}/input-flattened-q.glb ABSENT ${OUT}/input-flattened-q.glb)
+  ARGS compress ${INPUTS}/flattened.glb -o ${OUT}/input-flattened-q.glb --quantize-mesh --bones 3
+  EXIT 0 STDERR "Warning: [^\n]*flattened\\.glb: [^\n]*world transform is singular[^\n]*float positions"
+  REMOVE ${OUT}/input-flattened-q.glb PRESENT ${OUT}/input-flattened-q.glb)
+if(HYPERSKIN_WITH_DRACO)
+  hyperskin_cli_test(input.flattened_draco
+    ARGS compress ${INPUTS}/flattened.glb -o ${OUT}/input-flattened-d.glb --compress draco --bones 3 --quiet
+    EXIT 2 STDERR "^Error: [^\n]*flattened\\.glb: [^\n]*world transform is singular"
+    REMOVE ${OUT}/input-flattened-d.glb ABSENT ${OUT}/input-flattened-d.glb)
+endif()
 # Clip 'late' animates nothing (its channel has no node): the output leaves it out, so 'snap' is its animation 1;
 # compress compares it with the input's animation 2.
 hyperskin_input_test(nodeless_clip ${INPUTS}/nodeless_clip.glb 0.0005 --bones 3 --influences 3 --quiet)
@@ -189,7 +195,8 @@ hyperskin_cli_test(input.shared_mesh_report
 # All three give the same report (about RMS 2.4e-8 of D).
 foreach(container wave.glb wave.gltf wave-embedded.gltf)
   string(REPLACE "." "_" name "container_${container}")
-  hyperskin_input_test(${name} ${INPUTS}/containers/${container} 1e-6 --bones 3 --influences 3 --threads 1 --quiet)
+  hyperskin_input_test(${name} ${INPUTS}/containers/${container} 1e-6 --bones 3 --influences 3 --threads 1 --quiet
+                       --no-quantize-mesh)
 endforeach()
 foreach(other container_wave_gltf container_wave-embedded_gltf)
   hyperskin_cli_test(input.${other}_same_as_glb
@@ -201,7 +208,7 @@ endforeach()
 
 # --- an animation that moves no mesh ------------------------------------------------------------
 # passthrough.gltf: of four mesh instances only 'moving' is solved; the rest pass through.
-hyperskin_input_test(passthrough ${INPUTS}/passthrough.gltf 1e-6 --bones 2 --influences 2)
+hyperskin_input_test(passthrough ${INPUTS}/passthrough.gltf 1e-6 --bones 2 --influences 2 --no-quantize-mesh)
 hyperskin_cli_test(input.passthrough_counts
   ARGS compress ${INPUTS}/passthrough.gltf -o ${OUT}/input-passthrough-counts.glb --bones 2 --influences 2
        --report ${OUT}/input-passthrough-counts.json
