@@ -317,7 +317,7 @@ void fitStillPose(const AnimatedMesh& mesh, Skinning& skinning);
 // not the instance's vertex count, or that is not a permutation -> !ok.
 Status restoreVertexOrder(const std::vector<std::vector<uint32_t>>& vertex_order, Scene& candidate);
 
-// Ground-truth skinning of an exact LBS set, in the files of the Liu et al. 2020 sets (../shared/corpus):
+// Ground-truth skinning of an exact LBS set, in the files of the Liu et al. 2020 sets:
 // SET.gtw.bin, V x h float32 weights (vertex by vertex), and SET-poses-N.gtt.bin, F x h row-major 3x4
 // float32 transforms (frame by frame, bone by bone). h comes from the weight file's size.
 // Errors: a file that cannot be read, or sizes that do not fit V vertices and F frames -> !ok.
