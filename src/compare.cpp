@@ -1,5 +1,7 @@
 // hyperskin: compareFiles(), `hyperskin report` as a library call: two animations evaluated at the reference's keys
 // and between them. API and license in hyperskin.h.
+#include "util/util.h"
+
 #include <hyperskin/stages.h>
 
 #include <Eigen/Core>
@@ -18,14 +20,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
-
-// A message about `path`, starting with it once.
-std::string aboutFile(const std::string& path, const std::string& message) {
-    if (message.rfind(path, 0) == 0) return message;
-    const std::string base = fs::path(path).filename().string() + ": ";
-    if (message.rfind(base, 0) == 0) return path + ": " + message.substr(base.size());
-    return path + ": " + message;
-}
 
 Status failure(const std::string& path, const std::string& message) {
     return Status::error(aboutFile(path, message), ErrorKind::input);
@@ -55,9 +49,7 @@ Status measureBetweenKeys(const std::string& reference_path, const std::string& 
     Status status = importGltf(candidate_path, own, candidate_keys, &notes);
     if (!status.ok) return failure(candidate_path, status.message);
     const SampleTimes midpoints = midpointTimes(reference, &candidate_keys);
-    bool any = false;
-    for (const Eigen::VectorXf& times : midpoints.times_per_mesh) any = any || times.size() > 0;
-    if (!any) return {};  // no clip has two keys
+    if (!anyTimes(midpoints)) return {};  // no clip has two keys
     ImportSettings settings;
     settings.include_static = true;
     settings.sample = &midpoints;
@@ -67,11 +59,7 @@ Status measureBetweenKeys(const std::string& reference_path, const std::string& 
     std::vector<Eigen::VectorXd> errors;
     if (status.ok) status = frameErrors(at_reference, at_candidate, errors);
     if (!status.ok) return failure(candidate_path, "between the keys: " + status.message);
-    report.max_error_between_keys = -1;
-    for (const Eigen::VectorXd& e : errors)
-        if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
-    report.max_error_between_keys_relative =
-        report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
+    setErrorBetweenKeys(errors, report);
     return {};
 }
 

@@ -3,6 +3,7 @@
 //   re-import and compare, midpoints between keys, add keys where the skin strays -> report.
 #include "gltf/write.h"
 #include "import/import.h"
+#include "util/util.h"
 
 #include <hyperskin/stages.h>
 
@@ -52,15 +53,6 @@ std::string percent(double fraction) {
     char text[64];
     std::snprintf(text, sizeof text, "%.3g%%", 100.0 * fraction);
     return text;
-}
-
-// A message about `path`: library messages that start with the file already keep it; the importer names the file by
-// its base name, which the path as given replaces rather than repeating it.
-std::string aboutFile(const std::string& path, const std::string& message) {
-    if (path.empty() || message.rfind(path, 0) == 0) return message;
-    const std::string base = fs::path(path).filename().string() + ": ";
-    if (message.rfind(base, 0) == 0) return path + ": " + message.substr(base.size());
-    return path + ": " + message;
 }
 
 // Whether two paths name the same file: the same file on disk where both exist, else the same normalised path.
@@ -454,9 +446,7 @@ Status evaluateRound(const Scene& scene, const std::vector<unsigned char>& bytes
 Status betweenKeys(const Input& input, const std::vector<unsigned char>& bytes, const Output& output,
                    const SampleTimes& midpoints, const ExportStats& stats, std::vector<Eigen::VectorXd>& errors) {
     errors.clear();
-    bool any = false;
-    for (const Eigen::VectorXf& times : midpoints.times_per_mesh) any = any || times.size() > 0;
-    if (!any) return {};  // no clip has two keys
+    if (!anyTimes(midpoints)) return {};  // no clip has two keys
     ImportSettings settings;
     settings.include_static = true;
     settings.sample = &midpoints;
@@ -467,15 +457,6 @@ Status betweenKeys(const Input& input, const std::vector<unsigned char>& bytes, 
     if (status.ok) status = importWritten(bytes, output, &in_output, stats.vertex_order, false, written);
     if (status.ok) status = frameErrors(reference, written, errors);
     return status;
-}
-
-// The report's error between keys from betweenKeys' errors (none: not measured).
-void measureBetweenKeys(const std::vector<Eigen::VectorXd>& errors, Report& report) {
-    report.max_error_between_keys = -1;
-    for (const Eigen::VectorXd& e : errors)
-        if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
-    report.max_error_between_keys_relative =
-        report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
 }
 
 // The input at more key times (`more`, addKeysBetween's), with every solved skinning extended to them.
@@ -535,6 +516,14 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
             return failure(ErrorKind::output, output.name,
                            "the written file does not read back as the input's animation: " + status.message);
         seconds.evaluate += secondsSince(t);
+        if (solved.meshes > 0 && run.reporting()) {
+            char line[200];
+            std::snprintf(line, sizeof line,
+                          "evaluate: the file as read back: rms %.4g (the solve's error with the storage's rounding), "
+                          "%s",
+                          report.rms, secondsText(secondsSince(t)).c_str());
+            if (!run.progress("evaluate", line)) return cancelledStatus();
+        }
 
         // Between the keys: the input and the written file at the midpoints of every two keys. OBJ frames say
         // nothing about the time between them.
@@ -546,7 +535,7 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
         if (!status.ok)
             return failure(ErrorKind::output, output.name, "the written file does not read back between its keys: " +
                                                         status.message);
-        measureBetweenKeys(midpoint_errors, report);
+        setErrorBetweenKeys(midpoint_errors, report);
         SampleTimes more;
         const int added = round < s.key_rounds && s.key_tolerance > 0
                               ? addKeysBetween(scene, midpoints, key_errors, midpoint_errors, s.key_tolerance, more)

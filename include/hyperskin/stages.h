@@ -288,6 +288,13 @@ SampleTimes midpointTimes(const Scene& scene, const Scene* other = nullptr);
 // still pose (stillPose). Errors: a missing candidate instance or shapes that differ -> !ok naming the mesh.
 Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<Eigen::VectorXd>& per_mesh);
 
+// Whether `times` has some time to sample (a clip with two keys, for midpointTimes).
+bool anyTimes(const SampleTimes& times);
+
+// The report's largest vertex distance between keys from frameErrors at the midpoints (per instance; empty where
+// an instance has none): max_error_between_keys, -1 where nothing was measured, and its share of report.diagonal.
+void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& midpoint_errors, Report& report);
+
 // The key times of scene with midpoints added where the candidate strays between keys: the midpoint between keys
 // k and k + 1 (key_errors and midpoint_errors from frameErrors at scene's times and at `midpoints`) is added when
 // its error exceeds both tolerance * the instance's rest diagonal and twice the instance's largest error at a key.

@@ -76,6 +76,20 @@ SampleTimes midpointTimes(const Scene& scene, const Scene* other) {
     return midpoints;
 }
 
+bool anyTimes(const SampleTimes& times) {
+    for (const Eigen::VectorXf& t : times.times_per_mesh)
+        if (t.size() > 0) return true;
+    return false;
+}
+
+void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& midpoint_errors, Report& report) {
+    report.max_error_between_keys = -1;
+    for (const Eigen::VectorXd& e : midpoint_errors)
+        if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
+    report.max_error_between_keys_relative =
+        report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
+}
+
 Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<Eigen::VectorXd>& per_mesh) {
     per_mesh.assign(reference.meshes.size(), Eigen::VectorXd());
     for (size_t m = 0; m < reference.meshes.size(); ++m) {

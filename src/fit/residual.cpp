@@ -392,22 +392,17 @@ bool reachedAtIdentity(const AnimatedMesh& mesh, const Skinning& skinning, int i
     return true;
 }
 
-}  // namespace
+// The keys that engines blend each key with: the previous and next of its clip, none in a STEP clip (-1).
+struct KeyNeighbours {
+    std::vector<int> previous, next;  // F each
+};
 
-int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
-                          Eigen::VectorXd* uncorrected_key_errors, std::vector<int>* held_back) {
-    if (held_back) held_back->clear();
-    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
-    const int B = int(skinning.weights.rows());
-    if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
-        skinning.transforms.cols() != 4 * B)
-        return 0;
-    const double distance = tolerance * boundingDiagonal(mesh.rest);
-    const int R = int(skinning.target_weights.cols());
-    const bool has_targets = hasTargets(skinning, F, V);
-    const bool on_grid = storedOnGrid(grid);
-    // The keys that engines blend each key with: the previous and next of its clip, none in a STEP clip.
-    std::vector<int> previous(size_t(F), -1), next(size_t(F), -1);
+KeyNeighbours blendedNeighbours(const AnimatedMesh& mesh, int F) {
+    KeyNeighbours keys;
+    std::vector<int>& previous = keys.previous;
+    std::vector<int>& next = keys.next;
+    previous.assign(size_t(F), -1);
+    next.assign(size_t(F), -1);
     std::vector<ClipRange> clips = mesh.clips;
     if (clips.empty()) clips.push_back({0, "", 0, F, false});
     for (const ClipRange& clip : clips)
@@ -415,119 +410,171 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             if (k > clip.first_frame) previous[size_t(k)] = k - 1;
             if (k + 1 < clip.first_frame + clip.frame_count && k + 1 < F) next[size_t(k)] = k + 1;
         }
+    return keys;
+}
 
-    // Per vertex, independently (the same at any thread count): its correction at each key, 3F x V. Per key, the
-    // largest error before them (a maximum: the same in any order of the chunks).
-    Eigen::MatrixXf correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
-    std::vector<int64_t> corrected(size_t(V), 0);
-    std::vector<char> carried(size_t(V), 0);  // at the identity bone
-    std::vector<char> held(size_t(V), 0);  // beyond the tolerance at some key, within it at every key at the identity
-    Eigen::VectorXd largest_error = Eigen::VectorXd::Zero(F);
-    std::mutex largest_mutex;
-    // The still pose (where no clip plays): the bones at Skinning::still (the identity where it has none), the
-    // targets at their default weights; its corrections in one more target.
-    const bool has_still = mesh.still.rows() == 3 && mesh.still.cols() == V;
+// What every vertex's corrections depend on.
+struct CorrectionInputs {
+    const AnimatedMesh& mesh;
+    const Skinning& skinning;
+    const TargetGrid& grid;
+    double distance;             // the tolerance in mesh units
+    bool has_targets;
+    bool has_still;              // the mesh has a still pose (where no clip plays)
+    KeyNeighbours neighbours;
+    Eigen::MatrixXd still_pose;  // 3 x 4B: the bones at Skinning::still, the identity where it has none
+    Eigen::VectorXd defaults;    // R: the targets' default weights
+};
+
+// Per vertex, what the corrections pass finds.
+struct VertexCorrections {
+    Eigen::MatrixXf correction;        // 3F x V: vertex i's correction at key k, 0 where none
+    Eigen::MatrixXf still_correction;  // 3 x V (3 x 0 without a still pose)
+    std::vector<int64_t> corrected;    // V: how many corrections vertex i has
+    std::vector<char> carried;         // V: at the identity bone
+    std::vector<char> held;            // V: beyond the tolerance at some key, within it at every key at the identity
+    Eigen::VectorXd largest_error;     // F: per key, the largest error before the corrections
+};
+
+// The bones at Skinning::still, or the identity where it has none: 3 x 4B.
+Eigen::MatrixXd stillPose(const Skinning& skinning, int B) {
     Eigen::MatrixXd still_pose = skinning.still;
     if (!(still_pose.rows() == 3 && still_pose.cols() == 4 * B)) {  // none: the identity
         still_pose.resize(3, 4 * B);
         for (int j = 0; j < B; ++j) still_pose.block<3, 4>(0, 4 * j) = Eigen::Matrix<double, 3, 4>::Identity();
     }
-    Eigen::MatrixXf still_correction = Eigen::MatrixXf::Zero(3, has_still ? V : 0);
-    Eigen::VectorXd defaults = Eigen::VectorXd::Zero(R);
-    for (int r = 0; r < R; ++r) defaults(r) = targetDefault(skinning, r);
+    return still_pose;
+}
+
+// The correction at key k of a vertex skinned as `at` (one per key), rounded as stored: the exact c where its
+// excesses stay within the limit, else the least squares with the smallest penalty lambda |excess|^2 that keeps
+// them there (lambda on a power-of-two scale, bisected).
+Eigen::VectorXd keyCorrection(const std::vector<SkinnedVertex>& at, int k, const KeyNeighbours& keys,
+                              double distance, const TargetGrid& grid) {
+    const Eigen::Matrix3d& M = at[size_t(k)].M;
+    const Eigen::Vector3d& error = at[size_t(k)].r;
+    const Eigen::Matrix3d normal = ridgedNormal(M);
+    Eigen::Matrix3d penalty = Eigen::Matrix3d::Zero();
+    Eigen::Matrix3d excess[2];
+    int neighbours = 0;
+    for (int n : {keys.previous[size_t(k)], keys.next[size_t(k)]})
+        if (n >= 0) {
+            excess[neighbours] = (at[size_t(n)].M - M) / 4;
+            penalty += excess[neighbours].transpose() * excess[neighbours];
+            ++neighbours;
+        }
+    const double limit = std::min(kLargestExcess * error.norm(), kLargestExcessOfBound * distance);
+    const double scale = normal.trace() / std::max(penalty.trace(), 1e-300);
+    // c for the penalty lambda, with its normal matrix A (the rounding's metric); whether it meets the limit.
+    Eigen::Matrix3d A;
+    auto solve = [&](double lambda, Eigen::VectorXd& c) {
+        A = normal + lambda * penalty;
+        c = A.ldlt().solve(M.transpose() * error);
+        double largest = 0;
+        for (int n = 0; n < neighbours; ++n) largest = std::max(largest, (excess[n] * c).norm());
+        return largest <= limit;
+    };
+    Eigen::VectorXd c;
+    if (!solve(0, c)) {
+        int lo = -kPowers, hi = kPowers;  // lambda = 2^power scale; hi meets the limit (taken so at the top)
+        while (hi - lo > 1) {
+            const int mid = lo + (hi - lo) / 2;
+            (solve(std::ldexp(scale, mid), c) ? hi : lo) = mid;
+        }
+        solve(std::ldexp(scale, hi), c);
+    }
+    c = asStored(c, A, grid);
+    return c;
+}
+
+// Vertex i's correction of the still pose, the bones at in.still_pose and the targets at their default weights:
+// exact, as no key is blended with the still pose.
+void correctStillPose(const CorrectionInputs& in, int i, VertexCorrections& out) {
+    const Eigen::Matrix<double, 3, 4> T = blendedTransform(in.skinning, in.still_pose, i);
+    Eigen::Vector3d p = in.mesh.rest.col(i).cast<double>();
+    if (in.has_targets) p += targetDisplacement(in.skinning, i, in.defaults);
+    const Eigen::Matrix3d M = T.leftCols<3>();
+    const Eigen::Vector3d error = in.mesh.still.col(i).cast<double>() - M * p - T.col(3);
+    if (error.norm() > in.distance) {
+        const Eigen::MatrixXd A = ridgedNormal(M);
+        const Eigen::VectorXd c = asStored(A.ldlt().solve(M.transpose() * error), A, in.grid);
+        if (c.allFinite() && (error - M * c).norm() < error.norm()) {
+            out.still_correction.col(i) = c.cast<float>();
+            ++out.corrected[size_t(i)];
+        }
+    }
+}
+
+// Vertex i's corrections at every key where it is beyond the tolerance (and of the still pose); raises
+// chunk_largest(k) to its error at key k before them. `at` is scratch space for F skinned vertices.
+void correctVertex(const CorrectionInputs& in, int i, bool find_held, std::vector<SkinnedVertex>& at,
+                   Eigen::VectorXd& chunk_largest, VertexCorrections& out) {
+    const AnimatedMesh& mesh = in.mesh;
+    const Skinning& skinning = in.skinning;
+    const int F = int(at.size());
+    // A vertex at the identity bone is the targets' alone: its skin's error says nothing of the bones.
+    out.carried[size_t(i)] = atIdentityBone(skinning, i);
+    for (int k = 0; k < F; ++k) {
+        at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
+        if (in.has_targets)
+            at[size_t(k)].r -= at[size_t(k)].M * targetDisplacement(skinning, i, skinning.target_weights.row(k).transpose());
+        if (!out.carried[size_t(i)]) chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
+    }
+    bool beyond = false;  // left beyond the tolerance at some key
+    for (int k = 0; k < F; ++k) {
+        const Eigen::Matrix3d& M = at[size_t(k)].M;
+        const Eigen::Vector3d& error = at[size_t(k)].r;
+        if (!(error.norm() > in.distance)) continue;
+        const Eigen::VectorXd c = keyCorrection(at, k, in.neighbours, in.distance, in.grid);
+        // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
+        const bool nearer = c.allFinite() && (error - M * c).norm() < error.norm();
+        beyond = beyond || !((nearer ? (error - M * c).norm() : error.norm()) <= in.distance);
+        if (!nearer) continue;
+        out.correction.block<3, 1>(3 * k, i) = c.cast<float>();
+        ++out.corrected[size_t(i)];
+    }
+    if (find_held && beyond && !out.carried[size_t(i)])
+        out.held[size_t(i)] = reachedAtIdentity(mesh, skinning, i, in.distance, in.grid);
+    if (in.has_still) correctStillPose(in, i, out);
+}
+
+// Every vertex's corrections, each vertex independently (the same at any thread count); the largest error per key
+// is a maximum, the same in any order of the chunks.
+VertexCorrections correctVertices(const CorrectionInputs& in, int V, int F, bool find_held) {
+    VertexCorrections out;
+    out.correction = Eigen::MatrixXf::Zero(3 * Eigen::Index(F), V);
+    out.corrected.assign(size_t(V), 0);
+    out.carried.assign(size_t(V), 0);
+    out.held.assign(size_t(V), 0);
+    out.largest_error = Eigen::VectorXd::Zero(F);
+    out.still_correction = Eigen::MatrixXf::Zero(3, in.has_still ? V : 0);
+    std::mutex largest_mutex;
     parallelChunks(V, 64, [&](int, int begin, int end) {
         std::vector<SkinnedVertex> at(static_cast<size_t>(F));
         Eigen::VectorXd chunk_largest = Eigen::VectorXd::Zero(F);
-        for (int i = begin; i < end; ++i) {
-            // A vertex at the identity bone is the targets' alone: its skin's error says nothing of the bones.
-            carried[size_t(i)] = atIdentityBone(skinning, i);
-            for (int k = 0; k < F; ++k) {
-                at[size_t(k)] = skinnedVertex(mesh, skinning, k, i);
-                if (has_targets)
-                    at[size_t(k)].r -= at[size_t(k)].M * targetDisplacement(skinning, i, skinning.target_weights.row(k).transpose());
-                if (!carried[size_t(i)]) chunk_largest(k) = std::max(chunk_largest(k), at[size_t(k)].r.norm());
-            }
-            bool beyond = false;  // left beyond the tolerance at some key
-            for (int k = 0; k < F; ++k) {
-                const Eigen::Matrix3d& M = at[size_t(k)].M;
-                const Eigen::Vector3d& error = at[size_t(k)].r;
-                if (!(error.norm() > distance)) continue;
-                // The exact c where its excesses stay within the limit, else the least squares with the smallest
-                // penalty lambda |excess|^2 that keeps them there (lambda on a power-of-two scale, bisected).
-                const Eigen::Matrix3d normal = ridgedNormal(M);
-                Eigen::Matrix3d penalty = Eigen::Matrix3d::Zero();
-                Eigen::Matrix3d excess[2];
-                int neighbours = 0;
-                for (int n : {previous[size_t(k)], next[size_t(k)]})
-                    if (n >= 0) {
-                        excess[neighbours] = (at[size_t(n)].M - M) / 4;
-                        penalty += excess[neighbours].transpose() * excess[neighbours];
-                        ++neighbours;
-                    }
-                const double limit = std::min(kLargestExcess * error.norm(), kLargestExcessOfBound * distance);
-                const double scale = normal.trace() / std::max(penalty.trace(), 1e-300);
-                // c for the penalty lambda, with its normal matrix A (the rounding's metric); whether it meets the limit.
-                Eigen::Matrix3d A;
-                auto solve = [&](double lambda, Eigen::VectorXd& c) {
-                    A = normal + lambda * penalty;
-                    c = A.ldlt().solve(M.transpose() * error);
-                    double largest = 0;
-                    for (int n = 0; n < neighbours; ++n) largest = std::max(largest, (excess[n] * c).norm());
-                    return largest <= limit;
-                };
-                Eigen::VectorXd c;
-                if (!solve(0, c)) {
-                    int lo = -kPowers, hi = kPowers;  // lambda = 2^power scale; hi meets the limit (taken so at the top)
-                    while (hi - lo > 1) {
-                        const int mid = lo + (hi - lo) / 2;
-                        (solve(std::ldexp(scale, mid), c) ? hi : lo) = mid;
-                    }
-                    solve(std::ldexp(scale, hi), c);
-                }
-                c = asStored(c, A, grid);
-                // Kept where it brings the vertex nearer (not where rounding to the grid leaves it as far).
-                const bool nearer = c.allFinite() && (error - M * c).norm() < error.norm();
-                beyond = beyond || !((nearer ? (error - M * c).norm() : error.norm()) <= distance);
-                if (!nearer) continue;
-                correction.block<3, 1>(3 * k, i) = c.cast<float>();
-                ++corrected[size_t(i)];
-            }
-            if (held_back && beyond && !carried[size_t(i)]) held[size_t(i)] = reachedAtIdentity(mesh, skinning, i, distance, grid);
-            if (has_still) {
-                const Eigen::Matrix<double, 3, 4> T = blendedTransform(skinning, still_pose, i);
-                Eigen::Vector3d p = mesh.rest.col(i).cast<double>();
-                if (has_targets) p += targetDisplacement(skinning, i, defaults);
-                const Eigen::Matrix3d M = T.leftCols<3>();
-                const Eigen::Vector3d error = mesh.still.col(i).cast<double>() - M * p - T.col(3);
-                if (error.norm() > distance) {  // exact: no key is blended with the still pose
-                    const Eigen::MatrixXd A = ridgedNormal(M);
-                    const Eigen::VectorXd c = asStored(A.ldlt().solve(M.transpose() * error), A, grid);
-                    if (c.allFinite() && (error - M * c).norm() < error.norm()) {
-                        still_correction.col(i) = c.cast<float>();
-                        ++corrected[size_t(i)];
-                    }
-                }
-            }
-        }
+        for (int i = begin; i < end; ++i) correctVertex(in, i, find_held, at, chunk_largest, out);
         const std::lock_guard<std::mutex> lock(largest_mutex);
-        largest_error = largest_error.cwiseMax(chunk_largest);
+        out.largest_error = out.largest_error.cwiseMax(chunk_largest);
     });
-    if (uncorrected_key_errors) *uncorrected_key_errors = largest_error;
-    for (int i = 0; held_back && i < V; ++i)
-        if (held[size_t(i)]) held_back->push_back(i);
-    // One target per key with some correction. The corrections of the vertices at the identity bone are whole
-    // displacements: where the file stores small types and they would widen the others' (one such vertex can take
-    // every correction target from BYTE to SHORT), they get a target of their own at that key, when the widening
-    // would cost more than a target does.
-    std::vector<std::pair<int, int>> keys;  // (key, which vertices: 0 all, 1 those not at the identity bone, 2 those)
+    return out;
+}
+
+// One target per key with some correction: (key, which vertices: 0 all, 1 those not at the identity bone, 2 those).
+// The corrections of the vertices at the identity bone are whole displacements: where the file stores small types
+// and they would widen the others' (one such vertex can take every correction target from BYTE to SHORT), they get
+// a target of their own at that key, when the widening would cost more than a target does.
+std::vector<std::pair<int, int>> correctionKeys(const VertexCorrections& corrections, const TargetGrid& grid, int F,
+                                                int V) {
+    const bool on_grid = storedOnGrid(grid);
+    std::vector<std::pair<int, int>> keys;
     const Eigen::Matrix3d to_stored = on_grid ? Eigen::Matrix3d(grid.to_world.inverse()) : Eigen::Matrix3d::Identity();
     for (int k = 0; k < F; ++k) {
         int count[2] = {0, 0};
         double largest[2] = {0, 0};  // in stored units
         for (int i = 0; i < V; ++i) {
-            const Eigen::Vector3f c = correction.block<3, 1>(3 * Eigen::Index(k), i);
+            const Eigen::Vector3f c = corrections.correction.block<3, 1>(3 * Eigen::Index(k), i);
             if (c.isZero(0)) continue;
-            const int group = carried[size_t(i)] ? 1 : 0;
+            const int group = corrections.carried[size_t(i)] ? 1 : 0;
             ++count[group];
             largest[group] = std::max(largest[group], (to_stored * c.cast<double>()).cwiseAbs().maxCoeff() /
                                                           (on_grid ? grid.step : 1.0));
@@ -540,34 +587,76 @@ int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const Targ
             keys.emplace_back(k, 0);
         }
     }
-    const bool still_target = has_still && !still_correction.isZero(0);
-    if (keys.empty() && !still_target) return 0;
+    return keys;
+}
 
+// The skinning's targets become its R own (at in.defaults), one per entry of `keys` at weight 1 at its key, and
+// the still pose's corrections last where still_target says (at weight 0 at every key, default 1).
+void storeCorrectionTargets(const CorrectionInputs& in, const VertexCorrections& corrections,
+                            const std::vector<std::pair<int, int>>& keys, bool still_target, Skinning& skinning) {
+    const int V = int(in.mesh.rest.cols()), F = int(in.mesh.frames.rows() / 3);
+    const int R = int(skinning.target_weights.cols());
     const int C = int(keys.size()) + (still_target ? 1 : 0);
     Eigen::MatrixXf targets = Eigen::MatrixXf::Zero(3 * Eigen::Index(R + C), V);
     Eigen::MatrixXd weights = Eigen::MatrixXd::Zero(F, R + C);
     Eigen::VectorXd target_defaults = Eigen::VectorXd::Zero(R + C);
-    if (has_targets) {
+    if (in.has_targets) {
         targets.topRows(3 * R) = skinning.targets;
         weights.leftCols(R) = skinning.target_weights;
-        target_defaults.head(R) = defaults;
+        target_defaults.head(R) = in.defaults;
     }
     if (still_target) {  // the last, at weight 0 at every key
-        targets.bottomRows(3) = still_correction;
+        targets.bottomRows(3) = corrections.still_correction;
         target_defaults(R + C - 1) = 1;
     }
     for (int c = 0; c < int(keys.size()); ++c) {
         const int k = keys[size_t(c)].first, which = keys[size_t(c)].second;
         for (int i = 0; i < V; ++i)
-            if (which == 0 || (which == 2) == bool(carried[size_t(i)]))
-                targets.block<3, 1>(3 * Eigen::Index(R + c), i) = correction.block<3, 1>(3 * Eigen::Index(k), i);
+            if (which == 0 || (which == 2) == bool(corrections.carried[size_t(i)]))
+                targets.block<3, 1>(3 * Eigen::Index(R + c), i) =
+                    corrections.correction.block<3, 1>(3 * Eigen::Index(k), i);
         weights(k, R + c) = 1;
     }
     skinning.targets = std::move(targets);
     skinning.target_weights = std::move(weights);
     skinning.target_defaults = target_defaults.isZero(0) ? Eigen::VectorXd() : target_defaults;
+}
+
+}  // namespace
+
+int64_t addKeyCorrections(const AnimatedMesh& mesh, double tolerance, const TargetGrid& grid, Skinning& skinning,
+                          Eigen::VectorXd* uncorrected_key_errors, std::vector<int>* held_back) {
+    if (held_back) held_back->clear();
+    const int V = int(mesh.rest.cols()), F = int(mesh.frames.rows() / 3);
+    const int B = int(skinning.weights.rows());
+    if (!(tolerance >= 0) || V == 0 || skinning.weights.cols() != V || skinning.transforms.rows() != 3 * F ||
+        skinning.transforms.cols() != 4 * B)
+        return 0;
+    const int R = int(skinning.target_weights.cols());
+    // The still pose (where no clip plays): the bones at Skinning::still (the identity where it has none), the
+    // targets at their default weights; its corrections in one more target.
+    const bool has_still = mesh.still.rows() == 3 && mesh.still.cols() == V;
+    Eigen::VectorXd defaults = Eigen::VectorXd::Zero(R);
+    for (int r = 0; r < R; ++r) defaults(r) = targetDefault(skinning, r);
+    const CorrectionInputs in{mesh,
+                              skinning,
+                              grid,
+                              tolerance * boundingDiagonal(mesh.rest),
+                              hasTargets(skinning, F, V),
+                              has_still,
+                              blendedNeighbours(mesh, F),
+                              stillPose(skinning, B),
+                              std::move(defaults)};
+    const VertexCorrections corrections = correctVertices(in, V, F, held_back != nullptr);
+    if (uncorrected_key_errors) *uncorrected_key_errors = corrections.largest_error;
+    for (int i = 0; held_back && i < V; ++i)
+        if (corrections.held[size_t(i)]) held_back->push_back(i);
+    const std::vector<std::pair<int, int>> keys = correctionKeys(corrections, grid, F, V);
+    const bool still_target = in.has_still && !corrections.still_correction.isZero(0);
+    if (keys.empty() && !still_target) return 0;
+    storeCorrectionTargets(in, corrections, keys, still_target, skinning);
     int64_t total = 0;
-    for (int64_t n : corrected) total += n;
+    for (int64_t n : corrections.corrected) total += n;
     return total;
 }
 

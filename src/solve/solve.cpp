@@ -396,12 +396,8 @@ Fit Solver::clusterFit(int B, int K) const {
                   {race, whole.count - race, whole.reseed_until, whole.stage});
 }
 
-}  // namespace
-
-Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, Skinning& skinning,
-                     SolveTimings* timings, std::vector<std::string>* warnings) {
-    const int V = int(input.rest.cols());
-    const int F = int(input.frames.rows() / 3);
+// solveSkinning, step 1: what it cannot solve at all; V and F are the input's vertex and frame counts.
+Status checkSolveInput(const AnimatedMesh& input, const SolveSettings& settings, int V, int F) {
     if (V < 1 || F < 1 || input.frames.cols() != V || input.frames.rows() != 3 * F)
         return Status::error(input.label + ": nothing to solve (" + std::to_string(V) + " vertices, " +
                              std::to_string(F) + " frames)");
@@ -409,6 +405,166 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         return Status::error(input.label + ": positions are not finite");
     if (settings.bones < 1) return Status::error(input.label + ": bone count must be at least 1");
     if (!(settings.max_error >= 0)) return Status::error(input.label + ": the error budget must be >= 0");
+    return Status{};
+}
+
+// The stages multiply coordinates in float (squares, and products of squares in the normal matrices): a vertex
+// some 1e8 rest diagonals away overflows them, and a diagonal near float's smallest normal number leaves nothing
+// to resolve. Neither is a mesh animation at its own scale.
+Status checkNormalisedScale(const std::string& label, const AnimatedMesh& mesh, const Normalisation& norm) {
+    const double farthest = mesh.frames.cwiseAbs().maxCoeff();
+    char number[32];
+    if (!(farthest <= 1e8)) {
+        std::snprintf(number, sizeof number, "%.3g", farthest);
+        return Status::error(label + ": a frame puts a vertex " + number +
+                             " rest-pose diagonals from the rest pose's centre; expected at most 1e8");
+    }
+    if (norm.scale < 1e-30) {
+        std::snprintf(number, sizeof number, "%.3g", norm.scale);
+        return Status::error(label + ": the rest pose's bounding-box diagonal is " + number +
+                             "; expected at least 1e-30 (or 0: one point)");
+    }
+    return Status{};
+}
+
+// Bone count from the error budget (RMS <= max_error in the normalised mesh, whose diagonal is 1), on the error
+// after weight rounding. Counts double from 1, each warm-started from the last fit by adding bones where the error
+// is largest; then bisection between the last count that missed and the first that met the budget, again
+// warm-started from the one that missed. About 2 log2(B) refits instead of B solves; assumes the error falls with
+// the bone count. `count` is V F.
+Fit fitToErrorBudget(Solver& solver, int B, double count) {
+    const SolveSettings& settings = solver.settings;
+    const double budget = settings.max_error * settings.max_error * count;
+    // The counts visited are refitted a third of the iterations (less converged: the search may pick a count too
+    // many, never too few); the chosen one is refitted to the end below.
+    solver.refit_iterations = std::max(1, settings.refit_iterations / 3);
+    int hi = 1;
+    Fit fit = solver.clusterFit(1, 1);
+    Fit miss;
+    int lo = 0;
+    double hi_error = fit.error = solver.roundedError(fit);  // every fit.error here is after rounding
+    while (hi_error > budget && hi < B && solver.keep_going) {
+        lo = hi;
+        miss = fit;
+        hi = std::min(B, 2 * hi);
+        fit = solver.grow(miss, hi, std::min(settings.influences, hi));
+        hi_error = fit.error;
+    }
+    if (hi_error > budget) {
+        if (solver.warnings) {
+            char text[200];
+            std::snprintf(text, sizeof text, ": %d bones give RMS %.3g of the diagonal, above the budget %.3g", hi,
+                          std::sqrt(hi_error / count), settings.max_error);
+            solver.warnings->push_back(solver.label + text);
+        }
+    } else {
+        while (hi - lo > 1 && lo > 0 && solver.keep_going) {
+            const int mid = (lo + hi) / 2;
+            Fit candidate = solver.grow(miss, mid, std::min(settings.influences, mid));
+            if (candidate.error <= budget) {
+                hi = mid;
+                fit = std::move(candidate);
+            } else {
+                lo = mid;
+                miss = std::move(candidate);
+            }
+        }
+    }
+    solver.refit_iterations = settings.refit_iterations;
+    if (solver.keep_going && solver.refit_iterations > 1) {
+        const int k = std::min(settings.influences, fit.bones());
+        Fit polished = solver.refine(weightColumns(fit.weights), fit.transforms,
+                                     std::numeric_limits<double>::infinity(), k, solver.wholeRefit());
+        polished.error = solver.roundedError(polished);
+        if (!(fit.error < polished.error)) fit = std::move(polished);
+    }
+    return fit;
+}
+
+// Dense weights (K = B), two starts. The paper's steps 2 and 3 give the dense answer: the flat, then non-negative
+// weights in its minimum-volume simplex. Its bones lie far outside the data and every vertex blends many of them;
+// K < B weights cannot express that, and even dense weights then lose much to 8-bit rounding (a weight step moves a
+// vertex by a share of its bones' spread, here large). The other start is clusters of similar vertex transforms,
+// whose bones lie near the data. K < B uses the clusters; K = B tries both and keeps the one with the lower error
+// after weight rounding to settings.weight_bits. `count` is V F; fills t.flat, t.simplex and t.refit.
+Fit fitDenseWeights(Solver& solver, int B, int K, double count, SolveTimings& t) {
+    const SolveSettings& settings = solver.settings;
+    auto stage_start = Clock::now();
+    SolveSettings flat_settings = settings;
+    flat_settings.bones = B;
+    flat_settings.progress = [&](const SolveProgress& p) {
+        solver.keep_going = solver.keep_going && solver.report("flat", p.iteration, p.rms * p.rms * count);
+        return solver.keep_going;
+    };
+    Eigen::MatrixXd dense, flat_transforms;
+    solveHandleFlat(solver.mesh, solver.fits, solver.fit_error, flat_settings, flat_transforms, dense);
+    t.flat = since(stage_start);
+
+    stage_start = Clock::now();
+    solveEnclosingSimplex(flat_transforms, dense);
+    t.simplex = since(stage_start);
+    const Columns columns = weightColumns(dense);
+    const double error = squaredError(solver.mesh, columns, flat_transforms);
+    solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
+    stage_start = Clock::now();
+    // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where the refit
+    // only polishes, gaining a little over many slow iterations: a fifteenth of the iterations (20 of the default
+    // 300) keeps most of that gain.
+    const int polish = std::max(1, settings.refit_iterations / 15);
+    Fit fit = solver.refine(columns, flat_transforms, error, K, {0, polish, polish / 2, "refit"});
+    if (solver.keep_going) {
+        Fit clustered = solver.clusterFit(B, K);
+        // Written so that a NaN simplex start loses: where the animation is fitted to round-off by coincident
+        // bones (a rigid motion with 2 bones), the shifted normal matrices of the flat weights are rounding noise
+        // and the simplex of such weights may not be finite.
+        if (!(solver.roundedError(fit) <= solver.roundedError(clustered))) fit = std::move(clustered);
+    }
+    t.refit = since(stage_start);
+    return fit;
+}
+
+// Affine bones: the transforms for the final weights once more, now also turning each rest normal into its
+// frame's (SurfaceNormals, computed only here): what positions leave free in a bone's 3x3 part is set as the
+// surface turns, not by whatever the iterations left there. Only here: in the refit the normal rows would trade
+// position error for normals at every iteration and stop it early. Kept where the position error grows by at most
+// 0.1 % and a floor below (RMS), else tried with a hundredth of the weight (the cost falls with its square).
+// Positions then barely move while the normals of a turning flat surface come out nearly exact; a fit that is
+// almost exact in positions can exceed the allowance at the first weight and takes the second. `mesh` is the
+// normalised `input`; `count` is V F.
+void fitTransformsToNormals(const AnimatedMesh& input, const AnimatedMesh& mesh, const SolveSettings& settings,
+                            double count, Fit& fit) {
+    // The input's own normals where its animation moves them (a NORMAL target's normals need not be the
+    // surface's: the Khronos AnimatedMorphCube's are not), else the surface's.
+    SurfaceNormals normals;
+    if (hasFrameNormals(input))
+        normals.rest = input.rest_normals, normals.frames = input.frame_normals;
+    else
+        normals = surfaceNormals(mesh);
+    const Columns columns = weightColumns(fit.weights);
+    // Allowed on top: float round-off, or with rounded weights a tenth of what their rounding adds anyway (an
+    // 8-bit weight step of 1/255 moves a vertex by about 1/255 of its bones' spread; 2^-(bits + 9) of the unit
+    // diagonal is 7.6e-6 for 8 bits), enough for a fit that is exact in positions before the normals.
+    const double floor_rms = settings.weight_bits > 0 ? std::ldexp(1.0, -(settings.weight_bits + 9)) : 1e-7;
+    const double allowed = squaredError(mesh, columns, fit.transforms) * (1 + 1e-3) + floor_rms * floor_rms * count;
+    for (const double weight : {1e-8, 1e-10}) {
+        normals.weight = weight;
+        Eigen::MatrixXd turned = fit.transforms;
+        solveTransformsFromColumns(mesh, columns, fit.bones(), turned, &normals);
+        if (squaredError(mesh, columns, turned) <= allowed) {
+            fit.transforms = std::move(turned);
+            break;
+        }
+    }
+}
+
+}  // namespace
+
+Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, Skinning& skinning,
+                     SolveTimings* timings, std::vector<std::string>* warnings) {
+    const int V = int(input.rest.cols());
+    const int F = int(input.frames.rows() / 3);
+    const Status checked = checkSolveInput(input, settings, V, F);
+    if (!checked.ok) return checked;
     // The still pose (what engines show without animation) is solved as one more frame, whose transforms
     // become skinning.still (fitStillPose refits them to the stored weights): a pose that no key shows may lie
     // outside what the weights blend (node weights that use a target no clip animates), and engines would
@@ -439,21 +595,8 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     SolveTimings& t = timings ? *timings : local_timings;
     Normalisation norm;
     const AnimatedMesh mesh = normalised(input, norm);
-    // The stages multiply coordinates in float (squares, and products of squares in the normal matrices): a
-    // vertex some 1e8 rest diagonals away overflows them, and a diagonal near float's smallest normal number
-    // leaves nothing to resolve. Neither is a mesh animation at its own scale.
-    const double farthest = mesh.frames.cwiseAbs().maxCoeff();
-    char number[32];
-    if (!(farthest <= 1e8)) {
-        std::snprintf(number, sizeof number, "%.3g", farthest);
-        return Status::error(input.label + ": a frame puts a vertex " + number +
-                             " rest-pose diagonals from the rest pose's centre; expected at most 1e8");
-    }
-    if (norm.scale < 1e-30) {
-        std::snprintf(number, sizeof number, "%.3g", norm.scale);
-        return Status::error(input.label + ": the rest pose's bounding-box diagonal is " + number +
-                             "; expected at least 1e-30 (or 0: one point)");
-    }
+    const Status scaled = checkNormalisedScale(input.label, mesh, norm);
+    if (!scaled.ok) return scaled;
     const double count = double(V) * F;
     auto stage_start = Clock::now();
     const VertexTransformFits fits(mesh);
@@ -475,135 +618,18 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
 
     Fit fit;
     if (settings.max_error > 0) {
-        // Bone count from the error budget (RMS <= max_error in the normalised mesh, whose diagonal is 1),
-        // on the error after weight rounding. Counts double from 1, each warm-started from the last fit
-        // by adding bones where the error is largest; then bisection between the last count that missed
-        // and the first that met the budget, again warm-started from the one that missed. About
-        // 2 log2(B) refits instead of B solves; assumes the error falls with the bone count.
         stage_start = Clock::now();
-        const double budget = settings.max_error * settings.max_error * count;
-        // The counts visited are refitted a third of the iterations (less converged: the search may pick a
-        // count too many, never too few); the chosen one is refitted to the end below.
-        solver.refit_iterations = std::max(1, settings.refit_iterations / 3);
-        int hi = 1;
-        fit = solver.clusterFit(1, 1);
-        Fit miss;
-        int lo = 0;
-        double hi_error = fit.error = solver.roundedError(fit);  // every fit.error here is after rounding
-        while (hi_error > budget && hi < B && solver.keep_going) {
-            lo = hi;
-            miss = fit;
-            hi = std::min(B, 2 * hi);
-            fit = solver.grow(miss, hi, std::min(settings.influences, hi));
-            hi_error = fit.error;
-        }
-        if (hi_error > budget) {
-            if (warnings) {
-                char text[200];
-                std::snprintf(text, sizeof text, ": %d bones give RMS %.3g of the diagonal, above the budget %.3g",
-                              hi, std::sqrt(hi_error / count), settings.max_error);
-                warnings->push_back(input.label + text);
-            }
-        } else {
-            while (hi - lo > 1 && lo > 0 && solver.keep_going) {
-                const int mid = (lo + hi) / 2;
-                Fit candidate = solver.grow(miss, mid, std::min(settings.influences, mid));
-                if (candidate.error <= budget) {
-                    hi = mid;
-                    fit = std::move(candidate);
-                } else {
-                    lo = mid;
-                    miss = std::move(candidate);
-                }
-            }
-        }
-        solver.refit_iterations = settings.refit_iterations;
-        if (solver.keep_going && solver.refit_iterations > 1) {
-            const int k = std::min(settings.influences, fit.bones());
-            Fit polished = solver.refine(weightColumns(fit.weights), fit.transforms,
-                                         std::numeric_limits<double>::infinity(), k, solver.wholeRefit());
-            polished.error = solver.roundedError(polished);
-            if (!(fit.error < polished.error)) fit = std::move(polished);
-        }
+        fit = fitToErrorBudget(solver, B, count);
         t.refit = since(stage_start);
     } else if (K == B && !settings.rigid && B > 1) {
-        // Two starts. The paper's steps 2 and 3 give the dense answer (K = B): the flat, then non-negative
-        // weights in its minimum-volume simplex. Its bones lie far outside the data and every vertex blends
-        // many of them; K < B weights cannot express that, and even dense weights then lose much to 8-bit
-        // rounding (a weight step moves a vertex by a share of its bones' spread, here large). The other
-        // start is clusters of similar vertex transforms, whose bones lie near the data. K < B uses the
-        // clusters; K = B tries both and keeps the one with the lower error after weight rounding to
-        // settings.weight_bits.
-        stage_start = Clock::now();
-        SolveSettings flat_settings = settings;
-        flat_settings.bones = B;
-        flat_settings.progress = [&](const SolveProgress& p) {
-            solver.keep_going = solver.keep_going && solver.report("flat", p.iteration, p.rms * p.rms * count);
-            return solver.keep_going;
-        };
-        Eigen::MatrixXd dense, flat_transforms;
-        solveHandleFlat(mesh, fits, solver.fit_error, flat_settings, flat_transforms, dense);
-        t.flat = since(stage_start);
-
-        stage_start = Clock::now();
-        solveEnclosingSimplex(flat_transforms, dense);
-        t.simplex = since(stage_start);
-        const Columns columns = weightColumns(dense);
-        const double error = squaredError(mesh, columns, flat_transforms);
-        solver.keep_going = solver.report("simplex", 0, error) && solver.keep_going;
-        stage_start = Clock::now();
-        // Dense weights (K = B) cost B times more per iteration and start from the converged flat, where
-        // the refit only polishes, gaining a little over many slow iterations: a fifteenth of the
-        // iterations (20 of the default 300) keeps most of that gain.
-        const int polish = std::max(1, settings.refit_iterations / 15);
-        fit = solver.refine(columns, flat_transforms, error, K, {0, polish, polish / 2, "refit"});
-        if (solver.keep_going) {
-            Fit clustered = solver.clusterFit(B, K);
-            // Written so that a NaN simplex start loses: where the animation is fitted to round-off by
-            // coincident bones (a rigid motion with 2 bones), the shifted normal matrices of the flat
-            // weights are rounding noise and the simplex of such weights may not be finite.
-            if (!(solver.roundedError(fit) <= solver.roundedError(clustered))) fit = std::move(clustered);
-        }
-        t.refit = since(stage_start);
+        fit = fitDenseWeights(solver, B, K, count, t);
     } else {
         stage_start = Clock::now();
         fit = solver.clusterFit(B, K);
         t.refit = since(stage_start);
     }
-
-    // Affine bones: the transforms for the final weights once more, now also turning each rest normal into its
-    // frame's (SurfaceNormals, computed only here): what positions leave free in a bone's 3x3 part is set as the
-    // surface turns, not by whatever the iterations left there. Only here: in the refit the normal rows would
-    // trade position error for normals at every iteration and stop it early. Kept where the position error grows
-    // by at most 0.1 % and a floor below (RMS), else tried with a hundredth of the weight (the cost falls with
-    // its square). Positions then barely move while the normals of a turning flat surface come out nearly
-    // exact; a fit that is almost exact in positions can exceed the allowance at the first weight and takes
-    // the second.
-    if (!settings.rigid && mesh.triangles.cols() > 0 && solver.keep_going) {
-        // The input's own normals where its animation moves them (a NORMAL target's normals need not be the
-        // surface's: the Khronos AnimatedMorphCube's are not), else the surface's.
-        SurfaceNormals normals;
-        if (hasFrameNormals(input))
-            normals.rest = input.rest_normals, normals.frames = input.frame_normals;
-        else
-            normals = surfaceNormals(mesh);
-        const Columns columns = weightColumns(fit.weights);
-        // Allowed on top: float round-off, or with rounded weights a tenth of what their rounding adds anyway (an
-        // 8-bit weight step of 1/255 moves a vertex by about 1/255 of its bones' spread; 2^-(bits + 9) of the unit
-        // diagonal is 7.6e-6 for 8 bits), enough for a fit that is exact in positions before the normals.
-        const double floor_rms = settings.weight_bits > 0 ? std::ldexp(1.0, -(settings.weight_bits + 9)) : 1e-7;
-        const double allowed =
-            squaredError(mesh, columns, fit.transforms) * (1 + 1e-3) + floor_rms * floor_rms * count;
-        for (const double weight : {1e-8, 1e-10}) {
-            normals.weight = weight;
-            Eigen::MatrixXd turned = fit.transforms;
-            solveTransformsFromColumns(mesh, columns, fit.bones(), turned, &normals);
-            if (squaredError(mesh, columns, turned) <= allowed) {
-                fit.transforms = std::move(turned);
-                break;
-            }
-        }
-    }
+    if (!settings.rigid && mesh.triangles.cols() > 0 && solver.keep_going)
+        fitTransformsToNormals(input, mesh, settings, count, fit);
     skinning.weights = fit.weights;
     skinning.transforms = denormalised(fit.transforms, norm);
     skinning.still.resize(0, 0);

@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <utility>
@@ -21,6 +22,15 @@ inline std::string clippedName(const std::string& name, size_t limit = 80) {
     size_t end = limit - 3;
     while (end > 0 && (static_cast<unsigned char>(name[end]) & 0xC0) == 0x80) --end;
     return name.substr(0, end) + "...";
+}
+
+// A message about the file at `path`, naming it once in front: a message that starts with the path keeps it, one
+// that starts with the file's base name (as the importer names it) gets the path as given instead.
+inline std::string aboutFile(const std::string& path, const std::string& message) {
+    if (path.empty() || message.rfind(path, 0) == 0) return message;
+    const std::string base = std::filesystem::path(path).filename().string() + ": ";
+    if (message.rfind(base, 0) == 0) return path + ": " + message.substr(base.size());
+    return path + ": " + message;
 }
 
 // Number of worker threads for a `threads` setting (0 = all cores).

@@ -205,20 +205,10 @@ void checkAgreement(const EngineCase& c) {
     if (!::testing::Test::HasFailure()) fs::remove_all(folder);
 }
 
-void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input, const std::vector<Skinning>& skinnings,
-                 const std::vector<QuantizedSkin>& quantized, const fs::path& folder) {
-    if ((o.settings.compression == Compression::meshopt && !meshoptAvailable()) ||
-        (o.settings.compression == Compression::draco && !dracoAvailable())) {
-        std::printf("[ engine   ] %s %s: compression not built in, skipped\n", c.name.c_str(), o.name.c_str());
-        return;
-    }
-    const std::string glb = (folder / (o.name + (o.settings.binary ? ".glb" : ".gltf"))).string();
-    ExportSettings settings = o.settings;
-    settings.rigid = c.rigid;
-    // Residual targets fitted on this output's grid, as compress does (quantized: whole position units, BYTE or
-    // SHORT where they fit; meshopt: fixed point).
-    std::vector<Skinning> with_targets = skinnings;
-    std::vector<QuantizedSkin> stored = quantized;  // the fallback to the identity bone changes the streams
+// Residual targets and key corrections fitted on this output's grid, as compress does (quantized: whole position
+// units, BYTE or SHORT where they fit; meshopt: fixed point), into with_targets and stored.
+void fitOutputTargets(const EngineCase& c, const Scene& input, const ExportSettings& settings,
+                      std::vector<Skinning>& with_targets, std::vector<QuantizedSkin>& stored) {
     int fallback = 0;
     for (size_t m = 0; (c.residual_targets > 0 || c.max_vertex_error > 0) && m < input.meshes.size(); ++m) {
         if (with_targets[m].transforms.cols() == 0) continue;
@@ -236,12 +226,11 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
         fallback += fit.fallback_vertices;
     }
     EXPECT_GE(fallback, c.min_fallback_vertices);
-    ExportStats stats;
-    Status status = writeGltf(input, with_targets, stored, glb, settings, &stats, nullptr);
-    ASSERT_TRUE(status.ok) << status.message;
-    std::string note;
+}
 
-    // Our report: the written file at the input's key times against the input.
+// Our report: the written file `glb` at the input's key times against the input.
+void reportWritten(const Scene& input, const std::string& glb, const ExportStats& stats, std::string& note,
+                   Report& report) {
     SampleTimes at_input;
     for (const AnimatedMesh& mesh : input.meshes) {
         at_input.times_per_mesh.push_back(mesh.times);
@@ -251,27 +240,23 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     reimport.include_static = true;
     reimport.sample = &at_input;
     Scene written;
-    status = importWritten(glb, reimport, written, note);
+    Status status = importWritten(glb, reimport, written, note);
     ASSERT_TRUE(status.ok) << status.message;
     status = restoreVertexOrder(stats.vertex_order, written);  // reorder_vertices: back to the input's order
     ASSERT_TRUE(status.ok) << status.message;
-    Report report;
     status = compareScenes(input, written, report);
     ASSERT_TRUE(status.ok) << status.message;
     const double D = report.diagonal;
     ASSERT_GT(D, 0);
+}
 
-    ThreePlayback three;
-    std::string error;
-    ASSERT_TRUE(playWithThree(glb, folder.string(), three, error)) << error;
-    ASSERT_FALSE(three.meshes.empty());
-
-    // The written file at its own key times, and at three's (every clip's union of track times, for every
-    // instance, static ones included).
+// The written file `glb` at three's key times (every clip's union of track times, for every instance, static ones
+// included), with normals; checks on the way that every key time importGltf finds is one three plays.
+void importAtThreeTimes(const std::string& glb, const ThreePlayback& three, std::string& note, Scene& ours) {
     ImportSettings own_settings;
     own_settings.include_static = true;
     Scene own;
-    status = importWritten(glb, own_settings, own, note);
+    Status status = importWritten(glb, own_settings, own, note);
     ASSERT_TRUE(status.ok) << status.message;
     SampleTimes at_three;
     for (size_t m = 0; m < own.meshes.size(); ++m) {
@@ -295,19 +280,31 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
                     << " is not a key time of three's clip";
         }
     }
-    Scene ours;
     ImportSettings at_three_settings;
     at_three_settings.include_static = true;
     at_three_settings.sample = &at_three;
     at_three_settings.normals = true;
     status = importWritten(glb, at_three_settings, ours, note);
     ASSERT_TRUE(status.ok) << status.message;
+}
 
-    // 1. three.js vs hyperskin on the written file: every mesh three shows, every clip, key and vertex; normals
-    // too where it has them.
-    double worst = 0, worst_normal = 0;
+// How far three.js and hyperskin are apart on the written file.
+struct PlaybackAgreement {
+    double worst = 0, worst_normal = 0;  // largest distance (mesh units) and normal angle (degrees)
     std::string worst_at = "nowhere", worst_normal_at = "nowhere";
-    int64_t compared = 0, normals_compared = 0;
+    int64_t compared = 0, normals_compared = 0;  // vertex-frames
+};
+
+// 1. three.js vs hyperskin (`ours`) on the written file: every mesh three shows, every clip, key and vertex; normals
+// too where it has them. D is the input's bounding-box diagonal.
+void compareWithThree(const EngineCase& c, const EngineOutput& o, const ThreePlayback& three, const Scene& ours,
+                      double D, PlaybackAgreement& agreement) {
+    double& worst = agreement.worst;
+    double& worst_normal = agreement.worst_normal;
+    std::string& worst_at = agreement.worst_at;
+    std::string& worst_normal_at = agreement.worst_normal_at;
+    int64_t& compared = agreement.compared;
+    int64_t& normals_compared = agreement.normals_compared;
     for (size_t t = 0; t < three.meshes.size(); ++t) {
         const ThreeMesh& tm = three.meshes[t];
         const AnimatedMesh* mesh = findInstance(ours, tm.node, tm.primitive);
@@ -358,10 +355,31 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     // 4 bones) 7.8e-6 D. Bounds 2e-5 D (short), 4e-7 D (float precision: a float32 coordinate near D rounds by
     // up to 6e-8 D, and skinning adds a few).
     EXPECT_LE(worst, (o.settings.short_rotations ? 2e-5 : 4e-7) * D) << "worst at " << worst_at;
+}
 
-    // 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys.
-    double squared = 0, max_squared = 0, input_normal_angle = 0;
+// Three.js against the input, with the formulas of compareScenes.
+struct InputError {
+    double squared = 0, max_squared = 0;  // sum and largest of the squared distances
+    double input_normal_angle = 0;        // largest angle (degrees) of three's normals from the input's
     int64_t vertex_frames = 0;
+    double three_rms = 0;
+};
+
+// Three's positions of vertex order[n] are its n-th (an empty order: the same order).
+template <typename Matrix>
+void toInputOrder(const std::vector<uint32_t>& order, Matrix& played) {
+    const Matrix as_written = played;
+    for (size_t n = 0; n < order.size(); ++n) played.col(order[n]) = as_written.col(Eigen::Index(n));
+}
+
+// 2. three.js vs the input, with the formulas of compareScenes: every animated input instance at its keys, against
+// `report` (compareScenes of the input and the written file). D is the input's bounding-box diagonal.
+void errorAgainstInput(const EngineCase& c, const Scene& input, const ThreePlayback& three, const ExportStats& stats,
+                       const Report& report, double D, InputError& out) {
+    double& squared = out.squared;
+    double& max_squared = out.max_squared;
+    double& input_normal_angle = out.input_normal_angle;
+    int64_t& vertex_frames = out.vertex_frames;
     for (size_t m = 0; m < input.meshes.size(); ++m) {
         const AnimatedMesh& ref = input.meshes[m];
         if (!ref.animated || ref.frames.rows() == 0 || ref.rest.cols() == 0) continue;
@@ -381,15 +399,11 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
                 Eigen::MatrixXd played = tc.frames[size_t(key - tc.times.begin())][t].cast<double>();
                 if (!order.empty()) {  // three's vertex n is input vertex order[n]
                     ASSERT_EQ(order.size(), size_t(played.cols())) << ref.label;
-                    const Eigen::MatrixXd as_written = played;
-                    for (size_t n = 0; n < order.size(); ++n) played.col(order[n]) = as_written.col(Eigen::Index(n));
+                    toInputOrder(order, played);
                 }
                 if (hasFrameNormals(ref)) {
                     Eigen::Matrix3Xf shown = tc.normals[size_t(key - tc.times.begin())][t];
-                    if (!order.empty()) {
-                        const Eigen::Matrix3Xf as_written = shown;
-                        for (size_t n = 0; n < order.size(); ++n) shown.col(order[n]) = as_written.col(Eigen::Index(n));
-                    }
+                    if (!order.empty()) toInputOrder(order, shown);
                     input_normal_angle =
                         std::max(input_normal_angle, largestAngle(ref.frame_normals.middleRows(3 * f, 3), shown));
                 }
@@ -403,6 +417,7 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     }
     ASSERT_EQ(vertex_frames, report.vertex_frames);
     const double three_rms = std::sqrt(squared / double(vertex_frames));
+    out.three_rms = three_rms;
     EXPECT_LE(std::abs(three_rms - report.rms), 1e-6 * D);
 
     // What a user sees of the normals: three's against the input's own (LBS turns a normal by the blended 3x3
@@ -410,17 +425,54 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     if (c.max_normal_degrees > 0) {
         EXPECT_LE(input_normal_angle, c.max_normal_degrees);
     }
+}
+
+void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input, const std::vector<Skinning>& skinnings,
+                 const std::vector<QuantizedSkin>& quantized, const fs::path& folder) {
+    if ((o.settings.compression == Compression::meshopt && !meshoptAvailable()) ||
+        (o.settings.compression == Compression::draco && !dracoAvailable())) {
+        std::printf("[ engine   ] %s %s: compression not built in, skipped\n", c.name.c_str(), o.name.c_str());
+        return;
+    }
+    const std::string glb = (folder / (o.name + (o.settings.binary ? ".glb" : ".gltf"))).string();
+    ExportSettings settings = o.settings;
+    settings.rigid = c.rigid;
+    std::vector<Skinning> with_targets = skinnings;
+    std::vector<QuantizedSkin> stored = quantized;  // the fallback to the identity bone changes the streams
+    ASSERT_NO_FATAL_FAILURE(fitOutputTargets(c, input, settings, with_targets, stored));
+    ExportStats stats;
+    Status status = writeGltf(input, with_targets, stored, glb, settings, &stats, nullptr);
+    ASSERT_TRUE(status.ok) << status.message;
+    std::string note;
+    Report report;
+    ASSERT_NO_FATAL_FAILURE(reportWritten(input, glb, stats, note, report));
+    const double D = report.diagonal;
+
+    ThreePlayback three;
+    std::string error;
+    ASSERT_TRUE(playWithThree(glb, folder.string(), three, error)) << error;
+    ASSERT_FALSE(three.meshes.empty());
+    Scene ours;
+    ASSERT_NO_FATAL_FAILURE(importAtThreeTimes(glb, three, note, ours));
+
+    PlaybackAgreement agreement;
+    ASSERT_NO_FATAL_FAILURE(compareWithThree(c, o, three, ours, D, agreement));
+
+    InputError against_input;
+    ASSERT_NO_FATAL_FAILURE(errorAgainstInput(c, input, three, stats, report, D, against_input));
+    const double three_rms = against_input.three_rms;
 
     char normals[120] = "no normals";
-    if (normals_compared > 0)
-        std::snprintf(normals, sizeof normals, "normals max %.2g degrees apart, %.3g from the input's", worst_normal,
-                      input_normal_angle);
+    if (agreement.normals_compared > 0)
+        std::snprintf(normals, sizeof normals, "normals max %.2g degrees apart, %.3g from the input's",
+                      agreement.worst_normal, against_input.input_normal_angle);
     std::printf("[ engine   ] %s %s: three.js vs hyperskin max %.3g D (%lld vertex-frames, worst at %s), %s; error vs "
                 "input: three.js rms %.6g D max %.6g D, report rms %.6g D max %.6g D, |rms difference| %.2g D "
                 "(D = %.6g, %lld bytes)%s\n",
-                c.name.c_str(), o.name.c_str(), worst / D, static_cast<long long>(compared), worst_at.c_str(), normals,
-                three_rms / D, std::sqrt(max_squared) / D, report.rms_relative, report.max_error_relative,
-                std::abs(three_rms - report.rms) / D, D, static_cast<long long>(fs::file_size(glb)), note.c_str());
+                c.name.c_str(), o.name.c_str(), agreement.worst / D, static_cast<long long>(agreement.compared),
+                agreement.worst_at.c_str(), normals, three_rms / D, std::sqrt(against_input.max_squared) / D,
+                report.rms_relative, report.max_error_relative, std::abs(three_rms - report.rms) / D, D,
+                static_cast<long long>(fs::file_size(glb)), note.c_str());
 }
 
 TEST(EngineAgreement, CylinderFourBones) {

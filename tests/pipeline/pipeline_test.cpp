@@ -77,7 +77,8 @@ TEST(Compress, ProgressNamesTheStagesInOrder) {
     ASSERT_TRUE(compress(tentacle(), (folder / "out.glb").string(), settings, nullptr).ok);
     ASSERT_GE(stages.size(), 4u);
     EXPECT_EQ(stages.front(), "import");
-    EXPECT_EQ(stages.back(), "export");
+    EXPECT_EQ(stages.back(), "evaluate");
+    EXPECT_NE(std::find(stages.begin(), stages.end(), "export"), stages.end());
     EXPECT_NE(std::find(stages.begin(), stages.end(), "solve:refit"), stages.end());
     EXPECT_NE(std::find(stages.begin(), stages.end(), "quantize"), stages.end());
 }
@@ -86,7 +87,7 @@ TEST(Compress, CancelLeavesTheOutputAsItWas) {
     const fs::path folder = tempFolder("compress_cancel");
     const fs::path out = folder / "out.glb";
     writeText(out, "the user's previous file");
-    for (const std::string stop_at : {"solve:refit", "quantize", "export"}) {
+    for (const std::string stop_at : {"solve:refit", "quantize", "export", "evaluate"}) {
         CompressSettings settings = quickSettings();
         settings.progress = [stop_at](const CompressProgress& p) { return p.stage != stop_at; };
         const Status status = compress(tentacle(), out.string(), settings, nullptr);

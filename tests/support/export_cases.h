@@ -154,25 +154,13 @@ inline int addData(tinygltf::Model& model, const std::vector<T>& values, int com
     return int(model.accessors.size()) - 1;
 }
 
-inline MorphDocument makeMorphDocument(const BarCase& c) {
-    MorphDocument d;
-    d.document = std::make_shared<Document>();
-    d.document->path = tempPath("hand_built_input.gltf");
-    tinygltf::Model& model = d.document->model;
-    model.asset.version = "2.0";
-    model.buffers.emplace_back();
-    const int F = int(c.mesh.times.size()), V = int(c.mesh.rest.cols());
-    Eigen::Affine3d bind = Eigen::Affine3d::Identity();
-    bind.translate(Eigen::Vector3d(0.5, -0.25, 0.1));
-    bind.rotate(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()));
-    bind.scale(2.0);
-    d.bind = bind.matrix();
-    const Eigen::Matrix3d linear_inverse = bind.linear().inverse();
-    const Eigen::Affine3d inverse = bind.inverse();
-
+// makeMorphDocument, step 1: the bar as primitive 0 in node 0's frame (`inverse`: world to node 0), with texture
+// coordinates, triangles and material 0.
+inline tinygltf::Primitive addMorphBar(tinygltf::Model& model, const AnimatedMesh& mesh, const Eigen::Affine3d& inverse) {
+    const int V = int(mesh.rest.cols());
     std::vector<float> positions, texcoords;
     for (int i = 0; i < V; ++i) {
-        const Eigen::Vector3d local = inverse * c.mesh.rest.col(i).cast<double>();
+        const Eigen::Vector3d local = inverse * mesh.rest.col(i).cast<double>();
         for (int r = 0; r < 3; ++r) positions.push_back(float(local(r)));
         texcoords.push_back(float(i % 12) / 12.0f);
         texcoords.push_back(float(i / 12) / 20.0f);
@@ -181,12 +169,25 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     bar.attributes["POSITION"] = addData(model, positions, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, true, 34962);
     bar.attributes["TEXCOORD_0"] = addData(model, texcoords, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC2, V, false, 34962);
     std::vector<uint16_t> indices;
-    for (Eigen::Index e = 0; e < c.mesh.triangles.size(); ++e) indices.push_back(uint16_t(c.mesh.triangles(e)));
+    for (Eigen::Index e = 0; e < mesh.triangles.size(); ++e) indices.push_back(uint16_t(mesh.triangles(e)));
     bar.indices = addData(model, indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR,
                           int(indices.size()), false, 34963);
     bar.material = 0;
     bar.mode = TINYGLTF_MODE_TRIANGLES;
-    tinygltf::Primitive quad;
+    return bar;
+}
+
+// The static quad of primitive 1 and the accessors of its two kinds of target.
+struct MorphQuad {
+    tinygltf::Primitive primitive;
+    int lift = -1;       // POSITION target that lifts it by 0.1 in z
+    int unchanged = -1;  // sparse POSITION target without a buffer view that changes nothing
+};
+
+// makeMorphDocument, step 2: the quad (no targets yet) and its target accessors.
+inline MorphQuad addMorphQuad(tinygltf::Model& model) {
+    MorphQuad q;
+    tinygltf::Primitive& quad = q.primitive;
     quad.mode = TINYGLTF_MODE_TRIANGLES;
     const std::vector<float> quad_positions = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
     quad.attributes["POSITION"] = addData(model, quad_positions, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
@@ -195,7 +196,7 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     // Quad targets: target 0 lifts it by 0.1 in z (default weight 0.5, baked into the skinned copy);
     // the others are sparse accessors without a buffer view that change nothing.
     const std::vector<float> lift = {0, 0, 0.1f, 0, 0, 0.1f, 0, 0, 0.1f, 0, 0, 0.1f};
-    const int quad_lift = addData(model, lift, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
+    q.lift = addData(model, lift, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, 4, true, 34962);
     const std::vector<uint16_t> sparse_indices = {2};
     const std::vector<float> sparse_values = {0, 0, 0};
     const int sparse_index_data = addData(model, sparse_indices, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_SCALAR, 1);
@@ -216,17 +217,29 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     sparse.sparse.values.byteOffset = 0;
     model.accessors.resize(size_t(sparse_index_data));  // the helper accessors were only for the views
     model.accessors.push_back(sparse);
-    const int quad_target = int(model.accessors.size()) - 1;
+    q.unchanged = int(model.accessors.size()) - 1;
+    return q;
+}
+
+// makeMorphDocument, step 3: one target per frame, the bar's displacement from the rest pose in node 0's frame
+// (`linear_inverse`: the inverse of its world transform's 3x3 part); the quad's first target lifts it.
+inline void addMorphFrameTargets(tinygltf::Model& model, const AnimatedMesh& mesh, const Eigen::Matrix3d& linear_inverse,
+                                 tinygltf::Primitive& bar, MorphQuad& quad) {
+    const int F = int(mesh.times.size()), V = int(mesh.rest.cols());
     for (int k = 0; k < F; ++k) {
         std::vector<float> delta;
         for (int i = 0; i < V; ++i) {
-            const Eigen::Vector3d dw = c.mesh.frames.block<3, 1>(3 * k, i).cast<double>() - c.mesh.rest.col(i).cast<double>();
+            const Eigen::Vector3d dw = mesh.frames.block<3, 1>(3 * k, i).cast<double>() - mesh.rest.col(i).cast<double>();
             const Eigen::Vector3d dl = linear_inverse * dw;
             for (int r = 0; r < 3; ++r) delta.push_back(float(dl(r)));
         }
         bar.targets.push_back({{"POSITION", addData(model, delta, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, V, true, 34962)}});
-        quad.targets.push_back({{"POSITION", k == 0 ? quad_lift : quad_target}});
+        quad.primitive.targets.push_back({{"POSITION", k == 0 ? quad.lift : quad.unchanged}});
     }
+}
+
+// makeMorphDocument, step 4: mesh 0 "Bar" of the two primitives, F named targets.
+inline void addMorphMesh(tinygltf::Model& model, const tinygltf::Primitive& bar, const tinygltf::Primitive& quad, int F) {
     tinygltf::Mesh mesh;
     mesh.name = "Bar";
     mesh.primitives = {bar, quad};
@@ -238,7 +251,10 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     extras["targetNames"] = tinygltf::Value(names);
     mesh.extras = tinygltf::Value(extras);
     model.meshes.push_back(mesh);
+}
 
+// makeMorphDocument, step 5: node 0 at `bind` and node 1 (translated), both showing mesh 0, in scene 0.
+inline void addMorphNodes(tinygltf::Model& model, const Eigen::Affine3d& bind) {
     tinygltf::Node node0, node1;
     node0.name = "BarNode";
     node0.mesh = 0;
@@ -254,9 +270,13 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     gltf_scene.nodes = {0, 1};
     model.scenes.push_back(gltf_scene);
     model.defaultScene = 0;
+}
 
-    // Animation 0: one-hot weights at each key, one sampler shared by both nodes' channels.
-    std::vector<float> times(c.mesh.times.data(), c.mesh.times.data() + F), one_hot;
+// makeMorphDocument, step 6: animation 0 "bend", one-hot weights at each of the key times, one sampler shared by
+// both nodes' channels; animation 1 "idle" moves node 1.
+inline void addMorphAnimations(tinygltf::Model& model, const Eigen::VectorXf& key_times) {
+    const int F = int(key_times.size());
+    std::vector<float> times(key_times.data(), key_times.data() + F), one_hot;
     for (int k = 0; k < F; ++k)
         for (int t = 0; t < F; ++t) one_hot.push_back(t == k ? 1.0f : 0.0f);
     tinygltf::Animation bend;
@@ -286,8 +306,10 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     idle_channel.target_path = "translation";
     idle.channels.push_back(idle_channel);
     model.animations = {bend, idle};
+}
 
-    // Texture: a 1x1 PNG in a buffer view.
+// makeMorphDocument, step 7: material 0 "Checker", textured by a 1x1 PNG in a buffer view.
+inline void addMorphTexture(tinygltf::Model& model) {
     static const unsigned char kPng[] = {
         0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48, 0x44, 0x52, 0x00,
         0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x04, 0x00, 0x00, 0x00, 0xb5, 0x1c, 0x0c, 0x02, 0x00,
@@ -315,6 +337,31 @@ inline MorphDocument makeMorphDocument(const BarCase& c) {
     material.name = "Checker";
     material.pbrMetallicRoughness.baseColorTexture.index = 0;
     model.materials.push_back(material);
+}
+
+inline MorphDocument makeMorphDocument(const BarCase& c) {
+    MorphDocument d;
+    d.document = std::make_shared<Document>();
+    d.document->path = tempPath("hand_built_input.gltf");
+    tinygltf::Model& model = d.document->model;
+    model.asset.version = "2.0";
+    model.buffers.emplace_back();
+    const int F = int(c.mesh.times.size());
+    Eigen::Affine3d bind = Eigen::Affine3d::Identity();
+    bind.translate(Eigen::Vector3d(0.5, -0.25, 0.1));
+    bind.rotate(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()));
+    bind.scale(2.0);
+    d.bind = bind.matrix();
+    const Eigen::Matrix3d linear_inverse = bind.linear().inverse();
+    const Eigen::Affine3d inverse = bind.inverse();
+
+    tinygltf::Primitive bar = addMorphBar(model, c.mesh, inverse);
+    MorphQuad quad = addMorphQuad(model);
+    addMorphFrameTargets(model, c.mesh, linear_inverse, bar, quad);
+    addMorphMesh(model, bar, quad.primitive, F);
+    addMorphNodes(model, bind);
+    addMorphAnimations(model, c.mesh.times);
+    addMorphTexture(model);
 
     d.mesh = c.mesh;
     d.mesh.label = "node 'BarNode' mesh 'Bar' primitive 0";
