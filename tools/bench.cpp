@@ -126,8 +126,8 @@ int main(int argc, char** argv) {
     int bones = 16, influences = 4, threads = 0;
     std::vector<std::string> bones_for;
     CLI::App app{"hyperskin-bench " HYPERSKIN_VERSION
-                 ": hyperskin::compress() (the command line's defaults) for every .glb/.gltf of a folder; one "
-                 "tab-separated row per file",
+                 ": hyperskin::compress() (the command line's defaults) for every\n"
+                 ".glb/.gltf of a folder; one tab-separated row per file",
                  "hyperskin-bench"};
     app.add_option("FOLDER", folder, "Folder of .glb/.gltf files (subfolders are skipped)")->required();
     app.add_option("-b,--bones", bones, "Bones B (per mesh at most its vertex count)")
@@ -143,8 +143,8 @@ int main(int argc, char** argv) {
         ->type_name("NAME=N");
     bool ground_truth = false;
     app.add_flag("--ground-truth", ground_truth,
-                 "Only the exact LBS sets: SET-poses-N.glb with SET.gtw.bin and SET-poses-N.gtt.bin beside it, "
-                 "solved with bones = influences = h and float weights, against the true skinning");
+                 "Only the exact LBS sets (SET-poses-N.glb, SET.gtw.bin and\n"
+                 "SET-poses-N.gtt.bin): h bones, float weights, against the truth");
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

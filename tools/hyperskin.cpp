@@ -43,22 +43,27 @@ const char* const kUsage =
     "       hyperskin report REFERENCE CANDIDATE [--json FILE]\n";
 
 const char* const kExitCodes =
-    "Exit codes: 0 ok, 1 usage error, 2 input unreadable or invalid, 3 solve failed, 4 output not written.";
+    "Exit codes: 0 ok, 1 usage error, 2 input unreadable or invalid, 3 solve failed,\n"
+    "4 output not written.";
+const char* const kReportExitCodes =
+    "Exit codes: 0 ok, 1 usage error, 2 a file unreadable or invalid, or the two do not match,\n"
+    "4 the JSON report not written.";
 
 const char* const kCompressFooter =
     "\nINPUT is a .glb/.gltf file (morph targets, skin or node animation) or a folder of .obj frames.\n"
     "OUTPUT is written as binary glTF for .glb and as .gltf with embedded buffers for .gltf.\n"
     "\nExamples:\n"
     "  hyperskin compress face.glb -o face-skinned.glb              plays in every tested loader\n"
-    "  hyperskin compress face.glb -o small.glb --compress meshopt  smallest for three.js / Babylon.js\n"
-    "  hyperskin compress face.glb -o exact.glb --compress meshopt --max-vertex-error 0.001\n"
-    "                                                              no vertex off by more than 0.1 % at a key\n"
-    "  hyperskin compress frames/ -o anim.glb --rest rest.obj       a folder of OBJ frames\n\n";
+    "  hyperskin compress face.glb -o small.glb --compress meshopt --position-bits 12\n"
+    "                                                             smallest for three.js / Babylon.js\n"
+    "  hyperskin compress face.glb -o exact.glb --max-vertex-error 0.001\n"
+    "                                                             no vertex 0.1 % of D off at a key\n"
+    "  hyperskin compress frames/ -o anim.glb --rest rest.obj     a folder of OBJ frames\n\n";
 
 const char* const kReportFooter =
     "\nExamples:\n"
-    "  hyperskin report face.glb face-skinned.glb                   errors and sizes of a compress output\n"
-    "  hyperskin report face.glb packed.glb --match-vertices         a file whose vertices were reordered\n\n";
+    "  hyperskin report face.glb face-skinned.glb                 errors and sizes of a compress output\n"
+    "  hyperskin report face.glb packed.glb --match-vertices      a file another tool reordered\n\n";
 
 int exitCode(ErrorKind kind) {
     switch (kind) {
@@ -98,7 +103,7 @@ std::string inFlags(std::string text) {
 
 int fail(int code, const std::string& message) {
     std::cerr << "Error: " << message << "\n";
-    if (code == kExitUsage) std::cerr << "Run 'hyperskin help' for every option.\n";
+    if (code == kExitUsage) std::cerr << "Run 'hyperskin help compress' or 'hyperskin help report' for the options.\n";
     return code;
 }
 
@@ -255,7 +260,12 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
     }
     if (s.key_tolerance > 0) {
         const bool within = worst <= s.key_tolerance;
-        return line + ": " + (within ? "within" : "OVER") + " the --key-tolerance of " + percentText(s.key_tolerance);
+        line += std::string(": ") + (within ? "within" : "OVER") + " the --key-tolerance of " +
+                percentText(s.key_tolerance);
+        // Keys are added only where the skin strays between keys by more than twice its error at them: what is left
+        // is the skin's own error, which more bones or key corrections lower.
+        if (!within) line += " (more --bones or --max-vertex-error lower it)";
+        return line;
     }
     return line;
 }
@@ -364,12 +374,12 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
                         "Bones per vertex, 1 .. --bones (default 4, or --bones if fewer); above 4 adds a second "
                         "weight set, which three.js ignores")
         ->type_name("K")
+        ->default_str("4")
         ->check(integerIn(1, 65535));
     compress.add_option("-e,--max-error", s.max_error,
-                        "Instead of a fixed bone count: the fewest bones (at most --bones, default " +
-                            std::to_string(kMaxErrorBones) +
-                            ") whose RMS vertex error is at most E x the rest pose's bounding-box diagonal (0.001 = "
-                            "0.1 %), 1e-9 .. 1")
+                        "Instead of a fixed bone count: the fewest bones whose RMS vertex error is at most E x the "
+                            "rest pose's bounding-box diagonal (0.001 = 0.1 %), 1e-9 .. 1; searched up to --bones, or "
+                            "up to " + std::to_string(kMaxErrorBones) + " where --bones is not given")
         ->type_name("E")
         ->check(numberIn(1e-9, 1.0, "1e-9 .. 1"));
     compress.add_option("--iterations", s.iterations,
@@ -473,7 +483,7 @@ void addReportOptions(CLI::App& report, ReportOptions& r) {
                     "Pair vertices by nearest position at the first frame instead of by index (for files whose "
                     "vertices were reordered or welded, e.g. by gltfpack)");
     report.add_option("-j,--json", r.json, "Also write the report as JSON to FILE ('-' = stdout)")->type_name("FILE");
-    report.footer(std::string(kReportFooter) + kExitCodes);
+    report.footer(std::string(kReportFooter) + kReportExitCodes);
 }
 
 }  // namespace
@@ -503,11 +513,11 @@ int main(int argc, char** argv) {
 
     CompressOptions c;
     CLI::App* compress =
-        app.add_subcommand("compress", "Fit bones and sparse weights to the animation and write skinned glTF");
+        app.add_subcommand("compress", "Fit bones and weights to the animation; write skinned glTF");
     addCompressOptions(*compress, c);
     ReportOptions r;
     CLI::App* report = app.add_subcommand(
-        "report", "Compare two animations with the same vertices (e.g. input and output) and print every metric");
+        "report", "Compare two animations of one mesh (e.g. input and output)");
     addReportOptions(*report, r);
     std::string help_topic;
     CLI::App* help = app.add_subcommand("help", "Print the options of a command (compress, report) and exit");

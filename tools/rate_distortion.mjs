@@ -40,7 +40,7 @@ const corrections = option('--max-vertex-error', '0').split(',').map(Number);
 const out = option('--out', fs.mkdtempSync(path.join(os.tmpdir(), 'hyperskin-rd-')));
 const tool = path.resolve(option('--tool', path.join(root, 'build', 'hyperskin')));
 const folder = args[0];
-if (!folder || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN) ||
+if (!folder || folder === '--help' || folder === '-h' || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN) ||
     targets.some(isNaN) || corrections.some(isNaN)) {
   console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] ' +
     '[--vp 14,11,8] [--targets 0] [--max-vertex-error 0] ' +

@@ -108,7 +108,7 @@ void warnBeyondFour(const AnimatedMesh& mesh, const SkinStreams& streams, std::v
     warn(warnings, mesh.label + ": " + std::to_string(beyond) + " of " + std::to_string(V) +
                        " vertices have more than 4 influences (JOINTS_1/WEIGHTS_1, up to " + share +
                        "% of a vertex's weight); three.js and other engines that read 4 per vertex ignore them and "
-                       "show those vertices off (solving with 4 influences, CompressSettings::influences, avoids it)");
+                       "show those vertices off (solving with at most 4 influences avoids it)");
 }
 
 // The joint indices as joint_type (UNSIGNED_BYTE or UNSIGNED_SHORT), an accessor of their own.

@@ -265,7 +265,10 @@ std::string reportJson(const Report& r) {
         j["max_error_between_keys"] = r.max_error_between_keys;
     else
         j["max_error_between_keys"] = nullptr;  // not measured
-    j["max_error_between_keys_relative"] = r.max_error_between_keys_relative;
+    if (r.max_error_between_keys >= 0)
+        j["max_error_between_keys_relative"] = r.max_error_between_keys_relative;
+    else
+        j["max_error_between_keys_relative"] = nullptr;
     j["keys_added"] = r.keys_added;
     j["rounding_rms_before"] = r.rounding_rms_before;
     j["rounding_rms_after"] = r.rounding_rms_after;
