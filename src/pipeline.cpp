@@ -256,6 +256,13 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
         return failure(ErrorKind::input, scene.path,
                        aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so its positions "
                                              "cannot be stored in the mesh's own space, as Draco needs"));
+    // Residual targets and corrections are stored in the mesh's own space too.
+    if ((s.residual_targets > 0 || s.max_vertex_error > 0) &&
+        !(std::abs(residualTargetGrid(mesh, export_settings).to_world.determinant()) > 0))
+        return failure(ErrorKind::input, scene.path,
+                       aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so morph targets "
+                                             "cannot be stored in the mesh's own space, as residual_targets and "
+                                             "max_vertex_error need"));
     run.stage_kind = ErrorKind::solve;
     QuantizedSkin& quantized = solved.quantized[m];
     quantized = quantizeSkin(as_stored, s.weight_bits, skinning);
@@ -284,7 +291,7 @@ void keepPositionsStorable(const Scene& scene, Run& run, ExportSettings& export_
         std::vector<std::string> warnings{mesh.label +
                                           ": its node's world transform is singular (a scale of 0?), so its positions "
                                           "cannot be quantized in the mesh's own space; the file stores float "
-                                          "positions (quantize_mesh off)"};
+                                          "positions (quantized geometry off)"};
         run.warn(scene.path, warnings);
         export_settings.quantize_mesh = false;
         return;
@@ -695,6 +702,9 @@ Status validate(const CompressSettings& s) {
         return outside("residual_targets", s.residual_targets, "0 .. 64");
     if (!(s.max_vertex_error >= 0 && s.max_vertex_error <= 1))
         return outside("max_vertex_error", s.max_vertex_error, "0 .. 1");
+    if (s.compression != Compression::none && s.compression != Compression::meshopt &&
+        s.compression != Compression::draco)
+        return outside("compression", double(int(s.compression)), "none, meshopt or draco");
     if (s.compression == Compression::draco && !compressionAvailable(Compression::draco))
         return rule("compression draco: this hyperskin was built without Draco (HYPERSKIN_WITH_DRACO=OFF)");
     if (s.compression == Compression::meshopt && !compressionAvailable(Compression::meshopt))

@@ -6,6 +6,7 @@
 #include <hyperskin/hyperskin.h>
 
 #include <CLI/CLI.hpp>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -79,21 +80,26 @@ int exitCode(ErrorKind kind) {
 
 // The library names its settings; the command line speaks in flags.
 std::string inFlags(std::string text) {
+    // A field name counts only as a word of the text (after a space, an opening bracket or the start, before a
+    // space, a colon, a comma or a closing bracket), never inside a path or a name such as "max_error/x.glb".
+    auto field = [](const std::string& name) {
+        return std::regex("(^|[ (])" + name + "(?=$|[ :,)])");
+    };
     static const std::vector<std::pair<std::regex, std::string>> flags = {
-        {std::regex("\\bcompression (none|meshopt|draco)\\b"), "--compress $1"},
-        {std::regex("\\boutput_path\\b"), "-o"},
-        {std::regex("\\brest_obj\\b"), "--rest"},
-        {std::regex("\\bposition_bits\\b"), "--position-bits"},
-        {std::regex("\\bquantize_mesh\\b"), "--quantize-mesh"},
-        {std::regex("\\bkeep_vertex_order\\b"), "--keep-vertex-order"},
-        {std::regex("\\bshort_rotations\\b"), "--short-rotations"},
-        {std::regex("\\bsigned_target_weights\\b"), "--signed-target-weights"},
-        {std::regex("\\bresidual_targets\\b"), "--residual-targets"},
-        {std::regex("\\bmax_vertex_error\\b"), "--max-vertex-error"},
-        {std::regex("\\bmax_error\\b"), "--max-error"},
-        {std::regex("\\bkey_tolerance\\b"), "--key-tolerance"},
-        {std::regex("\\bweight_bits\\b"), "--weight-bits"},
-        {std::regex(": bones (\\d+) exceeds"), ": --bones $1 exceeds"},
+        {std::regex("(^|[ (])compression (none|meshopt|draco)(?=$|[ :,);])"), "$1--compress $2"},
+        {field("output_path"), "$1-o"},
+        {field("rest_obj"), "$1--rest"},
+        {field("position_bits"), "$1--position-bits"},
+        {field("quantize_mesh"), "$1--quantize-mesh"},
+        {field("keep_vertex_order"), "$1--keep-vertex-order"},
+        {field("short_rotations"), "$1--short-rotations"},
+        {field("signed_target_weights"), "$1--signed-target-weights"},
+        {field("residual_targets"), "$1--residual-targets"},
+        {field("max_vertex_error"), "$1--max-vertex-error"},
+        {field("max_error"), "$1--max-error"},
+        {field("key_tolerance"), "$1--key-tolerance"},
+        {field("weight_bits"), "$1--weight-bits"},
+        {std::regex("(^|: )bones (\\d+) exceeds"), "$1--bones $2 exceeds"},
         {std::regex("this hyperskin was built without Draco \\(HYPERSKIN"), "this hyperskin was built without Draco (-DHYPERSKIN"},
         {std::regex("without meshoptimizer \\(HYPERSKIN"), "without meshoptimizer (-DHYPERSKIN"},
     };
@@ -196,6 +202,13 @@ int checkReportPath(const std::string& flag, const std::string& path, const std:
             return fail(kExitUsage, flag + " " + path + ": is also " + other + " (the report would replace it)");
     std::error_code ec;
     if (fs::is_directory(path, ec)) return fail(kExitOutput, path + ": is a folder, expected a file name");
+    // An existing file is replaced only where it is a report: anything else may be a file the input reads (a
+    // .gltf's buffer or image, an OBJ frame, the rest pose).
+    std::string extension = fs::path(path).extension().string();
+    std::transform(extension.begin(), extension.end(), extension.begin(),
+                   [](unsigned char c) { return char(std::tolower(c)); });
+    if (fs::exists(path, ec) && extension != ".json")
+        return fail(kExitUsage, flag + " " + path + ": exists and is not a .json file (the report would replace it)");
     const fs::path folder = fs::absolute(fs::path(path)).parent_path();
     if (!fs::is_directory(folder, ec))
         return fail(kExitOutput, path + ": folder '" + folder.string() + "' does not exist");
@@ -206,7 +219,7 @@ int checkReportPath(const std::string& flag, const std::string& path, const std:
 bool writeText(const std::string& path, const std::string& text) {
     if (path == "-") {
         std::cout << text << std::flush;
-        return true;
+        return bool(std::cout);
     }
     std::ofstream file(path, std::ios::binary | std::ios::trunc);
     if (file) file << text;
@@ -226,7 +239,7 @@ std::string grouped(int64_t n) {
 
 std::string percentText(double fraction) {
     char text[32];
-    std::snprintf(text, sizeof text, "%.2g %%", 100 * fraction);
+    std::snprintf(text, sizeof text, "%.3g %%", 100 * fraction);
     return text;
 }
 
@@ -323,12 +336,28 @@ int runCompress(CompressOptions& o) {
     if (!settings_status.ok) return fail(settings_status);
     const int report_check = checkReportPath("--report", o.report, {o.input, o.output});
     if (report_check != kExitOk) return report_check;
+    // The output as it was (a hard link, else a copy), so that a report that cannot be written leaves it so: exit 4
+    // means no output.
+    std::error_code ec;
+    const fs::path previous = fs::path(o.output).parent_path() /
+                              (".hyperskin-previous-" + std::to_string(::getpid()) + ".tmp");
+    const bool kept = !o.report.empty() && fs::is_regular_file(o.output, ec) &&
+                      (fs::create_hard_link(o.output, previous, ec), !ec ||
+                       fs::copy_file(o.output, previous, fs::copy_options::overwrite_existing, ec));
     CompressResult result;
     const Status status = compress(o.input, o.output, o.settings, &result);
     lines.flush();
-    if (!status.ok) return fail(status);
+    if (!status.ok) {
+        if (kept) fs::remove(previous, ec);
+        return fail(status);
+    }
     const int code = printReports(result.report, o.report, o.quiet);
-    if (code != kExitOk) return code;
+    if (code != kExitOk) {
+        if (kept) fs::rename(previous, o.output, ec);
+        else fs::remove(o.output, ec);
+        return code;
+    }
+    if (kept) fs::remove(previous, ec);
     if (o.report == "-") {
         if (!o.quiet) std::cerr << verdict(o.output, o.settings, result) << "\n";
     } else {
@@ -533,9 +562,10 @@ int main(int argc, char** argv) {
         return fail(kExitUsage, e.what());
     }
     if (help->parsed()) {
-        std::cout << (help_topic == "compress" ? compress->help()
-                      : help_topic == "report" ? report->help()
-                                               : app.help());
+        // The formatter directly: App::help() would show the parsed `help` command's own help.
+        const CLI::App* topic = help_topic == "compress" ? compress : help_topic == "report" ? report : &app;
+        std::cout << app.get_formatter()->make_help(topic, topic == &app ? "hyperskin" : "hyperskin " + help_topic,
+                                                    CLI::AppFormatMode::Normal);
         return kExitOk;
     }
     // The default of 4 influences means "up to 4": fewer bones than that are not a usage error; more influences

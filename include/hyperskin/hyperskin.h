@@ -340,7 +340,9 @@ struct CompressSettings {
     // Input
     std::string rest_obj;         // a folder of OBJ frames: the rest pose (default: its first file)
     // Callbacks (optional). progress returning false cancels: compress() returns ErrorKind::cancelled and leaves
-    // no output. warning gets each warning once, naming the file and object.
+    // no output. warning gets each warning once, naming the file and object. compress() never throws: an exception
+    // from a callback is caught like any other and returned as a failure of the stage that was running (a
+    // std::bad_alloc as "out of memory"), the output left as it was.
     std::function<bool(const CompressProgress&)> progress;
     std::function<void(const std::string&)> warning;
 };

@@ -431,3 +431,20 @@ if(TARGET hyperskin_bench)
     EXIT 0 STDOUT "\nstatic_only\\.gltf\tskipped: no animation moves a mesh" STDOUT_NOT "ERROR"
     REQUIRES bench_static_folder TIMEOUT 20 LABELS bench)
 endif()
+
+# --- what the command line must not replace or garble ------------------------------------------
+# A report path that exists and is not a .json file may be a file the input reads: refused.
+hyperskin_cli_test(report_replaces_only_json
+  TRUNCATE ${SAMPLES}/tentacle-rest.obj ${OUT}/rest-copy.obj 200
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/report-obj.glb -r ${OUT}/rest-copy.obj --bones 2 -q
+  EXIT 1 STDERR "^Error: --report [^\n]*rest-copy\\.obj: exists and is not a \\.json file" ABSENT ${OUT}/report-obj.glb)
+# A report that cannot be written leaves the output as it was (here: there was none).
+hyperskin_cli_test(report_unwritable_leaves_no_output
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/report-fails.glb -r /proc/self/r.json --bones 2 --iterations 5 -q
+  EXIT 4 STDERR "r\\.json: cannot write the report" REMOVE ${OUT}/report-fails.glb ABSENT ${OUT}/report-fails.glb)
+# Setting names become flags in messages, never inside a path.
+hyperskin_cli_test(messages_keep_paths
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/rest_obj/max_error.glb
+  EXIT 4 STDERR "rest_obj/max_error\\.glb: folder" STDERR_NOT "--rest/|--max-error\\.glb")
+hyperskin_cli_test(help_lists_commands ARGS help EXIT 0 STDOUT "Subcommands:" "compress" "report"
+  STDOUT_NOT "Usage: hyperskin help")

@@ -277,3 +277,8 @@ if(HYPERSKIN_VALIDATE)
       EXIT 0 STDOUT ": 0 errors" REQUIRES input.${name} LABELS ${labels})
   endwhile()
 endif()
+# Morph targets under the skin are stored in the mesh's own space too: refused at once for a singular node.
+hyperskin_cli_test(input.flattened_targets
+  ARGS compress ${INPUTS}/flattened.glb -o ${OUT}/input-flattened-t.glb --residual-targets 3 --bones 3 --quiet
+  EXIT 2 STDERR "^Error: [^\n]*flattened\\.glb: [^\n]*morph targets cannot be stored"
+  REMOVE ${OUT}/input-flattened-t.glb ABSENT ${OUT}/input-flattened-t.glb)
