@@ -232,9 +232,9 @@ Status skinnedModel(const ExportInput& input, tinygltf::Model& model, int buffer
     return compactAnimations(model, input.scene.document != nullptr, stats.animation_index, warnings);
 }
 
-// The whole export in memory (writeGltfBytes; writeGltf with output_folder, the folder of the file).
-Status exportGltf(const ExportInput& input, const std::string& prefix, const std::optional<fs::path>& output_folder,
-                  std::vector<unsigned char>& bytes, ExportStats& stats, std::vector<std::string>* warnings) {
+// The whole export in memory (writeGltfBytes; writeGltf with ExportSettings::output_folder the file's folder).
+Status exportGltf(const ExportInput& input, const std::string& prefix, std::vector<unsigned char>& bytes,
+                  ExportStats& stats, std::vector<std::string>* warnings) {
     const ExportSettings& settings = input.settings;
     Status status = checkInputs(input, prefix);
     if (!status.ok) return status;
@@ -244,7 +244,7 @@ Status exportGltf(const ExportInput& input, const std::string& prefix, const std
     std::set<std::string> source_used;
     status = startModel(input, model, slots, images.base_dir, source_used);
     if (!status.ok) return status;
-    images.output_folder = output_folder;
+    if (!settings.output_folder.empty()) images.output_folder = fs::path(settings.output_folder);
     images.binary = settings.binary;
     model.buffers.emplace_back();
     const int buffer = int(model.buffers.size()) - 1;  // collects the new data until rebuildBuffers
@@ -291,9 +291,7 @@ Status writeGltfBytes(const Scene& scene, const std::vector<Skinning>& skinnings
     try {
         ExportStats written;
         Status status =
-            exportGltf(ExportInput{scene, skinnings, quantized, settings}, "",
-                       settings.output_folder.empty() ? std::nullopt : std::optional<fs::path>(settings.output_folder),
-                       bytes, written, warnings);
+            exportGltf(ExportInput{scene, skinnings, quantized, settings}, "", bytes, written, warnings);
         if (!status.ok) return status;
         if (stats) *stats = std::move(written);
         return Status{};
@@ -313,8 +311,11 @@ Status writeGltf(const Scene& scene, const std::vector<Skinning>& skinnings,
             return Status::error(path + ": could not write: it is the input file");
         ExportStats written;
         std::vector<unsigned char> bytes;
-        Status status = exportGltf(ExportInput{scene, skinnings, quantized, settings}, path + ": ",
-                                   fs::path(path).parent_path(), bytes, written, warnings);
+        ExportSettings in_folder = settings;  // images beside the file may stay referenced
+        in_folder.output_folder = fs::path(path).parent_path().string();
+        if (in_folder.output_folder.empty()) in_folder.output_folder = ".";
+        Status status = exportGltf(ExportInput{scene, skinnings, quantized, in_folder}, path + ": ", bytes, written,
+                                   warnings);
         if (!status.ok) return status;
         status = writeFileAtomically(path, bytes);
         if (!status.ok) return status;
