@@ -591,6 +591,11 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
 
     ExportSettings export_settings = exportSettings(s, output.binary, output.folder);
     keepPositionsStorable(scene, run, export_settings);
+    if (s.rigid && export_settings.quantize_mesh) {
+        warnings.push_back("rigid bones over quantized geometry: Blender 3.4's glTF importer shows such a skin far "
+                           "from its place (three.js plays it); float positions play in both");
+        run.warn(input.path, warnings);
+    }
     Solved solved;
     status = solveScene(scene, export_settings, run, solved);
     if (!status.ok) return status;

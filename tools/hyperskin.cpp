@@ -451,7 +451,8 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
     compress.add_flag("--quantize-mesh,!--no-quantize-mesh", s.quantize_mesh,
                       std::string("Rest geometry on a grid of --position-bits (KHR_mesh_quantization, which every "
                                   "tested loader reads): about half the geometry bytes for an error of about "
-                                  "2^-bits of the largest side; --no-quantize-mesh: float positions. Default ") +
+                                  "2^-bits of the largest side; --no-quantize-mesh: float positions. Default (float with "
+                                  "--transforms rigid, which Blender plays wrong when quantized) ") +
                           (s.quantize_mesh ? "--quantize-mesh" : "--no-quantize-mesh"));
     compress.add_option("--position-bits", s.position_bits,
                         "Bits per quantized rest-position coordinate (--quantize-mesh, draco), 8 .. 16: fewer is "
@@ -576,6 +577,9 @@ int main(int argc, char** argv) {
                                         std::to_string(c.settings.bones) +
                                         " (a vertex cannot follow more bones than there are)");
         if (c.settings.max_error > 0 && compress->count("--bones") == 0) c.settings.bones = kMaxErrorBones;
+        // Blender's importer plays rigid bones over quantized geometry wrong (tests/engine/blender_tests.cmake):
+        // with --transforms rigid the default is float positions.
+        if (c.settings.rigid && compress->count("--quantize-mesh") == 0) c.settings.quantize_mesh = false;
         return runCompress(c);
     }
     return runReport(r);
