@@ -32,6 +32,7 @@ add_library(hyperskin STATIC
   solve/solve.cpp
   fit/quantize.cpp
   fit/normals.cpp
+  fit/normal_targets.cpp
   fit/residual.cpp
   fit/keys.cpp
   export/export_gltf.cpp

@@ -37,9 +37,8 @@ bool rearranged(const Scene& reference, const Scene& candidate, double diagonal)
     return false;
 }
 
-// The largest vertex distance between the two files at the midpoints of both files' keys, into the report: a
-// candidate with keys between the reference's (compress adds some) meets the reference at the reference's
-// midpoints and may part from it between those.
+// The largest vertex distance between the two files densely between both files' keys, into the report: a candidate
+// with keys between the reference's (compress adds some) may part from the reference between any of them.
 Status measureBetweenKeys(const std::string& reference_path, const std::string& candidate_path,
                           const Scene& reference, Report& report) {
     Scene candidate_keys;  // the candidate at its own key times
@@ -48,16 +47,18 @@ Status measureBetweenKeys(const std::string& reference_path, const std::string& 
     std::vector<std::string> notes;  // given at the keys
     Status status = importGltf(candidate_path, own, candidate_keys, &notes);
     if (!status.ok) return failure(candidate_path, status.message);
-    const SampleTimes midpoints = midpointTimes(reference, &candidate_keys);
-    if (!anyTimes(midpoints)) return {};  // no clip has two keys
-    ImportSettings settings;
-    settings.include_static = true;
-    settings.sample = &midpoints;
-    Scene at_reference, at_candidate;
-    status = importGltf(reference_path, settings, at_reference, &notes);
-    if (status.ok) status = importGltf(candidate_path, settings, at_candidate, &notes);
+    const SampleTimes between = betweenKeyTimes(reference, &candidate_keys);
+    if (!anyTimes(between)) return {};  // no clip has two keys
+    auto at = [&notes](const std::string& path) {
+        return [&notes, path](const SampleTimes& times, Scene& scene) {
+            ImportSettings settings;
+            settings.include_static = true;
+            settings.sample = &times;
+            return importGltf(path, settings, scene, &notes);
+        };
+    };
     std::vector<Eigen::VectorXd> errors;
-    if (status.ok) status = frameErrors(at_reference, at_candidate, errors);
+    status = errorsAtTimes(reference, between, at(reference_path), at(candidate_path), errors);
     if (!status.ok) return failure(candidate_path, "between the keys: " + status.message);
     setErrorBetweenKeys(errors, report);
     return {};

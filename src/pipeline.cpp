@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <new>
 #include <string>
 #include <system_error>
@@ -336,19 +337,40 @@ Status solveScene(const Scene& scene, const ExportSettings& export_settings, Run
     return {};
 }
 
-// The stored normals and the morph targets fitted after the skin, at this round's keys. Returns, per instance and
-// key, the largest vertex distance before the corrections: the key rounds judge the skin by it, not by the
-// corrections, which would lower the bar for adding keys to the key tolerance alone.
-std::vector<Eigen::VectorXd> fitRound(const Scene& scene, const Scene& input_keys, int round,
+// The stored normals and normal targets of every solved instance (fitNormals), after its position targets: a vertex
+// that falls back to the identity bone there is turned by it.
+void fitRoundNormals(const Scene& scene, const ExportSettings& export_settings, Run& run, Solved& solved,
+                     Report& report) {
+    NormalTargetSettings settings;
+    settings.tolerance = run.settings.normal_tolerance;
+    settings.small_types = export_settings.quantize_mesh;
+    if (export_settings.compression == Compression::draco) settings.max_targets = 0;  // Draco keeps no morph targets
+    report.normal_targets = 0;  // this round's
+    for (size_t m = 0; m < scene.meshes.size() && !run.cancelled; ++m) {
+        Skinning& skinning = solved.skinnings[m];
+        if (skinning.transforms.cols() == 0) continue;
+        const Clock::time_point start = Clock::now();
+        const NormalFit fit = fitNormals(scene.meshes[m], settings, skinning);
+        report.normal_targets = std::max(report.normal_targets, fit.targets);
+        if (fit.targets == 0 || !run.reporting()) continue;
+        char line[300];
+        std::snprintf(line, sizeof line,
+                      "normals%s: %d normal morph targets (%d vertices), worst frame's mean %.3g -> %.3g degrees, "
+                      "largest %.3g -> %.3g, %.2f s",
+                      scene.meshes.size() > 1 ? (" " + std::to_string(m)).c_str() : "", fit.targets, fit.vertices,
+                      fit.frame_mean_before, fit.frame_mean_after, fit.max_before, fit.max_after, secondsSince(start));
+        run.progress("targets", line, int(m));
+    }
+}
+
+// The stored normals and the morph targets fitted after the skin, at this round's keys.
+void fitRound(const Scene& scene, const Scene& input_keys, int round,
                                       const ExportSettings& export_settings, Run& run, Solved& solved, Report& report) {
     const CompressSettings& s = run.settings;
-    for (size_t m = 0; m < scene.meshes.size(); ++m)
-        if (solved.skinnings[m].transforms.cols() > 0)
-            solved.skinnings[m].normals = fitRestNormals(scene.meshes[m], solved.skinnings[m]);
     report.corrected_vertices = 0;  // this round's (the last round's are the file's)
     report.correction_targets = 0;
-    std::vector<Eigen::VectorXd> uncorrected_key_errors(scene.meshes.size());
-    if (s.residual_targets == 0 && s.max_vertex_error <= 0) return uncorrected_key_errors;
+    if (s.residual_targets == 0 && s.max_vertex_error <= 0)
+        return fitRoundNormals(scene, export_settings, run, solved, report);
     for (size_t m = 0; m < scene.meshes.size() && !run.cancelled; ++m) {
         Skinning& skinning = solved.skinnings[m];
         if (skinning.transforms.cols() == 0) continue;
@@ -367,7 +389,6 @@ std::vector<Eigen::VectorXd> fitRound(const Scene& scene, const Scene& input_key
         target_settings.max_vertex_error = s.max_vertex_error;
         const TargetFit fit = fitTargets(as_stored, residualTargetGrid(scene.meshes[m], export_settings),
                                          target_settings, input_frames, skinning, solved.quantized[m]);
-        uncorrected_key_errors[m] = fit.uncorrected_key_errors;
         report.corrected_vertices += fit.corrected;
         report.correction_targets = std::max(report.correction_targets, fit.correction_targets);
         report.fallback_vertices += fit.fallback_vertices;  // every round's: they stay at the identity bone
@@ -386,7 +407,7 @@ std::vector<Eigen::VectorXd> fitRound(const Scene& scene, const Scene& input_key
             run.progress("targets", line, int(m));
         }
     }
-    return uncorrected_key_errors;
+    fitRoundNormals(scene, export_settings, run, solved, report);
 }
 
 // The written file as an engine loads it: re-imported (at `sample`, or its own keys) with the writer's vertex
@@ -422,10 +443,10 @@ void reportSizes(const ExportStats& stats, const Solved& solved, Report& report)
 }
 
 // Compares the written bytes with the input at its keys (the report), and returns per instance and key the largest
-// vertex distance, at least the one before the corrections.
+// vertex distance.
 Status evaluateRound(const Scene& scene, const std::vector<unsigned char>& bytes, const Output& output,
                      const ExportStats& stats, const Solved& solved,
-                     const std::vector<Eigen::VectorXd>& uncorrected_key_errors, Report& report,
+                     Report& report,
                      std::vector<Eigen::VectorXd>& key_errors) {
     const SampleTimes sample = inOutput(sampleTimesOf(scene), stats.animation_index);
     Scene written;
@@ -442,28 +463,43 @@ Status evaluateRound(const Scene& scene, const std::vector<unsigned char>& bytes
     }
     status = compareScenes(scene, written, report);
     if (status.ok) status = frameErrors(scene, written, key_errors);
-    for (size_t m = 0; m < key_errors.size() && m < uncorrected_key_errors.size(); ++m)
-        if (uncorrected_key_errors[m].size() == key_errors[m].size())
-            key_errors[m] = key_errors[m].cwiseMax(uncorrected_key_errors[m]);
     return status;
 }
 
-// The largest vertex distance, per instance and midpoint, between the input and the written bytes at `midpoints`
-// (midpointTimes of the input's scene). Empty when there are none.
-Status betweenKeys(const Input& input, const std::vector<unsigned char>& bytes, const Output& output,
-                   const SampleTimes& midpoints, const ExportStats& stats, std::vector<Eigen::VectorXd>& errors) {
+// The written file at its own key times (a joint may be keyed more densely than the input), its clips numbered as the
+// input's animations, for betweenKeyTimes: the instants between the keys of both, as `report INPUT OUTPUT` takes them.
+Status writtenAtOwnKeys(const std::vector<unsigned char>& bytes, const Output& output, const ExportStats& stats,
+                        Scene& written) {
+    Status status = importWritten(bytes, output, nullptr, stats.vertex_order, false, written);
+    if (!status.ok || stats.animation_index.empty()) return status;
+    for (AnimatedMesh& mesh : written.meshes)
+        for (ClipRange& clip : mesh.clips) {
+            const auto in_input = std::find(stats.animation_index.begin(), stats.animation_index.end(), clip.animation);
+            clip.animation = in_input != stats.animation_index.end() ? int(in_input - stats.animation_index.begin()) : -1;
+        }
+    return {};
+}
+
+// The largest vertex distance, per instance and instant of `between` (betweenKeyTimes of the input's scene), between
+// the input and the written bytes. Empty when there are none.
+Status betweenKeys(const Input& input, const Scene& scene, const std::vector<unsigned char>& bytes,
+                   const Output& output, const SampleTimes& between, const ExportStats& stats,
+                   std::vector<Eigen::VectorXd>& errors) {
     errors.clear();
-    if (!anyTimes(midpoints)) return {};  // no clip has two keys
-    ImportSettings settings;
-    settings.include_static = true;
-    settings.sample = &midpoints;
-    Scene reference, written;
-    std::vector<std::string> notes;  // both files' import notes were given (or do not concern the user) at the keys
-    Status status = importInput(input, settings, reference, &notes);
-    const SampleTimes in_output = inOutput(midpoints, stats.animation_index);
-    if (status.ok) status = importWritten(bytes, output, &in_output, stats.vertex_order, false, written);
-    if (status.ok) status = frameErrors(reference, written, errors);
-    return status;
+    if (!anyTimes(between)) return {};  // no clip has two keys
+    // Both files' import notes were given (or do not concern the user) at the keys.
+    const EvaluateAt reference = [&](const SampleTimes& times, Scene& at) {
+        ImportSettings settings;
+        settings.include_static = true;
+        settings.sample = &times;
+        std::vector<std::string> notes;
+        return importInput(input, settings, at, &notes);
+    };
+    const EvaluateAt written = [&](const SampleTimes& times, Scene& at) {
+        const SampleTimes in_output = inOutput(times, stats.animation_index);
+        return importWritten(bytes, output, &in_output, stats.vertex_order, false, at);
+    };
+    return errorsAtTimes(scene, between, reference, written, errors);
 }
 
 // The input at more key times (`more`, addKeysBetween's), with every solved skinning extended to them.
@@ -484,24 +520,46 @@ Status extendToKeys(const Input& input, const SampleTimes& more, const ExportSet
     return status;
 }
 
+// How far the written file may stray between keys before a key is added there: the key tolerance, or the bound at
+// the keys (max_vertex_error) where that is tighter, so that the bound holds between keys too.
+double betweenTolerance(const CompressSettings& s) {
+    return s.max_vertex_error > 0 ? std::min(s.key_tolerance, s.max_vertex_error) : s.key_tolerance;
+}
+
 struct Seconds {
     double import = 0, export_ = 0, evaluate = 0, between = 0;
 };
 
+// A written file of one round of keys, as measured.
+struct RoundResult {
+    double worst = std::numeric_limits<double>::infinity();  // largest error at and between keys, share of D
+    std::vector<unsigned char> bytes;
+    ExportStats stats;
+    Report report;
+};
+
 // Rounds of keys: write, re-import and compare, and where the written skin strays from the input between two keys,
-// the midpoint becomes a key too, its bones fitted with the weights kept, and the file is written again. On return
-// `bytes` is the file and `scene` the input at the file's keys (`input_keys` the input at its own keys, once keys
-// were added).
+// the worst instant there becomes a key too, its bones fitted with the weights kept, and the file is written again.
+// On return `bytes` is the round's file with the smallest largest error (a key's new corrections can stray more than
+// what they fixed), `stats` and `report` its own, and `input_keys` the input at its own keys once keys were added.
 Status writeRounds(const Input& input, const Output& output, const ExportSettings& export_settings, Run& run,
                    Solved& solved, Scene& scene, Scene& input_keys, Report& report, std::vector<unsigned char>& bytes,
                    ExportStats& stats, Seconds& seconds) {
     const CompressSettings& s = run.settings;
+    RoundResult best;
+    auto remember = [&]() {
+        const double worst = std::max(report.max_error_relative, report.max_error_between_keys_relative);
+        if (!(worst < best.worst)) return;
+        best.worst = worst;
+        best.bytes = bytes;
+        best.stats = stats;
+        best.report = report;
+    };
     for (int round = 0;; ++round) {
         run.stage_kind = ErrorKind::output;
         Clock::time_point t = Clock::now();
         stats = ExportStats();
-        const std::vector<Eigen::VectorXd> uncorrected =
-            fitRound(scene, input_keys, round, export_settings, run, solved, report);
+        fitRound(scene, input_keys, round, export_settings, run, solved, report);
         if (run.cancelled) return cancelledStatus();
         std::vector<std::string> warnings;
         Status status =
@@ -518,7 +576,7 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
         // not a result.
         t = Clock::now();
         std::vector<Eigen::VectorXd> key_errors;
-        status = evaluateRound(scene, bytes, output, stats, solved, uncorrected, report, key_errors);
+        status = evaluateRound(scene, bytes, output, stats, solved, report, key_errors);
         if (!status.ok)
             return failure(ErrorKind::output, output.name,
                            "the written file does not read back as the input's animation: " + status.message);
@@ -532,23 +590,31 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
             if (!run.progress("evaluate", line)) return cancelledStatus();
         }
 
-        // Between the keys: the input and the written file at the midpoints of every two keys. OBJ frames say
+        // Between the keys: the input and the written file densely between every two keys. OBJ frames say
         // nothing about the time between them.
         if (solved.meshes == 0 || (!input.bytes && fs::is_directory(input.path))) return {};
         t = Clock::now();
-        const SampleTimes midpoints = midpointTimes(scene);
-        std::vector<Eigen::VectorXd> midpoint_errors;
-        status = betweenKeys(input, bytes, output, midpoints, stats, midpoint_errors);
+        Scene written_keys;
+        status = writtenAtOwnKeys(bytes, output, stats, written_keys);
+        if (!status.ok)
+            return failure(ErrorKind::output, output.name, "the written file does not read back: " + status.message);
+        const SampleTimes between = betweenKeyTimes(scene, &written_keys);
+        std::vector<Eigen::VectorXd> between_errors;
+        status = betweenKeys(input, scene, bytes, output, between, stats, between_errors);
         if (!status.ok)
             return failure(ErrorKind::output, output.name, "the written file does not read back between its keys: " +
                                                         status.message);
-        setErrorBetweenKeys(midpoint_errors, report);
+        setErrorBetweenKeys(between_errors, report);
         SampleTimes more;
         const int added = round < s.key_rounds && s.key_tolerance > 0
-                              ? addKeysBetween(scene, midpoints, key_errors, midpoint_errors, s.key_tolerance, more)
+                              ? addKeysBetween(scene, between, key_errors, between_errors, betweenTolerance(s), more)
                               : 0;
+        remember();
         if (added == 0) {
             seconds.between += secondsSince(t);
+            bytes = std::move(best.bytes);
+            stats = std::move(best.stats);
+            report = std::move(best.report);
             return {};
         }
         if (!run.progress("keys", "keys: the skin strays up to " + percent(report.max_error_between_keys_relative) +
@@ -595,6 +661,12 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
         warnings.push_back("rigid bones over quantized geometry: Blender 3.4's glTF importer shows such a skin far "
                            "from its place (three.js plays it); float positions play in both");
         run.warn(input.path, warnings);
+    }
+    if (s.influences > 4) {
+        warnings.push_back("influences " + std::to_string(s.influences) + ": the influences after the first 4 are "
+                           "stored in JOINTS_1/WEIGHTS_1, which three.js does not read (it plays the first 4, "
+                           "normalised); Blender and the glTF specification use every set, as the report does");
+        run.warn(output_name, warnings);
     }
     Solved solved;
     status = solveScene(scene, export_settings, run, solved);
@@ -702,11 +774,13 @@ Status validate(const CompressSettings& s) {
     if (s.threads < 0 || s.threads > 1024) return outside("threads", s.threads, "0 .. 1024");
     if (s.position_bits < 8 || s.position_bits > 16) return outside("position_bits", s.position_bits, "8 .. 16");
     if (!(s.key_tolerance >= 0 && s.key_tolerance <= 1)) return outside("key_tolerance", s.key_tolerance, "0 .. 1");
-    if (s.key_rounds < 0 || s.key_rounds > 16) return outside("key_rounds", s.key_rounds, "0 .. 16");
+    if (s.key_rounds < 0 || s.key_rounds > 32) return outside("key_rounds", s.key_rounds, "0 .. 32");
     if (s.residual_targets < 0 || s.residual_targets > 64)
         return outside("residual_targets", s.residual_targets, "0 .. 64");
     if (!(s.max_vertex_error >= 0 && s.max_vertex_error <= 1))
         return outside("max_vertex_error", s.max_vertex_error, "0 .. 1");
+    if (!(s.normal_tolerance >= 0 && s.normal_tolerance <= 90))
+        return outside("normal_tolerance", s.normal_tolerance, "0 .. 90");
     if (s.compression != Compression::none && s.compression != Compression::meshopt &&
         s.compression != Compression::draco)
         return outside("compression", double(int(s.compression)), "none, meshopt or draco");

@@ -9,6 +9,8 @@ include(GoogleTest)
 #              do not (GoogleTest files *_long_test.cpp and a few command-line tests)
 #   validator  the Khronos glTF validator on an input or output (needs node and `npm ci`)
 #   blender    Blender plays the output (where Debian's blender and python3-numpy are installed)
+#   agree      three.js, Blender and hyperskin play each output at its keys and at 240 Hz and agree
+#              (engine/agreement_tests.cmake; with engine, and blender where Blender plays)
 #   bench      hyperskin-bench
 #   sanitize   what the sanitizer build (.ci/run, HYPERSKIN_SANITIZE) runs: the stages that read and write
 #              files (glTF reading and decoding, import, export, report), quantization, the input kinds and
@@ -85,6 +87,13 @@ hyperskin_test(pipeline/pipeline_test LABELS unit sanitize)
 
 hyperskin_test(engine/engine_test LABELS engine)
 
+# hyperskin's own evaluation of a file in the playback format of support/three_playback.mjs, for the engine-agreement
+# tests (engine/agreement_tests.cmake).
+add_executable(hyperskin_sample_playback support/sample_playback.cpp)
+target_link_libraries(hyperskin_sample_playback PRIVATE hyperskin TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+target_include_directories(hyperskin_sample_playback PRIVATE ${PROJECT_SOURCE_DIR}/src)
+hyperskin_warnings(hyperskin_sample_playback)
+
 # The include rules of docs/architecture.md.
 add_test(NAME architecture COMMAND ${CMAKE_COMMAND} -DSOURCE=${PROJECT_SOURCE_DIR}
          -P ${CMAKE_CURRENT_SOURCE_DIR}/architecture/check_includes.cmake)
@@ -107,6 +116,7 @@ if(TARGET hyperskin_cli)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/solve_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/input_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/engine/blender_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/engine/agreement_tests.cmake)
   # samples/README.md's expected numbers are what the tool gives.
   if(HYPERSKIN_NODE)
     add_test(NAME cli.sample_numbers

@@ -96,6 +96,7 @@ std::string inFlags(std::string text) {
         {field("signed_target_weights"), "$1--signed-target-weights"},
         {field("residual_targets"), "$1--residual-targets"},
         {field("max_vertex_error"), "$1--max-vertex-error"},
+        {field("normal_tolerance"), "$1--normal-tolerance"},
         {field("max_error"), "$1--max-error"},
         {field("key_tolerance"), "$1--key-tolerance"},
         {field("weight_bits"), "$1--weight-bits"},
@@ -263,9 +264,8 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
         worst = std::max(worst, r.max_error_between_keys_relative);
     }
     if (s.max_vertex_error > 0) {
-        const bool within = r.max_error_relative <= s.max_vertex_error * 1.001;
-        return line + ": " + (within ? "within" : "OVER") + " --max-vertex-error " + percentText(s.max_vertex_error) +
-               " at the keys";
+        const bool within = worst <= s.max_vertex_error * 1.001;
+        return line + ": " + (within ? "within" : "OVER") + " --max-vertex-error " + percentText(s.max_vertex_error);
     }
     if (s.max_error > 0) {
         const bool within = r.rms_relative <= s.max_error * 1.001;
@@ -275,8 +275,8 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
         const bool within = worst <= s.key_tolerance;
         line += std::string(": ") + (within ? "within" : "OVER") + " the --key-tolerance of " +
                 percentText(s.key_tolerance);
-        // Keys are added only where the skin strays between keys by more than twice its error at them: what is left
-        // is the skin's own error, which more bones or key corrections lower.
+        // Keys are added only where the skin strays between keys by more than its error at them: what is left is the
+        // skin's own error, which more bones or key corrections lower.
         if (!within) line += " (more --bones or --max-vertex-error lower it)";
         return line;
     }
@@ -469,11 +469,18 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
                       "~1e-5 only, so three.js (which does not normalise them) and Blender differ by ~1e-6 of the "
                       "diagonal");
     compress.add_option("--key-tolerance", s.key_tolerance,
-                        "Add a key midway between two keys where the skin strays there by more than E x the diagonal "
-                        "and twice the largest error at a key (up to 4 rounds), 0 .. 1; 0: only the input's keys")
+                        "Add a key between two keys where the skin strays there (sampled at 240 Hz and 7 points "
+                        "between every two keys) by more than E x the diagonal and its largest error at a key, "
+                        "0 .. 1; 0: only the input's keys")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
+    compress.add_option("--key-rounds", s.key_rounds,
+                        "At most N rounds of added keys (each round refits the bones at the new keys and writes the "
+                        "file again), 0 .. 32")
+        ->type_name("N")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 32));
     compress.add_option("--residual-targets", s.residual_targets,
                         "Also store what the bones miss as up to R morph targets per mesh, 0 .. 64: more bytes, much "
                         "lower error where the motion is not a skin (a collapse, a face); not with draco")
@@ -487,6 +494,13 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
+    compress.add_option("--normal-tolerance", s.normal_tolerance,
+                        "Where the skin turns the input's normals by more than DEGREES on some frame's average, or by "
+                        "more than 30 at some vertex, up to 8 morph targets that move normals alone (engines that "
+                        "skin normals, three.js, Babylon.js; Blender recomputes its own), 0 .. 90, 0 = none")
+        ->type_name("DEGREES")
+        ->capture_default_str()
+        ->check(numberIn(0.0, 90.0, "0 .. 90"));
     compress.add_flag("--signed-target-weights", s.signed_target_weights,
                       "With --residual-targets: weights in [-1, 1] instead of [0, 1] plus an offset target (fewer "
                       "bytes; Blender clamps negative weights and plays them wrong)");

@@ -176,6 +176,12 @@ struct Skinning {
                                           // 1 for addKeyCorrections's still-pose target); empty: 0 for every target
     int identity_bone = -1;               // a bone at the identity at every frame and in still (fallBackToIdentity):
                                           // its vertices move by morph targets alone; later refits keep it so
+    // Normal targets (fitNormals; empty: none): S more morph targets, written after `targets`, that move NORMAL
+    // alone (POSITION delta zero), weighted per frame, where the skin does not turn the stored normals as the
+    // input's turn. With them frame k shows, for vertex i, normalize(M_ki bind3 (normals.col(i) + sum_s v_ks g_si)),
+    // M_ki its blended 3x3 part; no clip playing, their weights are 0.
+    Eigen::MatrixXf normal_targets;         // 3S x V; block<3, 1>(3 * s, i) = g_si (the primitive's own space)
+    Eigen::MatrixXd normal_target_weights;  // F x S; (k, s) = v_ks
 };
 
 // Whether vertex i is weighted to Skinning::identity_bone (fallBackToIdentity): its morph targets alone place it.
@@ -218,13 +224,17 @@ struct Report {
     double max_error_still = 0;           // max vertex distance between the poses shown without animation (stillPose:
                                           // default morph weights, nodes and joints at rest), mesh units
     double max_error_still_relative = 0;  // max_error_still / D
-    double max_error_between_keys = -1;   // compress: max vertex distance at the midpoints of every two keys of the
-                                          // input, mesh units (< 0: not measured: no two keys, OBJ input, report)
+    double max_error_between_keys = -1;   // max vertex distance between keys (betweenKeyTimes: 240 Hz and 7 points
+                                          // between every two keys of either file), mesh units (< 0: not measured: no
+                                          // two keys, OBJ frames)
     double max_error_between_keys_relative = 0;  // max_error_between_keys / D
-    int keys_added = 0;                   // compress: midpoints added as keys where the skin strayed (src/fit/keys.cpp)
+    int keys_added = 0;                   // compress: keys added between the input's where the skin strayed
+                                          // (addKeysBetween)
     double normal_max_degrees = -1;       // largest angle between a reference and a candidate normal, over the
     double normal_mean_degrees = -1;      // instances where both have normals (hasFrameNormals), and their mean
                                           // over vertex-frames (< 0: not measured)
+    double normal_frame_mean_degrees = -1;  // the largest mean over the vertices of one instance at one frame
+                                            // (< 0: not measured)
     double kg_error = 0;                  // 100 * ||A - A'|| / ||A - E(A)||
     double diagonal = 0;                  // D: rest-pose bounding-box diagonal
     double bpvf_model = 0;                // the paper's model: 32*12*B/V + 32*B/F (dense float weights)
@@ -232,10 +242,12 @@ struct Report {
     int residual_targets = 0;             // set by the caller: residual morph targets per solved instance (at most)
     int correction_targets = 0;           // set by the caller: key-correction morph targets per solved instance (at
                                           // most; addKeyCorrections)
+    int normal_targets = 0;               // set by the caller: normal morph targets per solved instance (at most;
+                                          // fitNormals)
     int64_t corrected_vertices = 0;       // set by the caller: (vertex, key) pairs the corrections move, all instances
     int64_t fallback_vertices = 0;        // set by the caller: vertices at an identity bone, carried by morph targets
                                           // alone (fallBackToIdentity), all instances
-    int64_t target_bytes = 0;             // residual morph targets (ExportStats::target_bytes)
+    int64_t target_bytes = 0;             // residual, correction and normal morph targets (ExportStats::target_bytes)
     double bpvf_targets = 0;              // 8 * target_bytes / (V F)
     double bpvf_file = 0;                 // 8 * output file bytes / (V F)
     double bpvf_input_morph = 0;          // 8 * input morph-target bytes / (V F)
@@ -254,7 +266,7 @@ struct Report {
 // box of the compared reference rest poses together; the errors pool all compared instances.
 // Kept from `report` as the caller set them (the scenes cannot tell): bones, influences,
 // animation_bytes, skin_bytes, inverse_bind_bytes, target_bytes, residual_targets, correction_targets,
-// corrected_vertices, fallback_vertices, geometry_bytes, rounding_rms_*,
+// normal_targets, corrected_vertices, fallback_vertices, geometry_bytes, rounding_rms_*,
 // seconds, and output_bytes (0: taken from the
 // candidate's file size). Filled: everything else, bpvf_* from those counts (bpvf_model with
 // min(bones, V) bones per instance; 0 when bones is 0). Relative errors are 0 when D is 0.
@@ -332,13 +344,17 @@ struct CompressSettings {
     bool keep_vertex_order = false;  // meshopt only: keep the input's vertex order (else reordered for size)
     bool short_rotations = false;    // meshopt only: 16-bit joint rotations (their length is 1 to ~1e-5 only)
     // Fidelity
-    double key_tolerance = 0.01;  // add a key midway between two keys where the skin strays there by more than this
-                                  // x the diagonal (and twice the largest error at a key), 0 .. 1; 0: never
-    int key_rounds = 4;           // at most this many rounds of added keys, 0 .. 16
+    double key_tolerance = 0.01;  // add a key between two keys where the skin strays there (betweenKeyTimes: 240 Hz and
+                                  // 7 points between every two keys) by more than this x the diagonal (and its largest
+                                  // error at a key), 0 .. 1; 0: never. With max_vertex_error, the smaller of the two
+    int key_rounds = 8;           // at most this many rounds of added keys, 0 .. 32
     int residual_targets = 0;     // up to R morph targets per mesh for what the bones miss, 0 .. 64; not with draco
     bool signed_target_weights = false;  // residual target weights in [-1, 1] (fewer bits; Blender clamps them)
     double max_vertex_error = 0;  // > 0: bound the largest error at every key to this x the diagonal by sparse
                                   // correction morph targets, 0 .. 1; not with draco
+    double normal_tolerance = 2;  // degrees, 0 .. 90: where the skin turns the input's normals by more than this on
+                                  // a key's average or by more than 30 at some vertex, up to 8 morph targets that
+                                  // move normals alone (fitNormals); 0: none (the rest normals alone); none with draco
     // Input
     std::string rest_obj;         // a folder of OBJ frames: the rest pose (default: its first file)
     // Callbacks (optional). progress returning false cancels: compress() returns ErrorKind::cancelled and leaves

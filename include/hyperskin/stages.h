@@ -6,6 +6,7 @@
 #include <hyperskin/hyperskin.h>
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -107,6 +108,33 @@ QuantizedSkin quantizeSkin(const AnimatedMesh& mesh, int weight_bits, Skinning& 
 // NORMAL, else the input's. Positions do not change. A bone whose 3x3 part reflects turns the input's NORMAL
 // by up to 180 degrees; the fit turns it back where that bone dominates the vertex at every frame.
 Eigen::Matrix3Xf fitRestNormals(const AnimatedMesh& mesh, const Skinning& skinning);
+
+// Normal targets (src/fit/normal_targets.cpp): where the rest normals alone leave some frame's mean angle to the
+// input's normals above `tolerance`, or some angle above `worst`, up to max_targets morph targets that move NORMAL
+// alone, with per-frame weights (Skinning::normal_targets), fitted by alternating least squares on
+// |c M_ki bind3 (N_i + sum_s v_ks g_si) - n_ki|^2 (c = 1 / the shown normal's length, per vertex and frame): per vertex
+// its deltas with the weights fixed, per frame the weights with the deltas fixed, from the principal frame
+// directions of the world residual. Only vertices beyond the tolerance at some frame get deltas (the others stay
+// zero, so sparse storage keeps them small). The fewest targets (1, 2, 4, ...) that meet both bounds are kept, else
+// the count with the smallest largest frame mean, if it improves on none.
+struct NormalTargetSettings {
+    double tolerance = 2;  // degrees: bound on each frame's mean angle; 0: no normal targets
+    double worst = 30;     // degrees: bound on the largest angle
+    int max_targets = 8;
+    bool small_types = false;  // stored as normalized BYTE (KHR_mesh_quantization): each target is scaled to
+                               // the range [-1, 1] and rounded to its 1/127 steps, its weights refitted to that
+};
+// What fitNormals measured, on the skin as fitted (the file adds its own rounding): largest frame mean and largest
+// angle with the rest normals alone and with the normal targets.
+struct NormalFit {
+    int targets = 0;
+    int vertices = 0;  // vertices with a delta in some target
+    double frame_mean_before = 0, max_before = 0;
+    double frame_mean_after = 0, max_after = 0;
+};
+// Sets skinning.normals (fitRestNormals) and the normal targets (cleared first; none where the mesh has no
+// normals, hasFrameNormals, or the bounds already hold).
+NormalFit fitNormals(const AnimatedMesh& mesh, const NormalTargetSettings& settings, Skinning& skinning);
 
 // Where a file stores residual morph targets (residualTargetGrid): target t (world units) as to_world^-1 t, the
 // primitive's own units, on multiples of `step` there (0: floats).
@@ -229,8 +257,8 @@ struct ExportStats {
     int64_t animation_bytes = 0;     // sampler inputs and outputs of the joint channels
     int64_t skin_bytes = 0;          // JOINTS_n and WEIGHTS_n accessors
     int64_t inverse_bind_bytes = 0;  // inverse bind matrices
-    int64_t target_bytes = 0;        // residual morph targets (Skinning::targets); their weight channels count
-                                     // as animation
+    int64_t target_bytes = 0;        // residual morph targets (Skinning::targets) and normal targets
+                                     // (Skinning::normal_targets); their weight channels count as animation
     // Per scene mesh m: the input vertex of each written vertex (empty: the input's order). Re-imported
     // output is compared with the input after restoreVertexOrder.
     std::vector<std::vector<uint32_t>> vertex_order;
@@ -275,33 +303,51 @@ Status writeGltfBytes(const Scene& scene, const std::vector<Skinning>& skinnings
 // An engine interpolates the written joints between keys, the input its morph weights or nodes: both agree at
 // the keys, not necessarily in between. These find where they part, so that keys can be added there.
 
-// The midpoint of every two consecutive key times of each clip (none for a STEP clip) of every animated instance
-// of scene; an instance without frames gets none. Clip c of instance m keeps its animation; its midpoint n lies
-// between its keys n and n + 1. With `other` (the same file's instances in another file, e.g. the written one),
-// the keys of each clip are those of scene together with other's keys of the same animation inside the clip's
-// span, instance m with instance m: the midpoints of that union are where either file's interpolation can part
-// from the other's (`report IN OUT` where OUT has keys between IN's, as compress adds).
-SampleTimes midpointTimes(const Scene& scene, const Scene* other = nullptr);
+// The instants between keys at which the files are compared: between every two consecutive key times a < b of each
+// clip (none for a STEP clip) of every animated instance of scene, 7 evenly spaced ones ((a + b) / 2 among them) and
+// every multiple of 1/240 s inside (a, b), the grid at which a viewer resamples an animation densely (three.js's
+// mixer at 240 Hz from time 0); an instance without frames gets none. Clip c of instance m keeps its animation and
+// lists its samples in increasing time. With `other` (the same file's instances in another file, e.g. the written
+// one), the keys of each clip are those of scene together with other's keys of the same animation inside the clip's
+// span, instance m with instance m: between the keys of that union either file's interpolation can part from the
+// other's (`report IN OUT` where OUT has keys between IN's, as compress adds).
+SampleTimes betweenKeyTimes(const Scene& scene, const Scene* other = nullptr);
+
+// `times` in consecutive parts, each with about max_vertex_samples vertex-instants (vertices[m] per instant of
+// instance m) or fewer, every instance's times split at the same fractions; each part keeps every clip (its share
+// of the clip's range, possibly empty). Concatenating the parts' times per instance gives `times` again.
+std::vector<SampleTimes> splitSampleTimes(const SampleTimes& times, const std::vector<Eigen::Index>& vertices,
+                                          int64_t max_vertex_samples);
+
+// Evaluates one file at the given times (an import with ImportSettings::sample).
+using EvaluateAt = std::function<Status(const SampleTimes&, Scene&)>;
+
+// frameErrors between `reference` and `candidate` evaluated at `times` (betweenKeyTimes of scene, whose instances'
+// vertex counts size the parts: splitSampleTimes, a few tens of MB of positions at a time): errors[m] has one entry
+// per instant of times.times_per_mesh[m]. Errors: those of the evaluations and of frameErrors.
+Status errorsAtTimes(const Scene& scene, const SampleTimes& times, const EvaluateAt& reference,
+                     const EvaluateAt& candidate, std::vector<Eigen::VectorXd>& errors);
 
 // Largest vertex distance per frame between reference instance m and candidate instance m: per_mesh[m] has one
 // entry per reference frame (empty where the reference has no frames). A static candidate instance counts as its
 // still pose (stillPose). Errors: a missing candidate instance or shapes that differ -> !ok naming the mesh.
 Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<Eigen::VectorXd>& per_mesh);
 
-// Whether `times` has some time to sample (a clip with two keys, for midpointTimes).
+// Whether `times` has some time to sample (a clip with two keys, for betweenKeyTimes).
 bool anyTimes(const SampleTimes& times);
 
-// The report's largest vertex distance between keys from frameErrors at the midpoints (per instance; empty where
+// The report's largest vertex distance between keys from errorsAtTimes at betweenKeyTimes (per instance; empty where
 // an instance has none): max_error_between_keys, -1 where nothing was measured, and its share of report.diagonal.
-void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& midpoint_errors, Report& report);
+void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& between_errors, Report& report);
 
-// The key times of scene with midpoints added where the candidate strays between keys: the midpoint between keys
-// k and k + 1 (key_errors and midpoint_errors from frameErrors at scene's times and at `midpoints`) is added when
-// its error exceeds both tolerance * the instance's rest diagonal and twice the instance's largest error at a key.
-// times gets, per instance, the merged times and clips (the input to ImportSettings::sample). Returns how many
-// midpoints were added.
-int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::vector<Eigen::VectorXd>& key_errors,
-                   const std::vector<Eigen::VectorXd>& midpoint_errors, double tolerance, SampleTimes& times);
+// The key times of scene with keys added where the candidate strays between keys: between keys k and k + 1 the
+// instant of `between` (betweenKeyTimes of scene) with the largest error (between_errors, key_errors from
+// frameErrors at scene's key times) is added when that error exceeds both tolerance * the instance's rest diagonal
+// and the instance's largest error at a key (below which a key would not lower the file's largest error). times
+// gets, per instance, the merged times and clips (the input to ImportSettings::sample). Returns how many keys were
+// added.
+int addKeysBetween(const Scene& scene, const SampleTimes& between, const std::vector<Eigen::VectorXd>& key_errors,
+                   const std::vector<Eigen::VectorXd>& between_errors, double tolerance, SampleTimes& times);
 
 // A skinning solved for `solved_at` extended to mesh, the same instance at more key times (addKeysBetween's, every
 // time of solved_at among them, clip by clip): the weights and the transforms of the frames at the old times are

@@ -14,6 +14,11 @@ namespace {
 // left out: the node default gives the same pose.
 constexpr double kDefaultTolerance = 1e-7;
 
+// How far Blender may show a vertex from three.js between keys (keyPieces), as a fraction of the instance's rest
+// diagonal: half the 1e-4 that the engine-agreement tests allow, which leaves the rest to float rounding (Blender
+// evaluates in float32: about 3e-6 at keys) and to the sampling of keyPieces.
+constexpr double kEngineGap = 5e-5;
+
 // The JSON pointer of a KHR_animation_pointer channel ("" for any other channel).
 std::string animationPointer(const tinygltf::AnimationChannel& channel) {
     auto it = channel.target_extensions.find("KHR_animation_pointer");
@@ -59,10 +64,50 @@ void addChannel(tinygltf::Animation& animation, int input, int output, const std
     animation.channels.push_back(channel);
 }
 
+// The clip's key times with `pieces[k] - 1` more keys evenly between keys k and k + 1.
+std::vector<float> pieceTimes(const Eigen::VectorXf& times, size_t first, size_t count,
+                              const std::vector<int>& pieces) {
+    std::vector<float> out;
+    for (size_t k = first; k < first + count; ++k) {
+        out.push_back(times(Eigen::Index(k)));
+        if (k + 1 == first + count) break;
+        const double t0 = times(Eigen::Index(k)), t1 = times(Eigen::Index(k + 1));
+        const int n = pieces[k - first];
+        for (int i = 1; i < n; ++i) out.push_back(float(t0 + (t1 - t0) * i / n));
+    }
+    return out;
+}
+
+// One bone's channel values over a clip: translation and scale at its keys; R1 and R2 at its keys and at the keys
+// that keyPieces puts between them, on three.js's slerp (sampleBone).
+struct BoneValues {
+    std::vector<float> translation, scale, rotation, joint_rotation;
+    bool scaled = false, twisted = false;  // scale / R2 leave the node's own value somewhere
+
+    BoneValues(const BoneKeys& bone, size_t first, size_t count, const std::vector<int>& pieces) {
+        for (size_t k = first; k < first + count; ++k) {
+            for (int r = 0; r < 3; ++r) translation.push_back(float(bone.translation[k](r)));
+            for (int r = 0; r < 3; ++r) scale.push_back(float(bone.scale[k](r)));
+            const int n = k + 1 < first + count ? pieces[k - first] : 1;
+            for (int i = 0; i < n; ++i) {
+                const BoneSample sample = sampleBone(bone, k, double(i) / n);
+                for (int r = 0; r < 4; ++r) rotation.push_back(float(sample.rotation.coeffs()(r)));  // x y z w
+                for (int r = 0; r < 4; ++r) joint_rotation.push_back(float(sample.joint_rotation.coeffs()(r)));
+            }
+            // A channel is left out only where its keys stay at the node's own value, which engines show then.
+            scaled |= (bone.scale[k] - bone.rest_scale).cwiseAbs().maxCoeff() > kDefaultTolerance;
+            twisted |= (bone.rest_joint_rotation.conjugate() * bone.joint_rotation[k]).vec().norm() > kDefaultTolerance;
+        }
+    }
+};
+
 }  // namespace
 
-Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, bool from_document,
-                        const std::vector<BoneKeys>& bones, const BoneNodes& nodes, bool rigid, AccessorRoles& roles) {
+Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, const Skinning& skinning,
+                        bool from_document, const std::vector<BoneKeys>& bones, const BoneNodes& nodes, bool rigid,
+                        AccessorRoles& roles) {
+    const double diagonal =
+        mesh.rest.cols() ? double((mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).norm()) : 0.0;
     for (const ClipRange& clip : mesh.clips) {
         if (size_t(clip.animation) >= model.animations.size()) {
             if (from_document)
@@ -74,36 +119,37 @@ Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& 
         tinygltf::Animation& animation = model.animations[size_t(clip.animation)];
         if (!from_document && animation.name.empty()) animation.name = clip.name;
         const size_t first = size_t(clip.first_frame), count = size_t(clip.frame_count);
-        std::vector<float> times(count);
-        for (size_t k = 0; k < count; ++k) times[k] = mesh.times(Eigen::Index(first + k));
-        const int input = appendAccessor(model, buffer, times, kFloat, TINYGLTF_TYPE_SCALAR, false, -1, true);
-        roles.animation.insert(input);
         const std::string interpolation = clip.step ? "STEP" : "LINEAR";
-        auto keys = [&](int node, const char* path, const std::vector<float>& values, int type, std::set<int>& kind) {
+        // Key times: the clip's for translation and scale, which Blender interpolates as three.js does; with the
+        // keys Blender needs between them for the rotations (STEP keys jump in every engine alike).
+        const std::vector<int> whole(count > 1 ? count - 1 : 0, 1);
+        const std::vector<int> pieces =
+            clip.step ? whole : keyPieces(mesh, skinning, bones, first, count, kEngineGap * diagonal);
+        const int input = appendAccessor(model, buffer, pieceTimes(mesh.times, first, count, whole), kFloat,
+                                         TINYGLTF_TYPE_SCALAR, false, -1, true);
+        roles.animation.insert(input);
+        int rotation_input = input;
+        if (pieces != whole) {
+            rotation_input = appendAccessor(model, buffer, pieceTimes(mesh.times, first, count, pieces), kFloat,
+                                            TINYGLTF_TYPE_SCALAR, false, -1, true);
+            roles.animation.insert(rotation_input);
+        }
+        auto keys = [&](int times, int node, const char* path, const std::vector<float>& values, int type,
+                        std::set<int>& kind) {
             const int output = appendAccessor(model, buffer, values, kFloat, type, false, -1, false);
             roles.animation.insert(output);
             kind.insert(output);
-            addChannel(animation, input, output, interpolation, node, path);
+            addChannel(animation, times, output, interpolation, node, path);
         };
         for (size_t j = 0; j < bones.size(); ++j) {
-            const BoneKeys& bone = bones[j];
-            std::vector<float> translation, rotation, scale, joint_rotation;
-            bool scaled = false, twisted = false;
-            for (size_t k = first; k < first + count; ++k) {
-                for (int r = 0; r < 3; ++r) translation.push_back(float(bone.translation[k](r)));
-                for (int r = 0; r < 4; ++r) rotation.push_back(float(bone.rotation[k].coeffs()(r)));  // x y z w
-                for (int r = 0; r < 3; ++r) scale.push_back(float(bone.scale[k](r)));
-                for (int r = 0; r < 4; ++r) joint_rotation.push_back(float(bone.joint_rotation[k].coeffs()(r)));
-                // A channel is left out only where its keys stay at the node's own value, which engines show then.
-                scaled |= (bone.scale[k] - bone.rest_scale).cwiseAbs().maxCoeff() > kDefaultTolerance;
-                twisted |=
-                    (bone.rest_joint_rotation.conjugate() * bone.joint_rotation[k]).vec().norm() > kDefaultTolerance;
-            }
-            keys(nodes.bone[j], "translation", translation, TINYGLTF_TYPE_VEC3, roles.translations);
-            keys(nodes.bone[j], "rotation", rotation, TINYGLTF_TYPE_VEC4, roles.rotations);
-            if (scaled && !rigid) keys(nodes.bone[j], "scale", scale, TINYGLTF_TYPE_VEC3, roles.scales);
-            if (twisted && !rigid)
-                keys(nodes.joint[j], "rotation", joint_rotation, TINYGLTF_TYPE_VEC4, roles.rotations);
+            const BoneValues values(bones[j], first, count, pieces);
+            keys(input, nodes.bone[j], "translation", values.translation, TINYGLTF_TYPE_VEC3, roles.translations);
+            keys(rotation_input, nodes.bone[j], "rotation", values.rotation, TINYGLTF_TYPE_VEC4, roles.rotations);
+            if (values.scaled && !rigid)
+                keys(input, nodes.bone[j], "scale", values.scale, TINYGLTF_TYPE_VEC3, roles.scales);
+            if (values.twisted && !rigid)
+                keys(rotation_input, nodes.twist[j], "rotation", values.joint_rotation, TINYGLTF_TYPE_VEC4,
+                     roles.rotations);
         }
     }
     return Status{};

@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <Eigen/SVD>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -25,6 +26,12 @@ constexpr double kEqualSingularValues = 1e-6;
 // Rigid bones (ExportSettings::rigid): a transform whose 3x3 part differs from its nearest rotation by
 // more than this (max entry) is written as that rotation, with a warning.
 constexpr double kRigidTolerance = 1e-4;
+
+// keyPieces: the steps per piece at which the two interpolations are compared (the nlerp - slerp gap of a rotation
+// goes as u (1 - u) (1 - 2u), whose top at 0.21 and 0.79 is within 3 % of its value at 1/4 and 3/4), and the most
+// pieces an interval is cut into.
+constexpr int kGapSamples = 8;
+constexpr int kMaxPieces = 64;
 
 struct Decomposition {
     Matrix3d R1 = Matrix3d::Identity();
@@ -174,6 +181,88 @@ std::vector<Vector3d> pivots(const AnimatedMesh& mesh, const Skinning& skinning)
     return pivot;
 }
 
+// Per bone, the largest distance from its pivot of a rest vertex it drives (with a positive weight).
+std::vector<double> reaches(const AnimatedMesh& mesh, const Skinning& skinning, const std::vector<Vector3d>& pivot) {
+    std::vector<double> reach(pivot.size(), 0.0);
+    for (int i = 0; i < int(mesh.rest.cols()); ++i)
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, i); it; ++it)
+            if (it.value() > 0)
+                reach[size_t(it.row())] = std::max(
+                    reach[size_t(it.row())], (mesh.rest.col(i).cast<double>() - pivot[size_t(it.row())]).norm());
+    return reach;
+}
+
+// Blender's nlerp of two keys' quaternions (its importer flips a key whose dot with the one before is negative).
+Quaterniond nlerp(const Quaterniond& a, const Quaterniond& b, double u) {
+    const double sign = a.coeffs().dot(b.coeffs()) < 0 ? -1.0 : 1.0;
+    Quaterniond q;
+    q.coeffs() = (1 - u) * a.coeffs() + u * sign * b.coeffs();
+    return q.normalized();
+}
+
+// How Blender's linear part R1 diag(s) R2 of a bone differs from three.js's at u between samples a and b: Blender's
+// importer makes each rotation channel four fcurves, which Blender interpolates component by component and
+// normalises (nlerp), where three.js slerps; translation and scale are linear in both, so the gap is all here.
+Matrix3d linearGap(const BoneSample& a, const BoneSample& b, double u) {
+    const Eigen::DiagonalMatrix<double, 3> scale((1 - u) * a.scale + u * b.scale);
+    const Matrix3d three = a.rotation.slerp(u, b.rotation).toRotationMatrix() * scale *
+                           a.joint_rotation.slerp(u, b.joint_rotation).toRotationMatrix();
+    const Matrix3d blender = nlerp(a.rotation, b.rotation, u).toRotationMatrix() * scale *
+                             nlerp(a.joint_rotation, b.joint_rotation, u).toRotationMatrix();
+    return three - blender;
+}
+
+// The bones' samples over key k's interval cut into n equal pieces: samples[j][i] starts piece i of bone j.
+std::vector<std::vector<BoneSample>> pieceSamples(const std::vector<BoneKeys>& bones, size_t k, int n) {
+    std::vector<std::vector<BoneSample>> samples(bones.size());
+    for (size_t j = 0; j < bones.size(); ++j)
+        for (int i = 0; i <= n; ++i) samples[j].push_back(sampleBone(bones[j], k, double(i) / n));
+    return samples;
+}
+
+// Per bone, a bound on how far a point within its reach of its pivot strays from where three.js shows it on the
+// pieces: the gap's Frobenius norm times the reach.
+std::vector<double> reachGaps(const std::vector<BoneKeys>& bones, const std::vector<std::vector<BoneSample>>& samples) {
+    std::vector<double> gaps(bones.size(), 0.0);
+    for (size_t j = 0; j < bones.size(); ++j)
+        for (size_t i = 0; i + 1 < samples[j].size(); ++i)
+            for (int g = 1; g < kGapSamples; ++g) {
+                const Matrix3d gap = linearGap(samples[j][i], samples[j][i + 1], double(g) / kGapSamples);
+                gaps[j] = std::max(gaps[j], gap.norm() * bones[j].reach);
+            }
+    return gaps;
+}
+
+// The largest distance of a vertex from where three.js shows it on the pieces, |sum_j w_ij gap_j (x_i - c_j)| (the
+// translations agree), over the vertices that some bone with a bound above tolerance moves: the others are within
+// tolerance (a weighted mean of bounds within it), which is all that keyPieces needs to know of them.
+double vertexGap(const AnimatedMesh& mesh, const Skinning& skinning, const std::vector<BoneKeys>& bones,
+                 const std::vector<std::vector<BoneSample>>& samples, const std::vector<double>& bounds,
+                 double tolerance) {
+    std::vector<int> suspects;
+    for (int v = 0; v < int(mesh.rest.cols()); ++v)
+        for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, v); it; ++it)
+            if (bounds[size_t(it.row())] > tolerance) {
+                suspects.push_back(v);
+                break;
+            }
+    double largest = 0;
+    std::vector<Matrix3d> gaps(bones.size());
+    for (size_t i = 0; i + 1 < samples.front().size(); ++i)
+        for (int g = 1; g < kGapSamples; ++g) {
+            for (size_t j = 0; j < bones.size(); ++j)
+                gaps[j] = linearGap(samples[j][i], samples[j][i + 1], double(g) / kGapSamples);
+            for (int v : suspects) {
+                Vector3d gap = Vector3d::Zero();
+                for (Eigen::SparseMatrix<double>::InnerIterator it(skinning.weights, v); it; ++it)
+                    gap += it.value() * gaps[size_t(it.row())] *
+                           (mesh.rest.col(v).cast<double>() - bones[size_t(it.row())].pivot);
+                largest = std::max(largest, gap.norm());
+            }
+        }
+    return largest;
+}
+
 }  // namespace
 
 Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, std::vector<BoneKeys>& bones,
@@ -181,12 +270,14 @@ Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, 
     const int B = int(skinning.weights.rows());
     const int F = int(mesh.times.size());
     const std::vector<Vector3d> pivot = pivots(mesh, skinning);
+    const std::vector<double> reach = reaches(mesh, skinning, pivot);
     bones.assign(size_t(B), BoneKeys());
     double rigid_deviation = 0;  // rigid: largest |A - nearest rotation| over bones and frames
     std::string rigid_worst;
     for (int j = 0; j < B; ++j) {
         BoneKeys& bone = bones[size_t(j)];
         bone.pivot = pivot[size_t(j)];
+        bone.reach = reach[size_t(j)];
         bone.rest_translation = bone.pivot;
         if (skinning.still.cols() == skinning.transforms.cols() && skinning.still.rows() == 3) {
             // A mesh whose default morph weights are not zero: the joints rest where they show that pose.
@@ -197,6 +288,7 @@ Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, 
             bone.rest_rotation = still.rotation;
             bone.rest_scale = still.d.s;
             bone.rest_joint_rotation = still.joint_rotation;
+            bone.still = true;
         }
         BonePose previous;
         for (int k = 0; k < F; ++k) {
@@ -229,18 +321,26 @@ Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, 
 }
 
 // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2); a rigid bone is hs_bone_j alone
-// (T R), which is also its joint.
+// (T R), which is also its joint. Where an affine bone rests at a still pose, the vertices' joint is hs_bind_j, an
+// unanimated child of hs_joint_j: Blender's importer binds a joint whose parent is no joint at the rigid part of its
+// nodes' rest TRS (T R1 R2, the scale left out), which a still pose moves off the glTF's bind; with hs_joint_j no
+// joint and hs_bone_j one (bindJoint), that bind is the pivot again.
 BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, int skeleton,
                        int& bone_counter) {
     BoneNodes nodes;
     nodes.bone.resize(bones.size());
+    nodes.twist.resize(bones.size());
     nodes.joint.resize(bones.size());
+    auto add = [&](tinygltf::Node node) {
+        model.nodes.push_back(std::move(node));
+        return int(model.nodes.size()) - 1;
+    };
     for (size_t j = 0; j < bones.size(); ++j) {
         const BoneKeys& bone = bones[j];
+        const std::string number = std::to_string(bone_counter++);
         tinygltf::Node bone_node, joint_node;
-        bone_node.name = "hs_bone_" + std::to_string(bone_counter);
-        joint_node.name = "hs_joint_" + std::to_string(bone_counter);
-        ++bone_counter;
+        bone_node.name = "hs_bone_" + number;
+        joint_node.name = "hs_joint_" + number;
         bone_node.translation = {bone.rest_translation.x(), bone.rest_translation.y(), bone.rest_translation.z()};
         if (bone.rest_rotation.coeffs() != Quaterniond::Identity().coeffs()) {
             const Eigen::Vector4d q = bone.rest_rotation.coeffs();  // x y z w
@@ -253,18 +353,69 @@ BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bone
             joint_node.rotation = {q.x(), q.y(), q.z(), q.w()};
         }
         if (rigid) {
-            model.nodes.push_back(bone_node);
-            nodes.bone[j] = nodes.joint[j] = int(model.nodes.size()) - 1;
+            nodes.bone[j] = nodes.twist[j] = nodes.joint[j] = add(bone_node);
         } else {
-            model.nodes.push_back(joint_node);
-            nodes.joint[j] = int(model.nodes.size()) - 1;
-            bone_node.children.push_back(nodes.joint[j]);
-            model.nodes.push_back(bone_node);
-            nodes.bone[j] = int(model.nodes.size()) - 1;
+            if (bone.still) {
+                tinygltf::Node bind_node;
+                bind_node.name = "hs_bind_" + number;
+                nodes.joint[j] = add(bind_node);
+                joint_node.children.push_back(nodes.joint[j]);
+            }
+            nodes.twist[j] = add(joint_node);
+            if (!bone.still) nodes.joint[j] = nodes.twist[j];
+            bone_node.children.push_back(nodes.twist[j]);
+            nodes.bone[j] = add(bone_node);
         }
         model.nodes[size_t(skeleton)].children.push_back(nodes.bone[j]);
     }
     return nodes;
+}
+
+Eigen::Matrix4d bindJoint(const BoneKeys& bone) {
+    // Blender takes hs_bone_j's bind from the inverse of this (its parent, the skin's skeleton, counts as the
+    // identity): the pivot with R2^T of the rest pose, which hs_joint_j's rest R2 turns back, so that hs_bind_j binds
+    // at the pivot without rotation, where its inverse bind matrix (untranslate * bind * dequantize) puts it.
+    Eigen::Affine3d inverse_bind = Eigen::Affine3d::Identity();
+    inverse_bind.rotate(bone.rest_joint_rotation);
+    inverse_bind.translate(-bone.pivot);
+    return inverse_bind.matrix();
+}
+
+BoneSample sampleBone(const BoneKeys& bone, size_t k, double u) {
+    BoneSample sample{bone.translation[k], bone.scale[k], bone.rotation[k], bone.joint_rotation[k]};
+    if (u == 0 || k + 1 >= bone.translation.size()) return sample;
+    sample.translation = (1 - u) * bone.translation[k] + u * bone.translation[k + 1];
+    sample.scale = (1 - u) * bone.scale[k] + u * bone.scale[k + 1];
+    sample.rotation = bone.rotation[k].slerp(u, bone.rotation[k + 1]);
+    sample.joint_rotation = bone.joint_rotation[k].slerp(u, bone.joint_rotation[k + 1]);
+    return sample;
+}
+
+std::vector<int> keyPieces(const AnimatedMesh& mesh, const Skinning& skinning, const std::vector<BoneKeys>& bones,
+                           size_t first, size_t count, double tolerance) {
+    std::vector<int> pieces(count > 1 ? count - 1 : 0, 1);
+    for (size_t k = first; k + 1 < first + count && !bones.empty(); ++k) {
+        int& n = pieces[k - first];
+        while (n < kMaxPieces) {
+            // The bounds settle most intervals; the vertices are looked at where they do not.
+            const std::vector<std::vector<BoneSample>> samples = pieceSamples(bones, k, n);
+            const std::vector<double> bounds = reachGaps(bones, samples);
+            double gap = *std::max_element(bounds.begin(), bounds.end());
+            if (gap > tolerance) gap = vertexGap(mesh, skinning, bones, samples, bounds, tolerance);
+            if (gap <= tolerance) break;
+            // A piece's gap goes as the cube of its turn: the next try is where that would meet the tolerance.
+            n = std::min(kMaxPieces, std::max(n + 1, int(std::ceil(n * std::cbrt(gap / tolerance)))));
+        }
+        // As many as float key times can tell apart (an input that jumps has keys an ulp apart).
+        const double t0 = mesh.times(Eigen::Index(k)), t1 = mesh.times(Eigen::Index(k + 1));
+        auto distinct = [&] {
+            for (int i = 1; i <= n; ++i)
+                if (!(float(t0 + (t1 - t0) * i / n) > float(t0 + (t1 - t0) * (i - 1) / n))) return false;
+            return true;
+        };
+        while (n > 1 && !distinct()) --n;
+    }
+    return pieces;
 }
 
 }  // namespace hyperskin

@@ -23,9 +23,16 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace hyperskin {
+
+// Whether the POSITION of `mesh` is written in KHR_mesh_quantization integers: with quantize_mesh, except for points
+// and lines, which three.js draws unskinned, so that the dequantization in the inverse bind matrices never reaches them.
+inline bool quantizesPositions(const AnimatedMesh& mesh, const ExportSettings& settings) {
+    return settings.quantize_mesh && !mesh.points_or_lines;
+}
 
 constexpr int kArrayBuffer = TINYGLTF_TARGET_ARRAY_BUFFER;
 constexpr int kElementArrayBuffer = TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER;
@@ -215,6 +222,8 @@ struct BoneKeys {
     Eigen::Vector3d rest_translation = Eigen::Vector3d::Zero(), rest_scale = Eigen::Vector3d::Ones();
     Eigen::Quaterniond rest_rotation = Eigen::Quaterniond::Identity();
     Eigen::Quaterniond rest_joint_rotation = Eigen::Quaterniond::Identity();
+    bool still = false;   // the rest TRS is a still pose, not the bind pose (at the pivot, no rotation or scale)
+    double reach = 0;     // largest distance from the pivot of a rest vertex the bone drives (world units)
 };
 
 // The keys of the B bones of an instance (pivot: the weighted centroid of the rest vertices a bone drives), each
@@ -223,16 +232,38 @@ struct BoneKeys {
 Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, std::vector<BoneKeys>& bones,
                 std::vector<std::string>* warnings);
 
-// Node indices of the bones: bone[j] carries T R1 S (the channels' target), joint[j] R2 below it (the skin's joint);
-// a rigid bone is one node, both.
+// Node indices of the bones: bone[j] carries T R1 S (the channels' target), twist[j] R2 below it, joint[j] the skin's
+// joint that the vertices name: twist[j] itself, or below it an unanimated hs_bind_N where the bone rests at a still
+// pose (bindJoint); a rigid bone is one node, all three.
 struct BoneNodes {
-    std::vector<int> bone, joint;
+    std::vector<int> bone, twist, joint;
 };
 
-// Adds the bones' nodes below `skeleton`, at their rest TRS, named hs_bone_N / hs_joint_N with N counting on from
-// bone_counter over every skin of the file.
+// Adds the bones' nodes below `skeleton`, at their rest TRS, named hs_bone_N / hs_joint_N (/ hs_bind_N) with N
+// counting on from bone_counter over every skin of the file.
 BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, int skeleton,
                        int& bone_counter);
+
+// Blender's importer takes a joint's bind pose from its nodes' rest TRS (rotation and translation, not scale) unless
+// the node and its parent both are joints, and binds the mesh by it; where a bone rests at a still pose that is not
+// the bind pose, bone[j] is made a joint too (no vertex names it) with this inverse bind matrix, R2 at rest times a
+// move of the pivot to the origin, so that Blender's bind of joint[j] is at the pivot, as the glTF's.
+Eigen::Matrix4d bindJoint(const BoneKeys& bone);
+
+// A LINEAR clip's rotation channels: the number of equal pieces each interval between keys `first` ..
+// first + count - 1 is cut into, by keys on three.js's interpolation, so that Blender, which interpolates rotations
+// otherwise (nlerp where three.js slerps), shows every vertex within `tolerance` (world units) of three.js.
+// count - 1 entries, each 1 where none is needed.
+std::vector<int> keyPieces(const AnimatedMesh& mesh, const Skinning& skinning, const std::vector<BoneKeys>& bones,
+                           size_t first, size_t count, double tolerance);
+
+// Bone keys as three.js and hyperskin interpolate them at u in [0, 1] from key k to key k + 1: translation and scale
+// linearly, rotations by slerp (the keys' signs are continuous: the shorter way). u = 0 gives key k as it is.
+struct BoneSample {
+    Eigen::Vector3d translation, scale;
+    Eigen::Quaterniond rotation, joint_rotation;
+};
+BoneSample sampleBone(const BoneKeys& bone, size_t k, double u);
 
 // ---------------------------------------------------------------------------------------------
 // skin.cpp: JOINTS/WEIGHTS, inverse bind matrices, skins
@@ -243,6 +274,10 @@ struct SkinBuild {
     tinygltf::Skin skin;
     std::vector<float> inverse_binds;  // 16 per joint, column-major
     void addJoint(int node, const Eigen::Matrix4d& inverse_bind);
+    // Joints that no vertex names (bindJoint), which go after every other joint (finish) so that the vertices'
+    // joint numbers stay as jointLayout counts them.
+    std::vector<std::pair<int, Eigen::Matrix4d>> bind_only;
+    void finish();
 };
 
 // JOINTS_n/WEIGHTS_n of a solved primitive in place of any it had: the quantized streams where `quantized` has
@@ -269,10 +304,11 @@ void dropReplacedSkins(tinygltf::Model& model, const std::set<int>& replaced_ski
 
 // One animation per clip of the instance (its input animation), each with a sampler and channel per joint TRS path
 // (scale and joint rotation only where they leave the nodes' rest values, and not for rigid bones), at the clip's
-// key times. Without a document the animations are made (named after the clips). Errors: a clip that names an
-// animation the file lacks.
-Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, bool from_document,
-                        const std::vector<BoneKeys>& bones, const BoneNodes& nodes, bool rigid, AccessorRoles& roles);
+// key times; the rotations, of a LINEAR clip, also at the keys between them that Blender needs (keyPieces). Without a
+// document the animations are made (named after the clips). Errors: a clip that names an animation the file lacks.
+Status addJointChannels(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, const Skinning& skinning,
+                        bool from_document, const std::vector<BoneKeys>& bones, const BoneNodes& nodes, bool rigid,
+                        AccessorRoles& roles);
 
 // A sampler and channel that animate `node`'s morph weights over one clip (times, then per key the weights).
 void addWeightChannel(tinygltf::Model& model, int buffer, tinygltf::Animation& animation, int node, bool step,

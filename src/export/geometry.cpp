@@ -258,13 +258,14 @@ TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& se
     TargetGrid grid;
     grid.to_world = mesh.bind.topLeftCorner<3, 3>();
     const int bits = std::clamp(settings.position_bits, 8, 16);
-    if (settings.quantize_mesh && mesh.rest.cols() > 0) {  // quantizeGeometry's dequantization: a scale by its step
+    const bool quantized = quantizesPositions(mesh, settings);
+    if (quantized && mesh.rest.cols() > 0) {  // quantizeGeometry's dequantization: a scale by its step
         const Eigen::Matrix3Xd local = primitivePositions(mesh);
         if (local.allFinite())
             grid.to_world *= PositionGrid(local.rowwise().minCoeff(), local.rowwise().maxCoeff(), bits).step;
     }
     const double diagonal = boundingDiagonal(mesh.rest);
-    if (settings.quantize_mesh) {
+    if (quantized) {
         grid.step = 1.0;
         grid.small_types = true;
     } else if (settings.compression == Compression::meshopt && diagonal > 0 && std::isfinite(diagonal)) {
@@ -278,14 +279,14 @@ TargetGrid residualTargetGrid(const AnimatedMesh& mesh, const ExportSettings& se
 }
 
 Eigen::Matrix3Xf storedRest(const AnimatedMesh& mesh, const ExportSettings& settings) {
-    if ((!settings.quantize_mesh && settings.compression != Compression::draco) || mesh.rest.cols() == 0)
-        return mesh.rest;
+    const bool quantized = quantizesPositions(mesh, settings);
+    if ((!quantized && settings.compression != Compression::draco) || mesh.rest.cols() == 0) return mesh.rest;
     Eigen::Matrix3Xd local = primitivePositions(mesh);
     // A singular bind (a scale of 0) has no positions to store: NaN throughout, which callers refuse.
     if (!local.allFinite())
         return Eigen::Matrix3Xf::Constant(3, mesh.rest.cols(), std::numeric_limits<float>::quiet_NaN());
     const int bits = std::clamp(settings.position_bits, 8, 16);
-    if (!settings.quantize_mesh) {
+    if (!quantized) {
         // Draco quantizes the float positions itself, in float arithmetic (draco::Quantizer and Dequantizer):
         // q = floor((v - min) * steps / range + 0.5), v' = min + q * (range / steps).
         const Eigen::Vector3f lo = local.rowwise().minCoeff().cast<float>();

@@ -85,7 +85,7 @@ Status convertInstance(const ExportInput& input, tinygltf::Model& model, int buf
     // Quantized positions: POSITION = dequantize^-1 * original; the inverse bind matrices undo it (a skinned mesh
     // ignores its node's transform, so the joints are the only place for it).
     Eigen::Matrix4d dequantize = Eigen::Matrix4d::Identity();
-    if (settings.quantize_mesh) {
+    if (quantizesPositions(am, settings)) {
         Status status = quantizeGeometry(model, buffer, primitive, am.label, settings.position_bits, dequantize);
         if (!status.ok) return status;
     }
@@ -104,6 +104,8 @@ Status convertInstance(const ExportInput& input, tinygltf::Model& model, int buf
         Eigen::Affine3d untranslate = Eigen::Affine3d::Identity();
         untranslate.translate(-bones[j].pivot);
         node.skin.addJoint(bone_nodes.joint[j], untranslate.matrix() * am.bind * dequantize);
+        if (bone_nodes.joint[j] != bone_nodes.twist[j])
+            node.skin.bind_only.emplace_back(bone_nodes.bone[j], bindJoint(bones[j]));
     }
 
     status = addSkinAttributes(model, buffer, am, skinning, m < input.quantized.size() ? &input.quantized[m] : nullptr,
@@ -127,8 +129,8 @@ Status convertInstance(const ExportInput& input, tinygltf::Model& model, int buf
         if (!status.ok) return status;
     }
     conversion.solved.push_back(SolvedPrimitive{node.mesh, prim, am.label});
-    return addJointChannels(model, buffer, am, input.scene.document != nullptr, bones, bone_nodes, settings.rigid,
-                            roles);
+    return addJointChannels(model, buffer, am, skinning, input.scene.document != nullptr, bones, bone_nodes,
+                            settings.rigid, roles);
 }
 
 // Primitives without a solve: bound to the static joint (identity under the skeleton, IBM = the node's bind
@@ -300,6 +302,7 @@ Status convertNode(const ExportInput& input, int node_index, const std::vector<s
     if (!status.ok) return status;
     dropNodeTransform(model, node_index);
 
+    node.skin.finish();
     tinygltf::Skin& skin = node.skin.skin;
     skin.inverseBindMatrices =
         appendAccessor(model, buffer, node.skin.inverse_binds, kFloat, TINYGLTF_TYPE_MAT4, false, -1, false);

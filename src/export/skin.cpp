@@ -128,6 +128,11 @@ void SkinBuild::addJoint(int node, const Eigen::Matrix4d& inverse_bind) {
         for (int r = 0; r < 4; ++r) inverse_binds.push_back(float(inverse_bind(r, c)));
 }
 
+void SkinBuild::finish() {
+    for (const auto& [node, inverse_bind] : bind_only) addJoint(node, inverse_bind);
+    bind_only.clear();
+}
+
 Status addSkinAttributes(tinygltf::Model& model, int buffer, const AnimatedMesh& mesh, const Skinning& skinning,
                          const QuantizedSkin* quantized, int joint_offset, int joint_type,
                          tinygltf::Primitive& primitive, std::set<int>& skin_accessors,

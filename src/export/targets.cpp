@@ -14,6 +14,9 @@ namespace {
 
 using Eigen::Vector3d;
 
+// EXT_meshopt_compression's fixed-point step for float NORMAL deltas: about 0.014 degrees of a unit normal.
+constexpr double kNormalStep = 1.0 / 4096;
+
 // Whole numbers (floats within rounding of them) as a non-normalized integer VEC3 vertex accessor of type T.
 template <typename T>
 int appendWholeVec3(tinygltf::Model& model, int buffer, const std::vector<float>& values, int component_type) {
@@ -76,6 +79,31 @@ bool hasResidualTargets(const AnimatedMesh& mesh, const Skinning& skinning) {
     return hasTargets(skinning, mesh.times.size(), mesh.rest.cols());
 }
 
+// Whether instance m has normal targets (Skinning::normal_targets) that fit it.
+bool hasNormalTargets(const AnimatedMesh& mesh, const Skinning& skinning) {
+    const Eigen::Index S = skinning.normal_target_weights.cols();
+    return S > 0 && skinning.normal_target_weights.rows() == mesh.times.size() &&
+           skinning.normal_targets.rows() == 3 * S && skinning.normal_targets.cols() == mesh.rest.cols() &&
+           skinning.normals.cols() == mesh.rest.cols();
+}
+
+// Instance m's morph targets: its residual targets (R), then its normal targets (S).
+struct TargetCounts {
+    int residual = 0, normal = 0;
+    int total() const { return residual + normal; }
+};
+TargetCounts targetCounts(const AnimatedMesh& mesh, const Skinning& skinning) {
+    TargetCounts counts;
+    if (hasResidualTargets(mesh, skinning)) counts.residual = int(skinning.target_weights.cols());
+    if (hasNormalTargets(mesh, skinning)) counts.normal = int(skinning.normal_target_weights.cols());
+    return counts;
+}
+
+// The weight at frame k of an instance's target r (its residual targets, then its normal targets).
+double targetWeight(const Skinning& skinning, const TargetCounts& counts, int r, Eigen::Index k) {
+    return r < counts.residual ? skinning.target_weights(k, r) : skinning.normal_target_weights(k, r - counts.residual);
+}
+
 // Where a node's targets go: instance ordered[o]'s take slots offset[o] .. offset[o] + R_o of every primitive;
 // owner[p] = the o whose instance primitive p is (-1: none with targets); every instance with targets shares
 // `timeline`'s key times.
@@ -93,7 +121,8 @@ Status targetLayout(const ExportInput& input, const std::vector<InstanceSlot>& s
         const AnimatedMesh& am = input.scene.meshes[node.ordered[o]];
         const Skinning& skinning = input.skinnings[node.ordered[o]];
         layout.offset[o] = layout.total;
-        if (!hasResidualTargets(am, skinning)) continue;
+        const TargetCounts counts = targetCounts(am, skinning);
+        if (counts.total() == 0) continue;
         if (input.settings.compression == Compression::draco)
             return Status::error(am.label + ": residual morph targets cannot be written with Draco (it stores the "
                                             "vertices in its own order, which the targets would have to follow)");
@@ -104,27 +133,18 @@ Status targetLayout(const ExportInput& input, const std::vector<InstanceSlot>& s
                                  "'s; residual morph targets are animated per node, at one set of key times");
         layout.timeline = timeline ? timeline : &am;
         layout.owner[size_t(slots[node.ordered[o]].primitive)] = int(o);
-        layout.total += int(skinning.target_weights.cols());
+        layout.total += counts.total();
     }
     return Status{};
 }
 
-// One morph target's POSITION accessor (values: count x 3, the primitive's units). With quantize_mesh the targets
-// are whole position units (residualTargetGrid): BYTE or SHORT where they fit (KHR_mesh_quantization), else floats
-// (a collapse can need rest displacements of several times the mesh's size).
-int appendTarget(tinygltf::Model& model, int buffer, const std::vector<float>& values, bool quantize_mesh,
-                 bool meshopt) {
+// A morph target's VEC3 accessor of `values` in the units of `component` (BYTE, SHORT: whole numbers; FLOAT).
+// Mostly zeros (the key corrections, normal targets): a sparse accessor, where its indices and values take less than
+// the dense data would (with meshopt, a quarter of it: the codec packs runs of zeros into a few bits; the sparse
+// indices are then UNSIGNED_INT, whose byte columns the codec's deltas suit).
+int appendTargetAccessor(tinygltf::Model& model, int buffer, const std::vector<float>& values, int component,
+                         bool meshopt) {
     const size_t count = values.size() / 3;
-    float largest = 0;
-    bool whole = quantize_mesh;
-    for (float v : values) {
-        largest = std::max(largest, std::abs(v));
-        whole = whole && std::abs(v - std::round(v)) < 1e-2f;
-    }
-    const int component = whole && largest <= 127.0f ? kByte : whole && largest <= 32767.0f ? kShort : kFloat;
-    // Mostly zeros (the key corrections): a sparse accessor, where its indices and values take less than the
-    // dense data would (with meshopt, a quarter of it: the codec packs runs of zeros into a few bits; the
-    // sparse indices are then UNSIGNED_INT, whose byte columns the codec's deltas suit).
     const size_t element = component == kByte ? 3 : component == kShort ? 6 : 12;
     size_t nonzero = 0;
     for (size_t n = 0; n < count; ++n)
@@ -142,6 +162,21 @@ int appendTarget(tinygltf::Model& model, int buffer, const std::vector<float>& v
                : appendAccessor(model, buffer, values, kFloat, TINYGLTF_TYPE_VEC3, false, kArrayBuffer, true);
 }
 
+// One morph target's POSITION accessor (values: count x 3, the primitive's units). With quantize_mesh the targets
+// are whole position units (residualTargetGrid): BYTE or SHORT where they fit (KHR_mesh_quantization), else floats
+// (a collapse can need rest displacements of several times the mesh's size).
+int appendTarget(tinygltf::Model& model, int buffer, const std::vector<float>& values, bool quantize_mesh,
+                 bool meshopt) {
+    float largest = 0;
+    bool whole = quantize_mesh;
+    for (float v : values) {
+        largest = std::max(largest, std::abs(v));
+        whole = whole && std::abs(v - std::round(v)) < 1e-2f;
+    }
+    const int component = whole && largest <= 127.0f ? kByte : whole && largest <= 32767.0f ? kShort : kFloat;
+    return appendTargetAccessor(model, buffer, values, component, meshopt);
+}
+
 // Slot `slot` of primitive p's targets, count x 3 values in its stored units: its owner's target turned into them
 // (the stored POSITION's space, vertices in their stored order), zeros where the slot is another instance's.
 std::vector<float> targetValues(const ExportInput& input, const std::vector<std::vector<uint32_t>>& vertex_order,
@@ -152,7 +187,7 @@ std::vector<float> targetValues(const ExportInput& input, const std::vector<std:
     if (owner < 0) return values;
     const size_t o = size_t(owner), m = node.ordered[o];
     const int r = slot - layout.offset[o];
-    if (r < 0 || r >= int(input.skinnings[m].target_weights.cols())) return values;
+    if (r < 0 || r >= targetCounts(input.scene.meshes[m], input.skinnings[m]).residual) return values;
     const Eigen::Matrix3d to_stored = (input.scene.meshes[m].bind * node.dequantize[o]).topLeftCorner<3, 3>().inverse();
     const std::vector<uint32_t>& order = vertex_order[m];
     for (size_t n = 0; n < count; ++n) {
@@ -163,6 +198,53 @@ std::vector<float> targetValues(const ExportInput& input, const std::vector<std:
     return values;
 }
 
+// Slot `slot` of primitive p's targets as a NORMAL delta, count x 3 values in the primitive's own space (vertices in
+// their stored order): its owner's normal target; empty where the slot is none.
+std::vector<float> normalValues(const ExportInput& input, const std::vector<std::vector<uint32_t>>& vertex_order,
+                                const NodeInstances& node, const TargetLayout& layout, size_t p, int slot,
+                                size_t count) {
+    const int owner = layout.owner[p];
+    if (owner < 0) return {};
+    const size_t o = size_t(owner), m = node.ordered[o];
+    const Skinning& skinning = input.skinnings[m];
+    const TargetCounts counts = targetCounts(input.scene.meshes[m], skinning);
+    const int s = slot - layout.offset[o] - counts.residual;
+    if (s < 0 || s >= counts.normal || size_t(skinning.normal_targets.cols()) != count) return {};
+    std::vector<float> values(3 * count);
+    const std::vector<uint32_t>& order = vertex_order[m];
+    for (size_t n = 0; n < count; ++n) {
+        const Eigen::Index i = order.empty() ? Eigen::Index(n) : Eigen::Index(order[n]);
+        for (int a = 0; a < 3; ++a) values[3 * n + size_t(a)] = skinning.normal_targets(3 * s + a, i);
+    }
+    return values;
+}
+
+// A NORMAL delta accessor: with quantize_mesh, where every value is within [-1, 1], normalized BYTE where every value
+// is a whole number of its steps (fitNormals rounds them to BYTE's or SHORT's), else normalized SHORT
+// (KHR_mesh_quantization); floats otherwise; sparse where mostly zero, as appendTarget. No min and max (only POSITION
+// needs them).
+int appendNormalTarget(tinygltf::Model& model, int buffer, const std::vector<float>& values, bool quantize_mesh,
+                       bool meshopt) {
+    auto steps = [&](float units) {
+        return std::all_of(values.begin(), values.end(), [units](float v) {
+            return std::abs(v) <= 1.0f && std::abs(v * units - std::round(v * units)) < 1e-3f;
+        });
+    };
+    const bool unit =
+        quantize_mesh && std::all_of(values.begin(), values.end(), [](float v) { return std::abs(v) <= 1.0f; });
+    const int component = !unit ? kFloat : steps(127.0f) ? kByte : kShort;
+    const float units = component == kByte ? 127.0f : component == kShort ? 32767.0f : 1.0f;
+    std::vector<float> stored = values;
+    if (component != kFloat)
+        for (float& v : stored) v = std::round(v * units);
+    const int accessor = appendTargetAccessor(model, buffer, stored, component, meshopt);
+    tinygltf::Accessor& written = model.accessors[size_t(accessor)];
+    written.normalized = component != kFloat;
+    written.minValues.clear();
+    written.maxValues.clear();
+    return accessor;
+}
+
 // The targets' weights: the mesh's defaults (no clip playing: the skin alone, as at rest, but for targets with a
 // default weight, the still pose's corrections, Skinning::target_defaults), and one weight channel per clip of
 // the timeline on the node.
@@ -171,8 +253,8 @@ Status addTargetWeights(const ExportInput& input, tinygltf::Model& model, int bu
     mesh.weights.assign(size_t(layout.total), 0.0);
     for (size_t o = 0; o < node.ordered.size(); ++o) {
         const Skinning& skinning = input.skinnings[node.ordered[o]];
-        if (!hasResidualTargets(input.scene.meshes[node.ordered[o]], skinning)) continue;
-        for (Eigen::Index r = 0; r < skinning.target_weights.cols(); ++r)
+        const TargetCounts counts = targetCounts(input.scene.meshes[node.ordered[o]], skinning);
+        for (int r = 0; r < counts.residual; ++r)  // normal targets: 0
             mesh.weights[size_t(layout.offset[o] + r)] = targetDefault(skinning, r);
     }
     const AnimatedMesh& timeline = *layout.timeline;
@@ -185,9 +267,9 @@ Status addTargetWeights(const ExportInput& input, tinygltf::Model& model, int bu
         for (size_t k = first; k < first + frames; ++k) {
             times[k - first] = timeline.times(Eigen::Index(k));
             for (size_t m : node.ordered) {
-                if (!hasResidualTargets(input.scene.meshes[m], input.skinnings[m])) continue;
-                for (Eigen::Index r = 0; r < input.skinnings[m].target_weights.cols(); ++r)
-                    weights.push_back(float(input.skinnings[m].target_weights(Eigen::Index(k), r)));
+                const TargetCounts counts = targetCounts(input.scene.meshes[m], input.skinnings[m]);
+                for (int r = 0; r < counts.total(); ++r)
+                    weights.push_back(float(targetWeight(input.skinnings[m], counts, r, Eigen::Index(k))));
             }
         }
         addWeightChannel(model, buffer, model.animations[size_t(clip.animation)], node.node, clip.step, times, weights,
@@ -199,8 +281,9 @@ Status addTargetWeights(const ExportInput& input, tinygltf::Model& model, int bu
 }  // namespace
 
 // Every primitive of a mesh has the same targets (glTF), so instance o's targets take slots offset_o .. offset_o +
-// R_o of every primitive, zeros where the primitive is another's. Their weights are one channel per clip on the
-// node, at the joints' key times, which the instances of a node share (they follow the node's channels).
+// R_o + S_o of every primitive (its residual targets, then its normal targets, whose POSITION is zero and NORMAL the
+// delta, where the primitive has NORMAL), zeros where the primitive is another's. Their weights are one channel per
+// clip on the node, at the joints' key times, which the instances of a node share (they follow the node's channels).
 // Positions: floats in the primitive's own space (with EXT_meshopt_compression in fixed point, residualTargetGrid).
 Status addResidualTargets(const ExportInput& input, tinygltf::Model& model, int buffer,
                           const std::vector<InstanceSlot>& slots,
@@ -232,6 +315,12 @@ Status addResidualTargets(const ExportInput& input, tinygltf::Model& model, int 
             primitive.targets[size_t(slot)]["POSITION"] = accessor;
             roles.targets.insert(accessor);
             if (owner >= 0) roles.target_steps[accessor] = owner_step;
+            const std::vector<float> normals = normalValues(input, vertex_order, node, layout, p, slot, count);
+            if (normals.empty() || !primitive.attributes.count("NORMAL")) continue;
+            const int normal = appendNormalTarget(model, buffer, normals, input.settings.quantize_mesh, meshopt);
+            primitive.targets[size_t(slot)]["NORMAL"] = normal;
+            roles.targets.insert(normal);
+            roles.target_steps[normal] = kNormalStep;
         }
     }
     return addTargetWeights(input, model, buffer, node, layout, mesh, roles);

@@ -27,6 +27,13 @@ void keepIdentityBone(const Skinning& skinning, Eigen::MatrixXd& transforms) {
 // farther off than the converged fit.
 constexpr int kRigidFitSweeps = 2000;
 
+// Between two keys the error is sampled at this many evenly spaced instants and on this grid (Hz).
+constexpr int kEvenSamples = 7;
+constexpr double kBetweenKeysRate = 240.0;
+
+// errorsAtTimes evaluates both scenes at most this many vertex-instants at a time (48 MB of float positions each).
+constexpr int64_t kMaxVertexSamples = int64_t(1) << 22;
+
 void fitFrames(const AnimatedMesh& frames, const Eigen::SparseMatrix<double>& weights, Eigen::MatrixXd& transforms,
                bool rigid) {
     if (rigid)
@@ -38,8 +45,27 @@ void fitFrames(const AnimatedMesh& frames, const Eigen::SparseMatrix<double>& we
 
 }  // namespace
 
-SampleTimes midpointTimes(const Scene& scene, const Scene* other) {
-    SampleTimes midpoints;
+namespace {
+
+// The instants strictly between two key times a < b that the error is measured at: kEvenSamples evenly spaced ones
+// (the midpoint among them) and every multiple of 1 / kBetweenKeysRate, the grid at which a viewer resamples an
+// animation densely (three.js's mixer at 240 Hz from time 0). Appended to `times` in increasing order.
+void samplesBetween(float a, float b, std::vector<float>& times) {
+    std::vector<float> between;
+    for (int i = 1; i <= kEvenSamples; ++i)
+        between.push_back(float(double(a) + (double(b) - double(a)) * i / (kEvenSamples + 1)));
+    for (double g = std::ceil(double(a) * kBetweenKeysRate); g / kBetweenKeysRate < double(b); g += 1.0)
+        between.push_back(float(g / kBetweenKeysRate));
+    std::sort(between.begin(), between.end());
+    between.erase(std::unique(between.begin(), between.end()), between.end());
+    for (float t : between)
+        if (t > a && t < b) times.push_back(t);  // keys one float apart: no time between
+}
+
+}  // namespace
+
+SampleTimes betweenKeyTimes(const Scene& scene, const Scene* other) {
+    SampleTimes between_keys;
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
         const AnimatedMesh* partner = other && m < other->meshes.size() && other->meshes[m].animated &&
@@ -65,15 +91,65 @@ SampleTimes midpointTimes(const Scene& scene, const Scene* other) {
                                         keys.push_back(partner->times[k]);
                     std::sort(keys.begin(), keys.end());
                     keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-                    for (size_t k = 0; k + 1 < keys.size(); ++k) times.push_back(0.5f * (keys[k] + keys[k + 1]));
+                    for (size_t k = 0; k + 1 < keys.size(); ++k) samplesBetween(keys[k], keys[k + 1], times);
                 }
                 between.frame_count = int(times.size()) - between.first_frame;
                 clips.push_back(between);
             }
-        midpoints.times_per_mesh.push_back(Eigen::Map<const Eigen::VectorXf>(times.data(), Eigen::Index(times.size())));
-        midpoints.clips_per_mesh.push_back(std::move(clips));
+        between_keys.times_per_mesh.push_back(
+            Eigen::Map<const Eigen::VectorXf>(times.data(), Eigen::Index(times.size())));
+        between_keys.clips_per_mesh.push_back(std::move(clips));
     }
-    return midpoints;
+    return between_keys;
+}
+
+std::vector<SampleTimes> splitSampleTimes(const SampleTimes& times, const std::vector<Eigen::Index>& vertices,
+                                          int64_t max_vertex_samples) {
+    int64_t total = 0;
+    for (size_t m = 0; m < times.times_per_mesh.size(); ++m)
+        total += int64_t(times.times_per_mesh[m].size()) * int64_t(m < vertices.size() ? vertices[m] : 1);
+    const int64_t parts = std::max<int64_t>(1, (total + max_vertex_samples - 1) / std::max<int64_t>(1, max_vertex_samples));
+    std::vector<SampleTimes> chunks(static_cast<size_t>(parts));
+    for (int64_t p = 0; p < parts; ++p)
+        for (size_t m = 0; m < times.times_per_mesh.size(); ++m) {
+            const Eigen::Index n = times.times_per_mesh[m].size();
+            const Eigen::Index begin = Eigen::Index(int64_t(n) * p / parts), end = Eigen::Index(int64_t(n) * (p + 1) / parts);
+            chunks[size_t(p)].times_per_mesh.push_back(times.times_per_mesh[m].segment(begin, end - begin));
+            std::vector<ClipRange> clips;
+            for (ClipRange clip : times.clips_per_mesh[m]) {
+                const Eigen::Index first = std::clamp<Eigen::Index>(clip.first_frame, begin, end);
+                const Eigen::Index last = std::clamp<Eigen::Index>(clip.first_frame + clip.frame_count, begin, end);
+                clip.first_frame = int(first - begin);
+                clip.frame_count = int(last - first);
+                clips.push_back(clip);
+            }
+            chunks[size_t(p)].clips_per_mesh.push_back(std::move(clips));
+        }
+    return chunks;
+}
+
+Status errorsAtTimes(const Scene& scene, const SampleTimes& times, const EvaluateAt& reference,
+                     const EvaluateAt& candidate, std::vector<Eigen::VectorXd>& errors) {
+    errors.assign(times.times_per_mesh.size(), Eigen::VectorXd());
+    std::vector<Eigen::Index> vertices;
+    for (const AnimatedMesh& mesh : scene.meshes) vertices.push_back(mesh.rest.cols());
+    std::vector<Eigen::Index> filled(times.times_per_mesh.size(), 0);
+    for (const SampleTimes& chunk : splitSampleTimes(times, vertices, kMaxVertexSamples)) {
+        if (!anyTimes(chunk)) continue;
+        Scene at_reference, at_candidate;
+        Status status = reference(chunk, at_reference);
+        if (status.ok) status = candidate(chunk, at_candidate);
+        std::vector<Eigen::VectorXd> part;
+        if (status.ok) status = frameErrors(at_reference, at_candidate, part);
+        if (!status.ok) return status;
+        for (size_t m = 0; m < errors.size() && m < part.size(); ++m) {
+            if (part[m].size() == 0) continue;
+            errors[m].conservativeResize(filled[m] + part[m].size());
+            errors[m].segment(filled[m], part[m].size()) = part[m];
+            filled[m] += part[m].size();
+        }
+    }
+    return {};
 }
 
 bool anyTimes(const SampleTimes& times) {
@@ -82,9 +158,9 @@ bool anyTimes(const SampleTimes& times) {
     return false;
 }
 
-void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& midpoint_errors, Report& report) {
+void setErrorBetweenKeys(const std::vector<Eigen::VectorXd>& between_errors, Report& report) {
     report.max_error_between_keys = -1;
-    for (const Eigen::VectorXd& e : midpoint_errors)
+    for (const Eigen::VectorXd& e : between_errors)
         if (e.size() > 0) report.max_error_between_keys = std::max(report.max_error_between_keys, e.maxCoeff());
     report.max_error_between_keys_relative =
         report.max_error_between_keys >= 0 && report.diagonal > 0 ? report.max_error_between_keys / report.diagonal : 0;
@@ -118,35 +194,44 @@ Status frameErrors(const Scene& reference, const Scene& candidate, std::vector<E
     return {};
 }
 
-int addKeysBetween(const Scene& scene, const SampleTimes& midpoints, const std::vector<Eigen::VectorXd>& key_errors,
-                   const std::vector<Eigen::VectorXd>& midpoint_errors, double tolerance, SampleTimes& times) {
+int addKeysBetween(const Scene& scene, const SampleTimes& between, const std::vector<Eigen::VectorXd>& key_errors,
+                   const std::vector<Eigen::VectorXd>& between_errors, double tolerance, SampleTimes& times) {
     int added = 0;
     times = SampleTimes();
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
         std::vector<float> merged;
         std::vector<ClipRange> clips;
-        const bool measured = m < midpoints.clips_per_mesh.size() && m < key_errors.size() &&
-                              m < midpoint_errors.size() && key_errors[m].size() == mesh.times.size() &&
-                              midpoint_errors[m].size() == midpoints.times_per_mesh[m].size();
-        // Twice the largest error at any key: between keys the skin may stray as far as the report says it does
-        // at the keys, give or take; keys are spent only where it strays beyond that (and the tolerance).
+        const bool measured = m < between.clips_per_mesh.size() && m < key_errors.size() &&
+                              m < between_errors.size() && key_errors[m].size() == mesh.times.size() &&
+                              between_errors[m].size() == between.times_per_mesh[m].size();
+        // Keys are spent where the skin strays beyond both the tolerance and its largest error at a key: below
+        // that, a key would not lower the file's largest error.
         const double worst_key = measured && key_errors[m].size() > 0 ? key_errors[m].maxCoeff() : 0.0;
-        const double floor = std::max(tolerance * boundingDiagonal(mesh.rest), 2.0 * worst_key);
+        const double floor = std::max(tolerance * boundingDiagonal(mesh.rest), worst_key);
         for (size_t c = 0; c < mesh.clips.size(); ++c) {
             const ClipRange& clip = mesh.clips[c];
             ClipRange grown = clip;
             grown.first_frame = int(merged.size());
-            const ClipRange* between = measured && c < midpoints.clips_per_mesh[m].size()
-                                           ? &midpoints.clips_per_mesh[m][c] : nullptr;
+            const ClipRange* samples = measured && c < between.clips_per_mesh[m].size()
+                                           ? &between.clips_per_mesh[m][c] : nullptr;
+            int s = samples ? samples->first_frame : 0;
+            const int s_end = samples ? samples->first_frame + samples->frame_count : 0;
             for (int k = clip.first_frame; k < clip.first_frame + clip.frame_count; ++k) {
                 merged.push_back(mesh.times[k]);
-                const int n = k - clip.first_frame;  // interval n of the clip: keys k, k + 1
-                if (!between || n >= between->frame_count) continue;
-                const double error = midpoint_errors[m][between->first_frame + n];
-                const float t = midpoints.times_per_mesh[m][between->first_frame + n];
-                if (error > floor && t > mesh.times[k] && t < mesh.times[k + 1]) {  // keys one float apart: no time between
-                    merged.push_back(t);
+                if (k + 1 >= clip.first_frame + clip.frame_count) break;
+                // The worst sample between keys k and k + 1 becomes a key where it strays.
+                double worst = -1;
+                float at = 0;
+                for (; s < s_end && between.times_per_mesh[m][s] < mesh.times[k + 1]; ++s) {
+                    const float t = between.times_per_mesh[m][s];
+                    if (t > mesh.times[k] && between_errors[m][s] > worst) {
+                        worst = between_errors[m][s];
+                        at = t;
+                    }
+                }
+                if (worst > floor) {
+                    merged.push_back(at);
                     ++added;
                 }
             }

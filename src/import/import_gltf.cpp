@@ -48,8 +48,10 @@ Status importDocument(const std::vector<unsigned char>& bytes, const GltfSource&
     st = validateReferences(val, m);
     if (!st.ok) return st;
     std::vector<AnimationData> animations;
-    st = loadAnimations(val, m, animations, warnings);
+    RotationLengths rotations;
+    st = loadAnimations(val, m, animations, rotations, warnings);
     if (!st.ok) return st;
+    const bool rotations_as_stored = readRotations(m, rotations, warnings);
 
     std::vector<Instance> instances;
     DecodedPrimitives decoded;
@@ -59,7 +61,7 @@ Status importDocument(const std::vector<unsigned char>& bytes, const GltfSource&
     st = planFrames(file, instances, animations, decoded, settings, plans);
     if (!st.ok) return st;
 
-    Evaluator ev(m, animations, parent);
+    Evaluator ev(m, animations, parent, rotations_as_stored);
     std::vector<AnimatedMesh> meshes;
     for (size_t k = 0; k < instances.size(); ++k) {
         AnimatedMesh am;

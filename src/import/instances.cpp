@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 namespace hyperskin {
 
@@ -116,6 +117,7 @@ Status buildInstances(const Validator& val, const Model& m, const ImportSettings
                       std::vector<std::string>* warnings) {
     const size_t N = m.nodes.size();
     double decoded_bytes = 0;
+    std::map<int, SkinWeightNotes> weight_notes;  // per skinned mesh
     for (size_t n = 0; n < N; ++n) {
         const auto& node = m.nodes[n];
         if (node.mesh < 0) continue;
@@ -142,6 +144,10 @@ Status buildInstances(const Validator& val, const Model& m, const ImportSettings
             }
             inst.data = data;
             inst.skinned = node.skin >= 0 && data->sets > 0;
+            if (inst.skinned && !data->weights_read) {
+                readSkinWeightsAsThree(m, prim, *data, weight_notes[inst.mesh]);
+                data->weights_read = true;
+            }
             inst.drives_trs.assign(N, 0);
             std::vector<int> roots = {inst.node};
             if (inst.skinned) {
@@ -156,6 +162,10 @@ Status buildInstances(const Validator& val, const Model& m, const ImportSettings
                 if (inst.drives_trs[size_t(x)]) inst.pose_nodes.push_back(x);
             instances.push_back(std::move(inst));
         }
+    }
+    for (const auto& [mesh, notes] : weight_notes) {
+        const std::string warning = skinWeightWarning(meshName(m, mesh), notes);
+        if (warnings && !warning.empty()) warnings->push_back(warning);
     }
     return {};
 }

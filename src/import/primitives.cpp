@@ -5,7 +5,10 @@
 #include "gltf/accessors.h"
 #include "gltf/names.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 
 namespace hyperskin {
 
@@ -93,6 +96,29 @@ Status appendSkinSet(const Validator& val, const Model& m, const std::string& pn
     return {};
 }
 
+// Whether the WEIGHTS_0 sum of one vertex is 1 to float rounding, as the Khronos validator checks it
+// (InfluencesChecker, lib/src/data_access/validate_accessors.dart: a float32 running sum of the nonzero weights,
+// 2e-7 per weight); of their magnitudes, as three.js divides by that sum.
+bool sumIsOne(const float* w, size_t count = 4) {
+    float sum = 0;
+    double tolerance = 0;
+    for (size_t c = 0; c < count; ++c)
+        if (w[c] != 0) {
+            sum = float(double(sum) + std::abs(double(w[c])));
+            tolerance += 2e-7;
+        }
+    return std::abs(double(sum) - 1) <= tolerance;
+}
+
+// One vertex's JOINTS_0 weights as SkinnedMesh.normalizeSkinWeights leaves them: x (the weights as three.js reads
+// them) times 1 / (|x| + |y| + |z| + |w|), or (1, 0, 0, 0) where that is infinite (no weight); then stored back
+// in the attribute's type (float32, or rounded to n / scale for normalized integers, scale 0: float).
+void normalizeAsThree(double x[4], double scale, float* out) {
+    const double f = 1.0 / (std::abs(x[0]) + std::abs(x[1]) + std::abs(x[2]) + std::abs(x[3]));
+    for (int c = 0; c < 4; ++c) x[c] = std::isinf(f) ? (c == 0 ? 1.0 : 0.0) : x[c] * f;
+    for (int c = 0; c < 4; ++c) out[c] = scale > 0 ? float(std::round(x[c] * scale) / scale) : float(x[c]);
+}
+
 }  // namespace
 
 Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primitive, int64_t max_bytes,
@@ -164,6 +190,85 @@ Status decodePrimitive(const Validator& val, const Model& m, int mesh, int primi
         if (!st.ok) return st;
     }
     return {};
+}
+
+
+void readSkinWeightsAsThree(const Model& m, const tinygltf::Primitive& prim, PrimitiveData& d,
+                            SkinWeightNotes& notes) {
+    if (d.sets == 0) return;
+    const size_t V = size_t(d.base.cols()), per_vertex = size_t(4 * d.sets);
+    // Valid weights (every vertex's sum over all sets is 1) are what the glTF specification plays, and Blender and
+    // most engines with it: kept as stored, every set (three.js reads only the first). Otherwise the file is
+    // invalid, and it is read as three.js shows it: the first set, normalised.
+    bool valid = true;
+    for (size_t i = 0; i < V && valid; ++i) valid = sumIsOne(&d.weights[i * per_vertex], per_vertex);
+    if (valid) return;
+    bool normalize = false;
+    for (size_t i = 0; i < V; ++i) {
+        const float* w = &d.weights[i * per_vertex];
+        double sum = 0, beyond = 0;
+        for (int c = 0; c < 4; ++c) sum += std::abs(double(w[c]));
+        for (size_t c = 4; c < per_vertex; ++c) beyond += std::abs(double(w[c]));
+        notes.smallest = std::min(notes.smallest, sum);
+        notes.largest = std::max(notes.largest, sum);
+        if (!sumIsOne(w)) ++notes.off, normalize = true;
+        if (sum == 0) ++notes.unweighted;
+        if (std::any_of(w, w + per_vertex, [](float x) { return x > 1; })) ++notes.above_one;
+        if (beyond > 0) {
+            ++notes.second_set, normalize = true;
+            notes.second_share = std::max(notes.second_share, beyond / (sum + beyond));
+        }
+    }
+    notes.vertices += int64_t(V);
+    // three.js reads WEIGHTS_0 as stored: normalized integers as n / scale, in double.
+    const tinygltf::Accessor& a = m.accessors[size_t(attribute(prim.attributes, "WEIGHTS_0"))];
+    const double scale = a.componentType == kUByte ? 255.0 : a.componentType == kUShort ? 65535.0 : 0.0;
+    std::vector<uint32_t> stored;
+    if (normalize && scale > 0) decodeAccessor(m, attribute(prim.attributes, "WEIGHTS_0"), stored, true);
+    std::vector<uint32_t> joints(4 * V);
+    std::vector<float> weights(4 * V);
+    for (size_t i = 0; i < V; ++i) {
+        std::copy_n(&d.joints[i * per_vertex], 4, &joints[4 * i]);
+        std::copy_n(&d.weights[i * per_vertex], 4, &weights[4 * i]);
+        if (!normalize) continue;
+        double x[4];
+        for (int c = 0; c < 4; ++c)
+            x[c] = scale > 0 ? double(stored[4 * i + size_t(c)]) / scale : double(weights[4 * i + size_t(c)]);
+        normalizeAsThree(x, scale, &weights[4 * i]);
+    }
+    d.joints = std::move(joints);
+    d.weights = std::move(weights);
+    d.sets = 1;
+}
+
+std::string skinWeightWarning(const std::string& mesh, const SkinWeightNotes& notes) {
+    if (notes.off == 0 && notes.second_set == 0) return "";
+    auto number = [](double v) {
+        char text[32];
+        std::snprintf(text, sizeof text, "%.7g", v);
+        return std::string(text);
+    };
+    const std::string sums = "sums " + number(notes.smallest) + " to " + number(notes.largest);
+    const std::string of = " of " + std::to_string(notes.vertices) + " vertices";
+    std::string text = mesh + ": ";
+    if (notes.second_set > 0)
+        text += "JOINTS_1/WEIGHTS_1 carry weight on " + std::to_string(notes.second_set) + of + " (up to " +
+                number(100 * notes.second_share) +
+                "% of a vertex's weight); three.js reads only JOINTS_0/WEIGHTS_0 and normalises those per vertex (" +
+                sums + "), Blender uses every set: hyperskin follows three.js";
+    else
+        text += "skin weights of " + std::to_string(notes.off) + of + " do not sum to 1 (" + sums +
+                "); they are normalised per vertex, as three.js and Blender do";
+    auto vertices = [](int64_t n) { return std::to_string(n) + (n == 1 ? " vertex has" : " vertices have"); };
+    if (notes.unweighted > 0)
+        text += "; " + vertices(notes.unweighted) +
+                " no weight in WEIGHTS_0, which three.js binds wholly to its JOINTS_0.x joint and Blender leaves "
+                "unskinned: hyperskin follows three.js";
+    if (notes.above_one > 0)
+        text += "; " + vertices(notes.above_one) +
+                " a weight above 1, which Blender clamps to 1 before it normalises (its vertex groups hold at most "
+                "1): hyperskin follows three.js";
+    return text;
 }
 
 }  // namespace hyperskin

@@ -33,7 +33,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     double max_squared = 0;
     double still_squared = 0;    // largest, between the poses shown without animation
     int64_t vertices = 0, frames = 0, vertex_frames = 0, morph_bytes = 0;
-    double normal_max = -1, normal_sum = 0;  // degrees
+    double normal_max = -1, normal_sum = 0, normal_frame_mean = -1;  // degrees
     int64_t normal_count = 0;
     double model_bits = 0;
     int meshes = 0;
@@ -77,15 +77,20 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
             const Eigen::Vector3d centroid = a.rowwise().mean();
             squared_spread += (a.colwise() - centroid).squaredNorm();
             if (cand_static || !hasFrameNormals(ref) || !hasFrameNormals(cand)) continue;
+            double frame_sum = 0;
+            int64_t frame_count = 0;
             for (int64_t i = 0; i < V; ++i) {
                 const Eigen::Vector3d n = ref.frame_normals.block<3, 1>(3 * k, i).cast<double>();
                 const Eigen::Vector3d c = cand.frame_normals.block<3, 1>(3 * k, i).cast<double>();
                 if (n.squaredNorm() == 0 || c.squaredNorm() == 0) continue;  // no direction
                 const double angle = angleDegrees(n, c);
                 normal_max = std::max(normal_max, angle);
-                normal_sum += angle;
-                ++normal_count;
+                frame_sum += angle;
+                ++frame_count;
             }
+            normal_sum += frame_sum;
+            normal_count += frame_count;
+            if (frame_count > 0) normal_frame_mean = std::max(normal_frame_mean, frame_sum / double(frame_count));
         }
         if (stillPose(cand).cols() == V)
             still_squared = std::max(
@@ -120,6 +125,7 @@ Status compareScenes(const Scene& reference, const Scene& candidate, Report& rep
     report.max_error_still_relative = D > 0 ? report.max_error_still / D : 0.0;
     report.normal_max_degrees = normal_count > 0 ? normal_max : -1;
     report.normal_mean_degrees = normal_count > 0 ? normal_sum / double(normal_count) : -1;
+    report.normal_frame_mean_degrees = normal_count > 0 ? normal_frame_mean : -1;
     // A reference with no spread (every frame one point) has no meaningful KG error: 0 when the
     // candidate matches, infinity (JSON null) when it does not.
     report.kg_error = squared_spread > 0 ? 100.0 * error_norm / std::sqrt(squared_spread)
@@ -193,12 +199,13 @@ std::string reportText(const Report& r) {
             "mesh units (" + percent(r.max_error_still_relative) + " of diagonal, as shown without animation)");
     if (r.max_error_between_keys >= 0)
         out.add("max between keys", number(r.max_error_between_keys),
-                "mesh units (" + percent(r.max_error_between_keys_relative) + " of diagonal, midway between keys)");
+                "mesh units (" + percent(r.max_error_between_keys_relative) + " of diagonal, at 240 Hz and 7 points between keys)");
     if (r.keys_added > 0)
-        out.add("keys added", std::to_string(r.keys_added), "midway between the input's, where the skin strayed");
+        out.add("keys added", std::to_string(r.keys_added), "between the input's, where the skin strayed");
     if (r.normal_max_degrees >= 0)
-        out.add("normals", number(r.normal_mean_degrees) + " / " + number(r.normal_max_degrees),
-                "degrees mean / largest (the input's against the output's, as engines turn them)");
+        out.add("normals", number(r.normal_mean_degrees) + " / " + number(r.normal_frame_mean_degrees) + " / " +
+                               number(r.normal_max_degrees),
+                "degrees mean / worst frame's mean / largest (the input's against the output's, as engines show them)");
     out.add("kg error", number(r.kg_error), "% (Karni-Gotsman)");
     out.add("diagonal", number(r.diagonal), "mesh units (rest-pose bounding box)");
     if (r.rounding_rms_before > 0 || r.rounding_rms_after > 0)
@@ -210,10 +217,11 @@ std::string reportText(const Report& r) {
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
             "bits/vertex/frame (joint animation + skin + inverse binds + residual targets)");
-    if (r.residual_targets > 0 || r.correction_targets > 0)
+    if (r.residual_targets > 0 || r.correction_targets > 0 || r.normal_targets > 0)
         out.add("bpvf targets", number(r.bpvf_targets),
-                "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual and " +
-                    std::to_string(r.correction_targets) + " key-correction morph targets, in the above)");
+                "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual, " +
+                    std::to_string(r.correction_targets) + " key-correction and " + std::to_string(r.normal_targets) +
+                    " normal morph targets, in the above)");
     if (r.correction_targets > 0)
         out.add("corrected", std::to_string(r.corrected_vertices),
                 "vertex-keys (moved by the key corrections, --max-vertex-error)");
@@ -235,8 +243,8 @@ std::string reportText(const Report& r) {
         out.add("animation data", std::to_string(r.animation_bytes), "bytes");
         out.add("skin attributes", std::to_string(r.skin_bytes), "bytes");
         out.add("inverse binds", std::to_string(r.inverse_bind_bytes), "bytes");
-        if (r.residual_targets > 0 || r.correction_targets > 0)
-            out.add("residual targets", std::to_string(r.target_bytes), "bytes");
+        if (r.residual_targets > 0 || r.correction_targets > 0 || r.normal_targets > 0)
+            out.add("target data", std::to_string(r.target_bytes), "bytes (residual, correction and normal targets)");
     }
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     if (measured && r.output_bytes > 0)
@@ -275,9 +283,11 @@ std::string reportJson(const Report& r) {
     if (r.normal_max_degrees >= 0) {
         j["normal_max_degrees"] = r.normal_max_degrees;
         j["normal_mean_degrees"] = r.normal_mean_degrees;
+        j["normal_frame_mean_degrees"] = r.normal_frame_mean_degrees;
     } else {
         j["normal_max_degrees"] = nullptr;  // not measured: no instance with normals on both sides
         j["normal_mean_degrees"] = nullptr;
+        j["normal_frame_mean_degrees"] = nullptr;
     }
     j["kg_error"] = r.kg_error;  // non-finite values are written as null
     j["diagonal"] = r.diagonal;
@@ -287,6 +297,7 @@ std::string reportJson(const Report& r) {
     j["bpvf_targets"] = r.bpvf_targets;
     j["residual_targets"] = r.residual_targets;
     j["correction_targets"] = r.correction_targets;
+    j["normal_targets"] = r.normal_targets;
     j["corrected_vertices"] = r.corrected_vertices;
     j["fallback_vertices"] = r.fallback_vertices;
     j["bpvf_file"] = r.bpvf_file;

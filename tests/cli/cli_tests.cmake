@@ -163,11 +163,12 @@ hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj
 hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb 0.6 --bones 4)
 hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
   ${OUT}/morph-cube.glb 0.01 --bones 4 --quiet)
-# Its NORMAL targets: the stored NORMAL is fitted to the skin (fitRestNormals), which keeps the normals about 3.7 /
-# 28 degrees mean / largest from the input's (storing the input's NORMAL would give about 5.0 / 48).
+# Its NORMAL targets: the stored NORMAL fitted to the skin (fitRestNormals) keeps the normals about 3.7 / 7.5 / 28
+# degrees mean / worst key's mean / largest from the input's (storing the input's NORMAL would give about 5.0 / - / 48);
+# one normal target (--normal-tolerance 2) brings them to about 1.3 / 1.7 / 10, within its bounds of 2 and 30.
 hyperskin_cli_test(compress.morph_cube_normals
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
-  JSON ${OUT}/morph-cube.glb.json normal_mean_degrees LESS 4.5 normal_max_degrees LESS 35
+  JSON ${OUT}/morph-cube.glb.json normal_frame_mean_degrees LESS 2 normal_max_degrees LESS 30 normal_targets EQUAL 1
   REQUIRES compressed.morph_cube)
 # More than 4 influences: a second JOINTS/WEIGHTS set, read as its own accessor (reading the sets as if they were
 # interleaved per vertex gives an e_rms of hundreds). The solver reaches about 0.84.

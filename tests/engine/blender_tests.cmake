@@ -21,6 +21,8 @@ if(NOT blender_numpy EQUAL 0)
   message(STATUS "Blender tests left out: ${HYPERSKIN_BLENDER} cannot import numpy (apt-get install python3-numpy)")
   return()
 endif()
+# Blender plays here: engine/agreement_tests.cmake (included next) adds its Blender playbacks.
+set(HYPERSKIN_BLENDER_PLAYS ON)
 
 # residual_targets: 3 morph targets under a 4-bone skin, weights in [0, 1] (Blender clamps negative ones); no keys
 # added (the playback reads keys on the 30 fps grid); with --quantize-mesh the targets are SHORT position units.

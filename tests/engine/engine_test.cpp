@@ -196,7 +196,7 @@ void checkAgreement(const EngineCase& c) {
         ASSERT_TRUE(status.ok) << mesh.label << ": " << status.message;
         quantized[m] = quantizeSkin(mesh, 8, skinnings[m]);
         fitStillPose(mesh, skinnings[m]);                           // as compress: with the weights as stored
-        skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress
+        skinnings[m].normals = fitRestNormals(mesh, skinnings[m]);  // as compress (checkOutput adds normal targets)
     }
     for (const EngineOutput& o : c.outputs) {
         SCOPED_TRACE(o.name);
@@ -440,6 +440,12 @@ void checkOutput(const EngineCase& c, const EngineOutput& o, const Scene& input,
     std::vector<Skinning> with_targets = skinnings;
     std::vector<QuantizedSkin> stored = quantized;  // the fallback to the identity bone changes the streams
     ASSERT_NO_FATAL_FAILURE(fitOutputTargets(c, input, settings, with_targets, stored));
+    // As compress after the targets: the rest normals, and normal targets where they fall short (none with Draco).
+    NormalTargetSettings normal_settings;
+    normal_settings.small_types = settings.quantize_mesh;
+    if (settings.compression == Compression::draco) normal_settings.max_targets = 0;
+    for (size_t m = 0; m < input.meshes.size(); ++m)
+        if (with_targets[m].transforms.cols() > 0) fitNormals(input.meshes[m], normal_settings, with_targets[m]);
     ExportStats stats;
     Status status = writeGltf(input, with_targets, stored, glb, settings, &stats, nullptr);
     ASSERT_TRUE(status.ok) << status.message;
@@ -567,11 +573,12 @@ TEST(EngineAgreement, StillPoseCorrection) {
 }
 
 // NORMAL and NORMAL targets: three's normals of the output against the input's, in every output option (quantized:
-// NORMAL as normalised BYTE). With the input's NORMAL stored the largest angle would be about 48 degrees (the solve's
-// figure, TransformSolve.SkinnedNormalsOfTheMorphCube); with the NORMAL fitted to the skin (fitRestNormals) about 28.
+// NORMAL deltas as normalised BYTE or SHORT). With the input's NORMAL stored the largest angle would be about 48
+// degrees (the solve's figure, TransformSolve.SkinnedNormalsOfTheMorphCube); with the NORMAL fitted to the skin
+// (fitRestNormals) about 28; with normal targets (fitNormals) within its 30.
 TEST(EngineAgreement, AnimatedMorphCube) {
     EngineCase c{"morphcube", dataDir() + "/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf", 4, 4};
-    c.max_normal_degrees = 35;
+    c.max_normal_degrees = 30;
     for (const EngineOutput& o : compressedOutputs()) c.outputs.push_back(o);
     checkAgreement(c);
 }

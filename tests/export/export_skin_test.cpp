@@ -264,6 +264,150 @@ TEST(Export, AffineBoneDecompositionIsContinuous) {
     expectValid({path});
 }
 
+// The largest distance between Blender's and three.js's playback of node 0 primitive 0 over animation 0 (at its input
+// keys, every 1/240 s and 7 points between them) or, with animation -1, at the default pose, over the diagonal.
+double blenderGap(const tinygltf::Model& model, const AnimatedMesh& mesh, int animation) {
+    std::vector<double> times{0.0};
+    if (animation >= 0) {
+        times.clear();
+        const double last = mesh.times(mesh.times.size() - 1);
+        for (int i = 0; i / 240.0 <= last; ++i) times.push_back(i / 240.0);
+        for (Eigen::Index k = 0; k + 1 < mesh.times.size(); ++k)
+            for (int i = 0; i < 8; ++i) times.push_back(mesh.times(k) + (mesh.times(k + 1) - mesh.times(k)) * i / 8);
+    }
+    const double diagonal = (mesh.rest.rowwise().maxCoeff() - mesh.rest.rowwise().minCoeff()).cast<double>().norm();
+    double gap = 0;
+    for (double t : times) {
+        const Eigen::Matrix3Xd three =
+            skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, animation, t)));
+        const Eigen::Matrix3Xd blender =
+            blenderSkinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, animation, t, true)));
+        gap = std::max(gap, (three - blender).colwise().norm().maxCoeff());
+    }
+    return gap / diagonal;
+}
+
+TEST(Export, BlenderPlaysAffineBonesBetweenKeysAsThreeJs) {
+    // Three keys: bone 1 turns 100 degrees a key while it stretches, bone 0 turns about another axis. Blender
+    // interpolates the rotations by nlerp, three.js by slerp, so the rotation channels get keys between (on the
+    // slerp); the translation and scale channels keep the clip's.
+    const int F = 3;
+    AnimatedMesh mesh = makeTwoBoneBar(F, nullptr);
+    Skinning skinning;
+    makeTwoBoneBar(F, &skinning);
+    for (int k = 0; k < F; ++k) {
+        const double u = double(k) / (F - 1);
+        const Matrix3d stretch = Eigen::Vector3d(1 + 0.8 * u, 1 - 0.3 * u, 1 + 0.2 * u).asDiagonal();
+        const Matrix3d twist = Eigen::AngleAxisd(0.7 * u, Vector3d(1, 0, 0)).toRotationMatrix();
+        skinning.transforms.block<3, 3>(3 * k, 4) =
+            Eigen::AngleAxisd(3.5 * u, Vector3d(0, 0.3, 1).normalized()).toRotationMatrix() * stretch * twist;
+        skinning.transforms.block<3, 3>(3 * k, 0) = Eigen::AngleAxisd(1.2 * u, Vector3d(0, 1, 0)).toRotationMatrix();
+    }
+    mesh.frames = localSkin(mesh.rest, skinning).cast<float>();
+    const QuantizedSkin quantized = localQuantize(skinning, 8);
+    const Eigen::MatrixXd expected = localSkin(mesh.rest, skinning);
+    Scene scene;
+    scene.meshes.push_back(mesh);
+    const std::string path = tempPath("affine_between_keys.glb");
+    ASSERT_TRUE(writeGltf(scene, {skinning}, {quantized}, path, ExportSettings{}, nullptr, nullptr).ok);
+    const tinygltf::Model model = loadModel(path, true);
+    expectAnimationMatches(model, 0, 0, 0, mesh, expected, 2e-5);
+    EXPECT_LT(blenderGap(model, mesh, 0), 1e-4);
+    const tinygltf::Animation& animation = model.animations[0];
+    int rotations = 0;
+    for (const tinygltf::AnimationChannel& channel : animation.channels) {
+        const tinygltf::AnimationSampler& sampler = animation.samplers[size_t(channel.sampler)];
+        const std::vector<double> times = readAccessor(model, sampler.input);
+        if (channel.target_path != "rotation") {
+            EXPECT_EQ(times.size(), size_t(F)) << channel.target_path;
+            continue;
+        }
+        ++rotations;
+        // The keys between the clip's lie on three.js's slerp between those.
+        const std::vector<double> values = readAccessor(model, sampler.output);
+        auto key = [&](size_t i) {
+            return Quaterniond(values[4 * i + 3], values[4 * i], values[4 * i + 1], values[4 * i + 2]);
+        };
+        std::vector<size_t> clip_keys;  // where the clip's keys are among the channel's
+        for (size_t i = 0; i < times.size(); ++i)
+            if (clip_keys.size() < size_t(F) && std::abs(times[i] - mesh.times(Eigen::Index(clip_keys.size()))) < 1e-7)
+                clip_keys.push_back(i);
+        ASSERT_EQ(clip_keys.size(), size_t(F));
+        for (size_t c = 0; c + 1 < clip_keys.size(); ++c) {
+            const size_t a = clip_keys[c], b = clip_keys[c + 1];
+            for (size_t i = a + 1; i < b; ++i) {
+                const double u = (times[i] - times[a]) / (times[b] - times[a]);
+                EXPECT_LT((key(a).slerp(u, key(b)).coeffs() - key(i).coeffs()).norm(), 1e-6) << "key " << i;
+            }
+        }
+    }
+    EXPECT_EQ(rotations, 3);  // R1 and R2 of bone 1, R1 of bone 0 (a rotation: its R2 stays at rest)
+    // Without the keys between (the same file with the clip's rotation keys only), three.js shows the same and Blender
+    // is far off.
+    tinygltf::Model sparse = model;
+    for (tinygltf::AnimationSampler& sampler : sparse.animations[0].samplers) {
+        const std::vector<double> times = readAccessor(sparse, sampler.input);
+        if (times.size() == size_t(F)) continue;
+        const std::vector<double> values = readAccessor(sparse, sampler.output);
+        std::vector<float> kept_times, kept_values;
+        for (size_t k = 0; k < times.size() && kept_times.size() < size_t(F); ++k) {
+            if (std::abs(times[k] - mesh.times(Eigen::Index(kept_times.size()))) > 1e-7) continue;
+            kept_times.push_back(float(times[k]));
+            for (int r = 0; r < 4; ++r) kept_values.push_back(float(values[4 * k + size_t(r)]));
+        }
+        ASSERT_EQ(kept_times.size(), size_t(F));
+        sampler.input = addData(sparse, kept_times, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, F, true);
+        sampler.output = addData(sparse, kept_values, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, F);
+    }
+    EXPECT_GT(blenderGap(sparse, mesh, 0), 1e-3);
+    for (double t = 0; t <= mesh.times(F - 1); t += 1 / 240.0) {
+        const Eigen::Matrix3Xd dense = skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, 0, t)));
+        const Eigen::Matrix3Xd kept = skinnedPositions(sparse, 0, 0, worldMatrices(sparse, samplePose(sparse, 0, t)));
+        EXPECT_LT((dense - kept).cwiseAbs().maxCoeff(), 1e-5) << "t " << t;
+    }
+    expectValid({path});
+}
+
+TEST(Export, BlenderBindsAStillPoseAsTheGltf) {
+    // Default morph weights show a still pose (Skinning::still) with rotation and non-uniform scale, where the nodes
+    // rest. Blender binds a joint by its nodes' rest rotation and translation unless it and its parent are joints:
+    // without hs_bind_N below hs_joint_N that would be the still pose less its scale, and the mesh would bind wrong.
+    BarCase c = makeBarCase(4);
+    c.skinning.still = Eigen::MatrixXd(3, 8);
+    const Matrix3d scale = Eigen::Vector3d(1.3, 0.8, 1.1).asDiagonal();
+    c.skinning.still.block<3, 3>(0, 0) = Eigen::AngleAxisd(0.4, Vector3d(1, 0, 0)).toRotationMatrix() * scale;
+    c.skinning.still.block<3, 3>(0, 4) =
+        Eigen::AngleAxisd(-0.6, Vector3d(0, 1, 1).normalized()).toRotationMatrix() * scale.inverse() *
+        Eigen::AngleAxisd(0.3, Vector3d(0, 0, 1)).toRotationMatrix();
+    c.skinning.still.col(3) = Vector3d(0.1, 0, 0);
+    c.skinning.still.col(7) = Vector3d(0, -0.2, 0.1);
+    Skinning still = c.skinning;
+    still.transforms = c.skinning.still;
+    c.mesh.still = localSkin(c.mesh.rest, still).cast<float>();
+    Scene scene;
+    scene.meshes.push_back(c.mesh);
+    for (const bool quantize : {true, false}) {
+        SCOPED_TRACE(quantize ? "quantized" : "float");
+        ExportSettings settings;
+        settings.quantize_mesh = quantize;
+        const std::string path = tempPath(quantize ? "still_blender_q.glb" : "still_blender.glb");
+        ASSERT_TRUE(writeGltf(scene, {c.skinning}, {c.quantized}, path, settings, nullptr, nullptr).ok);
+        const tinygltf::Model model = loadModel(path, true);
+        const double tolerance = quantize ? 5e-5 : 2e-5;  // 16-bit positions over the bar's length of 2
+        expectAnimationMatches(model, 0, 0, 0, c.mesh, c.expected, tolerance);
+        const Eigen::Matrix3Xd shown = skinnedPositions(model, 0, 0, worldMatrices(model, samplePose(model, -1, 0)));
+        EXPECT_LT((shown - c.mesh.still.cast<double>()).cwiseAbs().maxCoeff(), tolerance);
+        EXPECT_LT(blenderGap(model, c.mesh, -1), 1e-5);
+        EXPECT_LT(blenderGap(model, c.mesh, 0), 1e-4);
+        // Two bones: their vertices' joints hs_bind_N, then hs_bone_N, which only Blender's bind reads.
+        const tinygltf::Skin& skin = model.skins[0];
+        ASSERT_EQ(skin.joints.size(), 4u);
+        for (size_t j = 0; j < 4; ++j)
+            EXPECT_EQ(model.nodes[size_t(skin.joints[j])].name.rfind(j < 2 ? "hs_bind_" : "hs_bone_", 0), 0u);
+        expectValid({path});
+    }
+}
+
 TEST(Export, RigidBonesNeedNoScaleOrJointRotation) {
     BarCase c = makeBarCase(5);
     Scene scene;

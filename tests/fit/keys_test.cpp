@@ -1,4 +1,4 @@
-// hyperskin tests: src/fit/keys.cpp: the midpoints between keys, the per-frame errors, where keys are added, and a
+// hyperskin tests: src/fit/keys.cpp: the instants between keys, the per-frame errors, where keys are added, and a
 // skinning extended to the added keys. API and license in include/hyperskin/hyperskin.h.
 #include "support/helpers.h"
 
@@ -23,27 +23,54 @@ Scene twoClipScene(int frames, int split, Skinning* truth) {
     return scene;
 }
 
-TEST(Keys, MidpointsOfEveryTwoKeysOfEachClip) {
-    const Scene scene = twoClipScene(6, 4, nullptr);
-    const SampleTimes mid = midpointTimes(scene);
-    ASSERT_EQ(mid.times_per_mesh.size(), 2u);
-    const Eigen::VectorXf& t = scene.meshes[0].times;
-    // Clip "walk" (keys 0..3): three midpoints; the STEP clip: none (a step holds its value, nothing between).
-    ASSERT_EQ(mid.times_per_mesh[0].size(), 3);
-    for (int n = 0; n < 3; ++n) EXPECT_FLOAT_EQ(mid.times_per_mesh[0][n], 0.5f * (t[n] + t[n + 1]));
-    ASSERT_EQ(mid.clips_per_mesh[0].size(), 2u);
-    EXPECT_EQ(mid.clips_per_mesh[0][0].first_frame, 0);
-    EXPECT_EQ(mid.clips_per_mesh[0][0].frame_count, 3);
-    EXPECT_EQ(mid.clips_per_mesh[0][0].animation, 0);
-    EXPECT_EQ(mid.clips_per_mesh[0][1].frame_count, 0);
-    EXPECT_EQ(mid.clips_per_mesh[0][1].animation, 1);
-    EXPECT_EQ(mid.times_per_mesh[1].size(), 0);
-    EXPECT_TRUE(mid.clips_per_mesh[1].empty());
+// The samples between keys k and k + 1 of `times` (betweenKeyTimes), in increasing order.
+std::vector<float> samplesIn(const Eigen::VectorXf& samples, float a, float b) {
+    std::vector<float> in;
+    for (Eigen::Index i = 0; i < samples.size(); ++i)
+        if (samples[i] > a && samples[i] < b) in.push_back(samples[i]);
+    return in;
 }
 
-// With another file's keys (the written one, with keys added between the input's), the midpoints are those of
+TEST(Keys, SamplesBetweenEveryTwoKeysOfEachClip) {
+    const Scene scene = twoClipScene(6, 4, nullptr);
+    const SampleTimes between = betweenKeyTimes(scene);
+    ASSERT_EQ(between.times_per_mesh.size(), 2u);
+    const Eigen::VectorXf& t = scene.meshes[0].times;
+    const Eigen::VectorXf& s = between.times_per_mesh[0];
+    // Clip "walk" (keys 0..3): samples in its three intervals only, strictly inside and increasing, the midpoint
+    // and every 1/240 s among them; the STEP clip: none (a step holds its value, nothing between).
+    for (Eigen::Index i = 0; i < s.size(); ++i) {
+        EXPECT_GT(s[i], t[0]);
+        EXPECT_LT(s[i], t[3]);
+        for (int k = 0; k < 4; ++k) EXPECT_NE(s[i], t[k]);
+        if (i > 0) EXPECT_LT(s[i - 1], s[i]);
+    }
+    for (int k = 0; k < 3; ++k) {
+        const std::vector<float> in = samplesIn(s, t[k], t[k + 1]);
+        EXPECT_GE(in.size(), 7u) << k;
+        EXPECT_NE(std::find(in.begin(), in.end(), 0.5f * (t[k] + t[k + 1])), in.end()) << k;
+        for (int g = 8 * k + 1; g < 8 * k + 8; ++g) {  // keys 1/30 s apart: 7 instants of the 240 Hz grid between
+            const float at = float(g / 240.0);
+            if (at > t[k] && at < t[k + 1]) EXPECT_NE(std::find(in.begin(), in.end(), at), in.end()) << g;
+        }
+    }
+    ASSERT_EQ(between.clips_per_mesh[0].size(), 2u);
+    EXPECT_EQ(between.clips_per_mesh[0][0].first_frame, 0);
+    EXPECT_EQ(between.clips_per_mesh[0][0].frame_count, s.size());
+    EXPECT_EQ(between.clips_per_mesh[0][0].animation, 0);
+    EXPECT_EQ(between.clips_per_mesh[0][1].frame_count, 0);
+    EXPECT_EQ(between.clips_per_mesh[0][1].animation, 1);
+    EXPECT_EQ(between.times_per_mesh[1].size(), 0);
+    EXPECT_TRUE(between.clips_per_mesh[1].empty());
+    // Keys a second apart: 240 instants of the grid between them, more than the evenly spaced ones.
+    Scene slow = scene;
+    slow.meshes[0].times *= 30.0f;
+    EXPECT_GE(samplesIn(betweenKeyTimes(slow).times_per_mesh[0], 0.0f, 1.0f).size(), 239u);
+}
+
+// With another file's keys (the written one, with keys added between the input's), the samples are those between
 // both files' keys of the same animation, within each clip's span; a STEP clip still gets none.
-TEST(Keys, MidpointsOfBothFilesKeys) {
+TEST(Keys, SamplesBetweenBothFilesKeys) {
     const Scene scene = twoClipScene(6, 4, nullptr);
     Scene other = scene;
     AnimatedMesh& theirs = other.meshes[0];
@@ -54,19 +81,46 @@ TEST(Keys, MidpointsOfBothFilesKeys) {
     theirs.times << t[0], t[1], added, t[2], t[3], t[4], t[5], later;
     theirs.frames.resize(3 * 8, theirs.frames.cols());
     theirs.clips = {ClipRange{0, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
-    const SampleTimes mid = midpointTimes(scene, &other);
-    ASSERT_EQ(mid.times_per_mesh[0].size(), 4);
-    const float expected[4] = {0.5f * (t[0] + t[1]), 0.5f * (t[1] + added), 0.5f * (added + t[2]), 0.5f * (t[2] + t[3])};
-    for (int n = 0; n < 4; ++n) EXPECT_EQ(mid.times_per_mesh[0][n], expected[n]) << n;
-    ASSERT_EQ(mid.clips_per_mesh[0].size(), 2u);
-    EXPECT_EQ(mid.clips_per_mesh[0][0].frame_count, 4);
-    EXPECT_EQ(mid.clips_per_mesh[0][1].frame_count, 0);  // STEP: nothing between
+    const SampleTimes between = betweenKeyTimes(scene, &other);
+    const Eigen::VectorXf& s = between.times_per_mesh[0];
+    for (Eigen::Index i = 0; i < s.size(); ++i) EXPECT_NE(s[i], added);  // a key of the other file
+    EXPECT_GE(samplesIn(s, t[1], added).size(), 7u);
+    EXPECT_GE(samplesIn(s, added, t[2]).size(), 7u);
+    EXPECT_NE(std::find(s.data(), s.data() + s.size(), 0.5f * (t[1] + added)), s.data() + s.size());
+    ASSERT_EQ(between.clips_per_mesh[0].size(), 2u);
+    EXPECT_EQ(between.clips_per_mesh[0][1].frame_count, 0);  // STEP: nothing between
+    const Eigen::Index own = betweenKeyTimes(scene).times_per_mesh[0].size();
+    EXPECT_GT(s.size(), own);
     // Keys of another animation, or outside the clip's span, add nothing.
     theirs.clips = {ClipRange{7, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
-    EXPECT_EQ(midpointTimes(scene, &other).times_per_mesh[0].size(), 3);
+    EXPECT_EQ(betweenKeyTimes(scene, &other).times_per_mesh[0].size(), own);
     theirs.times << t[0] - 1.0f, t[1], t[2], t[2], t[3], t[4], t[5], later;
     theirs.clips = {ClipRange{0, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
-    EXPECT_EQ(midpointTimes(scene, &other).times_per_mesh[0].size(), 3);  // t[2] twice counts once
+    EXPECT_EQ(betweenKeyTimes(scene, &other).times_per_mesh[0].size(), own);  // t[2] twice counts once
+}
+
+// Parts of about the asked size, every clip in each, whose times concatenate to the whole.
+TEST(Keys, SplitSampleTimesKeepsEveryInstantOnce) {
+    const Scene scene = twoClipScene(6, 4, nullptr);
+    const SampleTimes between = betweenKeyTimes(scene);
+    const Eigen::Index n = between.times_per_mesh[0].size(), V = scene.meshes[0].rest.cols();
+    const std::vector<SampleTimes> parts = splitSampleTimes(between, {V, V}, 5 * V);
+    ASSERT_EQ(parts.size(), size_t((n + 4) / 5));
+    std::vector<float> joined;
+    for (const SampleTimes& part : parts) {
+        ASSERT_EQ(part.times_per_mesh.size(), 2u);
+        const Eigen::VectorXf& s = part.times_per_mesh[0];
+        EXPECT_LE(s.size(), 5);
+        ASSERT_EQ(part.clips_per_mesh[0].size(), 2u);
+        EXPECT_EQ(part.clips_per_mesh[0][0].first_frame, 0);
+        EXPECT_EQ(part.clips_per_mesh[0][0].frame_count, s.size());
+        EXPECT_EQ(part.clips_per_mesh[0][1].frame_count, 0);
+        EXPECT_EQ(part.clips_per_mesh[0][1].animation, 1);
+        joined.insert(joined.end(), s.data(), s.data() + s.size());
+    }
+    ASSERT_EQ(joined.size(), size_t(n));
+    for (Eigen::Index i = 0; i < n; ++i) EXPECT_EQ(joined[size_t(i)], between.times_per_mesh[0][i]);
+    EXPECT_EQ(splitSampleTimes(between, {V, V}, int64_t(1) << 40).size(), 1u);
 }
 
 TEST(Keys, FrameErrorsAreTheLargestVertexDistancePerFrame) {
@@ -109,22 +163,31 @@ TEST(Keys, StaticCandidateCountsAsItsStillPose) {
     EXPECT_GT(errors[0][2], 0.01);
 }
 
-TEST(Keys, AddsOnlyTheMidpointsThatStray) {
+TEST(Keys, AddsTheWorstInstantWhereTheSkinStrays) {
     const Scene scene = twoClipScene(6, 4, nullptr);
-    const SampleTimes mid = midpointTimes(scene);
+    const SampleTimes between = betweenKeyTimes(scene);
+    const Eigen::VectorXf& s = between.times_per_mesh[0];
+    const Eigen::VectorXf& t = scene.meshes[0].times;
     const double D = diagonal(scene.meshes[0]);
     std::vector<Eigen::VectorXd> key_errors = {Eigen::VectorXd::Constant(6, 1e-4 * D), Eigen::VectorXd()};
     key_errors[0][3] = 0.004 * D;
-    // Midpoint 0 strays (0.01 D: over the tolerance and twice the largest error at a key, 0.008 D); midpoint 1
-    // is under the tolerance of 1e-3 D; midpoint 2 is over the tolerance but under twice that largest error.
-    std::vector<Eigen::VectorXd> mid_errors = {Eigen::Vector3d(0.01 * D, 5e-4 * D, 0.006 * D), Eigen::VectorXd()};
+    // Interval 0 strays at one instant (0.01 D: over the tolerance and the largest error at a key, 0.004 D);
+    // interval 1 is under the tolerance of 1e-3 D; interval 2 is over the tolerance but under that largest error.
+    std::vector<Eigen::VectorXd> between_errors = {Eigen::VectorXd::Constant(s.size(), 5e-4 * D), Eigen::VectorXd()};
+    Eigen::Index worst = -1;
+    for (Eigen::Index i = 0; i < s.size(); ++i) {
+        if (s[i] > t[0] && s[i] < t[1] && worst < 0 && s[i] > 0.6f * t[1]) worst = i;
+        if (s[i] > t[0] && s[i] < t[1] && s[i] < 0.6f * t[1]) between_errors[0][i] = 0.008 * D;
+        if (s[i] > t[2] && s[i] < t[3]) between_errors[0][i] = 0.003 * D;
+    }
+    ASSERT_GE(worst, 0);
+    between_errors[0][worst] = 0.01 * D;
     SampleTimes times;
-    EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 1e-3, times), 1);
+    EXPECT_EQ(addKeysBetween(scene, between, key_errors, between_errors, 1e-3, times), 1);
     ASSERT_EQ(times.times_per_mesh.size(), 2u);
-    const Eigen::VectorXf& t = scene.meshes[0].times;
     ASSERT_EQ(times.times_per_mesh[0].size(), 7);
     EXPECT_EQ(times.times_per_mesh[0][0], t[0]);
-    EXPECT_EQ(times.times_per_mesh[0][1], mid.times_per_mesh[0][0]);
+    EXPECT_EQ(times.times_per_mesh[0][1], s[worst]);  // the worst instant, not the midpoint
     for (int k = 1; k < 6; ++k) EXPECT_EQ(times.times_per_mesh[0][k + 1], t[k]);
     ASSERT_EQ(times.clips_per_mesh[0].size(), 2u);
     EXPECT_EQ(times.clips_per_mesh[0][0].frame_count, 5);
@@ -133,7 +196,7 @@ TEST(Keys, AddsOnlyTheMidpointsThatStray) {
     EXPECT_TRUE(times.clips_per_mesh[0][1].step);
     EXPECT_EQ(times.times_per_mesh[1].size(), 0);
     // With a tolerance above every error nothing is added.
-    EXPECT_EQ(addKeysBetween(scene, mid, key_errors, mid_errors, 0.5, times), 0);
+    EXPECT_EQ(addKeysBetween(scene, between, key_errors, between_errors, 0.5, times), 0);
 }
 
 TEST(Keys, FramesAtTheInputsKeys) {

@@ -545,6 +545,245 @@ TEST(Import, NodeAnimationCubicSplineSlerpAndStep) {
     fs::remove_all(folder);
 }
 
+// ---------------------------------------------------------------------------------------------
+// Inputs read as engines show them: skin weights as three.js normalises them, rotations as three.js uses them
+// ---------------------------------------------------------------------------------------------
+
+// A triangle skinned to joints 'root' (static, at the origin) and 'tip' (translated from 0 to (1, 0, 0) over
+// t = 0..1), identity inverse bind matrices: at t = 1 a vertex moves by its tip weight along x. weights0 (and
+// weights1, a second set, where not empty) are 4 per vertex, as floats or, with `bytes`, normalized UNSIGNED_BYTE
+// (the values given are the stored integers).
+std::string writeSkinnedTriangle(const fs::path& path, const std::vector<uint8_t>& joints0,
+                                 const std::vector<float>& weights0, const std::vector<uint8_t>& joints1 = {},
+                                 const std::vector<float>& weights1 = {}, bool bytes = false) {
+    GltfBuilder b;
+    const int pos = b.addFloats(kTriangle, "VEC3", 3);
+    nlohmann::json attributes = {{"POSITION", pos}};
+    auto addSet = [&](int set, const std::vector<uint8_t>& joints, const std::vector<float>& weights) {
+        attributes["JOINTS_" + std::to_string(set)] =
+            b.addRaw(joints.data(), joints.size(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, 3, "VEC4");
+        if (!bytes) {
+            attributes["WEIGHTS_" + std::to_string(set)] = b.addFloats(weights, "VEC4", 4);
+            return;
+        }
+        const std::vector<uint8_t> stored(weights.begin(), weights.end());
+        attributes["WEIGHTS_" + std::to_string(set)] =
+            b.addRaw(stored.data(), stored.size(), TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, 3, "VEC4", true);
+    };
+    addSet(0, joints0, weights0);
+    if (!weights1.empty()) addSet(1, joints1, weights1);
+    b.j["meshes"] = {{{"name", "arm"}, {"primitives", {{{"attributes", attributes}}}}}};
+    b.j["skins"] = {{{"joints", {1, 2}}}};
+    b.j["nodes"] = {{{"name", "skinned"}, {"mesh", 0}, {"skin", 0}},
+                    {{"name", "root"}, {"children", {2}}},
+                    {{"name", "tip"}}};
+    b.j["scenes"] = {{{"nodes", {0, 1}}}};
+    const int times = b.addFloats({0, 1}, "SCALAR", 1);
+    const int moves = b.addFloats({0, 0, 0, 1, 0, 0}, "VEC3", 3);
+    b.j["animations"] = {{{"name", "reach"},
+                          {"samplers", {{{"input", times}, {"output", moves}}}},
+                          {"channels", {{{"sampler", 0}, {"target", {{"node", 2}, {"path", "translation"}}}}}}}};
+    return b.write(path);
+}
+
+// The triangle at t = 1 where vertex i has tip weight tip[i] (of weights summing to 1).
+Eigen::Matrix3Xf reachedTriangle(const std::vector<double>& tip) {
+    Eigen::Matrix3Xf tri = Eigen::Map<const Eigen::Matrix3Xf>(kTriangle.data(), 3, 3);
+    for (Eigen::Index i = 0; i < 3; ++i) tri(0, i) += float(tip[size_t(i)]);
+    return tri;
+}
+
+// A robot's hand weights summing to up to 1.755 are drawn by three.js and Blender as normalised: the skin is
+// evaluated with each vertex's weights divided by their sum, as SkinnedMesh.normalizeSkinWeights does (in
+// double, stored back as float32), and one warning names the mesh and the range of the sums. A weight above 1
+// (vertex 2's 1.2) Blender clamps to 1 first: there it shows 0.3 / 1.3 of the tip's move, three.js 0.3 / 1.5.
+TEST(Import, SkinWeightsSummingToOneAndAHalfAreNormalisedAsThreeJs) {
+    const fs::path folder = tempFolder("weights-sum");
+    const std::string path = writeSkinnedTriangle(folder / "arm.gltf", {0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0},
+                                                  {0.9f, 0.6f, 0, 0, 1, 0, 0, 0, 1.2f, 0.3f, 0, 0});
+    Scene scene;
+    std::vector<std::string> warnings;
+    Status st = importGltf(path, ImportSettings{}, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    ASSERT_EQ(mesh.times.size(), 2);
+    // three.js: w * (1 / (|w0| + |w1| + |w2| + |w3|)), stored as float32.
+    auto three = [](float w, float a, float b) { return double(float(double(w) * (1.0 / (double(a) + double(b))))); };
+    const std::vector<double> tip = {three(0.6f, 0.9f, 0.6f), 0.0, three(0.3f, 1.2f, 0.3f)};
+    // At rest the weights sum to 1 again: the triangle stays as stored (as stored weights would scale it by 1.5).
+    expectMatrixNear(frameOf(mesh, 0), Eigen::Map<const Eigen::Matrix3Xf>(kTriangle.data(), 3, 3), 1e-7, "t=0");
+    expectMatrixNear(frameOf(mesh, 1), reachedTriangle(tip), 1e-7, "t=1");
+    EXPECT_NEAR(tip[0], 0.4, 1e-7);
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_EQ(warnings[0],
+              "mesh 'arm': skin weights of 2 of 3 vertices do not sum to 1 (sums 1 to 1.5); they are normalised per "
+              "vertex, as three.js and Blender do; 1 vertex has a weight above 1, which Blender clamps to 1 before it "
+              "normalises (its vertex groups hold at most 1): hyperskin follows three.js");
+    fs::remove_all(folder);
+}
+
+// Where engines disagree, three.js is followed: a vertex without weight is wholly its JOINTS_0.x joint (Blender
+// leaves it unskinned), and JOINTS_1/WEIGHTS_1 are ignored (three.js reads one set; Blender every set), the first
+// set normalised alone. Normalized UNSIGNED_BYTE weights are stored back rounded to n / 255. Measured with
+// tests/support/three_playback.mjs and tools/blender_playback.py on this file: three.js and importGltf agree
+// exactly, Blender is 70.7 % of D off (vertex 0 left in place).
+TEST(Import, SkinWeightsWithoutWeightOrInASecondSetFollowThreeJs) {
+    const fs::path folder = tempFolder("weights-sets");
+    // Vertex 0: no weight, JOINTS_0.x = tip. Vertex 1: 0.6 root + 0.4 tip in the second set. Vertex 2: 100 / 200
+    // root / tip (sum 300 / 255), normalised to 85 / 170.
+    const std::string path = writeSkinnedTriangle(folder / "arm.gltf", {1, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0},
+                                                  {0, 0, 0, 0, 153, 0, 0, 0, 100, 200, 0, 0},
+                                                  {0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0},
+                                                  {0, 0, 0, 0, 102, 0, 0, 0, 0, 0, 0, 0}, true);
+    Scene scene;
+    std::vector<std::string> warnings;
+    Status st = importGltf(path, ImportSettings{}, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    const AnimatedMesh& mesh = scene.meshes[0];
+    ASSERT_EQ(mesh.times.size(), 2);
+    // Vertex 2 at rest: (85 + 170) / 255 = 1 of its position.
+    expectMatrixNear(frameOf(mesh, 0), Eigen::Map<const Eigen::Matrix3Xf>(kTriangle.data(), 3, 3), 1e-7, "t=0");
+    expectMatrixNear(frameOf(mesh, 1), reachedTriangle({1.0, 0.0, double(float(170 / 255.0))}), 1e-7, "t=1");
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_EQ(warnings[0],
+              "mesh 'arm': JOINTS_1/WEIGHTS_1 carry weight on 1 of 3 vertices (up to 40% of a vertex's weight); "
+              "three.js reads only JOINTS_0/WEIGHTS_0 and normalises those per vertex (sums 0 to 1.176471), Blender "
+              "uses every set: hyperskin follows three.js; 1 vertex has no weight in WEIGHTS_0, which three.js binds "
+              "wholly to its JOINTS_0.x joint and Blender leaves unskinned: hyperskin follows three.js");
+    fs::remove_all(folder);
+}
+
+// Valid weights in two sets (each vertex's sum over both is 1) are played as the glTF specification says, every set
+// (Blender does; three.js reads only the first), with no warning: only an invalid file is read as three.js shows it.
+TEST(Import, ValidSkinWeightsInTwoSetsAreKept) {
+    const fs::path folder = tempFolder("weights-two-sets");
+    // Vertex 1: 0.6 root in the first set + 0.4 tip in the second.
+    const std::string path = writeSkinnedTriangle(folder / "arm.gltf", {1, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0},
+                                                  {255, 0, 0, 0, 153, 0, 0, 0, 85, 170, 0, 0},
+                                                  {0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0},
+                                                  {0, 0, 0, 0, 102, 0, 0, 0, 0, 0, 0, 0}, true);
+    Scene scene;
+    std::vector<std::string> warnings;
+    Status st = importGltf(path, ImportSettings{}, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    expectMatrixNear(frameOf(scene.meshes[0], 1), reachedTriangle({1.0, double(float(102 / 255.0)), double(float(170 / 255.0))}),
+                     1e-6, "t=1");
+    EXPECT_TRUE(warnings.empty()) << warnings[0];
+    fs::remove_all(folder);
+}
+
+// Matrix4.compose of three.js, by hand, for a rotation about z by the quaternion (0, 0, z, w) as it is: x2 = y2 =
+// 0, so te[0] = te[5] = 1 - 2 z^2, te[1] = -te[4] = 2 w z, te[10] = 1.
+Eigen::Matrix3d threeComposeAboutZ(double z, double w) {
+    Eigen::Matrix3d m = Eigen::Matrix3d::Identity();
+    m(0, 0) = m(1, 1) = 1 - z * (z + z);
+    m(1, 0) = w * (z + z);
+    m(0, 1) = -w * (z + z);
+    return m;
+}
+
+// Quaternion.slerpFlat of three.js, by hand, for two quaternions about z (0, 0, z, w) whose dot product is below
+// 0.9995 (its slerp branch).
+Eigen::Vector2d threeSlerpAboutZ(double z0, double w0, double z1, double w1, double t) {
+    const double theta = std::acos(z0 * z1 + w0 * w1), sin = std::sin(theta);
+    const double s = std::sin((1 - t) * theta) / sin, u = std::sin(t * theta) / sin;
+    return {z0 * s + z1 * u, w0 * s + w1 * u};
+}
+
+// Rotation keys and a node rotation of length 1.0002 (valid for the Khronos validator, whose tolerance is 0.00769):
+// three.js uses them as stored, and a quaternion of length l composes to l^2 R + (1 - l^2) I; Blender normalises
+// them. The import follows three.js, between keys with its slerp, and warns once for the file. CUBICSPLINE keys
+// are made unit between keys and at the first key (GLTFCubicSplineQuaternionInterpolant), as stored at the last.
+TEST(Import, NonUnitRotationsComposeAsThreeJs) {
+    const fs::path folder = tempFolder("rotation-length");
+    const float L = 1.0002f, c8 = std::cos(float(M_PI) / 8), s8 = std::sin(float(M_PI) / 8), s4 = std::sqrt(0.5f);
+    GltfBuilder b;
+    const int pos = b.addFloats(kTriangle, "VEC3", 3);
+    b.j["meshes"] = {{{"name", "tri"}, {"primitives", {{{"attributes", {{"POSITION", pos}}}}}}}};
+    b.j["nodes"] = {{{"name", "spun"}, {"mesh", 0}},
+                    {{"name", "tilted"}, {"mesh", 0}, {"rotation", {0, 0, 1.0002 * M_SQRT1_2, 1.0002 * M_SQRT1_2}}}};
+    b.j["scenes"] = {{{"nodes", {0, 1}}}};
+    const int times = b.addFloats({0, 1}, "SCALAR", 1);
+    // 45 then 90 degrees about z, of length L; CUBICSPLINE: zero tangents.
+    const int linear = b.addFloats({0, 0, L * s8, L * c8, 0, 0, L * s4, L * s4}, "VEC4", 4);
+    const int cubic = b.addFloats({0, 0, 0, 0, 0, 0, L * s8, L * c8, 0, 0, 0, 0, /**/ 0, 0, 0, 0, 0, 0, L * s4,
+                                   L * s4, 0, 0, 0, 0},
+                                  "VEC4", 4);
+    b.j["animations"] = {{{"name", "spin"},
+                          {"samplers", {{{"input", times}, {"output", linear}}}},
+                          {"channels", {{{"sampler", 0}, {"target", {{"node", 0}, {"path", "rotation"}}}}}}},
+                         {{"name", "spline"},
+                          {"samplers", {{{"input", times}, {"output", cubic}, {"interpolation", "CUBICSPLINE"}}}},
+                          {"channels", {{{"sampler", 0}, {"target", {{"node", 0}, {"path", "rotation"}}}}}}}};
+    const std::string path = b.write(folder / "spin.gltf");
+    Scene scene;
+    std::vector<std::string> warnings;
+    ImportSettings settings;
+    settings.include_static = true;
+    Status st = importGltf(path, settings, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    ASSERT_EQ(scene.meshes.size(), 2u);
+    const Eigen::Matrix3Xd tri = Eigen::Map<const Eigen::Matrix3Xf>(kTriangle.data(), 3, 3).cast<double>();
+    auto turned = [&](const Eigen::Matrix3d& m) { return Eigen::Matrix3Xd(m * tri); };
+    const double z0 = double(L * s8), w0 = double(L * c8), z1 = double(L * s4), w1 = double(L * s4);
+    // The static node: (0, 1, 0) goes to (-l^2, 1 - l^2, 0), not to (-1, 0, 0).
+    const AnimatedMesh& tilted = scene.meshes[1];
+    expectMatrixNear(tilted.rest, turned(threeComposeAboutZ(1.0002 * M_SQRT1_2, 1.0002 * M_SQRT1_2)), 1e-7, "node");
+    EXPECT_NEAR(tilted.rest(1, 2), 1 - 1.0002 * 1.0002, 1e-7);
+    // LINEAR: key 0 (slerpFlat at t = 0 leaves it as stored), key 1 (copied). CUBICSPLINE: key 0 made unit (the
+    // spline at its start), key 1 as stored.
+    const AnimatedMesh& spun = scene.meshes[0];
+    ASSERT_EQ(spun.times.size(), 4);
+    const double l0 = std::sqrt(z0 * z0 + w0 * w0);
+    expectMatrixNear(frameOf(spun, 0), turned(threeComposeAboutZ(z0, w0)), 1e-7, "linear t=0");
+    expectMatrixNear(frameOf(spun, 1), turned(threeComposeAboutZ(z1, w1)), 1e-7, "linear t=1");
+    expectMatrixNear(frameOf(spun, 2), turned(threeComposeAboutZ(z0 * (1 / l0), w0 * (1 / l0))), 1e-7, "cubic t=0");
+    expectMatrixNear(frameOf(spun, 3), turned(threeComposeAboutZ(z1, w1)), 1e-7, "cubic t=1");
+    // Between keys: slerpFlat of the keys as stored, and the spline's midpoint made unit (67.5 degrees).
+    SampleTimes sample;
+    sample.times_per_mesh = {Eigen::Vector2f(0.25f, 0.5f), Eigen::VectorXf()};
+    sample.clips_per_mesh = {{ClipRange{0, "spin", 0, 1, false}, ClipRange{1, "spline", 1, 1, false}}, {}};
+    settings.sample = &sample;
+    st = importGltf(path, settings, scene, nullptr);
+    ASSERT_TRUE(st.ok) << st.message;
+    const Eigen::Vector2d q = threeSlerpAboutZ(z0, w0, z1, w1, 0.25);
+    expectMatrixNear(frameOf(scene.meshes[0], 0), turned(threeComposeAboutZ(q(0), q(1))), 1e-7, "linear t=0.25");
+    const Eigen::Matrix3d spline = Eigen::AngleAxisd(67.5 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    expectMatrixNear(frameOf(scene.meshes[0], 1), turned(spline), 1e-7, "cubic t=0.5");
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_EQ(warnings[0],
+              "5 rotations are not a unit quaternion beyond rounding (farthest: animation 'spin' channel 0 key 0, "
+              "length 1.0002); three.js uses rotations as stored (a quaternion of length l turns by l^2 R + (1 - l^2) "
+              "I), Blender normalises them: hyperskin follows three.js");
+    fs::remove_all(folder);
+}
+
+// Valid files (weights summing to 1 to float rounding, rotations of unit length to float rounding: Fox, CesiumMan's
+// keys are off by up to 2.8e-7) give no warning and are evaluated as before: unit rotations, weights as stored.
+TEST(Import, ValidSkinnedInputsGiveNoWarnings) {
+    for (const char* sample : {"Fox/Fox.glb", "SimpleMorph/SimpleMorph.gltf"}) {
+        Scene scene;
+        std::vector<std::string> warnings;
+        Status st = importGltf(samplePath(sample), ImportSettings{}, scene, &warnings);
+        ASSERT_TRUE(st.ok) << st.message;
+        EXPECT_TRUE(warnings.empty()) << sample << ": " << warnings.front();
+    }
+    const fs::path folder = tempFolder("weights-valid");
+    const std::string path = writeSkinnedTriangle(folder / "arm.gltf", {0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0},
+                                                  {0.7f, 0.3f, 0, 0, 1, 0, 0, 0, 0.25f, 0.75f, 0, 0});
+    Scene scene;
+    std::vector<std::string> warnings;
+    Status st = importGltf(path, ImportSettings{}, scene, &warnings);
+    ASSERT_TRUE(st.ok) << st.message;
+    EXPECT_TRUE(warnings.empty()) << warnings.front();
+    ASSERT_EQ(scene.meshes.size(), 1u);
+    expectMatrixNear(frameOf(scene.meshes[0], 1), reachedTriangle({double(0.3f), 0.0, 0.75}), 1e-7, "t=1");
+    fs::remove_all(folder);
+}
+
 TEST(Import, SampleTimesMustMatchTheCandidate) {
     const std::string path = dataDir() + "/groundtruth/cylinder-poses-1.glb";
     Scene scene;

@@ -191,7 +191,8 @@ TEST(InputKinds, ClipsWithDifferentKeyTimesKeepTheirKeys) {
         EXPECT_LT(c.report.rms_relative, 0.0005);
         EXPECT_LT(c.report.max_error_relative, 0.002);
 
-        // At its own key times the output has the same clips: one animation per clip, the input's keys.
+        // At its own key times the output has the same clips: one animation per clip, the input's keys (and, in the
+        // rotation channels, the keys between them that Blender needs to play them as three.js does).
         Scene own;
         Status st = importGltf(output, ImportSettings{}, own, nullptr);
         ASSERT_TRUE(st.ok) << st.message;
@@ -203,7 +204,10 @@ TEST(InputKinds, ClipsWithDifferentKeyTimesKeepTheirKeys) {
             EXPECT_EQ(b.name, a.name);
             EXPECT_EQ(b.animation, a.animation);
             EXPECT_EQ(b.step, a.step) << a.name;
-            EXPECT_EQ(clipTimes(own.meshes[0], k), clipTimes(mesh, k)) << a.name;
+            const std::vector<float> own_times = clipTimes(own.meshes[0], k), times = clipTimes(mesh, k);
+            EXPECT_TRUE(std::includes(own_times.begin(), own_times.end(), times.begin(), times.end())) << a.name;
+            EXPECT_EQ(own_times.front(), times.front()) << a.name;
+            EXPECT_EQ(own_times.back(), times.back()) << a.name;
         }
         expectValid({output});
     }

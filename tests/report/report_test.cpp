@@ -206,8 +206,8 @@ AnimatedMesh withNormals(AnimatedMesh mesh) {
     return mesh;
 }
 
-// Normal angles: where both scenes have normals, the largest and the mean over vertex-frames; not measured (JSON
-// null, no text line) otherwise.
+// Normal angles: where both scenes have normals, the largest, the mean over vertex-frames and the largest mean over
+// one frame's vertices; not measured (JSON null, no text line) otherwise.
 TEST(CompareScenes, NormalAnglesWhereBothHaveNormals) {
     Scene reference = sceneOf({withNormals(makeCube("cube"))});
     Scene candidate = reference;
@@ -218,8 +218,13 @@ TEST(CompareScenes, NormalAnglesWhereBothHaveNormals) {
     ASSERT_TRUE(compareScenes(reference, candidate, report).ok);
     EXPECT_NEAR(report.normal_max_degrees, 30.0, 1e-4);
     EXPECT_NEAR(report.normal_mean_degrees, 30.0 / 16, 1e-5);
-    EXPECT_NEAR(nlohmann::json::parse(reportJson(report))["normal_max_degrees"].get<double>(), 30.0, 1e-4);
-    EXPECT_NE(reportText(report).find("\nnormals              1.875 / 30   degrees mean / largest"), std::string::npos)
+    EXPECT_NEAR(report.normal_frame_mean_degrees, 30.0 / 8, 1e-5);  // frame 1: one of its 8 vertices 30 degrees off
+    const nlohmann::json json = nlohmann::json::parse(reportJson(report));
+    EXPECT_NEAR(json["normal_max_degrees"].get<double>(), 30.0, 1e-4);
+    EXPECT_NEAR(json["normal_frame_mean_degrees"].get<double>(), 30.0 / 8, 1e-5);
+    EXPECT_NE(reportText(report).find("\nnormals              1.875 / 3.75 / 30 degrees mean / worst frame's mean / "
+                                      "largest"),
+              std::string::npos)
         << reportText(report);
 
     Report plain;  // the candidate without normals: not measured
@@ -227,6 +232,7 @@ TEST(CompareScenes, NormalAnglesWhereBothHaveNormals) {
     ASSERT_TRUE(compareScenes(reference, candidate, plain).ok);
     EXPECT_LT(plain.normal_max_degrees, 0);
     EXPECT_TRUE(nlohmann::json::parse(reportJson(plain))["normal_max_degrees"].is_null());
+    EXPECT_TRUE(nlohmann::json::parse(reportJson(plain))["normal_frame_mean_degrees"].is_null());
     EXPECT_EQ(reportText(plain).find("\nnormals "), std::string::npos) << reportText(plain);
 }
 

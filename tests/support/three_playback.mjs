@@ -1,6 +1,8 @@
 // hyperskin tests: plays a glTF/GLB file with three.js (npm three) in plain node and writes every
 // mesh vertex's world position at every key time of every animation, as three's renderer places it.
-// Usage: node tests/support/three_playback.mjs FILE.glb|FILE.gltf OUT.bin   (`npm ci` at the repository root first)
+// Usage: node tests/support/three_playback.mjs FILE.glb|FILE.gltf OUT.bin [--rate R]   (`npm ci` at the repository
+// root first). --rate R: each clip is also played between its keys, at every i / R s from its first key to its last
+// (tests/engine/agreement_tests.cmake plays at 240 Hz); without it, at the key times only.
 // Exits 0 on success, 1 when three cannot load the file, 2 on bad usage or an unwritable OUT.bin.
 //
 // No DOM in node, so the loader gets a plugin (hyperskin_node_io) that changes two things and nothing
@@ -20,13 +22,16 @@
 //     postMessage / onmessage. DRACOLoader's FileLoader fetch of the decoder files is replaced by reading
 //     them from disk. The decoding code is DRACOLoader's, unchanged.
 //
-// What is evaluated, per clip (file order) and per key time (the sorted union of the clip's track times):
+// What is evaluated, per clip (file order) and per key time (the sorted union of the clip's track times; with
+// --rate R also every Math.fround(i / R) from the first key to the last, in one sorted list with the keys):
 //   one AnimationMixer on gltf.scene; only this clip's action plays (LoopOnce, clampWhenFinished, weight 1,
 //   other actions stopped, so nodes this clip does not animate are back at their loaded pose);
 //   action.time = t, mixer.update(0): with a zero delta three evaluates the tracks at exactly t, with no
 //   looping or clamping, so the last key is reached exactly;
 //   scene.updateMatrixWorld(true) and skeleton.update(), as WebGLRenderer does before drawing;
-//   per Mesh / SkinnedMesh in scene traversal order, vertex i at mesh.matrixWorld * mesh.getVertexPosition(i).
+//   per Mesh / SkinnedMesh / Points / Line in scene traversal order, vertex i at
+//   mesh.matrixWorld * mesh.getVertexPosition(i) (for Points and Lines, which three never skins, Mesh's
+//   getVertexPosition: the morph targets, as points.glsl and meshbasic.glsl apply them).
 // getVertexPosition applies the morph targets (relative, as GLTFLoader sets them up) and, for a
 // SkinnedMesh, bindMatrixInverse * sum_j w_j boneWorld_j boneInverse_j bindMatrix * p: the CPU copy of
 // skinning_vertex.glsl. Its result is in the mesh's local space; the vertex shader then applies
@@ -41,6 +46,12 @@
 //   uint32 clip_count; per clip: uint32 key_count; float32 times[key_count];
 //                                then per key, per mesh: float32 xyz[vertex_count][3] (world space),
 //                                float32 normal[vertex_count][3] (world space, unit; zero without NORMAL)
+//   with --rate only, after the last clip: uint32 0x5359454B ("KEYS"); per clip: uint8 is_key[key_count] (1 where the
+//                                time is one of the clip's key times, 0 between keys)
+// The same format comes from tools/blender_playback.py (OUT.bin form) and tests/support/sample_playback.cpp
+// (hyperskin's own evaluation); tests/support/compare_playback.mjs compares such files. Each producer takes a clip's
+// key times from the same channels (those with a target node) and the times between them by the same float32
+// rounding of i / R, so that their time lists are equal.
 // A normal is computed as three's vertex shader computes it (morphnormal_vertex, skinnormal_vertex,
 // defaultnormal_vertex.glsl): the NORMAL attribute plus its morph targets times their influences; for a
 // SkinnedMesh, times bindMatrixInverse * sum_j w_j boneMatrix_j * bindMatrix as a direction (w = 0); then the
@@ -100,7 +111,7 @@ function nodeDracoLoader() {
 }
 
 function usage() {
-    console.error('usage: node tests/support/three_playback.mjs FILE.glb|FILE.gltf OUT.bin');
+    console.error('usage: node tests/support/three_playback.mjs FILE.glb|FILE.gltf OUT.bin [--rate R]');
     process.exit(2);
 }
 
@@ -132,16 +143,50 @@ function load(file, dracoLoader) {
 }
 
 // glTF node / mesh / primitive of a three mesh. A one-primitive glTF mesh is its node's object; the
-// primitives of a larger one are children of the node's Group.
-function gltfIndices(associations, object) {
+// primitives of a larger one are children of the node's Group. EXT_mesh_gpu_instancing replaces each by an
+// InstancedMesh that has only its node's association (or none, as a child of the node's Group), so there the mesh
+// is the node's and the primitive the object's place among its siblings.
+function gltfIndices(json, associations, object) {
     const own = associations.get(object) ?? {};
     const parent = object.parent ? associations.get(object.parent) ?? {} : {};
-    const node = own.nodes ?? (own.primitives !== undefined ? parent.nodes : undefined);
-    return [node ?? -1, own.meshes ?? -1, own.primitives ?? -1];
+    let node = own.nodes ?? (own.primitives !== undefined ? parent.nodes : undefined);
+    let mesh = own.meshes, primitive = own.primitives;
+    if (object.isInstancedMesh && primitive === undefined) {
+        if (node === undefined) node = parent.nodes;
+        const meshIndex = node !== undefined ? json.nodes[node].mesh : undefined;
+        if (meshIndex !== undefined) {
+            mesh = meshIndex;
+            primitive = own.nodes !== undefined ? 0 : object.parent.children.filter((o) => o.isMesh).indexOf(object);
+        }
+    }
+    return [node ?? -1, mesh ?? -1, primitive ?? -1];
 }
 
-const [file, out] = process.argv.slice(2);
-if (!file || !out || process.argv.length > 4) usage();
+const args = process.argv.slice(2);
+let rate = 0;  // 0: key times only
+const rateAt = args.indexOf('--rate');
+if (rateAt >= 0) {
+    rate = Number(args[rateAt + 1]);
+    if (!(rate > 0 && rate <= 100000)) usage();
+    args.splice(rateAt, 2);
+}
+const [file, out] = args;
+if (!file || !out || args.length > 2) usage();
+
+// The clip's times: its key times `keys` (sorted float32 values), with `rate` also every Math.fround(i / rate) from the
+// first key to the last; and per time whether it is a key.
+function playTimes(keys) {
+    if (!rate || keys.length === 0) return { times: Float32Array.from(keys), isKey: new Uint8Array(keys.length).fill(1) };
+    const first = keys[0], last = keys[keys.length - 1];
+    const all = new Set(keys);
+    for (let i = Math.floor(first * rate) - 1; i <= Math.ceil(last * rate) + 1; ++i) {
+        const t = Math.fround(i / rate);
+        if (t >= first && t <= last) all.add(t);
+    }
+    const keySet = new Set(keys);
+    const times = Float32Array.from([...all].sort((a, b) => a - b));
+    return { times, isKey: Uint8Array.from(times, (t) => (keySet.has(t) ? 1 : 0)) };
+}
 
 let gltf;
 const dracoLoader = nodeDracoLoader();
@@ -156,7 +201,7 @@ try {
 const scene = gltf.scene;
 const meshes = [];
 scene.traverse((object) => {
-    if (object.isMesh) meshes.push(object);
+    if (object.isMesh || object.isPoints || object.isLine) meshes.push(object);
 });
 const skeletons = [...new Set(meshes.filter((mesh) => mesh.isSkinnedMesh).map((mesh) => mesh.skeleton))];
 
@@ -164,7 +209,7 @@ const chunks = [];
 const uint32 = (value) => chunks.push(new Uint32Array([value]));
 uint32(meshes.length);
 for (const mesh of meshes) {
-    chunks.push(new Int32Array(gltfIndices(gltf.parser.associations, mesh)));
+    chunks.push(new Int32Array(gltfIndices(gltf.parser.json, gltf.parser.associations, mesh)));
     uint32(mesh.geometry.attributes.position.count);
 }
 
@@ -201,10 +246,12 @@ function vertexNormal(mesh, i, out) {
     return out.applyMatrix3(normalMatrix.getNormalMatrix(mesh.matrixWorld)).normalize(), true;
 }
 uint32(gltf.animations.length);
+const keyFlags = [];
 for (const clip of gltf.animations) {
     const union = new Set();
     for (const track of clip.tracks) for (const t of track.times) union.add(t);
-    const times = Float32Array.from([...union].sort((a, b) => a - b));
+    const { times, isKey } = playTimes([...union].sort((a, b) => a - b));
+    keyFlags.push(isKey);
     uint32(times.length);
     chunks.push(times);
 
@@ -221,9 +268,10 @@ for (const clip of gltf.animations) {
         for (const skeleton of skeletons) skeleton.update();
         for (const mesh of meshes) {
             const V = mesh.geometry.attributes.position.count;
+            const getVertexPosition = mesh.isMesh ? mesh.getVertexPosition : THREE.Mesh.prototype.getVertexPosition;
             const xyz = new Float32Array(3 * V);
             for (let i = 0; i < V; ++i) {
-                mesh.getVertexPosition(i, vertex).applyMatrix4(mesh.matrixWorld);
+                getVertexPosition.call(mesh, i, vertex).applyMatrix4(mesh.matrixWorld);
                 xyz[3 * i] = vertex.x;
                 xyz[3 * i + 1] = vertex.y;
                 xyz[3 * i + 2] = vertex.z;
@@ -239,6 +287,11 @@ for (const clip of gltf.animations) {
             chunks.push(normals);
         }
     }
+}
+
+if (rate) {
+    uint32(0x5359454b);  // "KEYS"
+    chunks.push(...keyFlags);
 }
 
 try {
