@@ -657,11 +657,6 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
 
     ExportSettings export_settings = exportSettings(s, output.binary, output.folder);
     keepPositionsStorable(scene, run, export_settings);
-    if (s.rigid && export_settings.quantize_mesh) {
-        warnings.push_back("rigid bones over quantized geometry: Blender 3.4's glTF importer shows such a skin far "
-                           "from its place (three.js plays it); float positions play in both");
-        run.warn(input.path, warnings);
-    }
     if (s.influences > 4) {
         warnings.push_back("influences " + std::to_string(s.influences) + ": the influences after the first 4 are "
                            "stored in JOINTS_1/WEIGHTS_1, which three.js does not read (it plays the first 4, "

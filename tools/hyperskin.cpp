@@ -419,7 +419,7 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
         ->check(integerIn(1, 100000));
     compress.add_option("--transforms", c.settings.rigid,
                         "affine: scale and shear too (two nodes per bone); rigid: rotation + translation (one node "
-                        "per bone)")
+                        "per bone, two over quantized geometry)")
         ->type_name("affine|rigid")
         ->default_str("affine")
         ->transform(CLI::Validator(
@@ -451,8 +451,7 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
     compress.add_flag("--quantize-mesh,!--no-quantize-mesh", s.quantize_mesh,
                       std::string("Rest geometry on a grid of --position-bits (KHR_mesh_quantization, which every "
                                   "tested loader reads): about half the geometry bytes for an error of about "
-                                  "2^-bits of the largest side; --no-quantize-mesh: float positions. Default (float with "
-                                  "--transforms rigid, which Blender plays wrong when quantized) ") +
+                                  "2^-bits of the largest side; --no-quantize-mesh: float positions. Default ") +
                           (s.quantize_mesh ? "--quantize-mesh" : "--no-quantize-mesh"));
     compress.add_option("--position-bits", s.position_bits,
                         "Bits per quantized rest-position coordinate (--quantize-mesh, draco), 8 .. 16: fewer is "
@@ -470,17 +469,17 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
                       "diagonal");
     compress.add_option("--key-tolerance", s.key_tolerance,
                         "Add a key between two keys where the skin strays there (sampled at 240 Hz and 7 points "
-                        "between every two keys) by more than E x the diagonal and its largest error at a key, "
-                        "0 .. 1; 0: only the input's keys")
+                        "between every two keys) by more than E x the diagonal (with --max-vertex-error, the smaller "
+                        "of the two) and its largest error at a key, 0 .. 1; 0: only the input's keys")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
     compress.add_option("--key-rounds", s.key_rounds,
                         "At most N rounds of added keys (each round refits the bones at the new keys and writes the "
-                        "file again), 0 .. 32")
+                        "file again), 0 .. 32; the round whose largest error at and between keys is smallest is written")
         ->type_name("N")
         ->capture_default_str()
-        ->check(CLI::Range(0, 32));
+        ->check(integerIn(0, 32));
     compress.add_option("--residual-targets", s.residual_targets,
                         "Also store what the bones miss as up to R morph targets per mesh, 0 .. 64: more bytes, much "
                         "lower error where the motion is not a skin (a collapse, a face); not with draco")
@@ -489,8 +488,8 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
         ->check(integerIn(0, 64));
     compress.add_option("--max-vertex-error", s.max_vertex_error,
                         "Bound the largest error at every key to E x the diagonal by sparse correction morph targets "
-                        "(up to the position grid; vertices the bones cannot carry move to an identity joint), "
-                        "0 .. 1, 0 = none; not with draco")
+                        "(up to the position grid; vertices the bones cannot carry move to an identity joint), and "
+                        "between keys by the keys --key-tolerance adds, 0 .. 1, 0 = none; not with draco")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
@@ -591,9 +590,6 @@ int main(int argc, char** argv) {
                                         std::to_string(c.settings.bones) +
                                         " (a vertex cannot follow more bones than there are)");
         if (c.settings.max_error > 0 && compress->count("--bones") == 0) c.settings.bones = kMaxErrorBones;
-        // Blender's importer plays rigid bones over quantized geometry wrong (tests/engine/blender_tests.cmake):
-        // with --transforms rigid the default is float positions.
-        if (c.settings.rigid && compress->count("--quantize-mesh") == 0) c.settings.quantize_mesh = false;
         return runCompress(c);
     }
     return runReport(r);

@@ -336,9 +336,7 @@ struct CompressSettings {
     int threads = 0;              // worker threads, 0 .. 1024, 0 = all cores; the output does not depend on it
     // Storage
     Compression compression = Compression::none;
-    bool quantize_mesh = true;    // KHR_mesh_quantization for the skinned rest geometry (POSITION on a grid);
-                                  // Blender 3.4 plays it wrong with rigid bones (a warning says so): the CLI
-                                  // turns it off for --transforms rigid unless asked
+    bool quantize_mesh = true;    // KHR_mesh_quantization for the skinned rest geometry (POSITION on a grid)
     int position_bits = 16;       // bits per rest-position coordinate with quantize_mesh or draco, 8 .. 16; also the
                                   // grid of residual targets and corrections (with meshopt: 2^-bits of the diagonal)
     bool keep_vertex_order = false;  // meshopt only: keep the input's vertex order (else reordered for size)

@@ -310,7 +310,8 @@ Status writeGltfBytes(const Scene& scene, const std::vector<Skinning>& skinnings
 // lists its samples in increasing time. With `other` (the same file's instances in another file, e.g. the written
 // one), the keys of each clip are those of scene together with other's keys of the same animation inside the clip's
 // span, instance m with instance m: between the keys of that union either file's interpolation can part from the
-// other's (`report IN OUT` where OUT has keys between IN's, as compress adds).
+// other's (`report IN OUT` where OUT has keys between IN's, as compress adds); other's keys that are not scene's are
+// instants between scene's keys too, and are among the samples.
 SampleTimes betweenKeyTimes(const Scene& scene, const Scene* other = nullptr);
 
 // `times` in consecutive parts, each with about max_vertex_samples vertex-instants (vertices[m] per instant of

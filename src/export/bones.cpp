@@ -321,12 +321,15 @@ Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, 
 }
 
 // Nodes: hs_bone_j (T R1 S, default = rest pose at the pivot) -> hs_joint_j (R2); a rigid bone is hs_bone_j alone
-// (T R), which is also its joint. Where an affine bone rests at a still pose, the vertices' joint is hs_bind_j, an
+// (T R), which is also its joint, where its inverse bind matrix is rigid (rigid_bind; else it gets an unanimated
+// hs_joint_j as an affine bone does: Blender's importer binds a joint whose parent is a joint, the skeleton
+// counting as one, from the rigid part of its inverse bind matrix, and drops a quantization's or a scaled mesh node's
+// scale there; below a node that is no joint it binds at the nodes' rest). Where a bone rests at a still pose, the vertices' joint is hs_bind_j, an
 // unanimated child of hs_joint_j: Blender's importer binds a joint whose parent is no joint at the rigid part of its
 // nodes' rest TRS (T R1 R2, the scale left out), which a still pose moves off the glTF's bind; with hs_joint_j no
 // joint and hs_bone_j one (bindJoint), that bind is the pivot again.
-BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, int skeleton,
-                       int& bone_counter) {
+BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, bool rigid_bind,
+                       int skeleton, int& bone_counter) {
     BoneNodes nodes;
     nodes.bone.resize(bones.size());
     nodes.twist.resize(bones.size());
@@ -352,7 +355,7 @@ BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bone
             const Eigen::Vector4d q = bone.rest_joint_rotation.coeffs();
             joint_node.rotation = {q.x(), q.y(), q.z(), q.w()};
         }
-        if (rigid) {
+        if (rigid && rigid_bind) {
             nodes.bone[j] = nodes.twist[j] = nodes.joint[j] = add(bone_node);
         } else {
             if (bone.still) {

@@ -234,15 +234,16 @@ Status boneKeys(const AnimatedMesh& mesh, const Skinning& skinning, bool rigid, 
 
 // Node indices of the bones: bone[j] carries T R1 S (the channels' target), twist[j] R2 below it, joint[j] the skin's
 // joint that the vertices name: twist[j] itself, or below it an unanimated hs_bind_N where the bone rests at a still
-// pose (bindJoint); a rigid bone is one node, all three.
+// pose (bindJoint); a rigid bone over a rigid bind (addBoneNodes) is one node, all three.
 struct BoneNodes {
     std::vector<int> bone, twist, joint;
 };
 
 // Adds the bones' nodes below `skeleton`, at their rest TRS, named hs_bone_N / hs_joint_N (/ hs_bind_N) with N
-// counting on from bone_counter over every skin of the file.
-BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, int skeleton,
-                       int& bone_counter);
+// counting on from bone_counter over every skin of the file. rigid_bind: the inverse bind matrices' 3x3 part is a
+// rotation, so that a rigid bone can be its own joint (else it gets an unanimated hs_joint_N, for Blender).
+BoneNodes addBoneNodes(tinygltf::Model& model, const std::vector<BoneKeys>& bones, bool rigid, bool rigid_bind,
+                       int skeleton, int& bone_counter);
 
 // Blender's importer takes a joint's bind pose from its nodes' rest TRS (rotation and translation, not scale) unless
 // the node and its parent both are joints, and binds the mesh by it; where a bone rests at a still pose that is not

@@ -99,7 +99,11 @@ Status convertInstance(const ExportInput& input, tinygltf::Model& model, int buf
     std::vector<BoneKeys> bones;
     Status status = boneKeys(am, skinning, settings.rigid, bones, warnings);
     if (!status.ok) return status;
-    const BoneNodes bone_nodes = addBoneNodes(model, bones, settings.rigid, node.skeleton, conversion.bone_counter);
+    // Whether the inverse bind matrices' 3x3 part (bind * dequantize) is a rotation, which Blender takes as it is.
+    const Eigen::Matrix3d bind3 = (am.bind * dequantize).topLeftCorner<3, 3>();
+    const bool rigid_bind = (bind3.transpose() * bind3 - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6;
+    const BoneNodes bone_nodes =
+        addBoneNodes(model, bones, settings.rigid, rigid_bind, node.skeleton, conversion.bone_counter);
     for (size_t j = 0; j < bones.size(); ++j) {
         Eigen::Affine3d untranslate = Eigen::Affine3d::Identity();
         untranslate.translate(-bones[j].pivot);

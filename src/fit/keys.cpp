@@ -91,7 +91,12 @@ SampleTimes betweenKeyTimes(const Scene& scene, const Scene* other) {
                                         keys.push_back(partner->times[k]);
                     std::sort(keys.begin(), keys.end());
                     keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-                    for (size_t k = 0; k + 1 < keys.size(); ++k) samplesBetween(keys[k], keys[k + 1], times);
+                    // The other file's own keys are instants between scene's keys as well.
+                    const float* own = mesh.times.data() + clip.first_frame;
+                    for (size_t k = 0; k + 1 < keys.size(); ++k) {
+                        if (k > 0 && !std::binary_search(own, own + clip.frame_count, keys[k])) times.push_back(keys[k]);
+                        samplesBetween(keys[k], keys[k + 1], times);
+                    }
                 }
                 between.frame_count = int(times.size()) - between.first_frame;
                 clips.push_back(between);

@@ -216,7 +216,7 @@ std::string reportText(const Report& r) {
     out.add("bpvf model", skinned ? number(r.bpvf_model) : "-",
             "bits/vertex/frame (paper's model, float bones and weights)");
     out.add("bpvf animation", measured ? number(r.bpvf_animation) : "-",
-            "bits/vertex/frame (joint animation + skin + inverse binds + residual targets)");
+            "bits/vertex/frame (joint animation + skin + inverse binds + morph targets)");
     if (r.residual_targets > 0 || r.correction_targets > 0 || r.normal_targets > 0)
         out.add("bpvf targets", number(r.bpvf_targets),
                 "bits/vertex/frame (" + std::to_string(r.residual_targets) + " residual, " +

@@ -132,12 +132,7 @@ foreach(transforms affine rigid)
         if(name MATCHES "^options_affine_(none_(quantized_)?glb|none_quantized_gltf|(meshopt|draco)_quantized_glb)$")
           continue()
         endif()
-        if(compress STREQUAL "none" AND name MATCHES "^options_rigid_none_quantized_")
-          # Rigid bones over quantized positions: Blender 3.4 decomposes the inverse bind matrices, whose
-          # dequantization scale it drops, and shows the skin far from its place (compress warns; --transforms
-          # rigid writes float positions unless --quantize-mesh is given). three.js plays it.
-          hyperskin_agreement(${name} ${OUT}/${name}.${extension} compress.${name} NO_BLENDER)
-        elseif(compress STREQUAL "none")
+        if(compress STREQUAL "none")
           hyperskin_agreement(${name} ${OUT}/${name}.${extension} compress.${name})
         elseif(extension STREQUAL "glb")
           hyperskin_agreement(${name} ${OUT}/${name}.${extension} compress.${name} NO_BLENDER)

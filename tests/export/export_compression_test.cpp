@@ -171,8 +171,15 @@ TEST(ExportOptions, EveryCombinationPlaysTheSkinAndValidates) {
         } else {
             EXPECT_EQ(position.componentType, TINYGLTF_COMPONENT_TYPE_FLOAT);
         }
-        for (const tinygltf::Node& node : model.nodes)
-            if (option.rigid) { EXPECT_NE(node.name.rfind("hs_joint_", 0), 0u) << "rigid bones have one node"; }
+        // A rigid bone is one node, or over a bind that is no rotation (quantized positions) an unanimated hs_joint
+        // below it, for Blender (addBoneNodes): never a turned or scaled one.
+        for (size_t n = 0; n < model.nodes.size() && option.rigid; ++n) {
+            const tinygltf::Node& node = model.nodes[n];
+            if (node.name.rfind("hs_joint_", 0) != 0) continue;
+            EXPECT_TRUE(node.rotation.empty() && node.scale.empty() && node.translation.empty()) << node.name;
+            for (const tinygltf::AnimationChannel& channel : model.animations[0].channels)
+                EXPECT_NE(channel.target_node, int(n)) << node.name << " is animated";
+        }
         for (const tinygltf::AnimationChannel& channel : model.animations[0].channels) {
             const tinygltf::Accessor& output =
                 model.accessors[size_t(model.animations[0].samplers[size_t(channel.sampler)].output)];

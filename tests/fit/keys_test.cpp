@@ -69,7 +69,8 @@ TEST(Keys, SamplesBetweenEveryTwoKeysOfEachClip) {
 }
 
 // With another file's keys (the written one, with keys added between the input's), the samples are those between
-// both files' keys of the same animation, within each clip's span; a STEP clip still gets none.
+// both files' keys of the same animation, within each clip's span, and the other file's own keys; a STEP clip still
+// gets none.
 TEST(Keys, SamplesBetweenBothFilesKeys) {
     const Scene scene = twoClipScene(6, 4, nullptr);
     Scene other = scene;
@@ -83,7 +84,9 @@ TEST(Keys, SamplesBetweenBothFilesKeys) {
     theirs.clips = {ClipRange{0, "walk", 0, 5, false}, ClipRange{1, "snap", 5, 3, true}};
     const SampleTimes between = betweenKeyTimes(scene, &other);
     const Eigen::VectorXf& s = between.times_per_mesh[0];
-    for (Eigen::Index i = 0; i < s.size(); ++i) EXPECT_NE(s[i], added);  // a key of the other file
+    // A key of the other file only is an instant between the scene's keys, sampled once.
+    EXPECT_EQ(std::count(s.data(), s.data() + s.size(), added), 1);
+    for (Eigen::Index i = 1; i < s.size(); ++i) EXPECT_LT(s[i - 1], s[i]);
     EXPECT_GE(samplesIn(s, t[1], added).size(), 7u);
     EXPECT_GE(samplesIn(s, added, t[2]).size(), 7u);
     EXPECT_NE(std::find(s.data(), s.data() + s.size(), 0.5f * (t[1] + added)), s.data() + s.size());
