@@ -5,6 +5,7 @@ add_library(hyperskin STATIC
   pipeline.cpp
   compare.cpp
   util/threads.cpp
+  util/range_finder.cpp
   util/rotation.cpp
   gltf/decompress.cpp
   gltf/meshopt_codec.cpp

@@ -109,23 +109,9 @@ double shownScale(const Eigen::Matrix3d& M, const Eigen::Vector3d& x) {
 Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& E, int count) {
     const Eigen::Index F = E.rows(), n = E.cols();
     const Eigen::Index width = std::min<Eigen::Index>(std::min(F, n), count + 8);
-    Eigen::MatrixXd omega(n, width);
-    uint64_t state = 0x2545F4914F6CDD1Dull;  // splitmix64: portable, unlike std::normal_distribution
-    for (Eigen::Index c = 0; c < width; ++c)
-        for (Eigen::Index r = 0; r < n; ++r) {
-            state += 0x9E3779B97F4A7C15ull;
-            uint64_t z = state;
-            z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-            z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-            z ^= z >> 31;
-            omega(r, c) = double(z >> 11) / double(1ull << 53) - 0.5;
-        }
-    auto orthonormal = [](const Eigen::MatrixXd& A) {
-        Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
-        return Eigen::MatrixXd(qr.householderQ() * Eigen::MatrixXd::Identity(A.rows(), A.cols()));
-    };
-    Eigen::MatrixXd Q = orthonormal(E * omega);  // F x width
-    for (int power = 0; power < 2; ++power) Q = orthonormal(E * (E.transpose() * Q));
+    const Eigen::MatrixXd omega = portableRandomMatrix(n, width, 0x2545F4914F6CDD1Dull);
+    Eigen::MatrixXd Q = orthonormalColumns(E * omega);  // F x width
+    for (int power = 0; power < 2; ++power) Q = orthonormalColumns(E * (E.transpose() * Q));
     const Eigen::MatrixXd small = Q.transpose() * E;  // width x n
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(small * small.transpose());
     Eigen::MatrixXd frames = Eigen::MatrixXd::Zero(F, count);

@@ -66,25 +66,11 @@ SkinnedVertex skinnedVertex(const AnimatedMesh& mesh, const Skinning& skinning, 
 Eigen::MatrixXd principalFrames(const Eigen::MatrixXd& X, int count) {
     const Eigen::Index F = X.cols();
     const Eigen::Index width = std::min<Eigen::Index>(F, count + 8);
-    Eigen::MatrixXd omega(F, width);
-    uint64_t state = 0x9E3779B97F4A7C15ull;  // splitmix64: portable, unlike std::normal_distribution
-    for (Eigen::Index c = 0; c < width; ++c)
-        for (Eigen::Index k = 0; k < F; ++k) {
-            state += 0x9E3779B97F4A7C15ull;
-            uint64_t z = state;
-            z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-            z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-            z ^= z >> 31;
-            omega(k, c) = double(z >> 11) / double(1ull << 53) - 0.5;
-        }
-    auto orthonormal = [](const Eigen::MatrixXd& A) {
-        Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
-        return Eigen::MatrixXd(qr.householderQ() * Eigen::MatrixXd::Identity(A.rows(), A.cols()));
-    };
-    Eigen::MatrixXd Q = orthonormal(X * omega);  // 3V x width
+    const Eigen::MatrixXd omega = portableRandomMatrix(F, width, 0x9E3779B97F4A7C15ull);
+    Eigen::MatrixXd Q = orthonormalColumns(X * omega);  // 3V x width
     for (int power = 0; power < 2; ++power) {
-        const Eigen::MatrixXd Z = orthonormal(X.transpose() * Q);  // F x width
-        Q = orthonormal(X * Z);
+        const Eigen::MatrixXd Z = orthonormalColumns(X.transpose() * Q);  // F x width
+        Q = orthonormalColumns(X * Z);
     }
     // Right singular vectors of the small width x F matrix from the eigenvectors of its Gram matrix (ascending):
     // v = small^T e / sigma. Squaring the condition number does not matter for a start; an SVD class would cost

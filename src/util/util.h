@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -68,6 +69,12 @@ inline double targetDefault(const Skinning& skinning, Eigen::Index r) {
 
 // The rotation nearest M (polar factor with det +1).
 Eigen::Matrix3d projectToRotation(const Eigen::Matrix3d& M);
+
+// For the randomized range finders' starts (util/range_finder.cpp): a rows x cols matrix of uniform values in
+// [-0.5, 0.5), column by column from splitmix64 with state `seed`, the same on every machine (unlike
+// std::normal_distribution); and an orthonormal basis of A's columns (Householder QR's Q, A.rows() x A.cols()).
+Eigen::MatrixXd portableRandomMatrix(Eigen::Index rows, Eigen::Index cols, uint64_t seed);
+Eigen::MatrixXd orthonormalColumns(const Eigen::MatrixXd& A);
 
 // Homogeneous rest point [v; 1] of vertex i.
 inline Eigen::Vector4d homogeneous(const Eigen::Matrix3Xf& rest, int i) {
