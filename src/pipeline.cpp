@@ -1,6 +1,7 @@
 // hyperskin: compress(), the whole job: the one place the stages are put in order. API and license in hyperskin.h.
 //   import -> per instance: solve, round the weights, still pose -> per round of keys: normals, targets, write,
 //   re-import and compare, midpoints between keys, add keys where the skin strays -> report.
+#include "gltf/read.h"
 #include "gltf/write.h"
 #include "import/import.h"
 #include "util/util.h"
@@ -190,12 +191,22 @@ struct Solved {
     double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
 };
 
-// Why instance m is not solved ("" if it is), and whether to say so.
-std::string unsolvedReason(const Scene& scene, size_t m) {
+// Why instance m is not solved ("" if it is): engines cannot play it skinned, or (without reskin) the input moves it
+// by a skin or its node alone, which is already a few bones' worth of data.
+std::string unsolvedReason(const Scene& scene, size_t m, bool reskin) {
     const AnimatedMesh& mesh = scene.meshes[m];
     if (mesh.rest.cols() < 1) return "no vertices, passed through";
     const std::string unskinned = leftAsMorphTargets(scene, m);
-    return unskinned.empty() ? "" : unskinned + "; left as morph targets";
+    if (!unskinned.empty()) return unskinned + "; left as morph targets";
+    if (!mesh.morph_animated && !reskin)
+        return std::string(mesh.skinned ? "its skin" : "its node's animation") +
+               " alone moves it in the input; kept as it is (reskin solves it)";
+    return "";
+}
+
+// Whether unsolvedReason only keeps what the input has (no warning: nothing is wrong with it).
+bool keptByDefault(const AnimatedMesh& mesh, bool reskin) {
+    return mesh.rest.cols() > 0 && !mesh.instanced && !mesh.points_or_lines && !mesh.morph_animated && !reskin;
 }
 
 // Solves instance m, rounds its weights to the stored grid and fits its still pose.
@@ -287,7 +298,7 @@ void keepPositionsStorable(const Scene& scene, Run& run, ExportSettings& export_
     if (!export_settings.quantize_mesh || export_settings.compression == Compression::draco) return;
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
-        if (!mesh.animated || mesh.frames.rows() == 0 || !unsolvedReason(scene, m).empty()) continue;
+        if (!mesh.animated || mesh.frames.rows() == 0 || !unsolvedReason(scene, m, run.settings.reskin).empty()) continue;
         if (storedRest(mesh, export_settings).allFinite()) continue;
         std::vector<std::string> warnings{mesh.label +
                                           ": its node's world transform is singular (a scale of 0?), so its positions "
@@ -306,33 +317,59 @@ Status solveScene(const Scene& scene, const ExportSettings& export_settings, Run
     int to_solve = 0;  // for the "solve 2/3" prefix
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
-        to_solve += mesh.animated && mesh.frames.rows() > 0 && unsolvedReason(scene, m).empty();
+        to_solve += mesh.animated && mesh.frames.rows() > 0 && unsolvedReason(scene, m, run.settings.reskin).empty();
     }
     std::vector<std::string> warnings;
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
         const AnimatedMesh& mesh = scene.meshes[m];
         if (!mesh.animated || mesh.frames.rows() == 0) continue;
-        const std::string reason = unsolvedReason(scene, m);
+        const std::string reason = unsolvedReason(scene, m, run.settings.reskin);
         if (!reason.empty()) {
-            warnings.push_back(mesh.label + ": " + reason);
-            run.warn(scene.path, warnings);
+            MeshChoice choice;
+            choice.instance = int(m);
+            choice.label = mesh.label;
+            choice.written = "kept";
+            choice.why = reason;
+            run.result.report.mesh_choices.push_back(choice);
+            if (keptByDefault(mesh, run.settings.reskin)) {
+                if (!run.progress("solve", "solve: " + mesh.label + ": " + reason, int(m))) return cancelledStatus();
+            } else {
+                warnings.push_back(mesh.label + ": " + reason);
+                run.warn(scene.path, warnings);
+            }
             ++run.result.meshes_unsolved;
             continue;
         }
+        MeshChoice choice;
+        choice.instance = int(m);
+        choice.label = mesh.label;
+        choice.written = "skin";
+        choice.why = run.settings.always_skin ? "always_skin" : "";
+        run.result.report.mesh_choices.push_back(choice);
         ++solved.meshes;
         const std::string which =
             to_solve > 1 ? " " + std::to_string(solved.meshes) + "/" + std::to_string(to_solve) : "";
         const Status status = solveInstance(scene, m, which, export_settings, run, solved);
         if (!status.ok) return status;
+        run.result.report.mesh_choices.back().bones = int(solved.skinnings[m].transforms.cols() / 4);
     }
     run.result.meshes_solved = solved.meshes;
     // Nothing to skin (no animation moves a mesh): the file is written through unsolved, as a build step over many
     // files expects, rather than refused.
     if (solved.meshes == 0) {
-        warnings.push_back(animatedCount(scene) == 0
-                               ? "no animation moves a mesh: nothing to skin; written through unsolved"
-                               : "no animated mesh can be skinned: nothing to skin; written through unsolved");
-        run.warn(scene.path, warnings);
+        bool all_kept = animatedCount(scene) > 0;
+        for (const AnimatedMesh& mesh : scene.meshes)
+            if (mesh.animated && mesh.frames.rows() > 0) all_kept = all_kept && keptByDefault(mesh, run.settings.reskin);
+        if (all_kept) {
+            if (!run.progress("solve", "solve: nothing to solve: skins or nodes alone move every animated mesh, and "
+                                       "they are kept as they are (reskin solves them); written through"))
+                return cancelledStatus();
+        } else {
+            warnings.push_back(animatedCount(scene) == 0
+                                   ? "no animation moves a mesh: nothing to skin; written through unsolved"
+                                   : "no animated mesh can be skinned: nothing to skin; written through unsolved");
+            run.warn(scene.path, warnings);
+        }
     }
     return {};
 }
@@ -450,11 +487,12 @@ Status evaluateRound(const Scene& scene, const std::vector<unsigned char>& bytes
                      std::vector<Eigen::VectorXd>& key_errors) {
     const SampleTimes sample = inOutput(sampleTimesOf(scene), stats.animation_index);
     Scene written;
-    // Nothing solved: nothing to sample.
-    Status status = importWritten(bytes, output, solved.meshes > 0 ? &sample : nullptr, stats.vertex_order, true, written);
+    // No animated mesh: nothing to sample. Meshes kept as the input has them are compared too (to round-off).
+    const bool compared = animatedCount(scene) > 0;
+    Status status = importWritten(bytes, output, compared ? &sample : nullptr, stats.vertex_order, true, written);
     if (!status.ok) return status;
     reportSizes(stats, solved, report);
-    if (solved.meshes == 0) {
+    if (!compared) {
         report.input_bytes = scene.input_bytes;
         if (written.meshes.size() != scene.meshes.size())
             return Status::error(std::to_string(written.meshes.size()) + " mesh instances instead of " +
@@ -538,6 +576,60 @@ struct RoundResult {
     Report report;
 };
 
+// The choice of representation, by measuring: for each skinned instance in turn, the file written with it kept as the
+// input has it (its morph targets, or its skin) instead; where that file is smaller, the instance is kept. A kept
+// instance plays as the input does, so it can only be more faithful. `bytes` and `stats` are the file as chosen.
+Status keepWhereSmaller(const Scene& scene, const ExportSettings& export_settings, Run& run, Solved& solved,
+                        std::vector<unsigned char>& bytes, ExportStats& stats) {
+    std::vector<MeshChoice>& choices = run.result.report.mesh_choices;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        if (solved.skinnings[m].transforms.cols() == 0) continue;
+        auto choice = std::find_if(choices.begin(), choices.end(),
+                                   [m](const MeshChoice& c) { return c.instance == int(m); });
+        Skinning skinning = std::move(solved.skinnings[m]);
+        solved.skinnings[m] = Skinning();
+        std::vector<unsigned char> kept;
+        ExportStats kept_stats;
+        std::vector<std::string> notes;  // given with the first write
+        const Status status =
+            writeGltfBytes(scene, solved.skinnings, solved.quantized, export_settings, kept, &kept_stats, &notes);
+        if (!status.ok) return status;
+        const bool smaller = kept.size() < bytes.size();
+        if (choice != choices.end()) {
+            choice->skin_file_bytes = int64_t(bytes.size());
+            choice->kept_file_bytes = int64_t(kept.size());
+            choice->written = smaller ? "kept" : "skin";
+            choice->why = std::string(smaller ? "kept as the input has it: " : "skinned: ") +
+                          std::to_string(smaller ? kept.size() : bytes.size()) + " bytes of file against " +
+                          std::to_string(smaller ? bytes.size() : kept.size()) + (smaller ? " skinned" : " kept");
+        }
+        if (!smaller) {
+            solved.skinnings[m] = std::move(skinning);
+            continue;
+        }
+        solved.quantized[m] = QuantizedSkin();
+        bytes = std::move(kept);
+        stats = std::move(kept_stats);
+        if (!run.progress("choose", "choose: " + scene.meshes[m].label + ": " + choice->why, int(m)))
+            return cancelledStatus();
+    }
+    // The bones and influences of the skins written.
+    solved.bones = solved.influences = 0;
+    for (size_t m = 0; m < scene.meshes.size(); ++m) {
+        const Skinning& skinning = solved.skinnings[m];
+        if (skinning.transforms.cols() == 0) continue;
+        const int bones = int(skinning.transforms.cols() / 4);
+        solved.bones = std::max(solved.bones, bones);
+        solved.influences = std::max(solved.influences, std::min(run.settings.influences, bones));
+        for (MeshChoice& c : choices)
+            if (c.instance == int(m)) c.bones = bones;
+    }
+    run.result.meshes_solved = 0;
+    for (const Skinning& skinning : solved.skinnings) run.result.meshes_solved += skinning.transforms.cols() > 0;
+    run.result.meshes_unsolved += solved.meshes - run.result.meshes_solved;
+    return {};
+}
+
 // Rounds of keys: write, re-import and compare, and where the written skin strays from the input between two keys,
 // the worst instant there becomes a key too, its bones fitted with the weights kept, and the file is written again.
 // On return `bytes` is the round's file with the smallest largest error (a key's new corrections can stray more than
@@ -567,6 +659,12 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
         if (round > 0) warnings.clear();  // the same notes on the input as in round 0
         run.warn(output.name, warnings);
         if (!status.ok) return failure(ErrorKind::output, output.name, status.message);
+        // OBJ frames have no representation to keep: the file is built from the skin.
+        if (round == 0 && !s.always_skin && scene.document) {
+            status = keepWhereSmaller(scene, export_settings, run, solved, bytes, stats);
+            if (run.cancelled) return cancelledStatus();
+            if (!status.ok) return failure(ErrorKind::output, output.name, status.message);
+        }
         seconds.export_ += secondsSince(t);
         if (!run.progress("export", "export: " + std::to_string(stats.file_bytes) + " bytes, " +
                                         secondsText(secondsSince(t))))
@@ -631,6 +729,70 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
     }
 }
 
+// The input's own bytes, where writing them as they are is a valid result: a self-contained file (no external
+// buffers or images) in the output's container, compressed only as asked, that imported without a note (nothing
+// repaired). Empty otherwise.
+std::vector<unsigned char> inputAsOutput(const Input& input, const Output& output, const Scene& scene,
+                                         bool import_notes, Compression compression) {
+    std::vector<unsigned char> original;
+    if (import_notes) return original;
+    if (input.bytes) {
+        original = *input.bytes;
+    } else {
+        std::error_code ec;
+        if (fs::is_directory(input.path, ec)) return original;
+        if (!readFileBytes(input.path, input.path, scene.input_bytes, original).ok) original.clear();
+    }
+    const bool glb = original.size() >= 4 && std::equal(original.begin(), original.begin() + 4, "glTF");
+    if (int64_t(original.size()) != scene.input_bytes || glb != output.binary) original.clear();
+    // A compressed input only where that compression is asked for: a loader chosen for the output's codec may lack
+    // the input's. The name anywhere in the bytes counts (a conservative test: the copy is then not taken).
+    auto names = [&original](const std::string& extension) {
+        return std::search(original.begin(), original.end(), extension.begin(), extension.end()) != original.end();
+    };
+    const bool meshopt = names("EXT_meshopt_compression") || names("KHR_meshopt_compression");
+    const bool draco = names("KHR_draco_mesh_compression");
+    if ((meshopt && compression != Compression::meshopt) || (draco && compression != Compression::draco))
+        original.clear();
+    return original;
+}
+
+// Where the file written is no smaller than the input and the input itself is a valid result, the input is written as
+// it is: a compressor never makes a file bigger. The report is then of the input against itself.
+Status keepInputWhereSmaller(const Input& input, const Output& output, const Scene& scene, bool import_notes, Run& run,
+                             std::vector<unsigned char>& bytes) {
+    Report& report = run.result.report;
+    if (run.settings.always_skin || scene.input_bytes <= 0 || int64_t(bytes.size()) < scene.input_bytes) return {};
+    std::vector<unsigned char> original = inputAsOutput(input, output, scene, import_notes, run.settings.compression);
+    if (original.empty()) return {};
+    const SampleTimes sample = sampleTimesOf(scene);
+    Scene written;
+    Status status = importWritten(original, output, &sample, {}, true, written);
+    Report measured;
+    if (status.ok) status = compareScenes(scene, written, measured);
+    if (!status.ok) return {};  // the input does not compare with itself (no animated mesh): keep the file written
+    const int64_t written_bytes = int64_t(bytes.size());
+    measured.input_bytes = scene.input_bytes;
+    measured.output_bytes = int64_t(original.size());
+    measured.max_error_between_keys = measured.max_error_between_keys_relative = 0;  // the same bytes play the same
+    measured.seconds = report.seconds;
+    measured.mesh_choices = std::move(report.mesh_choices);
+    for (MeshChoice& choice : measured.mesh_choices) {
+        choice.written = "kept";
+        choice.bones = 0;
+        choice.why = "the input file as it is: " + std::to_string(original.size()) + " bytes against " +
+                     std::to_string(written_bytes) + " written";
+    }
+    report = std::move(measured);
+    run.result.meshes_unsolved += run.result.meshes_solved;
+    run.result.meshes_solved = 0;
+    bytes = std::move(original);
+    if (!run.progress("choose", "choose: the input (" + std::to_string(bytes.size()) + " bytes) is no larger than "
+                                "the file written (" + std::to_string(written_bytes) + "): written as it is"))
+        return cancelledStatus();
+    return {};
+}
+
 // The whole job from an input to the bytes of the written file.
 Status compressToBytes(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
     const std::string& output_name = output.name;
@@ -647,6 +809,7 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     import_settings.normals = true;  // the solve fits them
     std::vector<std::string> warnings;
     Status status = importInput(input, import_settings, scene, &warnings);
+    const bool import_notes = !warnings.empty();
     run.warn(input.path, warnings);
     if (!status.ok) return failure(ErrorKind::input, input.path, status.message);
     seconds.import = secondsSince(t);
@@ -683,6 +846,17 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
             return failure(ErrorKind::output, output_name,
                            "the written file does not read back as the input's animation: " + status.message);
         seconds.evaluate += secondsSince(t);
+    }
+    status = keepInputWhereSmaller(input, output, report.keys_added > 0 ? input_keys : scene, import_notes, run, bytes);
+    if (!status.ok) return status;
+    if (report.output_bytes > scene.input_bytes && scene.input_bytes > 0) {
+        std::string why = "the skins and their keys cost more than the input's morph targets";
+        if (s.always_skin) why = "always_skin skins every mesh, also where keeping it writes fewer bytes";
+        else if (!output.binary) why = "a .gltf embeds its buffers as base64, a third more bytes than a .glb";
+        else if (import_notes) why = "the input was repaired on reading (see its notes), so it is not written as it is";
+        warnings.push_back("the written file has " + std::to_string(report.output_bytes) + " bytes, more than the "
+                           "input's " + std::to_string(scene.input_bytes) + ": " + why);
+        run.warn(output_name, warnings);
     }
     // The budget is met by the solve, in double; the file stores floats (and, where asked, quantized positions and
     // rotations), which add their own error. Where that pushes the file past the budget, say so.

@@ -115,6 +115,7 @@ if(TARGET hyperskin_cli)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/solve_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/input_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli/choice_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/engine/blender_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/engine/agreement_tests.cmake)
   # samples/README.md's expected numbers are what the tool gives.

@@ -100,6 +100,8 @@ std::string inFlags(std::string text) {
         {field("max_error"), "$1--max-error"},
         {field("key_tolerance"), "$1--key-tolerance"},
         {field("weight_bits"), "$1--weight-bits"},
+        {field("always_skin"), "$1--always-skin"},
+        {field("reskin"), "$1--reskin"},
         {std::regex("(^|: )bones (\\d+) exceeds"), "$1--bones $2 exceeds"},
         {std::regex("this hyperskin was built without Draco \\(HYPERSKIN"), "this hyperskin was built without Draco (-DHYPERSKIN"},
         {std::regex("without meshoptimizer \\(HYPERSKIN"), "without meshoptimizer (-DHYPERSKIN"},
@@ -255,7 +257,10 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
         line += r.output_bytes <= r.input_bytes ? " (" + std::string(share) + " of the input's " + grouped(r.input_bytes) + ")"
                                                 : ", LARGER than the input's " + grouped(r.input_bytes);
     }
-    if (result.meshes_solved == 0) return line + "; nothing was skinned";
+    if (result.meshes_solved == 0) {
+        line += r.mesh_choices.empty() ? "; nothing was skinned" : "; every animated mesh kept as the input has it";
+        if (r.meshes == 0) return line;  // nothing compared
+    }
     line += "; read back: RMS " + percentText(r.rms_relative) + ", max " + percentText(r.max_error_relative) +
             " of the diagonal at the keys";
     double worst = r.max_error_relative;
@@ -503,6 +508,13 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
     compress.add_flag("--signed-target-weights", s.signed_target_weights,
                       "With --residual-targets: weights in [-1, 1] instead of [0, 1] plus an offset target (fewer "
                       "bytes; Blender clamps negative weights and plays them wrong)");
+    compress.add_flag("--reskin", s.reskin,
+                      "Also solve meshes that only their skin or their node's animation moves in the input (by "
+                      "default they are kept as they are); like morph-target meshes, each is written as a skin only "
+                      "where that makes the file smaller");
+    compress.add_flag("--always-skin", s.always_skin,
+                      "Skin every solved mesh, also where keeping it as the input has it (its morph targets, or the "
+                      "input file as it is) writes fewer bytes; the file may then be larger than the input");
     compress.add_option("--rest", s.rest_obj, "Rest pose .obj for a folder input (default: its first file)")
         ->type_name("FILE.obj");
     compress.add_option("-r,--report", c.report, "Also write the report as JSON to FILE ('-' = stdout)")

@@ -88,6 +88,9 @@ struct AnimatedMesh {
                                        // only, and engines do not instance a skinned mesh (three.js draws it
                                        // unskinned), so callers leave it unsolved, as morph targets
     bool points_or_lines = false;      // mode POINTS or LINES/LINE_LOOP/LINE_STRIP: three.js draws those unskinned
+    bool skinned = false;              // the input draws it with a skin (its joints move it)
+    bool morph_animated = true;        // its morph weights change over some clip (false: only a skin or its node's
+                                       // animation moves it); true for OBJ frames
     int64_t morph_target_bytes = 0;    // bytes of the input's morph-target POSITION data
 };
 
@@ -211,6 +214,17 @@ bool compressionAvailable(Compression compression);
 // Report
 // ---------------------------------------------------------------------------------------------
 
+// compress only: what was written for one animated instance, and why.
+struct MeshChoice {
+    int instance = -1;         // index into the input's instances (ImportSettings::include_static order)
+    std::string label;         // the instance's label
+    std::string written;       // "skin": solved into bones; "kept": as the input has it (morph targets, skin or node)
+    std::string why;           // one line: the measured bytes, or what keeps it
+    int bones = 0;             // with "skin": its bones
+    int64_t skin_file_bytes = -1, kept_file_bytes = -1;  // the whole file's bytes at the first round of keys with the
+                                                         // instance skinned / kept (-1: not measured)
+};
+
 struct Report {
     int64_t vertices = 0, frames = 0;     // summed over the compared meshes (frames: max over them)
     int64_t vertex_frames = 0;            // sum over the compared meshes of V * F (the bpvf denominator)
@@ -258,6 +272,7 @@ struct Report {
     double rounding_rms_before = 0;       // compress only (0: not known): RMS vertex distance, mesh units, of
     double rounding_rms_after = 0;        // the solve with rounded weights, before / after the quantize refit
     std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
+    std::vector<MeshChoice> mesh_choices;  // compress only: per animated instance, in instance order
 };
 
 // Compares reference and candidate frames: every reference instance with frames (animated) against
@@ -353,6 +368,12 @@ struct CompressSettings {
     double normal_tolerance = 2;  // degrees, 0 .. 90: where the skin turns the input's normals by more than this on
                                   // a key's average or by more than 30 at some vertex, up to 8 morph targets that
                                   // move normals alone (fitNormals); 0: none (the rest normals alone); none with draco
+    // Representation
+    bool reskin = false;          // also solve instances that only the input's skin or their node's animation moves
+                                  // (default: kept as the input has them); then, as for morph targets, only where
+                                  // the skin writes fewer bytes
+    bool always_skin = false;     // skin every solved instance, even where keeping it as the input has it writes
+                                  // fewer bytes (the file may then be larger than the input: a warning says so)
     // Input
     std::string rest_obj;         // a folder of OBJ frames: the rest pose (default: its first file)
     // Callbacks (optional). progress returning false cancels: compress() returns ErrorKind::cancelled and leaves
@@ -371,8 +392,10 @@ Status validate(const CompressSettings& settings);
 // input's key times as `hyperskin report INPUT OUTPUT` does (re-imported, so storage losses are in it).
 struct CompressResult {
     Report report;
-    int meshes_solved = 0;         // instances converted to skins (others pass through)
-    int meshes_unsolved = 0;       // animated instances left as they are (instanced, points, lines; see warnings)
+    int meshes_solved = 0;         // instances written as skins (others pass through)
+    int meshes_unsolved = 0;       // animated instances left as they are: kept by default (moved by a skin or node
+                                   // alone), where keeping writes fewer bytes, or where engines cannot skin them
+                                   // (instanced, points, lines; see warnings); Report::mesh_choices says which
     std::vector<std::string> warnings;  // every warning, also given to CompressSettings::warning
 };
 

@@ -81,7 +81,7 @@ int unsignedField(const nlohmann::json& object, const char* key, uint64_t& out) 
 #ifdef HYPERSKIN_WITH_MESHOPT
 // The first byte of a meshopt stream is 0xA0 (attributes), 0xE0 (triangles) or 0xD0 (indices), plus the
 // format version in the low nibble.
-std::string meshoptFailure(const char* function, int code, const MeshoptView& mv, const unsigned char* data) {
+std::string meshoptFailure(const char* function, int code, const StoredMeshoptView& mv, const unsigned char* data) {
     std::string why;
     if (code == -1) {
         char header[8];
@@ -231,7 +231,7 @@ namespace {
 // prepareCompressed, step 1: the meshopt extension objects of the buffer views (JSON array `views`) into `out`,
 // types checked; view_is_meshopt[v] = 1 where view v has one.
 Status readMeshoptViews(const nlohmann::json& views, const FileError& error, std::vector<char>& view_is_meshopt,
-                        std::vector<MeshoptView>& out) {
+                        std::vector<StoredMeshoptView>& out) {
     view_is_meshopt.assign(views.size(), 0);
     for (size_t v = 0; v < views.size(); ++v) {
         const nlohmann::json& view = views[v];
@@ -243,7 +243,7 @@ Status readMeshoptViews(const nlohmann::json& views, const FileError& error, std
         const std::string name = "buffer view " + std::to_string(v);
         if (ext && khr)
             return error(name, std::string("uses both ") + kMeshoptExt + " and " + kMeshoptKhr + ", expected one");
-        MeshoptView mv;
+        StoredMeshoptView mv;
         mv.view = int(v);
         mv.extension = ext ? kMeshoptExt : kMeshoptKhr;
         const nlohmann::json& object = (*extensions)[mv.extension];
@@ -427,7 +427,7 @@ uint64_t declaredLength(const std::vector<FallbackBuffer>& fallbacks, const tiny
 
 // Checks one meshopt buffer view's extension object against the model (buffers, byte ranges, mode, filter,
 // stride, count) and adds its decoded size to `declared_bytes`, which must stay within max_bytes.
-Status checkMeshoptView(const MeshoptView& mv, const std::vector<FallbackBuffer>& fallbacks,
+Status checkMeshoptView(const StoredMeshoptView& mv, const std::vector<FallbackBuffer>& fallbacks,
                         const std::set<int>& fallback, const tinygltf::Model& model, int64_t max_bytes,
                         const FileError& error, uint64_t& declared_bytes) {
     const std::string name = "buffer view " + std::to_string(mv.view);
@@ -496,7 +496,7 @@ Status checkMeshoptView(const MeshoptView& mv, const std::vector<FallbackBuffer>
 
 #ifdef HYPERSKIN_WITH_MESHOPT
 // Sizes the decoded buffer once for every checked meshopt view, decodes each into it and points the view there.
-Status decodeMeshoptViews(const std::vector<MeshoptView>& views, const FileError& error, tinygltf::Model& model,
+Status decodeMeshoptViews(const std::vector<StoredMeshoptView>& views, const FileError& error, tinygltf::Model& model,
                           DecodedBuffer& decoded, DecodedViews& decoded_views) {
     std::vector<size_t> offsets(views.size());
     if (!views.empty()) {
@@ -509,7 +509,7 @@ Status decodeMeshoptViews(const std::vector<MeshoptView>& views, const FileError
         decoded.data.assign(total, 0);
     }
     for (size_t k = 0; k < views.size(); ++k) {
-        const MeshoptView& mv = views[k];
+        const StoredMeshoptView& mv = views[k];
         const std::string name = "buffer view " + std::to_string(mv.view);
         const unsigned char* source = model.buffers[size_t(mv.buffer)].data.data() + mv.byte_offset;
         unsigned char* target = decoded.data.data() + offsets[k];
@@ -913,7 +913,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
     (void)warnings;
     const FileError error{file};
     const std::set<int> fallback = emptyFallbackBuffers(in.fallbacks, model);
-    const std::vector<MeshoptView>& views = in.views;
+    const std::vector<StoredMeshoptView>& views = in.views;
     const std::vector<DracoPrimitive>& primitives = in.primitives;
     decoded_views.storage_ratio.assign(model.bufferViews.size(), 1.0);
     decoded_views.decoded.assign(model.bufferViews.size(), 0);
@@ -922,7 +922,7 @@ Status decodeCompressed(const std::string& file, int64_t max_bytes, const Compre
     DecodedBuffer decoded;
     decoded.index = int(model.buffers.size());
     // Meshopt: check every view, then size the output once and decode into it.
-    for (const MeshoptView& mv : views) {
+    for (const StoredMeshoptView& mv : views) {
         const Status status =
             checkMeshoptView(mv, in.fallbacks, fallback, model, max_bytes, error, decoded.declared_bytes);
         if (!status.ok) return status;

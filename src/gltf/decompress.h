@@ -38,7 +38,7 @@ struct FallbackBuffer {
 
 // A meshopt-compressed buffer view as its extension object says (integers at full precision: tinygltf
 // keeps extension numbers as int).
-struct MeshoptView {
+struct StoredMeshoptView {
     int view = -1;
     std::string extension;  // EXT_meshopt_compression or KHR_meshopt_compression
     uint64_t buffer = 0, byte_offset = 0, byte_length = 0, byte_stride = 0, count = 0;
@@ -57,7 +57,7 @@ struct DracoPrimitive {
 struct CompressedInput {
     bool json_changed = false;  // stubbed fallback buffers or Draco indices taken out: re-serialize
     std::vector<FallbackBuffer> fallbacks;
-    std::vector<MeshoptView> views;
+    std::vector<StoredMeshoptView> views;
     std::vector<DracoPrimitive> primitives;
 };
 

@@ -86,6 +86,8 @@ Status evaluateInstance(const std::string& file, const tinygltf::Model& m, const
     am.triangles = d.triangles;
     am.morph_target_bytes = d.morph_target_bytes;
     am.instanced = m.nodes[size_t(inst.node)].extensions.count("EXT_mesh_gpu_instancing") > 0;
+    am.skinned = inst.skinned;
+    am.morph_animated = false;  // set below where a clip changes the morph weights
     {
         const int mode = m.meshes[size_t(inst.mesh)].primitives[size_t(inst.primitive)].mode;
         am.points_or_lines = mode >= TINYGLTF_MODE_POINTS && mode <= TINYGLTF_MODE_LINE_STRIP;
@@ -102,6 +104,7 @@ Status evaluateInstance(const std::string& file, const tinygltf::Model& m, const
         return Status::error(file + ": " + inst.label + ": rest positions are not finite in single precision");
     // What a viewer shows without animation: the default morph weights (and, skinned, the joints' rest).
     ev.morphWeights(-1, 0.0, inst.node, w);
+    const std::vector<double> still_weights = w;
     evaluatePositions(inst, ev, w, P);
     const Eigen::Matrix3Xf still = P.cast<float>();
     if (still.allFinite() && V > 0 &&
@@ -127,6 +130,7 @@ Status evaluateInstance(const std::string& file, const tinygltf::Model& m, const
         for (float t : plan.times) {
             ev.pose(clip.animation, double(t), inst.pose_nodes);
             ev.morphWeights(clip.animation, double(t), inst.node, w);
+            if (!d.targets.empty() && w != still_weights) am.morph_animated = true;
             evaluatePositions(inst, ev, w, P, normals ? &shown_normals : nullptr);
             if (normals) am.frame_normals.middleRows(3 * Eigen::Index(f), 3) = shown_normals.cast<float>();
             // Checked after the cast: a finite double beyond the float range becomes infinite.

@@ -249,6 +249,10 @@ std::string reportText(const Report& r) {
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     if (measured && r.output_bytes > 0)
         out.add("other data", std::to_string(otherBytes(r)), "bytes (JSON, what the input carries over, padding)");
+    for (const MeshChoice& c : r.mesh_choices)
+        out.add("mesh " + std::to_string(c.instance),
+                c.written == "skin" ? "skin, " + std::to_string(c.bones) + " bones" : c.written,
+                c.label + (c.why.empty() ? "" : ": " + c.why));
     for (const auto& [stage, seconds] : r.seconds) out.add("time " + stage, number(seconds), "s");
     return out.text;
 }
@@ -311,6 +315,19 @@ std::string reportJson(const Report& r) {
     j["target_bytes"] = r.target_bytes;
     j["other_bytes"] = otherBytes(r);
     j["morph_target_bytes"] = r.morph_target_bytes;
+    nlohmann::ordered_json choices = nlohmann::ordered_json::array();
+    for (const MeshChoice& c : r.mesh_choices) {
+        nlohmann::ordered_json one;
+        one["instance"] = c.instance;
+        one["label"] = c.label;
+        one["written"] = c.written;
+        one["why"] = c.why;
+        one["bones"] = c.bones;
+        if (c.skin_file_bytes >= 0) one["skin_file_bytes"] = c.skin_file_bytes;
+        if (c.kept_file_bytes >= 0) one["kept_file_bytes"] = c.kept_file_bytes;
+        choices.push_back(one);
+    }
+    j["mesh_choices"] = choices;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();
     for (const auto& [stage, value] : r.seconds) seconds[stage] = value;
     j["seconds"] = seconds;

@@ -162,7 +162,7 @@ hyperskin_compress_test(tentacle_obj ${SAMPLES}/tentacle-obj ${OUT}/tentacle-obj
   --rest ${SAMPLES}/tentacle-rest.obj --bones 6)
 hyperskin_compress_test(cylinder ${DATA}/groundtruth/cylinder-poses-1.glb ${OUT}/cylinder.glb 0.6 --bones 4)
 hyperskin_compress_test(morph_cube ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf
-  ${OUT}/morph-cube.glb 0.01 --bones 4 --quiet)
+  ${OUT}/morph-cube.glb 0.01 --bones 4 --always-skin --quiet)
 # Its NORMAL targets: the stored NORMAL fitted to the skin (fitRestNormals) keeps the normals about 3.7 / 7.5 / 28
 # degrees mean / worst key's mean / largest from the input's (storing the input's NORMAL would give about 5.0 / - / 48);
 # one normal target (--normal-tolerance 2) brings them to about 1.3 / 1.7 / 10, within its bounds of 2 and 30.
@@ -256,7 +256,7 @@ hyperskin_cli_test(progress ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/prog
   EXIT 0 STDERR "import:" "solve: " "rms" "export:" REMOVE ${OUT}/progress.glb LABELS slow)
 hyperskin_cli_test(bones_above_vertices
   ARGS compress ${DATA}/gltf-samples/SimpleMorph/SimpleMorph.gltf -o ${OUT}/many-bones.glb --bones 500 --influences 4
-       --report ${OUT}/many-bones.json
+       --always-skin --report ${OUT}/many-bones.json
   EXIT 0 STDERR "Warning: .*--bones 500 exceeds its 3 vertices; using 3 bones" REMOVE ${OUT}/many-bones.glb
   JSON ${OUT}/many-bones.json bones EQUAL 3 influences EQUAL 3)
 hyperskin_cli_test(output_folder_missing ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/no/such/folder/x.glb

@@ -12,13 +12,16 @@ set(input_validated "")  # pairs: test name, file
 set(input_slow "")       # names of the tests labelled `slow` (their validator checks are slow too)
 
 # hyperskin_input_test(NAME INPUT RMS_BELOW [flags...]): compress INPUT to ${OUT}/input-NAME.glb (or the
-# OUTPUT_EXTENSION set before the call) with a JSON report; exit 0, rms_relative below the bound.
+# OUTPUT_EXTENSION set before the call) with a JSON report; exit 0, rms_relative below the bound. These check that
+# the solve reads each input kind right, so every animated mesh is solved and skinned (--reskin --always-skin);
+# tests/cli/choice_tests.cmake checks what the plain command chooses.
 macro(hyperskin_input_test name input rms_below)
   if(NOT DEFINED OUTPUT_EXTENSION)
     set(OUTPUT_EXTENSION glb)
   endif()
   set(output ${OUT}/input-${name}.${OUTPUT_EXTENSION})
-  hyperskin_cli_test(input.${name} ARGS compress ${input} -o ${output} --report ${output}.json ${ARGN}
+  hyperskin_cli_test(input.${name} ARGS compress ${input} -o ${output} --report ${output}.json --reskin --always-skin
+    ${ARGN}
     EXIT 0 STDOUT "\ne_rms +[0-9]" "\nmax error +[0-9]" STDERR_NOT "Error"
     REMOVE ${output} ${output}.json PRESENT ${output} ${output}.json
     JSON ${output}.json rms_relative LESS ${rms_below} rms GREATER 0 frames GREATER 0
@@ -72,7 +75,7 @@ hyperskin_cli_test(input.sparse_keys_uv_target_warned
 # --max-error is met by the solve; 8-bit rest positions then add more than the budget, and a warning says so.
 hyperskin_cli_test(input.max_error_above_budget_in_file
   ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-max-error-8bit.glb --max-error 0.0005 --quantize-mesh
-       --position-bits 8 --report ${OUT}/input-max-error-8bit.json
+       --position-bits 8 --always-skin --report ${OUT}/input-max-error-8bit.json
   EXIT 0 STDERR "Warning: [^\n]*the written file's RMS error is 0\\.001[0-9]* of the diagonal, above --max-error 0\\.0005"
   REMOVE ${OUT}/input-max-error-8bit.glb ${OUT}/input-max-error-8bit.json
   JSON ${OUT}/input-max-error-8bit.json rms_relative GREATER 0.0005)

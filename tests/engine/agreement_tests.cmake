@@ -95,7 +95,8 @@ endfunction()
 function(hyperskin_agreement_compress name input)
   cmake_parse_arguments(PARSE_ARGV 2 A "NO_BLENDER;NO_THREE" "" "ARGS")
   set(output ${OUT}/agree-${name}.glb)
-  hyperskin_cli_test(agree.${name}.compress ARGS compress ${input} -o ${output} --quiet ${A_ARGS}
+  # Every animated mesh skinned: the skin is what the engines are checked on.
+  hyperskin_cli_test(agree.${name}.compress ARGS compress ${input} -o ${output} --quiet --reskin --always-skin ${A_ARGS}
     EXIT 0 REMOVE ${output} PRESENT ${output} SETUP agree.${name}.compress TIMEOUT 300)
   set_property(TEST cli.agree.${name}.compress PROPERTY LABELS cli agree)
   set(options "")

@@ -51,6 +51,40 @@ TEST(Compress, InMemoryWritesTheFileBytes) {
     EXPECT_GT(from_file.report.input_bytes, from_file.report.output_bytes);
 }
 
+// Each animated mesh is written as what measures smaller: the tentacle as a skin; the Fox (skinned in the input) kept
+// as it is, and there its own bytes, as no file written is smaller; in memory as on disk.
+TEST(Compress, EachMeshAsWhatMeasuresSmaller) {
+    CompressResult result;
+    std::vector<unsigned char> output;
+    ASSERT_TRUE(compress(readBytes(tentacle()), "tentacle.glb", quickSettings(), output, &result).ok);
+    ASSERT_EQ(result.report.mesh_choices.size(), 1u);
+    const MeshChoice& skin = result.report.mesh_choices[0];
+    EXPECT_EQ(skin.written, "skin");
+    EXPECT_EQ(skin.instance, 0);
+    EXPECT_EQ(skin.bones, 4);
+    EXPECT_LT(skin.skin_file_bytes, skin.kept_file_bytes);
+    EXPECT_EQ(result.meshes_solved, 1);
+
+    const std::vector<unsigned char> fox = readBytes(dataDir() + "/gltf-samples/Fox/Fox.glb");
+    ASSERT_TRUE(compress(fox, "Fox.glb", quickSettings(), output, &result).ok);
+    ASSERT_EQ(result.report.mesh_choices.size(), 1u);
+    EXPECT_EQ(result.report.mesh_choices[0].written, "kept");
+    EXPECT_EQ(output, fox);
+    EXPECT_EQ(result.meshes_solved, 0);
+    EXPECT_EQ(result.meshes_unsolved, 1);
+    EXPECT_EQ(result.report.max_error_relative, 0);
+
+    // Asked for: the Fox re-solved and skinned.
+    CompressSettings forced = quickSettings();
+    forced.reskin = forced.always_skin = true;
+    forced.key_rounds = 0;
+    ASSERT_TRUE(compress(fox, "Fox.glb", forced, output, &result).ok);
+    EXPECT_EQ(result.report.mesh_choices[0].written, "skin");
+    EXPECT_EQ(result.report.mesh_choices[0].bones, 4);
+    EXPECT_EQ(result.meshes_solved, 1);
+    EXPECT_GT(result.report.max_error_relative, 0);
+}
+
 TEST(Compress, ReportEqualsCompareFiles) {
     const fs::path folder = tempFolder("compress_compare");
     const std::string out = (folder / "out.glb").string();
