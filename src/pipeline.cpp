@@ -64,7 +64,7 @@ bool samePath(const std::string& a, const std::string& b) {
     return fs::weakly_canonical(fs::absolute(a), ec) == fs::weakly_canonical(fs::absolute(b), ec);
 }
 
-// The settings' limits on the solver's side: with max_error the bone count is searched up to `bones`.
+// The settings' limits on the solver's side: with rms_error the bone count is searched up to `bones`.
 SolveSettings solveSettings(const CompressSettings& s, int vertices) {
     SolveSettings settings;
     settings.bones = std::min(s.bones, vertices);
@@ -73,7 +73,7 @@ SolveSettings solveSettings(const CompressSettings& s, int vertices) {
     settings.refit_iterations = s.iterations;
     settings.weight_bits = s.weight_bits;
     settings.rigid = s.rigid;
-    settings.max_error = s.max_error;
+    settings.rms_error = s.rms_error;
     return settings;
 }
 
@@ -85,7 +85,7 @@ ExportSettings exportSettings(const CompressSettings& s, bool binary, const std:
     e.quantize_mesh = s.quantize_mesh;
     e.reorder_vertices = !s.keep_vertex_order;
     e.short_rotations = s.short_rotations;
-    e.precise_scales = s.max_vertex_error > 0;  // the corrections assume the bones as solved
+    e.precise_scales = s.max_error > 0;  // the corrections assume the bones as solved
     e.position_bits = s.position_bits;
     e.compression = s.compression;
     return e;
@@ -189,6 +189,9 @@ struct Solved {
     double quantize_seconds = 0;
     int bones = 0, influences = 0, meshes = 0;
     double rounding_before = 0, rounding_after = 0, rounding_count = 0;  // pooled squared errors
+    // The bytes of the file with every instance kept as the input has it (keepWhereSmaller; 0: not measured): a
+    // round of keys whose file is larger cannot win, and is the last.
+    size_t kept_bytes = 0;
 };
 
 // Why instance m is not solved ("" if it is): engines cannot play it skinned, or (without reskin) the input moves it
@@ -222,7 +225,7 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
         run.warn(scene.path, warnings);
     }
     SolveSettings settings = solveSettings(s, V);
-    if (s.bones > V && s.max_error <= 0) {
+    if (s.bones > V && s.rms_error <= 0) {
         warnings.push_back(mesh.label + ": bones " + std::to_string(s.bones) + " exceeds its " + std::to_string(V) +
                            " vertices; using " + std::to_string(V) + " bones");
         run.warn(scene.path, warnings);
@@ -230,7 +233,7 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
     const int mesh_index = int(m);
     run.progress("solve", "solve" + which + ": " + mesh.label + ", " + std::to_string(V) + " vertices, " +
                               std::to_string(mesh.frames.rows() / 3) + " frames, " +
-                              (s.max_error > 0 ? "bones for max_error " + shortNumber(s.max_error) + " (at most " +
+                              (s.rms_error > 0 ? "bones for rms_error " + shortNumber(s.rms_error) + " (at most " +
                                                      std::to_string(settings.bones) + ")"
                                                : std::to_string(settings.bones) + " bones") +
                               ", " + std::to_string(settings.influences) + " influences",
@@ -252,7 +255,7 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
     const int bones = int(skinning.transforms.cols() / 4);
     solved.bones = std::max(solved.bones, bones);
     solved.influences = std::max(solved.influences, std::min(settings.influences, bones));
-    if (s.max_error > 0) run.progress("solve", "solve" + which + ": " + std::to_string(bones) + " bones", mesh_index);
+    if (s.rms_error > 0) run.progress("solve", "solve" + which + ": " + std::to_string(bones) + " bones", mesh_index);
     solved.timings.vertex += timings.vertex;
     solved.timings.flat += timings.flat;
     solved.timings.simplex += timings.simplex;
@@ -269,12 +272,12 @@ Status solveInstance(const Scene& scene, size_t m, const std::string& which, con
                        aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so its positions "
                                              "cannot be stored in the mesh's own space, as Draco needs"));
     // Residual targets and corrections are stored in the mesh's own space too.
-    if ((s.residual_targets > 0 || s.max_vertex_error > 0) &&
+    if ((s.residual_targets > 0 || s.max_error > 0) &&
         !(std::abs(residualTargetGrid(mesh, export_settings).to_world.determinant()) > 0))
         return failure(ErrorKind::input, scene.path,
                        aboutFile(mesh.label, "its node's world transform is singular (a scale of 0?), so morph targets "
                                              "cannot be stored in the mesh's own space, as residual_targets and "
-                                             "max_vertex_error need"));
+                                             "max_error need"));
     run.stage_kind = ErrorKind::solve;
     QuantizedSkin& quantized = solved.quantized[m];
     quantized = quantizeSkin(as_stored, s.weight_bits, skinning);
@@ -406,7 +409,7 @@ void fitRound(const Scene& scene, const Scene& input_keys, int round,
     const CompressSettings& s = run.settings;
     report.corrected_vertices = 0;  // this round's (the last round's are the file's)
     report.correction_targets = 0;
-    if (s.residual_targets == 0 && s.max_vertex_error <= 0)
+    if (s.residual_targets == 0 && s.max_error <= 0)
         return fitRoundNormals(scene, export_settings, run, solved, report);
     for (size_t m = 0; m < scene.meshes.size() && !run.cancelled; ++m) {
         Skinning& skinning = solved.skinnings[m];
@@ -423,7 +426,7 @@ void fitRound(const Scene& scene, const Scene& input_keys, int round,
         TargetSettings target_settings;
         target_settings.residual_targets = s.residual_targets;
         target_settings.unit_weights = !s.signed_target_weights;
-        target_settings.max_vertex_error = s.max_vertex_error;
+        target_settings.max_vertex_error = s.max_error;
         const TargetFit fit = fitTargets(as_stored, residualTargetGrid(scene.meshes[m], export_settings),
                                          target_settings, input_frames, skinning, solved.quantized[m]);
         report.corrected_vertices += fit.corrected;
@@ -559,9 +562,9 @@ Status extendToKeys(const Input& input, const SampleTimes& more, const ExportSet
 }
 
 // How far the written file may stray between keys before a key is added there: the key tolerance, or the bound at
-// the keys (max_vertex_error) where that is tighter, so that the bound holds between keys too.
+// the keys (max_error) where that is tighter, so that the bound holds between keys too.
 double betweenTolerance(const CompressSettings& s) {
-    return s.max_vertex_error > 0 ? std::min(s.key_tolerance, s.max_vertex_error) : s.key_tolerance;
+    return s.max_error > 0 ? std::min(s.key_tolerance, s.max_error) : s.key_tolerance;
 }
 
 struct Seconds {
@@ -613,6 +616,12 @@ Status keepWhereSmaller(const Scene& scene, const ExportSettings& export_setting
         if (!run.progress("choose", "choose: " + scene.meshes[m].label + ": " + choice->why, int(m)))
             return cancelledStatus();
     }
+    // The file with every instance kept, for the key rounds' bound.
+    std::vector<Skinning> none(solved.skinnings.size());
+    std::vector<unsigned char> all_kept;
+    std::vector<std::string> notes;
+    if (writeGltfBytes(scene, none, solved.quantized, export_settings, all_kept, nullptr, &notes).ok)
+        solved.kept_bytes = all_kept.size();
     // The bones and influences of the skins written.
     solved.bones = solved.influences = 0;
     for (size_t m = 0; m < scene.meshes.size(); ++m) {
@@ -704,7 +713,12 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
                                                         status.message);
         setErrorBetweenKeys(between_errors, report);
         SampleTimes more;
-        const int added = round < s.key_rounds && s.key_tolerance > 0
+        const bool beaten = solved.kept_bytes > 0 && bytes.size() > solved.kept_bytes;
+        if (beaten && round < s.key_rounds &&
+            !run.progress("keys", "keys: the file (" + std::to_string(bytes.size()) + " bytes) is larger than every "
+                                  "mesh kept (" + std::to_string(solved.kept_bytes) + "): no more keys added"))
+            return cancelledStatus();
+        const int added = round < s.key_rounds && s.key_tolerance > 0 && !beaten
                               ? addKeysBetween(scene, between, key_errors, between_errors, betweenTolerance(s), more)
                               : 0;
         remember();
@@ -727,6 +741,50 @@ Status writeRounds(const Input& input, const Output& output, const ExportSetting
         scene = std::move(denser);
         seconds.between += secondsSince(t);
     }
+}
+
+// After the key rounds, which add keys and corrections to the skins: where the file with every instance kept as the
+// input has it is smaller than the one written, that file is the result, measured anew at the input's keys.
+Status keepAllWhereSmaller(const Input& input, const Output& output, const ExportSettings& export_settings, Run& run,
+                           Solved& solved, Scene& scene, Scene& input_keys, Report& report,
+                           std::vector<unsigned char>& bytes, ExportStats& stats, Seconds& seconds) {
+    if (run.settings.always_skin || !scene.document) return {};
+    std::vector<Skinning> none(solved.skinnings.size());
+    bool skinned = false;
+    for (const Skinning& skinning : solved.skinnings) skinned = skinned || skinning.transforms.cols() > 0;
+    if (!skinned) return {};
+    std::vector<unsigned char> kept;
+    ExportStats kept_stats;
+    std::vector<std::string> notes;  // given with the first write
+    const Status status = writeGltfBytes(scene, none, solved.quantized, export_settings, kept, &kept_stats, &notes);
+    if (!status.ok) return failure(ErrorKind::output, output.name, status.message);
+    if (kept.size() >= bytes.size()) return {};
+    const size_t skinned_bytes = bytes.size();
+    if (!run.progress("choose", "choose: every mesh kept as the input has it: " + std::to_string(kept.size()) +
+                                    " bytes against " + std::to_string(skinned_bytes) + " skinned after the key rounds"))
+        return cancelledStatus();
+    solved.skinnings = std::move(none);
+    for (QuantizedSkin& q : solved.quantized) q = QuantizedSkin();
+    if (report.keys_added > 0) scene = std::move(input_keys);
+    std::vector<MeshChoice> choices = std::move(report.mesh_choices);
+    report = Report();
+    solved.bones = solved.influences = 0;
+    solved.rounding_before = solved.rounding_after = solved.rounding_count = 0;
+    Scene unused;
+    Status measured = writeRounds(input, output, export_settings, run, solved, scene, unused, report, bytes, stats,
+                                  seconds);
+    if (!measured.ok) return measured;
+    for (MeshChoice& choice : choices) {
+        if (choice.written != "skin") continue;
+        choice.written = "kept";
+        choice.bones = 0;
+        choice.why = "kept as the input has it: " + std::to_string(bytes.size()) + " bytes of file against " +
+                     std::to_string(skinned_bytes) + " skinned after the key rounds";
+    }
+    report.mesh_choices = std::move(choices);
+    run.result.meshes_unsolved += run.result.meshes_solved;
+    run.result.meshes_solved = 0;
+    return {};
 }
 
 // The input's own bytes, where writing them as they are is a valid result: a self-contained file (no external
@@ -793,6 +851,13 @@ Status keepInputWhereSmaller(const Input& input, const Output& output, const Sce
     return {};
 }
 
+// Whether a written file meets the error targets: max_error at and between keys, rms_error at the keys.
+bool meetsTargets(const Report& report, const CompressSettings& s) {
+    const double worst = std::max(report.max_error_relative, report.max_error_between_keys_relative);
+    return (s.max_error <= 0 || worst <= s.max_error * 1.001) &&
+           (s.rms_error <= 0 || report.rms_relative <= s.rms_error * 1.001);
+}
+
 // The whole job from an input to the bytes of the written file.
 Status compressToBytes(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
     const std::string& output_name = output.name;
@@ -835,6 +900,9 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     status = writeRounds(input, output, export_settings, run, solved, scene, input_keys, report, bytes, stats,
                          seconds);
     if (!status.ok) return status;
+    status = keepAllWhereSmaller(input, output, export_settings, run, solved, scene, input_keys, report, bytes, stats,
+                                 seconds);
+    if (!status.ok) return status;
     // The report measures at the input's key times, as `hyperskin report INPUT OUTPUT` does.
     if (report.keys_added > 0) {
         t = Clock::now();
@@ -860,14 +928,17 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     }
     // The budget is met by the solve, in double; the file stores floats (and, where asked, quantized positions and
     // rotations), which add their own error. Where that pushes the file past the budget, say so.
-    if (s.max_error > 0 && solved.meshes > 0 && report.rms_relative > s.max_error * 1.001) {
+    if (s.rms_error > 0 && solved.meshes > 0 && report.rms_relative > s.rms_error * 1.001) {
         char rms[32];
         std::snprintf(rms, sizeof rms, "%.3g", report.rms_relative);
-        warnings.push_back("the written file's RMS error is " + std::string(rms) + " of the diagonal, above max_error " +
-                           shortNumber(s.max_error) + ": the solve met it; the file's float or quantized storage adds "
+        warnings.push_back("the written file's RMS error is " + std::string(rms) + " of the diagonal, above rms_error " +
+                           shortNumber(s.rms_error) + ": the solve met it; the file's float or quantized storage adds "
                            "the rest");
         run.warn(output_name, warnings);
     }
+    report.max_error_target = s.max_error;
+    report.rms_error_target = s.rms_error;
+    report.targets_met = meetsTargets(report, s);
     report.seconds = {{"import", seconds.import},           {"solve_vertex", solved.timings.vertex},
                       {"solve_flat", solved.timings.flat},   {"solve_simplex", solved.timings.simplex},
                       {"solve_refit", solved.timings.refit}, {"quantize", solved.quantize_seconds},
@@ -877,7 +948,7 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
 }
 
 // Runs compressToBytes, turning an exception (out of memory) into the failure of the stage that was running.
-Status guarded(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
+Status guardedOnce(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
     const std::string& output_name = output.name;
     try {
         return compressToBytes(input, output, run, bytes);
@@ -890,7 +961,66 @@ Status guarded(const Input& input, const Output& output, Run& run, std::vector<u
     }
 }
 
-// Where the output path cannot take the result ("" if it can be tried), checked before any work.
+// The whole job; with choose_bones, once per bone count of 4, 8, 16, ... up to `bones`, keeping the file of fewest
+// bytes that meets the targets (or, where none does, the one nearest to them). The counts stop at the first file that
+// meets them and is larger than one that did. Warnings are given for the file kept only.
+Status guarded(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
+    const CompressSettings& s = run.settings;
+    if (!s.choose_bones || !(s.max_error > 0 || s.rms_error > 0)) return guardedOnce(input, output, run, bytes);
+    std::vector<int> counts;
+    for (int b = 4; b < s.bones; b *= 2) counts.push_back(b);
+    counts.push_back(s.bones);
+    struct Candidate {
+        std::vector<unsigned char> bytes;
+        CompressResult result;
+        bool met = false;
+        double worst = std::numeric_limits<double>::infinity();
+    };
+    Candidate best;
+    bool have = false;
+    for (int bones : counts) {
+        CompressSettings one = s;
+        one.bones = bones;
+        one.choose_bones = false;
+        one.warning = nullptr;
+        if (s.progress)
+            one.progress = [&s, bones, &run](const CompressProgress& p) {
+                CompressProgress q = p;
+                q.text = "bones " + std::to_string(bones) + ": " + p.text;
+                q.seconds = secondsSince(run.start);
+                return s.progress(q);
+            };
+        Candidate c;
+        Run sub{one, c.result};
+        const Status status = guardedOnce(input, output, sub, c.bytes);
+        if (!status.ok) return status;
+        const Report& r = c.result.report;
+        c.met = meetsTargets(r, s);
+        c.worst = std::max(s.max_error > 0 ? std::max(r.max_error_relative, r.max_error_between_keys_relative) /
+                                                 s.max_error
+                                           : 0.0,
+                           s.rms_error > 0 ? r.rms_relative / s.rms_error : 0.0);
+        if (!run.progress("choose", "choose: " + std::to_string(bones) + " bones: " + std::to_string(c.bytes.size()) +
+                                        " bytes, " + (c.met ? "meets" : "misses") + " the error targets"))
+            return cancelledStatus();
+        const bool better = !have || (c.met && (!best.met || c.bytes.size() < best.bytes.size())) ||
+                            (!c.met && !best.met && c.worst < best.worst);
+        const bool larger_met = have && best.met && c.met && c.bytes.size() >= best.bytes.size();
+        if (better) {
+            best = std::move(c);
+            have = true;
+        }
+        if (larger_met) break;  // past the fewest bytes: more bones only add joint keys
+    }
+    run.result = std::move(best.result);
+    bytes = std::move(best.bytes);
+    if (s.warning)
+        for (const std::string& w : run.result.warnings) s.warning(w);
+    return {};
+}
+
+// Where the output path cannot take the result ("" if it can be tried), checked before any work: its extension,
+// the input, the rest pose, and a folder that exists and takes new files (the temporary file of the final write).
 Status checkPaths(const std::string& input, const std::string& output, const std::string& rest_obj) {
     const std::string extension = lower(fs::path(output).extension().string());
     if (extension != ".glb" && extension != ".gltf")
@@ -908,9 +1038,15 @@ Status checkPaths(const std::string& input, const std::string& output, const std
     if (!rest_obj.empty() && !fs::exists(rest_obj, ec)) return failure(ErrorKind::input, rest_obj, "no such file");
     if (!rest_obj.empty() && !fs::is_regular_file(rest_obj, ec))
         return failure(ErrorKind::input, rest_obj, "not a regular file");
+    if (fs::is_directory(output, ec)) return failure(ErrorKind::output, output, "is a folder, expected a file name");
+    // The final rename would replace a device, a pipe or a socket by a file.
+    if (fs::exists(output, ec) && !fs::is_regular_file(output, ec))
+        return failure(ErrorKind::output, output, "exists and is not a regular file");
     const fs::path out_folder = fs::absolute(fs::path(output)).parent_path();
     if (!fs::is_directory(out_folder, ec))
         return failure(ErrorKind::output, output, "folder '" + out_folder.string() + "' does not exist");
+    const Status writable = checkFolderWritable(out_folder.string());
+    if (!writable.ok) return failure(ErrorKind::output, output, writable.message);
     return {};
 }
 
@@ -937,8 +1073,8 @@ Status validate(const CompressSettings& s) {
     if (s.bones < 1 || s.bones > 65535) return outside("bones", s.bones, "1 .. 65535");
     if (s.influences < 1 || s.influences > 65535) return outside("influences", s.influences, "1 .. 65535");
     if (s.iterations < 1 || s.iterations > 100000) return outside("iterations", s.iterations, "1 .. 100000");
-    if (!(s.max_error == 0 || (s.max_error >= 1e-9 && s.max_error <= 1)))
-        return outside("max_error", s.max_error, "0, or 1e-9 .. 1");
+    if (!(s.rms_error == 0 || (s.rms_error >= 1e-9 && s.rms_error <= 1)))
+        return outside("rms_error", s.rms_error, "0, or 1e-9 .. 1");
     if (s.weight_bits != 8 && s.weight_bits != 16) return outside("weight_bits", s.weight_bits, "8 or 16");
     if (s.threads < 0 || s.threads > 1024) return outside("threads", s.threads, "0 .. 1024");
     if (s.position_bits < 8 || s.position_bits > 16) return outside("position_bits", s.position_bits, "8 .. 16");
@@ -946,8 +1082,8 @@ Status validate(const CompressSettings& s) {
     if (s.key_rounds < 0 || s.key_rounds > 32) return outside("key_rounds", s.key_rounds, "0 .. 32");
     if (s.residual_targets < 0 || s.residual_targets > 64)
         return outside("residual_targets", s.residual_targets, "0 .. 64");
-    if (!(s.max_vertex_error >= 0 && s.max_vertex_error <= 1))
-        return outside("max_vertex_error", s.max_vertex_error, "0 .. 1");
+    if (!(s.max_error >= 0 && s.max_error <= 1))
+        return outside("max_error", s.max_error, "0 .. 1");
     if (!(s.normal_tolerance >= 0 && s.normal_tolerance <= 90))
         return outside("normal_tolerance", s.normal_tolerance, "0 .. 90");
     if (s.compression != Compression::none && s.compression != Compression::meshopt &&
@@ -959,10 +1095,10 @@ Status validate(const CompressSettings& s) {
         return rule("compression meshopt: this hyperskin was built without meshoptimizer (HYPERSKIN_WITH_MESHOPT=OFF)");
     const bool meshopt = s.compression == Compression::meshopt, draco = s.compression == Compression::draco;
     if (s.position_bits != 16 && !s.quantize_mesh && !draco &&
-        !(meshopt && (s.residual_targets > 0 || s.max_vertex_error > 0)))
+        !(meshopt && (s.residual_targets > 0 || s.max_error > 0)))
         return rule("position_bits " + std::to_string(s.position_bits) +
                     ": positions are quantized only with quantize_mesh, compression draco or (residual targets, key "
-                    "corrections) compression meshopt with residual_targets or max_vertex_error");
+                    "corrections) compression meshopt with residual_targets or max_error");
     if (s.keep_vertex_order && !meshopt) return rule("keep_vertex_order: only compression meshopt reorders vertices");
     if (s.short_rotations && !meshopt)
         return rule("short_rotations: only compression meshopt stores 16-bit rotations (otherwise they are float)");
@@ -971,17 +1107,28 @@ Status validate(const CompressSettings& s) {
     if (s.residual_targets > 0 && draco)
         return rule("residual_targets: not with compression draco (Draco stores the vertices in its own order, which "
                     "the morph targets would have to follow); use compression meshopt");
-    if (s.max_vertex_error > 0 && draco)
-        return rule("max_vertex_error: not with compression draco (Draco stores the vertices in its own order, which "
+    if (s.max_error > 0 && draco)
+        return rule("max_error: not with compression draco (Draco stores the vertices in its own order, which "
                     "the correction morph targets would have to follow); use compression meshopt");
     return {};
 }
 
 Status compress(const std::string& input_path, const std::string& output_path, const CompressSettings& settings,
                 CompressResult* result) {
+    std::vector<unsigned char> bytes;
+    Status status = compress(input_path, output_path, settings, bytes, result);
+    if (!status.ok) return status;
+    status = writeFileAtomically(output_path, bytes);
+    if (!status.ok) return failure(ErrorKind::output, output_path, status.message);
+    return {};
+}
+
+Status compress(const std::string& input_path, const std::string& output_path, const CompressSettings& settings,
+                std::vector<unsigned char>& output_bytes, CompressResult* result) {
     CompressResult local;
     CompressResult& out = result ? *result : local;
     out = CompressResult();
+    output_bytes.clear();
     Status status = validate(settings);
     if (status.ok) status = checkPaths(input_path, output_path, settings.rest_obj);
     if (!status.ok) return status;
@@ -997,8 +1144,7 @@ Status compress(const std::string& input_path, const std::string& output_path, c
     if (output.folder.empty()) output.folder = ".";
     status = guarded(input, output, run, bytes);
     if (!status.ok) return status;
-    status = writeFileAtomically(output_path, bytes);
-    if (!status.ok) return failure(ErrorKind::output, output_path, status.message);
+    output_bytes = std::move(bytes);
     return {};
 }
 

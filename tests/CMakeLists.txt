@@ -84,6 +84,7 @@ hyperskin_test(export/export_long_test LABELS unit long)
 hyperskin_test(report/report_test LABELS unit sanitize)
 
 hyperskin_test(pipeline/pipeline_test LABELS unit sanitize)
+hyperskin_test(pipeline/faults_test LABELS unit sanitize)
 
 hyperskin_test(engine/engine_test LABELS engine)
 
@@ -93,6 +94,11 @@ add_executable(hyperskin_sample_playback support/sample_playback.cpp)
 target_link_libraries(hyperskin_sample_playback PRIVATE hyperskin TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
 target_include_directories(hyperskin_sample_playback PRIVATE ${PROJECT_SOURCE_DIR}/src)
 hyperskin_warnings(hyperskin_sample_playback)
+
+# Runs a command and signals it, removes a file under it or limits its file size at a moment of its run, then
+# checks its exit code and the files it left (cli/fault_tests.cmake).
+add_executable(hyperskin_fault_run support/fault_run.cpp)
+hyperskin_warnings(hyperskin_fault_run)
 
 # The include rules of docs/architecture.md.
 add_test(NAME architecture COMMAND ${CMAKE_COMMAND} -DSOURCE=${PROJECT_SOURCE_DIR}
@@ -116,6 +122,7 @@ if(TARGET hyperskin_cli)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/solve_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/input_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cli/choice_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cli/fault_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/engine/blender_tests.cmake)
   include(${CMAKE_CURRENT_SOURCE_DIR}/engine/agreement_tests.cmake)
   # samples/README.md's expected numbers are what the tool gives.

@@ -126,7 +126,7 @@ int main(int argc, char** argv) {
     int bones = 16, influences = 4, threads = 0;
     std::vector<std::string> bones_for;
     CLI::App app{"hyperskin-bench " HYPERSKIN_VERSION
-                 ": hyperskin::compress() (the command line's defaults) for every\n"
+                 ": hyperskin::compress() (the command line's defaults, with every animated mesh skinned: --reskin --always-skin) for every\n"
                  ".glb/.gltf of a folder; one tab-separated row per file",
                  "hyperskin-bench"};
     app.add_option("FOLDER", folder, "Folder of .glb/.gltf files (subfolders are skipped)")->required();
@@ -223,6 +223,8 @@ int main(int argc, char** argv) {
         settings.bones = b;
         settings.influences = std::min(influences, b);
         settings.threads = threads;
+        // The table measures the solve: every animated mesh is solved and skinned, whatever would be smaller.
+        settings.reskin = settings.always_skin = true;
         Row row;
         const std::string error = runFile(file, settings, row);
         const std::string name = file.filename().string();

@@ -13,7 +13,7 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
 option_sets=("--bones 8 --iterations 40"
-             "--bones 8 --iterations 40 --compress meshopt --quantize-mesh --residual-targets 4 --max-vertex-error 0.002")
+             "--bones 8 --iterations 40 --compress meshopt --quantize-mesh --residual-targets 4 --max-error 0.002")
 [ -n "${HYPERSKIN_CHECK_OPTIONS:-}" ] && option_sets+=("$HYPERSKIN_CHECK_OPTIONS")
 inputs=(tests/data/inputs/*.glb tests/data/inputs/*.gltf samples/tentacle.glb samples/tentacle-obj)
 if [ -n "$corpus" ]; then

@@ -6,15 +6,22 @@
 #include <hyperskin/hyperskin.h>
 
 #include <CLI/CLI.hpp>
+#include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
+#include <random>
 #include <regex>
 #include <sstream>
 #include <string>
@@ -34,10 +41,13 @@ enum Exit : int {
     kExitInput = 2,
     kExitSolve = 3,
     kExitOutput = 4,
+    kExitSignal = 128,  // + the signal's number: 130 SIGINT, 143 SIGTERM (the shell's convention)
 };
 
-// With --max-error and no --bones: the largest bone count tried.
-constexpr int kMaxErrorBones = 128;
+// With --rms-error and no --bones: the largest bone count tried.
+constexpr int kRmsErrorBones = 128;
+// With --max-error and no --bones: the largest of the bone counts 4, 8, 16, ... whose files are measured.
+constexpr int kMaxErrorBones = 64;
 
 const char* const kUsage =
     "Usage: hyperskin compress INPUT -o OUTPUT [options]     (hyperskin help compress: every option)\n"
@@ -45,10 +55,11 @@ const char* const kUsage =
 
 const char* const kExitCodes =
     "Exit codes: 0 ok, 1 usage error, 2 input unreadable or invalid, 3 solve failed,\n"
-    "4 output not written.";
+    "4 output not written, 130 / 143 interrupted (SIGINT / SIGTERM); on any error OUTPUT and the report\n"
+    "stay as they were.";
 const char* const kReportExitCodes =
     "Exit codes: 0 ok, 1 usage error, 2 a file unreadable or invalid, or the two do not match,\n"
-    "4 the JSON report not written.";
+    "4 the JSON report not written, 130 / 143 interrupted (SIGINT / SIGTERM).";
 
 const char* const kCompressFooter =
     "\nINPUT is a .glb/.gltf file (morph targets, skin or node animation) or a folder of .obj frames.\n"
@@ -57,8 +68,8 @@ const char* const kCompressFooter =
     "  hyperskin compress face.glb -o face-skinned.glb              plays in every tested loader\n"
     "  hyperskin compress face.glb -o small.glb --compress meshopt --position-bits 12\n"
     "                                                             smallest for three.js / Babylon.js\n"
-    "  hyperskin compress face.glb -o exact.glb --max-vertex-error 0.001\n"
-    "                                                             no vertex 0.1 % of D off at a key\n"
+    "  hyperskin compress face.glb -o exact.glb --max-error 0.001\n"
+    "                                                             no vertex 0.1 % of D off, at any moment\n"
     "  hyperskin compress frames/ -o anim.glb --rest rest.obj     a folder of OBJ frames\n\n";
 
 const char* const kReportFooter =
@@ -95,7 +106,7 @@ std::string inFlags(std::string text) {
         {field("short_rotations"), "$1--short-rotations"},
         {field("signed_target_weights"), "$1--signed-target-weights"},
         {field("residual_targets"), "$1--residual-targets"},
-        {field("max_vertex_error"), "$1--max-vertex-error"},
+        {field("rms_error"), "$1--rms-error"},
         {field("normal_tolerance"), "$1--normal-tolerance"},
         {field("max_error"), "$1--max-error"},
         {field("key_tolerance"), "$1--key-tolerance"},
@@ -110,8 +121,60 @@ std::string inFlags(std::string text) {
     return text;
 }
 
+// The length of the UTF-8 character at text[i] (1 .. 4), or 0 where the bytes there are not one (a stray
+// continuation byte, an overlong form, a surrogate, past U+10FFFF, or cut short).
+size_t utf8Length(const std::string& text, size_t i) {
+    const auto byte = [&text](size_t k) { return k < text.size() ? static_cast<unsigned char>(text[k]) : 0u; };
+    const unsigned lead = byte(i);
+    if (lead < 0x80) return 1;
+    size_t n = 0;
+    unsigned lo = 0x80, hi = 0xBF;  // the range of the second byte
+    if (lead >= 0xC2 && lead <= 0xDF) n = 2;
+    else if (lead == 0xE0) n = 3, lo = 0xA0;
+    else if (lead >= 0xE1 && lead <= 0xEF) n = 3, hi = lead == 0xED ? 0x9F : 0xBF;
+    else if (lead == 0xF0) n = 4, lo = 0x90;
+    else if (lead >= 0xF1 && lead <= 0xF3) n = 4;
+    else if (lead == 0xF4) n = 4, hi = 0x8F;
+    else return 0;
+    if (byte(i + 1) < lo || byte(i + 1) > hi) return 0;
+    for (size_t k = 2; k < n; ++k)
+        if (byte(i + k) < 0x80 || byte(i + k) > 0xBF) return 0;
+    return n;
+}
+
+// The most bytes of one message on stderr; the library already cuts what it quotes from the input to 200.
+constexpr size_t kShownMessageBytes = 4096;
+
+// Text for stderr: control characters (a name's or a path's; newlines too, unless `lines`) and bytes that are not
+// UTF-8 as \xNN, so that nothing from the input moves the terminal's cursor or changes its state; past
+// kShownMessageBytes cut, with "... (N bytes)".
+std::string printable(const std::string& text, bool lines = false) {
+    std::string out;
+    size_t i = 0;
+    while (i < text.size() && (lines || i < kShownMessageBytes)) {
+        const unsigned char c = static_cast<unsigned char>(text[i]);
+        const size_t n = utf8Length(text, i);
+        const bool control = (c < 0x20 && !(lines && c == '\n')) || c == 0x7F ||
+                             (c == 0xC2 && n == 2 && static_cast<unsigned char>(text[i + 1]) < 0xA0);
+        if (n == 0 || control) {
+            const size_t bytes = n == 0 ? 1 : n;
+            for (size_t k = 0; k < bytes; ++k) {
+                char escaped[8];
+                std::snprintf(escaped, sizeof escaped, "\\x%02X", static_cast<unsigned char>(text[i + k]));
+                out += escaped;
+            }
+            i += bytes;
+        } else {
+            out.append(text, i, n);
+            i += n;
+        }
+    }
+    if (i < text.size()) out += "... (" + std::to_string(text.size()) + " bytes)";
+    return out;
+}
+
 int fail(int code, const std::string& message) {
-    std::cerr << "Error: " << message << "\n";
+    std::cerr << "Error: " << printable(message) << "\n";
     if (code == kExitUsage) std::cerr << "Run 'hyperskin help compress' or 'hyperskin help report' for the options.\n";
     return code;
 }
@@ -196,8 +259,144 @@ bool samePath(const std::string& a, const std::string& b) {
     return fs::weakly_canonical(fs::absolute(a), ec) == fs::weakly_canonical(fs::absolute(b), ec);
 }
 
-// Checks a JSON report path before any work: a file the run reads or writes is a usage error (exit 1), a folder
-// that is missing or a path that is a folder cannot be written (exit 4). Returns kExitOk or prints and returns.
+// The signal that asks the run to stop (SIGINT, SIGTERM), 0 while none has come. Set by onStopSignal, on whichever
+// thread the signal lands (the solver's workers included); read by the progress callback, which then cancels
+// compress(), and once more before the files are put in place. Lock-free, so a signal handler may store to it.
+std::atomic<int> g_stop_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free, "a signal handler stores g_stop_signal");
+
+extern "C" void onStopSignal(int signal) { g_stop_signal.store(signal); }
+
+// From here on SIGINT and SIGTERM set g_stop_signal instead of ending the process at once, so that the run stops at
+// its next progress event and removes its temporary files. SA_RESTART: a read or write that the signal interrupts
+// goes on instead of failing.
+void catchStopSignals() {
+    struct sigaction action;
+    std::memset(&action, 0, sizeof action);
+    action.sa_handler = onStopSignal;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = SA_RESTART;
+    sigaction(SIGINT, &action, nullptr);
+    sigaction(SIGTERM, &action, nullptr);
+}
+
+// The exit of a run that a signal stopped: nothing of it was put in place.
+int interrupted(const std::string& path) {
+    const int signal = g_stop_signal.load();
+    std::cerr << "Error: " << printable(path) << ": not written: interrupted by "
+              << (signal == SIGINT ? "SIGINT" : signal == SIGTERM ? "SIGTERM" : "a signal") << "\n";
+    return kExitSignal + signal;
+}
+
+// A new file beside `destination` (.hyperskin-XXXXXX.tmp in its folder: the same file system, so that a rename is
+// atomic; a short name, so that a destination near the 255-byte limit still gets one). O_EXCL never opens a file
+// that is there already, another run's included. Returns "" with fd and temp set, or the reason.
+std::string createBeside(const std::string& destination, int& fd, std::string& temp) {
+    const fs::path folder = fs::path(destination).parent_path();
+    std::random_device random;
+    int error = EEXIST;
+    for (int attempt = 0; attempt < 100 && error == EEXIST; ++attempt) {
+        char name[32];
+        std::snprintf(name, sizeof name, ".hyperskin-%06x.tmp", unsigned(random()) & 0xffffffu);
+        temp = ((folder.empty() ? fs::path(".") : folder) / name).string();
+        fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        error = fd < 0 ? errno : 0;
+    }
+    if (error) temp.clear();
+    return error ? std::strerror(error) : "";
+}
+
+// A file that the run writes (the output, a JSON report): its bytes go to a temporary file beside it, which
+// commit() renames over it and the destructor removes where it was not committed. Whatever fails, and whenever a
+// signal comes, the destination is as it was and no temporary file is left.
+class PendingFile {
+public:
+    explicit PendingFile(std::string destination) : destination_(std::move(destination)) {}
+    ~PendingFile() { discard(); }
+    PendingFile(const PendingFile&) = delete;
+    PendingFile& operator=(const PendingFile&) = delete;
+
+    const std::string& destination() const { return destination_; }
+
+    // Writes the bytes to a new temporary file and flushes them to the disk. Returns "" or the reason.
+    std::string write(const void* data, size_t size) {
+        discard();
+        int fd = -1;
+        std::string why = createBeside(destination_, fd, temp_);
+        if (!why.empty()) return why;
+        const char* p = static_cast<const char*>(data);
+        int error = 0;
+        while (size > 0 && !error) {
+            const ssize_t n = ::write(fd, p, size);
+            if (n < 0 && errno == EINTR) continue;
+            if (n <= 0) error = n < 0 ? errno : EIO;
+            else p += n, size -= size_t(n);
+        }
+        if (!error && ::fsync(fd) != 0) error = errno;
+        if (::close(fd) != 0 && !error) error = errno;
+        if (error) discard();
+        return error ? std::strerror(error) : "";
+    }
+
+    // Renames the written file over the destination. Returns "" or the reason (the destination is then as it was).
+    std::string commit() {
+        if (temp_.empty()) return "nothing was written";
+        if (::rename(temp_.c_str(), destination_.c_str()) != 0) {
+            const std::string why = std::strerror(errno);
+            discard();
+            return why;
+        }
+        temp_.clear();
+        return "";
+    }
+
+    void discard() {
+        if (!temp_.empty()) ::unlink(temp_.c_str());
+        temp_.clear();
+    }
+
+private:
+    std::string destination_, temp_;
+};
+
+// Puts the output in place, then the report. Until the report is in place too, the output's old file (where there
+// is one) stays as a hard link beside it, and it goes back where the report cannot be renamed: a run that fails
+// leaves both paths as they were. Returns "" or the message.
+std::string commitFiles(PendingFile& output, PendingFile* report) {
+    const std::string& out = output.destination();
+    if (!report) {
+        const std::string why = output.commit();
+        return why.empty() ? "" : out + ": could not write: " + why;
+    }
+    std::string kept;  // the old output's second name, "" where there was none (or no hard link could be made)
+    std::error_code ec;
+    if (fs::is_regular_file(out, ec)) {
+        int fd = -1;
+        // A fresh name, then the link in its place (link() does not replace a file).
+        if (createBeside(out, fd, kept).empty()) {
+            ::close(fd);
+            ::unlink(kept.c_str());
+            if (::link(out.c_str(), kept.c_str()) != 0) kept.clear();
+        }
+    }
+    std::string why = output.commit();
+    if (!why.empty()) {
+        if (!kept.empty()) ::unlink(kept.c_str());
+        return out + ": could not write: " + why;
+    }
+    why = report->commit();
+    if (!why.empty()) {
+        if (!kept.empty()) ::rename(kept.c_str(), out.c_str());
+        else ::unlink(out.c_str());
+        return report->destination() + ": cannot write the report: " + why;
+    }
+    if (!kept.empty()) ::unlink(kept.c_str());
+    return "";
+}
+
+// Checks a JSON report path before any work: a file the run reads or writes is a usage error (exit 1); a path
+// that is a folder or not a regular file, or whose folder is missing or takes no new files, cannot be written
+// (exit 4). Returns kExitOk or prints and returns.
 int checkReportPath(const std::string& flag, const std::string& path, const std::vector<std::string>& others) {
     if (path.empty() || path == "-") return kExitOk;
     for (const std::string& other : others)
@@ -212,22 +411,18 @@ int checkReportPath(const std::string& flag, const std::string& path, const std:
                    [](unsigned char c) { return char(std::tolower(c)); });
     if (fs::exists(path, ec) && extension != ".json")
         return fail(kExitUsage, flag + " " + path + ": exists and is not a .json file (the report would replace it)");
+    if (fs::exists(path, ec) && !fs::is_regular_file(path, ec))
+        return fail(kExitOutput, path + ": exists and is not a regular file");
     const fs::path folder = fs::absolute(fs::path(path)).parent_path();
     if (!fs::is_directory(folder, ec))
         return fail(kExitOutput, path + ": folder '" + folder.string() + "' does not exist");
+    // The report's temporary file, tried now rather than after the solve.
+    PendingFile probe(path);
+    const std::string why = probe.write("", 0);
+    if (!why.empty())
+        return fail(kExitOutput, path + ": cannot write the report: folder '" + folder.string() +
+                                     "' takes no new files: " + why);
     return kExitOk;
-}
-
-// Writes `text` to `path` ("-" = stdout). Returns false on failure.
-bool writeText(const std::string& path, const std::string& text) {
-    if (path == "-") {
-        std::cout << text << std::flush;
-        return bool(std::cout);
-    }
-    std::ofstream file(path, std::ios::binary | std::ios::trunc);
-    if (file) file << text;
-    if (file) file.flush();
-    return bool(file);
 }
 
 // "60,316" for 60316.
@@ -268,36 +463,61 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
         line += ", " + percentText(r.max_error_between_keys_relative) + " between them";
         worst = std::max(worst, r.max_error_between_keys_relative);
     }
-    if (s.max_vertex_error > 0) {
-        const bool within = worst <= s.max_vertex_error * 1.001;
-        return line + ": " + (within ? "within" : "OVER") + " --max-vertex-error " + percentText(s.max_vertex_error);
-    }
+    std::string targets;
     if (s.max_error > 0) {
-        const bool within = r.rms_relative <= s.max_error * 1.001;
-        return line + ": RMS " + (within ? "within" : "OVER") + " --max-error " + percentText(s.max_error);
+        const bool within = worst <= s.max_error * 1.001;
+        targets = std::string(": ") + (within ? "within" : "OVER") + " --max-error " + percentText(s.max_error);
     }
+    if (s.rms_error > 0) {
+        const bool within = r.rms_relative <= s.rms_error * 1.001;
+        targets += std::string(targets.empty() ? ": " : ", ") + "RMS " + (within ? "within" : "OVER") + " --rms-error " +
+                   percentText(s.rms_error);
+    }
+    if (!targets.empty()) return line + targets;
     if (s.key_tolerance > 0) {
         const bool within = worst <= s.key_tolerance;
         line += std::string(": ") + (within ? "within" : "OVER") + " the --key-tolerance of " +
                 percentText(s.key_tolerance);
         // Keys are added only where the skin strays between keys by more than its error at them: what is left is the
         // skin's own error, which more bones or key corrections lower.
-        if (!within) line += " (more --bones or --max-vertex-error lower it)";
+        if (!within) line += " (more --bones or --max-error lower it)";
         return line;
     }
     return line;
 }
 
 // The text report to stdout, or to stderr when stdout carries the JSON ("-"); then the JSON where asked.
-int printReports(const Report& report, const std::string& json_path, bool quiet) {
+void printReports(const Report& report, const std::string& json_path, const std::string& json, bool quiet) {
     const std::string text = reportText(report);
     if (json_path == "-") {
-        if (!quiet) std::cerr << text;
+        if (!quiet) std::cerr << printable(text, true);
+        std::cout << json << std::flush;
     } else {
         std::cout << text << std::flush;
     }
-    if (json_path.empty() || writeText(json_path, reportJson(report))) return kExitOk;
-    return fail(kExitOutput, json_path + ": cannot write the report");
+}
+
+// The JSON report in `json`; "" or why it cannot be made.
+std::string makeReportJson(const Report& report, std::string& json) {
+    try {
+        json = reportJson(report);
+    } catch (const std::exception& e) {
+        return e.what();
+    }
+    return "";
+}
+
+// The JSON report of `report` written to its temporary file beside json_path (none for "" and "-"), and how that
+// went: kExitOk, or the failure printed and its exit code.
+int writeReportFile(const Report& report, const std::string& json_path, std::string& json,
+                    std::unique_ptr<PendingFile>& file) {
+    if (json_path.empty()) return kExitOk;
+    std::string why = makeReportJson(report, json);
+    if (why.empty() && json_path != "-") {
+        file = std::make_unique<PendingFile>(json_path);
+        why = file->write(json.data(), json.size());
+    }
+    return why.empty() ? kExitOk : fail(kExitOutput, json_path + ": cannot write the report: " + why);
 }
 
 // Progress lines on stderr: the first line of each stage, later ones at most every half second; the last line of
@@ -306,7 +526,7 @@ struct ProgressLines {
     std::string stage, held;
     double printed_at = -1;
     void add(const CompressProgress& p) {
-        const std::string line = inFlags(p.text) + "\n";
+        const std::string line = printable(inFlags(p.text)) + "\n";
         if (p.stage == stage && p.seconds < printed_at + 0.5) {
             held = line;
             return;
@@ -329,42 +549,43 @@ struct CompressOptions {
 };
 
 int runCompress(CompressOptions& o) {
+    catchStopSignals();
     ProgressLines lines;
-    if (!o.quiet) {
-        o.settings.progress = [&lines](const CompressProgress& p) {
-            lines.add(p);
-            return true;
-        };
-        o.settings.warning = [](const std::string& w) { std::cerr << "Warning: " << inFlags(w) << "\n"; };
-    }
+    // Also with --quiet: the callback is where a signal cancels the run.
+    const bool quiet = o.quiet;
+    o.settings.progress = [&lines, quiet](const CompressProgress& p) {
+        if (!quiet) lines.add(p);
+        return g_stop_signal == 0;
+    };
+    if (!o.quiet)
+        o.settings.warning = [](const std::string& w) { std::cerr << "Warning: " << printable(inFlags(w)) << "\n"; };
     const Status settings_status = validate(o.settings);
     if (!settings_status.ok) return fail(settings_status);
     const int report_check = checkReportPath("--report", o.report, {o.input, o.output});
     if (report_check != kExitOk) return report_check;
-    // The output as it was (a hard link, else a copy), so that a report that cannot be written leaves it so: exit 4
-    // means no output.
-    std::error_code ec;
-    const fs::path previous = fs::path(o.output).parent_path() /
-                              (".hyperskin-previous-" + std::to_string(::getpid()) + ".tmp");
-    const bool kept = !o.report.empty() && fs::is_regular_file(o.output, ec) &&
-                      (fs::create_hard_link(o.output, previous, ec), !ec ||
-                       fs::copy_file(o.output, previous, fs::copy_options::overwrite_existing, ec));
+    // The library makes the file's bytes (read back and measured); the output path is touched once, at the end,
+    // by a rename, and only after the report's temporary file is written too: exit 4 means the output as it was.
+    std::vector<unsigned char> bytes;
     CompressResult result;
-    const Status status = compress(o.input, o.output, o.settings, &result);
+    const Status status = compress(o.input, o.output, o.settings, bytes, &result);
     lines.flush();
-    if (!status.ok) {
-        if (kept) fs::remove(previous, ec);
-        return fail(status);
-    }
-    const int code = printReports(result.report, o.report, o.quiet);
-    if (code != kExitOk) {
-        if (kept) fs::rename(previous, o.output, ec);
-        else fs::remove(o.output, ec);
-        return code;
-    }
-    if (kept) fs::remove(previous, ec);
+    if (g_stop_signal) return interrupted(o.output);
+    if (!status.ok) return fail(status);
+    PendingFile output(o.output);
+    const std::string why = output.write(bytes.data(), bytes.size());
+    if (!why.empty()) return fail(kExitOutput, o.output + ": could not write: " + why);
+    std::string json;
+    std::unique_ptr<PendingFile> report_file;
+    const int report_code = writeReportFile(result.report, o.report, json, report_file);
+    if (report_code != kExitOk) return report_code;
+    // The last moment a signal stops the run: the handler only sets the flag, so one that comes after this test
+    // lets both renames happen, and the run ends as it succeeded.
+    if (g_stop_signal) return interrupted(o.output);
+    const std::string failed = commitFiles(output, report_file.get());
+    if (!failed.empty()) return fail(kExitOutput, failed);
+    printReports(result.report, o.report, json, o.quiet);
     if (o.report == "-") {
-        if (!o.quiet) std::cerr << verdict(o.output, o.settings, result) << "\n";
+        if (!o.quiet) std::cerr << printable(verdict(o.output, o.settings, result)) << "\n";
     } else {
         std::cout << verdict(o.output, o.settings, result) << "\n";
     }
@@ -383,7 +604,7 @@ int runReport(const ReportOptions& o) {
     settings.match_vertices = o.match_vertices;
     CompareResult result;
     const Status status = compareFiles(o.reference, o.candidate, settings, result);
-    for (const std::string& w : result.warnings) std::cerr << "Warning: " << w << "\n";
+    for (const std::string& w : result.warnings) std::cerr << "Warning: " << printable(w) << "\n";
     if (!status.ok) return fail(status);
     if (o.match_vertices)
         std::cerr << "report: vertices matched by position at the first frame, farthest match " << result.match_distance
@@ -391,7 +612,20 @@ int runReport(const ReportOptions& o) {
     if (result.looks_reordered)
         std::cerr << "report: warning: at the first frame some vertex is more than a tenth of the diagonal from the "
                      "reference's; if the candidate's vertices were reordered (e.g. by gltfpack), use --match-vertices\n";
-    return printReports(result.report, o.json, false);
+    // The comparison cannot be cancelled, so a signal ends it at once; from the report's write on, a signal is
+    // handled as in compress: the temporary file removed and --json as it was.
+    catchStopSignals();
+    std::string json;
+    std::unique_ptr<PendingFile> json_file;
+    const int code = writeReportFile(result.report, o.json, json, json_file);
+    if (code != kExitOk) return code;
+    if (json_file) {
+        if (g_stop_signal) return interrupted(o.json);
+        const std::string why = json_file->commit();
+        if (!why.empty()) return fail(kExitOutput, o.json + ": cannot write the report: " + why);
+    }
+    printReports(result.report, o.json, json, false);
+    return kExitOk;
 }
 
 void addCompressOptions(CLI::App& compress, CompressOptions& c) {
@@ -410,10 +644,10 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
         ->type_name("K")
         ->default_str("4")
         ->check(integerIn(1, 65535));
-    compress.add_option("-e,--max-error", s.max_error,
+    compress.add_option("--rms-error", s.rms_error,
                         "Instead of a fixed bone count: the fewest bones whose RMS vertex error is at most E x the "
                             "rest pose's bounding-box diagonal (0.001 = 0.1 %), 1e-9 .. 1; searched up to --bones, or "
-                            "up to " + std::to_string(kMaxErrorBones) + " where --bones is not given")
+                            "up to " + std::to_string(kRmsErrorBones) + " where --bones is not given")
         ->type_name("E")
         ->check(numberIn(1e-9, 1.0, "1e-9 .. 1"));
     compress.add_option("--iterations", s.iterations,
@@ -474,7 +708,7 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
                       "diagonal");
     compress.add_option("--key-tolerance", s.key_tolerance,
                         "Add a key between two keys where the skin strays there (sampled at 240 Hz and 7 points "
-                        "between every two keys) by more than E x the diagonal (with --max-vertex-error, the smaller "
+                        "between every two keys) by more than E x the diagonal (with --max-error, the smaller "
                         "of the two) and its largest error at a key, 0 .. 1; 0: only the input's keys")
         ->type_name("E")
         ->capture_default_str()
@@ -491,10 +725,21 @@ void addCompressOptions(CLI::App& compress, CompressOptions& c) {
         ->type_name("R")
         ->capture_default_str()
         ->check(integerIn(0, 64));
-    compress.add_option("--max-vertex-error", s.max_vertex_error,
-                        "Bound the largest error at every key to E x the diagonal by sparse correction morph targets "
-                        "(up to the position grid; vertices the bones cannot carry move to an identity joint), and "
-                        "between keys by the keys --key-tolerance adds, 0 .. 1, 0 = none; not with draco")
+    // The names before the error targets were renamed: refused with the new name, never read with another meaning.
+    compress
+        .add_option_function<std::string>(
+            "--max-vertex-error",
+            [](const std::string&) {
+                throw CLI::ValidationError("--max-vertex-error", "renamed to --max-error (the largest error at any "
+                                                                 "moment); an RMS budget is --rms-error");
+            })
+        ->group("");
+    compress.add_option("-e,--max-error", s.max_error,
+                        "The largest distance of any vertex from the input at any moment, as engines play the file: "
+                        "at most E x the diagonal, at every key by sparse correction morph targets (up to the position "
+                        "grid; vertices the bones cannot carry move to an identity joint) and between keys by added "
+                        "keys, 0 .. 1, 0 = none; not with draco. Without --bones, the file of fewest bytes among 4, 8, "
+                        "16, 32 and " + std::to_string(kMaxErrorBones) + " bones that meets it is written")
         ->type_name("E")
         ->capture_default_str()
         ->check(numberIn(0.0, 1.0, "0 .. 1"));
@@ -601,7 +846,12 @@ int main(int argc, char** argv) {
             return fail(kExitUsage, "--influences " + std::to_string(c.settings.influences) + " exceeds --bones " +
                                         std::to_string(c.settings.bones) +
                                         " (a vertex cannot follow more bones than there are)");
-        if (c.settings.max_error > 0 && compress->count("--bones") == 0) c.settings.bones = kMaxErrorBones;
+        if (compress->count("--bones") == 0 && c.settings.max_error > 0) {
+            c.settings.choose_bones = true;
+            c.settings.bones = kMaxErrorBones;
+        } else if (compress->count("--bones") == 0 && c.settings.rms_error > 0) {
+            c.settings.bones = kRmsErrorBones;
+        }
         return runCompress(c);
     }
     return runReport(r);

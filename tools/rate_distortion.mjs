@@ -1,12 +1,12 @@
 // hyperskin benchmark: rate-distortion of hyperskin against gltfpack on every animation of a folder.
 //
 //   node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] [--vp 14,11,8]
-//                                  [--targets 0] [--max-vertex-error 0] [--out DIR] [--tool build/hyperskin]
+//                                  [--targets 0] [--max-error 0] [--out DIR] [--tool build/hyperskin]
 //
 // For each .glb directly in FOLDER (sorted by name):
 //   - hyperskin: `compress --bones B --influences K --compress meshopt --quantize-mesh --position-bits P` for
 //     every B, K and P (8-bit weights), with `--residual-targets R` for every R of --targets (0: none) and
-//     `--max-vertex-error E` for every E of --max-vertex-error (0: none); bits and errors from its JSON report (the
+//     `--max-error E` for every E of --max-error (0: none); bits and errors from its JSON report (the
 //     error of the written file, re-imported).
 //   - gltfpack (npm, the tool a user would pick instead): `-cc -vp N` on the same morph-target input for every N
 //     (position and morph-displacement bits); measured with `hyperskin report INPUT OUTPUT --match-vertices`
@@ -36,14 +36,14 @@ const influences = option('--influences', '4').split(',').map(Number);
 const restBits = option('--position-bits', '16').split(',').map(Number);
 const positionBits = option('--vp', '14,11,8').split(',').map(Number);
 const targets = option('--targets', '0').split(',').map(Number);
-const corrections = option('--max-vertex-error', '0').split(',').map(Number);
+const corrections = option('--max-error', '0').split(',').map(Number);
 const out = option('--out', fs.mkdtempSync(path.join(os.tmpdir(), 'hyperskin-rd-')));
 const tool = path.resolve(option('--tool', path.join(root, 'build', 'hyperskin')));
 const folder = args[0];
 if (!folder || folder === '--help' || folder === '-h' || args.length !== 1 || bones.some(isNaN) || influences.some(isNaN) || restBits.some(isNaN) || positionBits.some(isNaN) ||
     targets.some(isNaN) || corrections.some(isNaN)) {
   console.error('usage: node tools/rate_distortion.mjs FOLDER [--bones 8,16,32] [--influences 4] [--position-bits 16] ' +
-    '[--vp 14,11,8] [--targets 0] [--max-vertex-error 0] ' +
+    '[--vp 14,11,8] [--targets 0] [--max-error 0] ' +
     '[--out DIR] [--tool PATH]');
   process.exit(1);
 }
@@ -82,7 +82,7 @@ for (const file of files) {
         const stem = path.join(out, `${name}-b${b}-k${k}-p${p}-t${t}-e${e}`), output = `${stem}.glb`, json = `${stem}.json`;
         const seconds = run(tool, ['compress', input, '-o', output, '--bones', String(b), '--influences', String(k),
           '--compress', 'meshopt', '--quantize-mesh', '--position-bits', String(p), '--residual-targets', String(t),
-          '--max-vertex-error', String(e), '--report', json, '--quiet']);
+          '--max-error', String(e), '--report', json, '--quiet']);
         const r = JSON.parse(fs.readFileSync(json, 'utf8'));
         ours.push(r);
         const withTargets = (r.residual_targets > 0 ? ` + ${r.residual_targets} targets` : '') +

@@ -273,6 +273,9 @@ struct Report {
     double rounding_rms_after = 0;        // the solve with rounded weights, before / after the quantize refit
     std::vector<std::pair<std::string, double>> seconds;  // stage name -> seconds
     std::vector<MeshChoice> mesh_choices;  // compress only: per animated instance, in instance order
+    double max_error_target = 0;          // compress only: CompressSettings::max_error and rms_error (0: none), and
+    double rms_error_target = 0;          // whether the file meets every target set (at and between keys for
+    bool targets_met = true;              // max_error, at the keys for rms_error)
 };
 
 // Compares reference and candidate frames: every reference instance with frames (animated) against
@@ -344,8 +347,12 @@ struct CompressSettings {
                                   // WEIGHTS_1, which three.js ignores
     int iterations = 300;         // weight / transform refit iterations at most, 1 .. 100000 (it usually stops
                                   // earlier, once an iteration improves the error by less than 0.01 %)
-    double max_error = 0;         // > 0: the fewest bones (at most `bones`) whose RMS vertex error is at most
-                                  // max_error x the rest pose's bounding-box diagonal (0.001 = 0.1 %), 1e-9 .. 1
+    double rms_error = 0;         // > 0: the fewest bones (at most `bones`) whose RMS vertex error is at most
+                                  // rms_error x the rest pose's bounding-box diagonal (0.001 = 0.1 %), 1e-9 .. 1
+    bool choose_bones = false;    // with max_error or rms_error: the whole job once per bone count of 4, 8, 16, ... up
+                                  // to `bones`, keeping the file of fewest bytes that meets them (the CLI sets it when
+                                  // --bones is not given); the counts stop at the first file that meets them and is
+                                  // larger than one that did
     bool rigid = false;           // bones are rotation + translation (one node each), else affine (two nodes each)
     int weight_bits = 8;          // stored weights: 8 (UNSIGNED_BYTE) or 16 (UNSIGNED_SHORT)
     int threads = 0;              // worker threads, 0 .. 1024, 0 = all cores; the output does not depend on it
@@ -359,12 +366,14 @@ struct CompressSettings {
     // Fidelity
     double key_tolerance = 0.01;  // add a key between two keys where the skin strays there (betweenKeyTimes: 240 Hz and
                                   // 7 points between every two keys) by more than this x the diagonal (and its largest
-                                  // error at a key), 0 .. 1; 0: never. With max_vertex_error, the smaller of the two
+                                  // error at a key), 0 .. 1; 0: never. With max_error, the smaller of the two
     int key_rounds = 8;           // at most this many rounds of added keys, 0 .. 32
     int residual_targets = 0;     // up to R morph targets per mesh for what the bones miss, 0 .. 64; not with draco
     bool signed_target_weights = false;  // residual target weights in [-1, 1] (fewer bits; Blender clamps them)
-    double max_vertex_error = 0;  // > 0: bound the largest error at every key to this x the diagonal by sparse
-                                  // correction morph targets, 0 .. 1; not with draco
+    double max_error = 0;         // > 0: the largest distance of any vertex from the input at any moment, as engines
+                                  // play the file, at most this x the rest pose's bounding-box diagonal, 0 .. 1: at
+                                  // every key by sparse correction morph targets, between keys by the keys added
+                                  // there (key_tolerance is then at most this); not with draco
     double normal_tolerance = 2;  // degrees, 0 .. 90: where the skin turns the input's normals by more than this on
                                   // a key's average or by more than 30 at some vertex, up to 8 morph targets that
                                   // move normals alone (fitNormals); 0: none (the rest normals alone); none with draco
@@ -411,6 +420,15 @@ Status compress(const std::string& input_path, const std::string& output_path, c
 // In memory: the same job on the bytes of a .glb (or a .gltf whose buffers are data: URIs), `name` naming it in
 // messages; output gets the .glb bytes. Nothing touches the disk.
 Status compress(const std::vector<unsigned char>& input, const std::string& name, const CompressSettings& settings,
+                std::vector<unsigned char>& output, CompressResult* result);
+
+// The file job without its last step: reads `input_path` and does what compress(input_path, output_path, ...)
+// does, but output gets the bytes of the file, read back and measured, instead of output_path: the caller writes
+// them (through a temporary file and a rename, for example, in the order its other files need). output_path picks
+// .glb or .gltf and the folder a .gltf's images are referred from, and is checked first as compress() checks it
+// (extension, not the input, not a folder, its folder exists and takes new files); nothing is written there.
+// Errors: as compress(); output is then empty.
+Status compress(const std::string& input_path, const std::string& output_path, const CompressSettings& settings,
                 std::vector<unsigned char>& output, CompressResult* result);
 
 }  // namespace hyperskin

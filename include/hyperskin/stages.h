@@ -29,9 +29,9 @@ struct SolveSettings {
     int weight_bits = 8;            // weights will be stored with this many bits (0 = float): with K = B
                                     // the start that loses least to that rounding is kept
     bool rigid = false;             // bones are rotation + translation (no scale or shear)
-    double max_error = 0;           // > 0: choose the bone count (at most `bones`): the fewest whose
+    double rms_error = 0;           // > 0: choose the bone count (at most `bones`): the fewest whose
                                     // result, weights rounded to weight_bits, has RMS vertex distance
-                                    // <= max_error * rest-pose bounding-box diagonal
+                                    // <= rms_error * rest-pose bounding-box diagonal
     int threads = 0;                // 0 = all cores
     std::function<bool(const SolveProgress&)> progress;  // false = stop early (result still valid)
 };

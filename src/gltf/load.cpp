@@ -29,9 +29,10 @@ struct FsContext {
     int64_t external_bytes = 0;  // sizes of the external files read
 };
 
+// A file that tinygltf asks for is one only inside the input's folder, also once symbolic links are followed.
 bool fsFileExists(const std::string& path, void* user) {
     const auto* ctx = static_cast<const FsContext*>(user);
-    if (!ctx->files || !insideFolder(ctx->base, path)) return false;
+    if (!ctx->files || !insideFolder(ctx->base, path) || !resolvesInside(ctx->base, path)) return false;
     std::error_code ec;
     return fs::is_regular_file(path, ec);
 }
@@ -44,11 +45,12 @@ bool fsReadWholeFile(std::vector<unsigned char>* out, std::string* err, const st
         if (err) *err += "input from memory has no folder to read files from";
         return false;
     }
-    if (!insideFolder(ctx->base, path)) {
+    if (!insideFolder(ctx->base, path) || !resolvesInside(ctx->base, path)) {
         if (err) *err += "outside the input's folder";
         return false;
     }
-    std::ifstream in(path, std::ios::binary);
+    // The file is opened where its links lead, the path just checked.
+    std::ifstream in(resolvedPath(path), std::ios::binary);
     if (!in) {
         if (err) *err += "cannot open";
         return false;
@@ -113,8 +115,20 @@ Status checkImageView(const std::string& file, const nlohmann::json& root, const
     return {};
 }
 
+// A uri's file `target` must stay inside the input's folder `base` once symbolic links are followed: a link beside
+// the input that leads elsewhere (to /etc/passwd) is refused, not read. `what` starts the message.
+Status checkResolvesInside(const std::string& what, const fs::path& base, const fs::path& target) {
+    const fs::path resolved = resolvedPath(target), folder = resolvedPath(base);
+    // A path that cannot be resolved (a name too long, a folder that cannot be searched) cannot be opened either,
+    // and fsReadWholeFile refuses it; nor can the folder itself ("."): the checks after this one say what is wrong.
+    if (resolved.empty() || folder.empty() || resolved == folder || resolvesInside(base, target)) return {};
+    return Status::error(what + " leads to '" + shownText(resolved.string()) + "' (through a symbolic link), " +
+                         "outside the input's folder '" + shownText(folder.string()) + "'; only files inside it " +
+                         "are read");
+}
+
 // Buffer and image URIs must stay inside `base` (the input's folder; null: bytes in memory, which can hold
-// data: URIs only); a missing buffer file is an error.
+// data: URIs only), also once symbolic links are followed; a missing buffer file is an error.
 Status checkUris(const std::string& file, const nlohmann::json& root, const fs::path* base,
                  std::vector<std::string>* warnings) {
     for (const char* kind : {"buffers", "images"}) {
@@ -134,22 +148,25 @@ Status checkUris(const std::string& file, const nlohmann::json& root, const fs::
             const std::string why = checkUri(text);
             if (!why.empty()) return Status::error(file + ": " + object + ": " + why);
             if (text.compare(0, 5, "data:") == 0) continue;
+            const std::string shown = quotedUri(text);
             if (!base)
-                return Status::error(file + ": " + object + ": uri '" + clippedName(text) +
-                                     "' names an external file, which input from memory cannot have (there is no "
+                return Status::error(file + ": " + object + ": uri " + shown +
+                                     " names an external file, which input from memory cannot have (there is no "
                                      "folder to read it from); expected a data: URI or " +
                                      (kind[0] == 'b' ? "the GLB's BIN chunk" : "a buffer view"));
             std::error_code ec;
             const fs::path target = *base / percentDecode(text);
+            Status confined = checkResolvesInside(file + ": " + object + ": uri " + shown, *base, target);
+            if (!confined.ok) return confined;
             if (fs::exists(target, ec) && !fs::is_regular_file(target, ec))
-                return Status::error(file + ": " + object + ": uri '" + text + "' is " +
+                return Status::error(file + ": " + object + ": uri " + shown + " is " +
                                      (fs::is_directory(target, ec) ? "a folder" : "not a regular file") +
                                      ", expected a file");
             if (!fs::is_regular_file(target, ec)) {
                 if (kind[0] == 'b')
-                    return Status::error(file + ": " + object + ": file '" + text + "' not found next to the input");
+                    return Status::error(file + ": " + object + ": file " + shown + " not found next to the input");
                 if (warnings)
-                    warnings->push_back(object + ": file '" + text + "' not found next to the input; keeping its uri");
+                    warnings->push_back(object + ": file " + shown + " not found next to the input; keeping its uri");
             }
         }
     }
@@ -227,6 +244,23 @@ std::string joinLines(std::string text) {
     return out;
 }
 
+// A parser's message (tinygltf's, nlohmann's) as a message shows it: it quotes what it read (a whole data: URI, a
+// string token), so each word goes through shownText, and the whole is cut after kShownMessageBytes.
+constexpr size_t kShownMessageBytes = 1000;
+std::string shownParserMessage(const std::string& text) {
+    std::string out;
+    size_t begin = 0;
+    while (begin < text.size() && out.size() < kShownMessageBytes) {
+        size_t end = text.find(' ', begin);
+        if (end == std::string::npos) end = text.size();
+        out += shownText(text.substr(begin, end - begin));
+        if (end < text.size()) out += ' ';
+        begin = end + 1;
+    }
+    if (begin < text.size()) out += "... (" + std::to_string(text.size()) + " bytes)";
+    return out;
+}
+
 // The JSON text of GLB or glTF `bytes` (after white space and a byte order mark); for a GLB, its declared
 // length too.
 Status containerJson(const std::string& file, const std::vector<unsigned char>& bytes, bool glb,
@@ -248,7 +282,7 @@ Status parseJson(const std::string& file, const std::string& json_text, nlohmann
         std::string what = e.what();  // "[json.exception.parse_error.101] parse error at line 1, column 9: ..."
         if (what.rfind("[json.exception.", 0) == 0 && what.find("] ") != std::string::npos)
             what = what.substr(what.find("] ") + 2);
-        return Status::error(file + ": invalid JSON: " + what);
+        return Status::error(file + ": invalid JSON: " + shownParserMessage(what));
     }
     if (!root.is_object()) return Status::error(file + ": JSON top level is not an object");
     st = checkJsonIntegers(file, root);
@@ -315,7 +349,7 @@ Status runTinygltf(const std::string& file, const unsigned char* glb, uint64_t g
     if (!loaded)
         return Status::error(file + ": " +
                              (err.empty() ? std::string("tinygltf could not parse it (a property has the wrong type?)")
-                                          : joinLines(err)));
+                                          : shownParserMessage(joinLines(err))));
     return {};
 }
 

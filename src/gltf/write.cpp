@@ -3,6 +3,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
@@ -173,35 +176,64 @@ Status serializeGltf(const tinygltf::Model& model, bool binary, const MeshoptVie
     return Status{};
 }
 
-Status writeFileAtomically(const std::string& path, const std::vector<unsigned char>& bytes) {
-    const std::string prefix = path + ": could not write: ";
+namespace {
+
+// Creates a new temporary file in `folder`, open for writing: fd and temp get its descriptor and name, and the
+// function returns 0, or errno. O_EXCL never opens a file that is there already, another run's included.
+int createTemporary(const fs::path& folder, int& fd, fs::path& temp) {
     std::random_device random;
-    const fs::path folder = fs::path(path).parent_path();
-    fs::path temp;
-    std::error_code ec;
-    for (int attempt = 0; attempt < 100; ++attempt) {
+    int error = EEXIST;
+    for (int attempt = 0; attempt < 100 && error == EEXIST; ++attempt) {
         char name[32];
         std::snprintf(name, sizeof(name), ".hyperskin-%06x.tmp", unsigned(random()) & 0xffffffu);
-        temp = folder / name;
-        if (!fs::exists(temp, ec)) break;
+        temp = (folder.empty() ? fs::path(".") : folder) / name;
+        fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        error = fd < 0 ? errno : 0;
     }
-    {
-        std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-        if (!out) return Status::error(prefix + std::strerror(errno));
-        out.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
-        out.close();
-        if (!out) {
-            const std::string reason = std::strerror(errno);
-            fs::remove(temp, ec);
-            return Status::error(prefix + reason);
-        }
+    return error;
+}
+
+// Writes every byte to fd (a write may take fewer, or be interrupted by a signal) and flushes it to the disk;
+// returns errno, or 0.
+int writeAll(int fd, const unsigned char* data, size_t size) {
+    while (size > 0) {
+        const ssize_t n = ::write(fd, data, size);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) return n < 0 ? errno : EIO;
+        data += n;
+        size -= size_t(n);
     }
-    fs::rename(temp, fs::path(path), ec);
-    if (ec) {
-        std::error_code ignored;
-        fs::remove(temp, ignored);
-        return Status::error(prefix + ec.message());
+    return ::fsync(fd) == 0 ? 0 : errno;
+}
+
+}  // namespace
+
+Status writeFileAtomically(const std::string& path, const std::vector<unsigned char>& bytes) {
+    const std::string prefix = path + ": could not write: ";
+    int fd = -1;
+    fs::path temp;
+    int error = createTemporary(fs::path(path).parent_path(), fd, temp);
+    if (error) return Status::error(prefix + std::strerror(error));
+    error = writeAll(fd, bytes.data(), bytes.size());
+    if (::close(fd) != 0 && !error) error = errno;
+    if (!error && ::rename(temp.c_str(), path.c_str()) != 0) error = errno;
+    if (error) {
+        ::unlink(temp.c_str());
+        return Status::error(prefix + std::strerror(error));
     }
+    return Status{};
+}
+
+Status checkFolderWritable(const std::string& folder) {
+    const fs::path where = folder.empty() ? fs::path(".") : fs::path(folder);
+    std::error_code ec;
+    if (!fs::is_directory(where, ec)) return Status::error("folder '" + where.string() + "' does not exist");
+    int fd = -1;
+    fs::path temp;
+    const int error = createTemporary(where, fd, temp);
+    if (error) return Status::error("folder '" + where.string() + "' takes no new files: " + std::strerror(error));
+    ::close(fd);
+    ::unlink(temp.c_str());
     return Status{};
 }
 

@@ -40,8 +40,15 @@ Status serializeGltf(const tinygltf::Model& model, bool binary, const MeshoptVie
                      std::vector<unsigned char>& bytes);
 
 // Writes bytes to path through a temporary file in its folder (.hyperskin-XXXXXX.tmp: the same file system, so the
-// rename is atomic; a short name, so an output name near the 255-byte limit still gets one), renamed over path on
-// success: a failure leaves no partial file and an existing one unchanged. Errors: "PATH: could not write: REASON".
+// rename is atomic; a short name, so an output name near the 255-byte limit still gets one; created anew, never an
+// existing file), flushed to the disk and renamed over path on success: a failure leaves no partial file and an
+// existing one unchanged. Errors: "PATH: could not write: REASON".
 Status writeFileAtomically(const std::string& path, const std::vector<unsigned char>& bytes);
+
+// Whether a file can be created in `folder` ("" = the current directory), tried by creating and removing a
+// temporary file there as writeFileAtomically would: a folder that is missing, read-only, or that takes no files
+// (/proc) fails before any work rather than at the end. Errors: "folder 'F' does not exist", "folder 'F' takes no
+// new files: REASON".
+Status checkFolderWritable(const std::string& folder);
 
 }  // namespace hyperskin

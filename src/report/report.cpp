@@ -249,6 +249,11 @@ std::string reportText(const Report& r) {
     if (r.geometry_bytes > 0) out.add("geometry data", std::to_string(r.geometry_bytes), "bytes");
     if (measured && r.output_bytes > 0)
         out.add("other data", std::to_string(otherBytes(r)), "bytes (JSON, what the input carries over, padding)");
+    if (r.max_error_target > 0 || r.rms_error_target > 0)
+        out.add("targets", r.targets_met ? "met" : "MISSED",
+                (r.max_error_target > 0 ? "max error " + percent(r.max_error_target) + " of diagonal at any moment" : "") +
+                    std::string(r.max_error_target > 0 && r.rms_error_target > 0 ? ", " : "") +
+                    (r.rms_error_target > 0 ? "rms " + percent(r.rms_error_target) + " of diagonal" : ""));
     for (const MeshChoice& c : r.mesh_choices)
         out.add("mesh " + std::to_string(c.instance),
                 c.written == "skin" ? "skin, " + std::to_string(c.bones) + " bones" : c.written,
@@ -328,6 +333,9 @@ std::string reportJson(const Report& r) {
         choices.push_back(one);
     }
     j["mesh_choices"] = choices;
+    j["max_error_target"] = r.max_error_target;
+    j["rms_error_target"] = r.rms_error_target;
+    j["targets_met"] = r.targets_met;
     nlohmann::ordered_json seconds = nlohmann::ordered_json::object();
     for (const auto& [stage, value] : r.seconds) seconds[stage] = value;
     j["seconds"] = seconds;

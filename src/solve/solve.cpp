@@ -328,12 +328,9 @@ Fit Solver::refine(Columns columns, Eigen::MatrixXd transforms, double error, in
                 for (auto [j, w] : column) used[j] |= w > 0;
             for (int j = 0; j < B; ++j)
                 if (!used[j]) dead.push_back(j);
-            if (!dead.empty()) {
-                seedBones(dead, columns, transforms);
-                if (warnings)
-                    warnings->push_back(label + ": re-seeded " + std::to_string(dead.size()) +
-                                        " bone(s) that lost all their vertices");
-            }
+            // A bone that lost all its vertices is put where the error is largest: the refit's own business, not
+            // something the user can act on, so no warning.
+            if (!dead.empty()) seedBones(dead, columns, transforms);
         }
         const bool reseeded = !dead.empty();
         Eigen::MatrixXd image = transforms;
@@ -404,7 +401,7 @@ Status checkSolveInput(const AnimatedMesh& input, const SolveSettings& settings,
     if (!input.rest.allFinite() || !input.frames.allFinite())
         return Status::error(input.label + ": positions are not finite");
     if (settings.bones < 1) return Status::error(input.label + ": bone count must be at least 1");
-    if (!(settings.max_error >= 0)) return Status::error(input.label + ": the error budget must be >= 0");
+    if (!(settings.rms_error >= 0)) return Status::error(input.label + ": the error budget must be >= 0");
     return Status{};
 }
 
@@ -434,7 +431,7 @@ Status checkNormalisedScale(const std::string& label, const AnimatedMesh& mesh, 
 // the bone count. `count` is V F.
 Fit fitToErrorBudget(Solver& solver, int B, double count) {
     const SolveSettings& settings = solver.settings;
-    const double budget = settings.max_error * settings.max_error * count;
+    const double budget = settings.rms_error * settings.rms_error * count;
     // The counts visited are refitted a third of the iterations (less converged: the search may pick a count too
     // many, never too few); the chosen one is refitted to the end below.
     solver.refit_iterations = std::max(1, settings.refit_iterations / 3);
@@ -454,7 +451,7 @@ Fit fitToErrorBudget(Solver& solver, int B, double count) {
         if (solver.warnings) {
             char text[200];
             std::snprintf(text, sizeof text, ": %d bones give RMS %.3g of the diagonal, above the budget %.3g", hi,
-                          std::sqrt(hi_error / count), settings.max_error);
+                          std::sqrt(hi_error / count), settings.rms_error);
             solver.warnings->push_back(solver.label + text);
         }
     } else {
@@ -584,7 +581,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
         return st;
     }
     const int B = std::min(settings.bones, V);
-    if (B < settings.bones && warnings && settings.max_error <= 0)
+    if (B < settings.bones && warnings && settings.rms_error <= 0)
         warnings->push_back(input.label + ": " + std::to_string(settings.bones) + " bones requested but it has only " +
                             std::to_string(V) + " vertices; using " + std::to_string(B));
     const int K = std::max(1, std::min(settings.influences, B));
@@ -617,7 +614,7 @@ Status solveSkinning(const AnimatedMesh& input, const SolveSettings& settings, S
     solver.keep_going = solver.report("vertex", 0, solver.fit_error.squaredNorm() * F);
 
     Fit fit;
-    if (settings.max_error > 0) {
+    if (settings.rms_error > 0) {
         stage_start = Clock::now();
         fit = fitToErrorBudget(solver, B, count);
         t.refit = since(stage_start);

@@ -60,10 +60,10 @@ hyperskin_cli_test(report_path_is_folder
 hyperskin_cli_test(report_json_is_reference
   ARGS report ${SAMPLES}/tentacle.glb ${SAMPLES}/tentacle.glb --json ${SAMPLES}/tentacle.glb
   EXIT 1 STDERR "^Error: --json .*: is also")
-hyperskin_cli_test(max_error_nan ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/enan.glb --max-error nan
-  EXIT 1 STDERR "^Error: --max-error: 'nan' is not a number \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/enan.glb)
-hyperskin_cli_test(max_error_too_small ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/esmall.glb --max-error 1e-10
-  EXIT 1 STDERR "^Error: --max-error: '1e-10' is out of range \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/esmall.glb)
+hyperskin_cli_test(rms_error_nan ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/enan.glb --rms-error nan
+  EXIT 1 STDERR "^Error: --rms-error: 'nan' is not a number \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/enan.glb)
+hyperskin_cli_test(rms_error_too_small ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/esmall.glb --rms-error 1e-10
+  EXIT 1 STDERR "^Error: --rms-error: '1e-10' is out of range \\(accepted: 1e-9 \\.\\. 1\\)" ABSENT ${OUT}/esmall.glb)
 hyperskin_cli_test(rest_not_a_file
   ARGS compress ${DATA}/inputs/static_obj -o ${OUT}/restdev.glb --rest /dev/zero
   EXIT 2 STDERR "^Error: /dev/zero: not a regular file" ABSENT ${OUT}/restdev.glb)
@@ -196,13 +196,13 @@ hyperskin_cli_test(usage.residual_targets_draco
   ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/targets-draco.glb --residual-targets 2 --compress draco
   EXIT 1 STDERR "^Error: --residual-targets: not with --compress draco" ABSENT ${OUT}/targets-draco.glb)
 
-# Key corrections (--max-vertex-error): at every key, each vertex farther than 0.2 % of D from the input gets a
+# Key corrections (--max-error): at every key, each vertex farther than 0.2 % of D from the input gets a
 # correction in one sparse morph target per key, so the file's largest error at the keys is 0.2 % of D, up to the
 # grid's rounding and the joints' fixed point (6 bones: a few targets and vertex-keys; 4 bones: one target per key,
 # thousands of vertex-keys). The validator checks the file (sparse accessors over zeros, their views
 # meshopt-compressed). The input's vertex order, for the report of the file alone.
 hyperskin_compress_test(key_corrections ${SAMPLES}/tentacle.glb ${OUT}/key-corrections.glb 2
-  --bones 6 --max-vertex-error 0.002 --compress meshopt --quantize-mesh --position-bits 12 --keep-vertex-order --quiet)
+  --bones 6 --max-error 0.002 --compress meshopt --quantize-mesh --position-bits 12 --keep-vertex-order --quiet)
 hyperskin_cli_test(compress.key_corrections_bound
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/key-corrections.glb.json max_error_relative LESS 0.00201 correction_targets GREATER 5
@@ -218,7 +218,7 @@ hyperskin_cli_test(report_reproduces_key_corrections
 # exactly, to 0.2 % of D up to the grid's rounding. Validated; the same bytes at 1 and 2 threads.
 foreach(threads 1 2)
   hyperskin_compress_test(key_corrections_fallback_${threads} ${SAMPLES}/tentacle.glb
-    ${OUT}/key-corrections-fallback-${threads}.glb 2 --bones 3 --max-vertex-error 0.002 --compress meshopt
+    ${OUT}/key-corrections-fallback-${threads}.glb 2 --bones 3 --max-error 0.002 --compress meshopt
     --quantize-mesh --position-bits 12 --key-tolerance 0 --threads ${threads} --quiet)
 endforeach()
 hyperskin_cli_test(compress.key_corrections_fallback
@@ -226,12 +226,17 @@ hyperskin_cli_test(compress.key_corrections_fallback
   EXIT 0
   JSON ${OUT}/key-corrections-fallback-1.glb.json fallback_vertices GREATER 0 max_error_relative LESS 0.00201
   REQUIRES "compressed.key_corrections_fallback_1;compressed.key_corrections_fallback_2")
-hyperskin_cli_test(usage.max_vertex_error_range
-  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-range.glb --max-vertex-error 2
-  EXIT 1 STDERR "max-vertex-error" ABSENT ${OUT}/corrections-range.glb)
-hyperskin_cli_test(usage.max_vertex_error_draco
-  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-draco.glb --max-vertex-error 0.001 --compress draco
-  EXIT 1 STDERR "^Error: --max-vertex-error: not with --compress draco" ABSENT ${OUT}/corrections-draco.glb)
+hyperskin_cli_test(usage.max_error_range
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-range.glb --max-error 2
+  EXIT 1 STDERR "--max-error" ABSENT ${OUT}/corrections-range.glb)
+# The flag of the bound's old name is refused with the new one, never read with another meaning.
+hyperskin_cli_test(usage.max_vertex_error_renamed
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-renamed.glb --max-vertex-error 0.001
+  EXIT 1 STDERR "^Error: [^\n]*--max-vertex-error[^\n]*renamed to --max-error[^\n]*--rms-error"
+  ABSENT ${OUT}/corrections-renamed.glb)
+hyperskin_cli_test(usage.max_error_draco
+  ARGS compress ${SAMPLES}/tentacle.glb -o ${OUT}/corrections-draco.glb --max-error 0.001 --compress draco
+  EXIT 1 STDERR "^Error: --max-error: not with --compress draco" ABSENT ${OUT}/corrections-draco.glb)
 
 # Same input and settings give the same bytes with 1 or 2 threads.
 foreach(threads 1 2)

@@ -72,13 +72,13 @@ hyperskin_cli_test(input.sparse_keys_uv_target_warned
   EXIT 0 STDERR "also animate TEXCOORD_0; a skin moves only positions, normals and tangents"
   STDERR_NOT "TEXCOORD_0.*TEXCOORD_0"  # once, not once per key round
   REMOVE ${OUT}/input-sparse_keys_uv.glb PRESENT ${OUT}/input-sparse_keys_uv.glb)
-# --max-error is met by the solve; 8-bit rest positions then add more than the budget, and a warning says so.
+# --rms-error is met by the solve; 8-bit rest positions then add more than the budget, and a warning says so.
 hyperskin_cli_test(input.max_error_above_budget_in_file
-  ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-max-error-8bit.glb --max-error 0.0005 --quantize-mesh
-       --position-bits 8 --always-skin --report ${OUT}/input-max-error-8bit.json
-  EXIT 0 STDERR "Warning: [^\n]*the written file's RMS error is 0\\.001[0-9]* of the diagonal, above --max-error 0\\.0005"
-  REMOVE ${OUT}/input-max-error-8bit.glb ${OUT}/input-max-error-8bit.json
-  JSON ${OUT}/input-max-error-8bit.json rms_relative GREATER 0.0005)
+  ARGS compress ${INPUTS}/sparse_keys.glb -o ${OUT}/input-rms-error-8bit.glb --rms-error 0.0005 --quantize-mesh
+       --position-bits 8 --always-skin --report ${OUT}/input-rms-error-8bit.json
+  EXIT 0 STDERR "Warning: [^\n]*the written file's RMS error is 0\\.001[0-9]* of the diagonal, above --rms-error 0\\.0005"
+  REMOVE ${OUT}/input-rms-error-8bit.glb ${OUT}/input-rms-error-8bit.json
+  JSON ${OUT}/input-rms-error-8bit.json rms_relative GREATER 0.0005)
 # instanced.glb: node 'grove' draws the morph-target tube three times (EXT_mesh_gpu_instancing), node 'single' once.
 # Engines do not instance a skinned mesh, so 'grove' stays as morph targets, said on stderr; 'single' is solved
 # (InputKinds.InstancedNodeIsLeftAsMorphTargets checks the file).
@@ -180,10 +180,10 @@ if(HYPERSKIN_WITH_MESHOPT)
   hyperskin_input_test(default_weights_meshopt ${INPUTS}/default_weights.glb 1e-4 --bones 4 --compress meshopt
     --quantize-mesh --quiet)
 endif()
-# With --max-vertex-error the pose without animation is bounded too: one bone cannot hold the default blend (5.6 % of
+# With --max-error the pose without animation is bounded too: one bone cannot hold the default blend (5.6 % of
 # D off), so one more target, at default weight 1 and 0 at every key, corrects it (to round-off).
 hyperskin_input_test(default_weights_still_correction ${INPUTS}/default_weights.glb 1e-3 --bones 1
-  --max-vertex-error 0.001 --quiet)
+  --max-error 0.001 --quiet)
 hyperskin_cli_test(input.default_weights_still_bound
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/input-default_weights_still_correction.glb.json max_error_still_relative LESS 0.00101

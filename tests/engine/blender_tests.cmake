@@ -32,8 +32,8 @@ set(HYPERSKIN_BLENDER_PLAYS ON)
 foreach(variant "affine" "rigid;--transforms;rigid" "quantized_mesh;--quantize-mesh" "weights16;--weight-bits;16"
                 "gltf" "residual_targets;--bones;4;--residual-targets;3;--key-tolerance;0"
                 "residual_targets_quantized;--bones;4;--residual-targets;3;--key-tolerance;0;--quantize-mesh;--position-bits;12"
-                "key_corrections;--bones;4;--max-vertex-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12"
-                "key_corrections_fallback;--bones;3;--max-vertex-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12")
+                "key_corrections;--bones;4;--max-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12"
+                "key_corrections_fallback;--bones;3;--max-error;0.002;--key-tolerance;0;--quantize-mesh;--position-bits;12")
   list(POP_FRONT variant name)
   set(extension glb)
   if(name STREQUAL "gltf")

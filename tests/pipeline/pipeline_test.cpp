@@ -201,7 +201,7 @@ TEST(Validate, RulesBetweenSettingsNameTheSettings) {
     EXPECT_EQ(validate(s).message, "bones 0: out of range (accepted: 1 .. 65535)");
 
     s = CompressSettings{};
-    s.max_vertex_error = 2;
+    s.max_error = 2;
     EXPECT_FALSE(validate(s).ok);
 }
 

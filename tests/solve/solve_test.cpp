@@ -185,7 +185,7 @@ TEST(SolveSkinning, MaxErrorFindsTheBoneCountOfAnExactRig) {
     SolveSettings settings;
     settings.bones = 32;  // the most the search may use
     settings.influences = 2;
-    settings.max_error = 2e-3;
+    settings.rms_error = 2e-3;
     Skinning s;
     std::vector<std::string> warnings;
     ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
@@ -196,7 +196,7 @@ TEST(SolveSkinning, MaxErrorFindsTheBoneCountOfAnExactRig) {
                                  double(mesh.rest.cols() * (mesh.frames.rows() / 3))) / diagonal(mesh);
     std::printf("[ solve    ] two-bone bar, --max-error 2e-3: %d bones, RMS %.3g D\n", bones, rms);
     EXPECT_EQ(bones, 2);
-    EXPECT_LE(rms, settings.max_error);
+    EXPECT_LE(rms, settings.rms_error);
     EXPECT_TRUE(warnings.empty());
 }
 
@@ -214,7 +214,7 @@ TEST(SolveSkinning, MaxErrorIsTheSmallestCountThatMeetsTheBudget) {
     };
     SolveSettings settings;
     settings.bones = 64;
-    settings.max_error = 1e-3;
+    settings.rms_error = 1e-3;
     Skinning s;
     ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, nullptr).ok);
     const int bones = int(s.transforms.cols() / 4);
@@ -226,8 +226,8 @@ TEST(SolveSkinning, MaxErrorIsTheSmallestCountThatMeetsTheBudget) {
                 rms(s), bones - 1, rms(t));
     EXPECT_GT(bones, 1);
     EXPECT_LT(bones, 64);
-    EXPECT_LE(rms(s), settings.max_error);
-    EXPECT_GT(rms(t), settings.max_error);
+    EXPECT_LE(rms(s), settings.rms_error);
+    EXPECT_GT(rms(t), settings.rms_error);
 }
 
 // A budget no bone count reaches: the largest count allowed, with a warning that says so.
@@ -236,7 +236,7 @@ TEST(SolveSkinning, MaxErrorOutOfReachWarnsAndUsesTheLimit) {
     SolveSettings settings;
     settings.bones = 3;
     settings.influences = 1;  // one rigid-ish bone per vertex cannot follow the smooth blend exactly
-    settings.max_error = 1e-9;
+    settings.rms_error = 1e-9;
     Skinning s;
     std::vector<std::string> warnings;
     ASSERT_TRUE(solveSkinning(mesh, settings, s, nullptr, &warnings).ok);
