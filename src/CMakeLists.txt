@@ -39,6 +39,7 @@ add_library(hyperskin STATIC
   export/export_gltf.cpp
   export/nodes.cpp
   export/geometry.cpp
+  export/kept_geometry.cpp
   export/bones.cpp
   export/skin.cpp
   export/animation.cpp

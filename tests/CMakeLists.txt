@@ -79,6 +79,7 @@ hyperskin_test(export/export_skin_test LABELS unit sanitize)
 hyperskin_test(export/export_document_test LABELS unit sanitize)
 hyperskin_test(export/export_compression_test LABELS unit sanitize)
 hyperskin_test(export/export_buffers_test LABELS unit sanitize)
+hyperskin_test(export/export_kept_test LABELS unit sanitize)
 hyperskin_test(export/export_long_test LABELS unit long)
 
 hyperskin_test(report/report_test LABELS unit sanitize)

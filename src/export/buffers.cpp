@@ -227,7 +227,8 @@ void AccessorRoles::renumber(const std::map<int, int>& accessor_map) {
         set = mapped;
     };
     for (std::set<int>* set :
-         {&skin, &animation, &inverse_binds, &geometry, &targets, &rotations, &scales, &translations, &draco})
+         {&skin, &animation, &inverse_binds, &geometry, &targets, &rotations, &scales, &translations, &draco,
+          &kept})
         renumberSet(*set);
     std::map<int, double> steps;
     for (const auto& [a, step] : target_steps)

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <iterator>
 
 namespace hyperskin {
 namespace {
@@ -232,7 +233,61 @@ Status skinnedModel(const ExportInput& input, tinygltf::Model& model, int buffer
     return compactAnimations(model, input.scene.document != nullptr, stats.animation_index, warnings);
 }
 
-// The whole export in memory (writeGltfBytes; writeGltf with ExportSettings::output_folder the file's folder).
+// What the passes after the skins share: where the images come from, the input's extensions, the output's name in
+// messages ("PATH: " or "").
+struct Finish {
+    const ImageSources& images;
+    const std::set<std::string>& source_used;
+    const std::string& prefix;
+};
+
+// The model from the skins on, written: bounds, Draco, the packed buffer, meshopt, the byte counts, the extensions,
+// the bytes.
+Status writeModel(const ExportInput& input, const Finish& finish, tinygltf::Model& model, int buffer,
+                  AccessorRoles& roles, const std::vector<SolvedPrimitive>& solved, std::vector<unsigned char>& bytes,
+                  ExportStats& stats, std::vector<std::string>* warnings) {
+    const ExportSettings& settings = input.settings;
+    Status status = boundPositions(model);
+    if (!status.ok) return status;
+    DracoBytes draco;
+    if (settings.compression == Compression::draco) {
+        status = compressDraco(model, buffer, solved, settings.position_bits, finish.prefix, roles, draco, warnings);
+        if (!status.ok) return status;
+    }
+    markGeometry(model, solved, roles);
+    status = rebuildBuffers(model, finish.images, roles, warnings);
+    if (!status.ok) return status;
+    MeshoptViews meshopt;
+    if (settings.compression == Compression::meshopt) {
+        status = compressMeshopt(model, roles, settings, smallestDiagonal(input), finish.prefix, meshopt);
+        if (!status.ok) return status;
+    }
+    // What the skins add; the kept meshes' data (roles.kept) is none of it.
+    auto skins = [&](const std::set<int>& accessors) {
+        std::set<int> counted;
+        std::set_difference(accessors.begin(), accessors.end(), roles.kept.begin(), roles.kept.end(),
+                            std::inserter(counted, counted.end()));
+        return storedBytes(model, counted, roles.draco, meshopt);
+    };
+    stats.skin_bytes = skins(roles.skin) + draco.skin;
+    stats.animation_bytes = skins(roles.animation);
+    stats.inverse_bind_bytes = skins(roles.inverse_binds);
+    stats.geometry_bytes = skins(roles.geometry) + draco.geometry;
+    stats.target_bytes = skins(roles.targets);
+    cleanExtensions(model, !meshopt.views.empty(), finish.source_used, warnings);
+    model.asset.version = "2.0";
+    model.asset.generator = "hyperskin " HYPERSKIN_VERSION;
+
+    status = serializeGltf(model, settings.binary, meshopt, bytes);
+    if (!status.ok) return Status::error(finish.prefix + "could not write: " + status.message);
+    stats.file_bytes = int64_t(bytes.size());
+    return Status{};
+}
+
+// The whole export in memory (writeGltfBytes; writeGltf with ExportSettings::output_folder the file's folder). The
+// kept meshes' quantized geometry costs JSON (a node, integer bounds) that a small mesh does not win back, so where
+// some kept mesh was quantized, the file is also written with every kept mesh as the input has it, and the smaller
+// of the two is the output (the unquantized one where they are equal).
 Status exportGltf(const ExportInput& input, const std::string& prefix, std::vector<unsigned char>& bytes,
                   ExportStats& stats, std::vector<std::string>* warnings) {
     const ExportSettings& settings = input.settings;
@@ -253,34 +308,33 @@ Status exportGltf(const ExportInput& input, const std::string& prefix, std::vect
     std::vector<SolvedPrimitive> solved;
     status = skinnedModel(input, model, buffer, slots, roles, solved, stats, warnings);
     if (!status.ok) return status;
-    status = boundPositions(model);
-    if (!status.ok) return status;
-    DracoBytes draco;
-    if (settings.compression == Compression::draco) {
-        status = compressDraco(model, buffer, solved, settings.position_bits, prefix, roles, draco, warnings);
+    const Finish finish{images, source_used, prefix};
+    if (quantizesKeptMeshes(input, model, slots)) {
+        tinygltf::Model quantized = model;
+        AccessorRoles quantized_roles = roles;
+        status = quantizeKeptMeshes(input, quantized, buffer, slots, quantized_roles);
         if (!status.ok) return status;
-    }
-    markGeometry(model, solved, roles);
-    status = rebuildBuffers(model, images, roles, warnings);
-    if (!status.ok) return status;
-    MeshoptViews meshopt;
-    if (settings.compression == Compression::meshopt) {
-        status = compressMeshopt(model, roles, settings, smallestDiagonal(input), prefix, meshopt);
+        std::vector<unsigned char> quantized_bytes;
+        ExportStats quantized_stats = stats;
+        std::vector<std::string> quantized_warnings;
+        status = writeModel(input, finish, quantized, buffer, quantized_roles, solved, quantized_bytes,
+                            quantized_stats, warnings ? &quantized_warnings : nullptr);
         if (!status.ok) return status;
+        std::vector<std::string> plain_warnings;
+        ExportStats plain_stats = stats;
+        status = writeModel(input, finish, model, buffer, roles, solved, bytes, plain_stats,
+                            warnings ? &plain_warnings : nullptr);
+        if (!status.ok) return status;
+        const bool smaller = quantized_bytes.size() < bytes.size();
+        if (smaller) bytes = std::move(quantized_bytes);
+        stats = std::move(smaller ? quantized_stats : plain_stats);
+        if (warnings) {
+            const std::vector<std::string>& chosen = smaller ? quantized_warnings : plain_warnings;
+            warnings->insert(warnings->end(), chosen.begin(), chosen.end());
+        }
+        return Status{};
     }
-    stats.skin_bytes = storedBytes(model, roles.skin, roles.draco, meshopt) + draco.skin;
-    stats.animation_bytes = storedBytes(model, roles.animation, roles.draco, meshopt);
-    stats.inverse_bind_bytes = storedBytes(model, roles.inverse_binds, roles.draco, meshopt);
-    stats.geometry_bytes = storedBytes(model, roles.geometry, roles.draco, meshopt) + draco.geometry;
-    stats.target_bytes = storedBytes(model, roles.targets, roles.draco, meshopt);
-    cleanExtensions(model, !meshopt.views.empty(), source_used, warnings);
-    model.asset.version = "2.0";
-    model.asset.generator = "hyperskin " HYPERSKIN_VERSION;
-
-    status = serializeGltf(model, settings.binary, meshopt, bytes);
-    if (!status.ok) return Status::error(prefix + "could not write: " + status.message);
-    stats.file_bytes = int64_t(bytes.size());
-    return Status{};
+    return writeModel(input, finish, model, buffer, roles, solved, bytes, stats, warnings);
 }
 
 }  // namespace

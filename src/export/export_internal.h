@@ -3,9 +3,11 @@
 // writeGltfBytes (export_gltf.cpp) puts the passes in order: the output model starts as a copy of the input's (or
 // one built for an OBJ sequence); convertNode (nodes.cpp) turns each node with solved instances into a skinned one
 // (geometry.cpp, bones.cpp, skin.cpp, animation.cpp, targets.cpp), appending new data to one extra buffer; the
-// animations are tidied (animation.cpp, skin.cpp); compressDraco (compression.cpp) replaces the solved primitives'
-// geometry by Draco blocks; rebuildBuffers (buffers.cpp, images.cpp) packs everything still referenced into buffer
-// 0; compressMeshopt compresses its views; serializeGltf (gltf/write.h) writes the bytes.
+// animations are tidied (animation.cpp, skin.cpp); quantizeKeptMeshes (kept_geometry.cpp) stores the kept
+// morph-target meshes in KHR_mesh_quantization integers, dequantized by a child node of theirs, where the file is
+// then smaller (it is written both ways); compressDraco (compression.cpp) replaces the solved primitives' geometry
+// by Draco blocks; rebuildBuffers (buffers.cpp, images.cpp) packs everything still referenced into buffer 0;
+// compressMeshopt compresses its views; serializeGltf (gltf/write.h) writes the bytes.
 #pragma once
 
 #include "gltf/write.h"
@@ -16,6 +18,8 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <limits>
@@ -33,6 +37,24 @@ namespace hyperskin {
 inline bool quantizesPositions(const AnimatedMesh& mesh, const ExportSettings& settings) {
     return settings.quantize_mesh && !mesh.points_or_lines;
 }
+
+// The grid of KHR_mesh_quantization positions: 2^bits - 1 steps over the largest side of the box lo .. hi, one step
+// for x, y and z (so that the dequantization, a uniform scale, leaves normals as they are); stored as unsigned shorts
+// (bytes for 8 bits).
+struct PositionGrid {
+    Eigen::Vector3d lo;
+    double steps, step;
+    PositionGrid(const Eigen::Vector3d& lo_, const Eigen::Vector3d& hi, int bits)
+        : lo(lo_),
+          steps(double((1 << bits) - 1)),
+          step((hi - lo_).maxCoeff() > 0 ? (hi - lo_).maxCoeff() / steps : 1.0) {}
+    uint16_t index(double value, int axis) const {
+        const double index = std::round((value - lo(axis)) / step);
+        return index > 0 ? uint16_t(std::min(index, steps))
+                         : 0;  // NaN -> 0: a float-to-integer cast of NaN is undefined
+    }
+    double value(uint16_t index, int axis) const { return lo(axis) + step * double(index); }
+};
 
 constexpr int kArrayBuffer = TINYGLTF_TARGET_ARRAY_BUFFER;
 constexpr int kElementArrayBuffer = TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER;
@@ -75,6 +97,10 @@ struct AccessorRoles {
     std::map<int, double> target_steps;         // their EXT_meshopt_compression fixed-point step, in their units
     std::set<int> rotations, scales, translations;  // joint channel outputs (disjoint)
     std::set<int> draco;                        // data inside a Draco block (no buffer view)
+    // The kept meshes' quantized geometry and targets (quantizeKeptMeshes), also in `geometry` and `targets`, which
+    // choose their compression as for the skinned meshes'; ExportStats, which counts what the skins add, leaves
+    // them out.
+    std::set<int> kept;
 
     // Which joint channel output accessor a is: 1 rotation, 2 scale, 3 translation, 0 none.
     int channelKind(int a) const {
@@ -347,6 +373,46 @@ Status addResidualTargets(const ExportInput& input, tinygltf::Model& model, int 
                           const std::vector<InstanceSlot>& slots,
                           const std::vector<std::vector<uint32_t>>& vertex_order, const NodeInstances& node,
                           tinygltf::Mesh& mesh, AccessorRoles& roles);
+
+// A morph target's VEC3 accessor of `values` (count x 3) in the units of `component`: BYTE or SHORT (whole
+// numbers, rounded), or FLOAT; sparse where mostly zero (with meshopt, where a quarter of the dense bytes).
+int appendTargetAccessor(tinygltf::Model& model, int buffer, const std::vector<float>& values, int component,
+                         bool meshopt);
+
+// A morph target's POSITION accessor (values: count x 3 in stored units): with quantize_mesh, where every value is a
+// whole number, BYTE where every one fits, else SHORT where every one fits (KHR_mesh_quantization); FLOAT otherwise.
+int appendTarget(tinygltf::Model& model, int buffer, const std::vector<float>& values, bool quantize_mesh,
+                 bool meshopt);
+
+// A NORMAL or TANGENT delta accessor (values: count x 3): with quantize_mesh, where every value is within [-1, 1],
+// normalized BYTE where every value is a whole number of 1/127, else normalized SHORT (KHR_mesh_quantization);
+// FLOAT otherwise; sparse as appendTargetAccessor; no min and max.
+int appendNormalTarget(tinygltf::Model& model, int buffer, const std::vector<float>& values, bool quantize_mesh,
+                       bool meshopt);
+
+// ---------------------------------------------------------------------------------------------
+// kept_geometry.cpp: the kept morph-target meshes in KHR_mesh_quantization integers
+// ---------------------------------------------------------------------------------------------
+
+// With quantize_mesh: every mesh shown by kept instances (not solved, not skinned in the input, not on an instanced
+// node) whose primitives have morph targets is stored as gltfpack stores it: POSITION on one grid of
+// 2^position_bits - 1 steps over the largest side of the box of its primitives' rest and morph extremes, target
+// POSITION in whole steps (BYTE, SHORT, else FLOAT), NORMAL and TANGENT and their deltas as normalized BYTE (SHORT
+// where BYTE turns a normal by more than about a degree; FLOAT where a delta leaves [-1, 1]), TEXCOORD_n in [0, 1]
+// as normalized UNSIGNED_SHORT; vertices in the input's order (with meshopt, the triangles in whichever of the
+// input's order and meshopt's that the codec stores smallest). The dequantization (translation to the box's corner,
+// scale by the step) is the TRS of a new child node that shows the mesh in place of its node, which keeps its own
+// transform, channels and children; its morph weights (node weights, weights channels, KHR_animation_pointer
+// "/nodes/N/weights") move to the child. A mesh that several kept nodes show is quantized once, each node getting a
+// child; one that a node which does not move also shows stays as it is (a copy would only add bytes). A node is
+// left as it is where its child, which comes after every node of the input, would change the order of the
+// instances (node order, then primitive order), by which an import of the output pairs with the input's.
+Status quantizeKeptMeshes(const ExportInput& input, tinygltf::Model& model, int buffer,
+                          const std::vector<InstanceSlot>& slots, AccessorRoles& roles);
+
+// Whether quantizeKeptMeshes would move some node of the model.
+bool quantizesKeptMeshes(const ExportInput& input, const tinygltf::Model& model,
+                         const std::vector<InstanceSlot>& slots);
 
 // ---------------------------------------------------------------------------------------------
 // nodes.cpp: one node with solved instances becomes a skinned node

@@ -20,26 +20,6 @@ namespace {
 
 using Eigen::Vector3d;
 
-// KHR_mesh_quantization (ExportSettings::quantize_mesh): positions on a grid of 2^position_bits - 1 steps
-// over the largest bounding-box side, stored as unsigned shorts (bytes for 8 bits; one scale for x y z, so normals stay
-// unaffected by the dequantization folded into the inverse bind matrices).
-
-// The grid of quantized positions: 2^bits - 1 steps over the largest side of the box lo .. hi.
-struct PositionGrid {
-    Vector3d lo;
-    double steps, step;
-    PositionGrid(const Vector3d& lo_, const Vector3d& hi, int bits)
-        : lo(lo_),
-          steps(double((1 << bits) - 1)),
-          step((hi - lo_).maxCoeff() > 0 ? (hi - lo_).maxCoeff() / steps : 1.0) {}
-    uint16_t index(double value, int axis) const {
-        const double index = std::round((value - lo(axis)) / step);
-        return index > 0 ? uint16_t(std::min(index, steps))
-                         : 0;  // NaN -> 0: a float-to-integer cast of NaN is undefined
-    }
-    double value(uint16_t index, int axis) const { return lo(axis) + step * double(index); }
-};
-
 // An indexed triangle list's indices (empty: not one, or an index out of range, left for the importer to reject).
 Status readTriangles(const tinygltf::Model& model, const tinygltf::Primitive& primitive, const std::string& what,
                      std::vector<uint32_t>& indices) {

@@ -138,6 +138,8 @@ Status targetLayout(const ExportInput& input, const std::vector<InstanceSlot>& s
     return Status{};
 }
 
+}  // namespace
+
 // A morph target's VEC3 accessor of `values` in the units of `component` (BYTE, SHORT: whole numbers; FLOAT).
 // Mostly zeros (the key corrections, normal targets): a sparse accessor, where its indices and values take less than
 // the dense data would (with meshopt, a quarter of it: the codec packs runs of zeros into a few bits; the sparse
@@ -176,6 +178,8 @@ int appendTarget(tinygltf::Model& model, int buffer, const std::vector<float>& v
     const int component = whole && largest <= 127.0f ? kByte : whole && largest <= 32767.0f ? kShort : kFloat;
     return appendTargetAccessor(model, buffer, values, component, meshopt);
 }
+
+namespace {
 
 // Slot `slot` of primitive p's targets, count x 3 values in its stored units: its owner's target turned into them
 // (the stored POSITION's space, vertices in their stored order), zeros where the slot is another instance's.
@@ -219,6 +223,8 @@ std::vector<float> normalValues(const ExportInput& input, const std::vector<std:
     return values;
 }
 
+}  // namespace
+
 // A NORMAL delta accessor: with quantize_mesh, where every value is within [-1, 1], normalized BYTE where every value
 // is a whole number of its steps (fitNormals rounds them to BYTE's or SHORT's), else normalized SHORT
 // (KHR_mesh_quantization); floats otherwise; sparse where mostly zero, as appendTarget. No min and max (only POSITION
@@ -244,6 +250,8 @@ int appendNormalTarget(tinygltf::Model& model, int buffer, const std::vector<flo
     written.maxValues.clear();
     return accessor;
 }
+
+namespace {
 
 // The targets' weights: the mesh's defaults (no clip playing: the skin alone, as at rest, but for targets with a
 // default weight, the still pose's corrections, Skinning::target_defaults), and one weight channel per clip of

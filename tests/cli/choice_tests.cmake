@@ -9,8 +9,8 @@ endif()
 set(CUBE ${DATA}/gltf-samples/AnimatedMorphCube/AnimatedMorphCube.gltf)  # 24 vertices, 2 targets, 127 keys
 set(CHAIN ${DATA}/inputs/skinned_chain.glb)                               # 120 vertices, 8 joints, two clips
 
-# AnimatedMorphCube (8,905 bytes with its .bin): a 4-bone skin writes about 130 KB; its two morph targets, kept,
-# about 6.9 KB, exact at every key and between them.
+# AnimatedMorphCube (8,905 bytes with its .bin): a 4-bone skin writes about 130 KB; its two morph targets, kept
+# (and quantized, below), about 5 KB, within half a grid step at every key and between them.
 hyperskin_cli_test(choice.morph_cube_kept
   ARGS compress ${CUBE} -o ${OUT}/choice-cube.glb --bones 4 --report ${OUT}/choice-cube.json
   EXIT 0 STDOUT "\nmesh 0 +kept +node 'AnimatedMorphCube' mesh 'Cube' primitive 0: kept as the input has it: [0-9]+ bytes of file against [0-9]+ skinned"
@@ -18,8 +18,8 @@ hyperskin_cli_test(choice.morph_cube_kept
   STDERR "choose: node 'AnimatedMorphCube'"
   STDERR_NOT "Warning: [^\n]*more than the input"
   REMOVE ${OUT}/choice-cube.glb ${OUT}/choice-cube.json PRESENT ${OUT}/choice-cube.glb
-  JSON ${OUT}/choice-cube.json output_bytes LESS 8905 bones EQUAL 0 meshes EQUAL 1 max_error_relative LESS 1e-9
-       normal_max_degrees LESS 1e-3
+  JSON ${OUT}/choice-cube.json output_bytes LESS 8905 bones EQUAL 0 meshes EQUAL 1 max_error_relative LESS 1e-5
+       normal_max_degrees LESS 1
   SETUP choice.morph_cube_kept)
 # Forced to skin it, the file is larger than the input, and a warning says why.
 hyperskin_cli_test(choice.morph_cube_always_skin
@@ -79,11 +79,48 @@ hyperskin_cli_test(choice.tentacle_skinned
   REQUIRES compressed.tentacle LABELS slow)
 
 if(HYPERSKIN_VALIDATE)
-  foreach(pair "morph_cube_kept;choice-cube.glb" "skinned_reskin;choice-chain-reskin.glb")
+  foreach(pair "morph_cube_kept;choice-cube.glb" "skinned_reskin;choice-chain-reskin.glb"
+               "morph_cube_quantized;choice-cube-quantized.glb")
     list(GET pair 0 name)
     list(GET pair 1 file)
     hyperskin_cli_test(choice.validate.${name}
       COMMAND ${HYPERSKIN_VALIDATE} ${OUT}/${file}
       EXIT 0 STDOUT ": 0 errors" REQUIRES choice.${name} LABELS validator)
   endforeach()
+endif()
+
+# The kept cube's geometry in KHR_mesh_quantization integers, as gltfpack stores it (quantizeKeptMeshes): POSITION on a
+# 16-bit grid whose dequantization is the TRS of a child node that shows the mesh, the targets in whole steps,
+# normals, tangents and their deltas as normalized bytes. 5,088 bytes against 6,880 with the input's floats
+# (--no-quantize-mesh); the largest error is about 2.7e-6 of the diagonal (half a grid step), the normals turn by
+# at most 0.16 degrees (bytes).
+hyperskin_cli_test(choice.morph_cube_quantized
+  ARGS compress ${CUBE} -o ${OUT}/choice-cube-quantized.glb --report ${OUT}/choice-cube-quantized.json
+  EXIT 0 STDOUT "\nmesh 0 +kept +node 'AnimatedMorphCube' mesh 'Cube' primitive 0: kept as the input has it"
+  STDERR_NOT "Warning"
+  REMOVE ${OUT}/choice-cube-quantized.glb ${OUT}/choice-cube-quantized.json PRESENT ${OUT}/choice-cube-quantized.glb
+  JSON ${OUT}/choice-cube-quantized.json output_bytes LESS 5400 bones EQUAL 0 meshes EQUAL 1
+       max_error_relative LESS 1e-5 max_error_between_keys_relative LESS 1e-5 normal_max_degrees LESS 1
+  SETUP choice.morph_cube_quantized)
+# --no-quantize-mesh keeps the input's floats: exact, and larger.
+hyperskin_cli_test(choice.morph_cube_float
+  ARGS compress ${CUBE} -o ${OUT}/choice-cube-float.glb --no-quantize-mesh --report ${OUT}/choice-cube-float.json
+  EXIT 0 REMOVE ${OUT}/choice-cube-float.glb ${OUT}/choice-cube-float.json PRESENT ${OUT}/choice-cube-float.glb
+  JSON ${OUT}/choice-cube-float.json output_bytes GREATER 6400 output_bytes LESS 8905 max_error_relative EQUAL 0)
+if(HYPERSKIN_WITH_MESHOPT)
+  # With meshopt: 5,820 bytes (the views' JSON outweighs what the codec saves on 24 vertices), against 6,616 with
+  # the input's floats.
+  hyperskin_cli_test(choice.morph_cube_quantized_meshopt
+    ARGS compress ${CUBE} -o ${OUT}/choice-cube-quantized-meshopt.glb --compress meshopt
+         --report ${OUT}/choice-cube-quantized-meshopt.json
+    EXIT 0 STDOUT "\nmesh 0 +kept +node 'AnimatedMorphCube'" STDERR_NOT "Warning"
+    REMOVE ${OUT}/choice-cube-quantized-meshopt.glb ${OUT}/choice-cube-quantized-meshopt.json
+    PRESENT ${OUT}/choice-cube-quantized-meshopt.glb
+    JSON ${OUT}/choice-cube-quantized-meshopt.json output_bytes LESS 6200 max_error_relative LESS 1e-5
+    SETUP choice.morph_cube_quantized_meshopt)
+endif()
+if(HYPERSKIN_VALIDATE AND HYPERSKIN_WITH_MESHOPT)
+  hyperskin_cli_test(choice.validate.morph_cube_quantized_meshopt
+    COMMAND ${HYPERSKIN_VALIDATE} ${OUT}/choice-cube-quantized-meshopt.glb
+    EXIT 0 STDOUT ": 0 errors" REQUIRES choice.morph_cube_quantized_meshopt LABELS validator)
 endif()

@@ -187,3 +187,7 @@ hyperskin_agreement_compress(input_step_mix ${INPUTS}/step_mix.glb NO_BLENDER AR
 # about a minute of CPU, a quarter of what all the others take together).
 hyperskin_agreement_compress(sample_simple_morph ${SAMPLES_GLTF}/SimpleMorph/SimpleMorph.gltf)
 hyperskin_agreement_compress(sample_simple_skin ${SAMPLES_GLTF}/SimpleSkin/SimpleSkin.gltf ARGS --bones 2)
+
+# --- what the plain command keeps (cli/choice_tests.cmake) ----------------------------------------------------------
+# AnimatedMorphCube kept as quantized morph targets under a dequantizing child node.
+hyperskin_agreement(choice_cube_quantized ${OUT}/choice-cube-quantized.glb choice.morph_cube_quantized)
