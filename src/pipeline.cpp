@@ -1,6 +1,7 @@
 // hyperskin: compress(), the whole job: the one place the stages are put in order. API and license in hyperskin.h.
 //   import -> per instance: solve, round the weights, still pose -> per round of keys: normals, targets, write,
 //   re-import and compare, midpoints between keys, add keys where the skin strays -> report.
+#include "gltf/document.h"
 #include "gltf/read.h"
 #include "gltf/write.h"
 #include "import/import.h"
@@ -194,6 +195,13 @@ struct Solved {
     size_t kept_bytes = 0;
 };
 
+// Whether a written file meets the error targets: max_error at and between keys, rms_error at the keys.
+bool meetsTargets(const Report& report, const CompressSettings& s) {
+    const double worst = std::max(report.max_error_relative, report.max_error_between_keys_relative);
+    return (s.max_error <= 0 || worst <= s.max_error * 1.001) &&
+           (s.rms_error <= 0 || report.rms_relative <= s.rms_error * 1.001);
+}
+
 // Why instance m is not solved ("" if it is): engines cannot play it skinned, or (without reskin) the input moves it
 // by a skin or its node alone, which is already a few bones' worth of data.
 std::string unsolvedReason(const Scene& scene, size_t m, bool reskin) {
@@ -347,7 +355,7 @@ Status solveScene(const Scene& scene, const ExportSettings& export_settings, Run
         choice.instance = int(m);
         choice.label = mesh.label;
         choice.written = "skin";
-        choice.why = run.settings.always_skin ? "always_skin" : "";
+        choice.why = run.settings.always_skin ? "skinned: always_skin" : "";
         run.result.report.mesh_choices.push_back(choice);
         ++solved.meshes;
         const std::string which =
@@ -633,9 +641,18 @@ Status keepWhereSmaller(const Scene& scene, const ExportSettings& export_setting
         for (MeshChoice& c : choices)
             if (c.instance == int(m)) c.bones = bones;
     }
+    for (MeshChoice& c : choices)
+        if (c.written == "kept") c.bones = 0;
     run.result.meshes_solved = 0;
     for (const Skinning& skinning : solved.skinnings) run.result.meshes_solved += skinning.transforms.cols() > 0;
     run.result.meshes_unsolved += solved.meshes - run.result.meshes_solved;
+    // Nothing skinned: the targets, corrections and rounding of the skins fitted are not in the file.
+    if (run.result.meshes_solved == 0) {
+        Report& report = run.result.report;
+        report.residual_targets = report.correction_targets = report.normal_targets = 0;
+        report.corrected_vertices = report.fallback_vertices = 0;
+        solved.rounding_before = solved.rounding_after = solved.rounding_count = 0;
+    }
     return {};
 }
 
@@ -758,10 +775,14 @@ Status keepAllWhereSmaller(const Input& input, const Output& output, const Expor
     std::vector<std::string> notes;  // given with the first write
     const Status status = writeGltfBytes(scene, none, solved.quantized, export_settings, kept, &kept_stats, &notes);
     if (!status.ok) return failure(ErrorKind::output, output.name, status.message);
-    if (kept.size() >= bytes.size()) return {};
+    // A file that misses the error targets is no result where the kept one (the input's own motion, to the grid's
+    // rounding) can meet them, whatever its size.
+    const bool missed = (run.settings.max_error > 0 || run.settings.rms_error > 0) && !meetsTargets(report, run.settings);
+    if (kept.size() >= bytes.size() && !missed) return {};
     const size_t skinned_bytes = bytes.size();
     if (!run.progress("choose", "choose: every mesh kept as the input has it: " + std::to_string(kept.size()) +
-                                    " bytes against " + std::to_string(skinned_bytes) + " skinned after the key rounds"))
+                                    " bytes against " + std::to_string(skinned_bytes) + " skinned after the key rounds" +
+                                    (missed ? ", which miss the error targets" : "")))
         return cancelledStatus();
     solved.skinnings = std::move(none);
     for (QuantizedSkin& q : solved.quantized) q = QuantizedSkin();
@@ -779,7 +800,8 @@ Status keepAllWhereSmaller(const Input& input, const Output& output, const Expor
         choice.written = "kept";
         choice.bones = 0;
         choice.why = "kept as the input has it: " + std::to_string(bytes.size()) + " bytes of file against " +
-                     std::to_string(skinned_bytes) + " skinned after the key rounds";
+                     std::to_string(skinned_bytes) + " skinned after the key rounds" +
+                     (missed ? ", which miss the error targets" : "");
     }
     report.mesh_choices = std::move(choices);
     run.result.meshes_unsolved += run.result.meshes_solved;
@@ -793,7 +815,18 @@ Status keepAllWhereSmaller(const Input& input, const Output& output, const Expor
 std::vector<unsigned char> inputAsOutput(const Input& input, const Output& output, const Scene& scene,
                                          bool import_notes, Compression compression) {
     std::vector<unsigned char> original;
-    if (import_notes) return original;
+    if (import_notes || !scene.document) return original;
+    // What the validator asks of every file that hyperskin's own writer fixes on the way: POSITION bounds.
+    const tinygltf::Model& model = scene.document->model;
+    for (const tinygltf::Mesh& mesh : model.meshes)
+        for (const tinygltf::Primitive& primitive : mesh.primitives) {
+            const auto position = primitive.attributes.find("POSITION");
+            if (position == primitive.attributes.end() || position->second < 0 ||
+                size_t(position->second) >= model.accessors.size())
+                continue;
+            const tinygltf::Accessor& accessor = model.accessors[size_t(position->second)];
+            if (accessor.minValues.size() != 3 || accessor.maxValues.size() != 3) return original;
+        }
     if (input.bytes) {
         original = *input.bytes;
     } else {
@@ -820,7 +853,9 @@ std::vector<unsigned char> inputAsOutput(const Input& input, const Output& outpu
 Status keepInputWhereSmaller(const Input& input, const Output& output, const Scene& scene, bool import_notes, Run& run,
                              std::vector<unsigned char>& bytes) {
     Report& report = run.result.report;
-    if (run.settings.always_skin || scene.input_bytes <= 0 || int64_t(bytes.size()) < scene.input_bytes) return {};
+    if ((run.settings.always_skin && run.result.meshes_solved > 0) || scene.input_bytes <= 0 ||
+        int64_t(bytes.size()) < scene.input_bytes)
+        return {};
     std::vector<unsigned char> original = inputAsOutput(input, output, scene, import_notes, run.settings.compression);
     if (original.empty()) return {};
     const SampleTimes sample = sampleTimesOf(scene);
@@ -828,7 +863,8 @@ Status keepInputWhereSmaller(const Input& input, const Output& output, const Sce
     Status status = importWritten(original, output, &sample, {}, true, written);
     Report measured;
     if (status.ok) status = compareScenes(scene, written, measured);
-    if (!status.ok) return {};  // the input does not compare with itself (no animated mesh): keep the file written
+    if (!status.ok && animatedCount(scene) > 0) return {};  // it does not compare with itself: keep the file written
+    if (!status.ok) measured = report;  // nothing animated to compare: the report as it was, with the copy's size
     const int64_t written_bytes = int64_t(bytes.size());
     measured.input_bytes = scene.input_bytes;
     measured.output_bytes = int64_t(original.size());
@@ -851,11 +887,18 @@ Status keepInputWhereSmaller(const Input& input, const Output& output, const Sce
     return {};
 }
 
-// Whether a written file meets the error targets: max_error at and between keys, rms_error at the keys.
-bool meetsTargets(const Report& report, const CompressSettings& s) {
-    const double worst = std::max(report.max_error_relative, report.max_error_between_keys_relative);
-    return (s.max_error <= 0 || worst <= s.max_error * 1.001) &&
-           (s.rms_error <= 0 || report.rms_relative <= s.rms_error * 1.001);
+
+// Whether the input's bytes name `text` anywhere (its JSON names the extensions it uses).
+bool inputNames(const Input& input, const std::string& text) {
+    std::vector<unsigned char> bytes;
+    if (input.bytes) {
+        bytes = *input.bytes;
+    } else {
+        std::error_code ec;
+        if (fs::is_directory(input.path, ec) || !readFileBytes(input.path, input.path, int64_t(4) << 30, bytes).ok)
+            return false;
+    }
+    return std::search(bytes.begin(), bytes.end(), text.begin(), text.end()) != bytes.end();
 }
 
 // The whole job from an input to the bytes of the written file.
@@ -878,6 +921,14 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     run.warn(input.path, warnings);
     if (!status.ok) return failure(ErrorKind::input, input.path, status.message);
     seconds.import = secondsSince(t);
+    if (scene.document) {
+        run.result.input_files = scene.document->files_read;
+        for (const std::string& file : run.result.input_files)
+            if (!output.folder.empty() && samePath(file, output.name))
+                return Status::error("output_path " + output.name + ": is " + file +
+                                         ", which the input reads (the output would replace it)",
+                                     ErrorKind::settings);
+    }
     if (!run.progress("import", "import: " + std::to_string(scene.meshes.size()) + " instance(s), " +
                                     std::to_string(animatedCount(scene)) + " animated, " +
                                     secondsText(seconds.import)))
@@ -919,8 +970,13 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     if (!status.ok) return status;
     if (report.output_bytes > scene.input_bytes && scene.input_bytes > 0) {
         std::string why = "the skins and their keys cost more than the input's morph targets";
-        if (s.always_skin) why = "always_skin skins every mesh, also where keeping it writes fewer bytes";
+        if (s.always_skin && run.result.meshes_solved > 0)
+            why = "always_skin skins every mesh, also where keeping it writes fewer bytes";
         else if (!output.binary) why = "a .gltf embeds its buffers as base64, a third more bytes than a .glb";
+        else if (s.compression == Compression::none && inputNames(input, "EXT_meshopt_compression"))
+            why = "the input is meshopt-compressed and the output is not (compression meshopt keeps that)";
+        else if (s.compression == Compression::none && inputNames(input, "KHR_draco_mesh_compression"))
+            why = "the input is Draco-compressed and the output is not (compression draco or meshopt)";
         else if (import_notes) why = "the input was repaired on reading (see its notes), so it is not written as it is";
         warnings.push_back("the written file has " + std::to_string(report.output_bytes) + " bytes, more than the "
                            "input's " + std::to_string(scene.input_bytes) + ": " + why);
@@ -939,6 +995,13 @@ Status compressToBytes(const Input& input, const Output& output, Run& run, std::
     report.max_error_target = s.max_error;
     report.rms_error_target = s.rms_error;
     report.targets_met = meetsTargets(report, s);
+    if (!report.targets_met) {
+        warnings.push_back("the written file misses the error targets (max error " +
+                           percent(std::max(report.max_error_relative, report.max_error_between_keys_relative)) +
+                           ", RMS " + percent(report.rms_relative) + " of the diagonal): more bones, residual_targets "
+                           "or a looser target");
+        run.warn(output_name, warnings);
+    }
     report.seconds = {{"import", seconds.import},           {"solve_vertex", solved.timings.vertex},
                       {"solve_flat", solved.timings.flat},   {"solve_simplex", solved.timings.simplex},
                       {"solve_refit", solved.timings.refit}, {"quantize", solved.quantize_seconds},
@@ -963,7 +1026,7 @@ Status guardedOnce(const Input& input, const Output& output, Run& run, std::vect
 
 // The whole job; with choose_bones, once per bone count of 4, 8, 16, ... up to `bones`, keeping the file of fewest
 // bytes that meets the targets (or, where none does, the one nearest to them). The counts stop at the first file that
-// meets them and is larger than one that did. Warnings are given for the file kept only.
+// meets them and is no smaller than one that did. Warnings are given for the file kept only.
 Status guarded(const Input& input, const Output& output, Run& run, std::vector<unsigned char>& bytes) {
     const CompressSettings& s = run.settings;
     if (!s.choose_bones || !(s.max_error > 0 || s.rms_error > 0)) return guardedOnce(input, output, run, bytes);
@@ -975,6 +1038,7 @@ Status guarded(const Input& input, const Output& output, Run& run, std::vector<u
         CompressResult result;
         bool met = false;
         double worst = std::numeric_limits<double>::infinity();
+        int bones = 0;  // the count asked for (the file may keep meshes, or the solve use fewer)
     };
     Candidate best;
     bool have = false;
@@ -991,6 +1055,7 @@ Status guarded(const Input& input, const Output& output, Run& run, std::vector<u
                 return s.progress(q);
             };
         Candidate c;
+        c.bones = bones;
         Run sub{one, c.result};
         const Status status = guardedOnce(input, output, sub, c.bytes);
         if (!status.ok) return status;
@@ -1012,6 +1077,10 @@ Status guarded(const Input& input, const Output& output, Run& run, std::vector<u
         }
         if (larger_met) break;  // past the fewest bytes: more bones only add joint keys
     }
+    if (!run.progress("choose", "choose: written: the file of " + std::to_string(best.bones) + " bones, " +
+                                    std::to_string(best.bytes.size()) + " bytes" +
+                                    (best.met ? "" : " (none met the error targets: it is the nearest)")))
+        return cancelledStatus();
     run.result = std::move(best.result);
     bytes = std::move(best.bytes);
     if (s.warning)

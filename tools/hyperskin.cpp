@@ -474,6 +474,7 @@ std::string verdict(const std::string& output, const CompressSettings& s, const 
                    percentText(s.rms_error);
     }
     if (!targets.empty()) return line + targets;
+    if (result.meshes_solved == 0) return line;  // the input's own motion: no skin to hold to the key tolerance
     if (s.key_tolerance > 0) {
         const bool within = worst <= s.key_tolerance;
         line += std::string(": ") + (within ? "within" : "OVER") + " the --key-tolerance of " +
@@ -493,7 +494,7 @@ void printReports(const Report& report, const std::string& json_path, const std:
         if (!quiet) std::cerr << printable(text, true);
         std::cout << json << std::flush;
     } else {
-        std::cout << text << std::flush;
+        std::cout << printable(text, true) << std::flush;  // labels from the input may hold control bytes
     }
 }
 
@@ -571,6 +572,12 @@ int runCompress(CompressOptions& o) {
     lines.flush();
     if (g_stop_signal) return interrupted(o.output);
     if (!status.ok) return fail(status);
+    for (MeshChoice& choice : result.report.mesh_choices) choice.why = inFlags(choice.why);
+    std::error_code same_ec;
+    for (const std::string& file : result.input_files)
+        if (!o.report.empty() && o.report != "-" && fs::equivalent(file, o.report, same_ec))
+            return fail(kExitUsage, "--report " + o.report + ": is " + file +
+                                        ", which the input reads (the report would replace it)");
     PendingFile output(o.output);
     const std::string why = output.write(bytes.data(), bytes.size());
     if (!why.empty()) return fail(kExitOutput, o.output + ": could not write: " + why);

@@ -352,7 +352,7 @@ struct CompressSettings {
     bool choose_bones = false;    // with max_error or rms_error: the whole job once per bone count of 4, 8, 16, ... up
                                   // to `bones`, keeping the file of fewest bytes that meets them (the CLI sets it when
                                   // --bones is not given); the counts stop at the first file that meets them and is
-                                  // larger than one that did
+                                  // no smaller than one that did
     bool rigid = false;           // bones are rotation + translation (one node each), else affine (two nodes each)
     int weight_bits = 8;          // stored weights: 8 (UNSIGNED_BYTE) or 16 (UNSIGNED_SHORT)
     int threads = 0;              // worker threads, 0 .. 1024, 0 = all cores; the output does not depend on it
@@ -406,6 +406,8 @@ struct CompressResult {
                                    // alone), where keeping writes fewer bytes, or where engines cannot skin them
                                    // (instanced, points, lines; see warnings); Report::mesh_choices says which
     std::vector<std::string> warnings;  // every warning, also given to CompressSettings::warning
+    std::vector<std::string> input_files;  // the external files the input read (buffers, images, where their links
+                                           // lead): a caller writing other files beside the output must spare them
 };
 
 // The whole job: reads `input_path` (.glb/.gltf, or a folder of .obj frames), solves bones and weights for every

@@ -7,6 +7,7 @@
 #include <tiny_gltf.h>
 
 #include <string>
+#include <vector>
 
 namespace hyperskin {
 
@@ -17,6 +18,7 @@ struct Document {
     tinygltf::Model model;
     std::string path;       // the input file
     std::string base_dir;   // its folder, for external URIs
+    std::vector<std::string> files_read;  // the external files read (buffers, images), where their links lead
 };
 
 // Extensions whose JSON holds no accessor, buffer view or buffer index, or that writeGltf updates: export

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <set>
 
 namespace hyperskin {
 
@@ -26,7 +27,8 @@ namespace fs = std::filesystem;
 struct FsContext {
     fs::path base;               // the input's folder ("" = current directory)
     bool files = true;           // false: bytes in memory, no file is read
-    int64_t external_bytes = 0;  // sizes of the external files read
+    int64_t external_bytes = 0;  // sizes of the external files read, each file once
+    std::set<fs::path> read;     // the external files read, where their links lead
 };
 
 // A file that tinygltf asks for is one only inside the input's folder, also once symbolic links are followed.
@@ -67,7 +69,8 @@ bool fsReadWholeFile(std::vector<unsigned char>* out, std::string* err, const st
         if (err) *err += "cannot read";
         return false;
     }
-    ctx->external_bytes += int64_t(size);
+    // A file named by several uris (or twice by one) is one file on disk, counted once.
+    if (ctx->read.insert(resolvedPath(path)).second) ctx->external_bytes += int64_t(size);
     return true;
 }
 
@@ -440,6 +443,7 @@ Status loadModel(const std::vector<unsigned char>& bytes, const GltfSource& sour
     if (!st.ok) return st;
     restoreExtensionChannels(extension_channels, doc.model);
     external_bytes = ctx.external_bytes;
+    for (const fs::path& read : ctx.read) doc.files_read.push_back(read.string());
     return {};
 }
 

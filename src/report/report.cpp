@@ -174,9 +174,9 @@ int64_t otherBytes(const Report& r) {
 struct Lines {
     std::string text;
     void add(const std::string& name, const std::string& value, const std::string& unit = "") {
-        char line[512];
-        std::snprintf(line, sizeof line, "%-20s %-12s %s", name.c_str(), value.c_str(), unit.c_str());
-        std::string s = line;
+        // Padded by hand: a label from the input may hold any byte, a NUL too, which printf would stop at.
+        std::string s = name + std::string(name.size() < 20 ? 20 - name.size() : 0, ' ') + " " + value +
+                        std::string(value.size() < 12 ? 12 - value.size() : 0, ' ') + " " + unit;
         s.erase(s.find_last_not_of(' ') + 1);
         text += s + "\n";
     }
@@ -224,7 +224,7 @@ std::string reportText(const Report& r) {
                     " normal morph targets, in the above)");
     if (r.correction_targets > 0)
         out.add("corrected", std::to_string(r.corrected_vertices),
-                "vertex-keys (moved by the key corrections, --max-vertex-error)");
+                "vertex-keys (moved by the key corrections, --max-error)");
     if (r.fallback_vertices > 0)
         out.add("fallback", std::to_string(r.fallback_vertices),
                 "vertices (at an identity bone, placed by the corrections alone: their bones could not carry them)");

@@ -202,7 +202,8 @@ hyperskin_cli_test(usage.residual_targets_draco
 # thousands of vertex-keys). The validator checks the file (sparse accessors over zeros, their views
 # meshopt-compressed). The input's vertex order, for the report of the file alone.
 hyperskin_compress_test(key_corrections ${SAMPLES}/tentacle.glb ${OUT}/key-corrections.glb 2
-  --bones 6 --max-error 0.002 --compress meshopt --quantize-mesh --position-bits 12 --keep-vertex-order --quiet)
+  --bones 6 --max-error 0.002 --compress meshopt --quantize-mesh --position-bits 12 --keep-vertex-order --always-skin
+  --quiet)
 hyperskin_cli_test(compress.key_corrections_bound
   COMMAND ${CMAKE_COMMAND} -E true EXIT 0
   JSON ${OUT}/key-corrections.glb.json max_error_relative LESS 0.00201 correction_targets GREATER 5
@@ -219,7 +220,7 @@ hyperskin_cli_test(report_reproduces_key_corrections
 foreach(threads 1 2)
   hyperskin_compress_test(key_corrections_fallback_${threads} ${SAMPLES}/tentacle.glb
     ${OUT}/key-corrections-fallback-${threads}.glb 2 --bones 3 --max-error 0.002 --compress meshopt
-    --quantize-mesh --position-bits 12 --key-tolerance 0 --threads ${threads} --quiet)
+    --quantize-mesh --position-bits 12 --key-tolerance 0 --threads ${threads} --always-skin --quiet)
 endforeach()
 hyperskin_cli_test(compress.key_corrections_fallback
   COMMAND ${CMAKE_COMMAND} -E compare_files ${OUT}/key-corrections-fallback-1.glb ${OUT}/key-corrections-fallback-2.glb

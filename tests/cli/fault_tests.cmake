@@ -148,3 +148,23 @@ hyperskin_cli_test(fault_uri_control_bytes_escaped
 hyperskin_cli_test(fault_path_control_bytes_escaped
   ARGS compress "${FAULTS}/no-such-${fault_escape}c.glb" -o ${FAULTS}/control-path.glb
   EXIT 2 STDERR "no-such-\\\\x1Bc\\.glb: no such file" STDERR_NOT "${fault_escape}")
+
+# An output or report path that is one of the files the input reads (its buffer named .glb or .json) is refused,
+# exit 1, and that file stays as it was. Run on a copy, so the test data cannot be harmed.
+set(SELF_NAMED ${OUT}/self_named)
+hyperskin_cli_test(fault.self_named_copy
+  COMMAND ${CMAKE_COMMAND} -E copy_directory ${DATA}/self_named ${SELF_NAMED} EXIT 0
+  SETUP fault.self_named_copy)
+hyperskin_cli_test(fault.report_over_input_buffer
+  ARGS compress ${SELF_NAMED}/wave-json-buffer.gltf -o ${SELF_NAMED}/out-json.glb -r ${SELF_NAMED}/wave-geometry.json -q
+  EXIT 1 STDERR "^Error: --report [^\n]*wave-geometry\\.json: is [^\n]*, which the input reads"
+  ABSENT ${SELF_NAMED}/out-json.glb REQUIRES fault.self_named_copy SETUP fault.report_over_input_buffer)
+hyperskin_cli_test(fault.output_over_input_buffer
+  ARGS compress ${SELF_NAMED}/wave-glb-buffer.gltf -o ${SELF_NAMED}/wave-geometry.glb -q
+  EXIT 1 STDERR "^Error: -o [^\n]*wave-geometry\\.glb: is [^\n]*, which the input reads"
+  REQUIRES fault.self_named_copy SETUP fault.output_over_input_buffer)
+foreach(name json glb)
+  hyperskin_cli_test(fault.input_buffer_intact_${name}
+    COMMAND ${CMAKE_COMMAND} -E compare_files ${DATA}/self_named/wave-geometry.${name} ${SELF_NAMED}/wave-geometry.${name}
+    EXIT 0 REQUIRES "fault.report_over_input_buffer;fault.output_over_input_buffer")
+endforeach()

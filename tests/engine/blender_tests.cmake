@@ -41,7 +41,7 @@ foreach(variant "affine" "rigid;--transforms;rigid" "quantized_mesh;--quantize-m
   endif()
   set(output ${OUT}/blender-${name}.${extension})
   hyperskin_cli_test(blender.${name}.compress
-    ARGS compress ${SAMPLES}/tentacle.glb -o ${output} --quiet ${variant}
+    ARGS compress ${SAMPLES}/tentacle.glb -o ${output} --quiet --always-skin ${variant}
     EXIT 0 REMOVE ${output} PRESENT ${output} SETUP blender.${name}.compress LABELS blender)
   hyperskin_cli_test(blender.${name}.play
     COMMAND ${HYPERSKIN_BLENDER} -b --factory-startup --python-exit-code 1
