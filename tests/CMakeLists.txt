@@ -99,6 +99,7 @@ hyperskin_warnings(hyperskin_sample_playback)
 # Runs a command and signals it, removes a file under it or limits its file size at a moment of its run, then
 # checks its exit code and the files it left (cli/fault_tests.cmake).
 add_executable(hyperskin_fault_run support/fault_run.cpp)
+target_compile_features(hyperskin_fault_run PRIVATE cxx_std_17)
 hyperskin_warnings(hyperskin_fault_run)
 
 # The include rules of docs/architecture.md.
