@@ -859,6 +859,21 @@ int main(int argc, char** argv) {
         } else if (compress->count("--bones") == 0 && c.settings.rms_error > 0) {
             c.settings.bones = kRmsErrorBones;
         }
+        // --max-error and no --position-bits: the fewest bits whose rounding (half a step in each axis, at most
+        // sqrt(3)/2 steps of the largest side, which is at most the diagonal) stays within a quarter of the bound,
+        // leaving the rest to the skin; the grid of positions, residual targets and corrections.
+        const bool grid = c.settings.quantize_mesh || c.settings.compression == Compression::draco;
+        if (compress->count("--position-bits") == 0 && c.settings.max_error > 0 && grid) {
+            int bits = 8;
+            // With --rms-error too: the rounding's RMS (about half a step of the largest side) within half of it.
+            auto coarse = [&c](int b) {
+                const double step = 1.0 / double((1 << b) - 1);
+                return std::sqrt(3.0) / 2 * step > c.settings.max_error / 4 ||
+                       (c.settings.rms_error > 0 && step / 2 > c.settings.rms_error / 2);
+            };
+            while (bits < 16 && coarse(bits)) ++bits;
+            c.settings.position_bits = bits;
+        }
         return runCompress(c);
     }
     return runReport(r);
